@@ -1,0 +1,118 @@
+"""The `quadsmc` command: fly scenarios, list them, write results folders."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+from quadsmc.scenario import ScenarioError, load_scenario, packaged_scenarios
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=False,
+    help="Sliding-mode control of a quadrotor with an EKF observer (the seed paper, made real).",
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+err = Console(stderr=True)
+out = Console()
+
+
+def fail(message: str, code: int = 2) -> None:
+    """One line on stderr and a non-zero exit, no traceback."""
+    err.print(f"error: {message}", markup=False, highlight=False, soft_wrap=True)
+    raise typer.Exit(code)
+
+
+class _LazyProgress:
+    """A progress bar that appears only once a run has taken more than `delay` seconds."""
+
+    def __init__(self, label: str, delay: float = 1.0) -> None:
+        self.label, self.delay = label, delay
+        self.start = time.perf_counter()
+        self.bar: Progress | None = None
+        self.task = None
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.bar is None:
+            if time.perf_counter() - self.start < self.delay or done >= total:
+                return
+            self.bar = Progress(TextColumn("{task.description}"), BarColumn(),
+                                TextColumn("{task.percentage:>3.0f}%"), TimeRemainingColumn(),
+                                console=err, transient=True)
+            self.bar.start()
+            self.task = self.bar.add_task(self.label, total=total)
+        self.bar.update(self.task, completed=done)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+
+@app.command()
+def run(
+    scenario: Annotated[str, typer.Argument(
+        help="Scenario: a TOML file, or the name of a packaged scenario (see `quadsmc scenarios`).",
+    )] = "paper",
+    out_dir: Annotated[Path | None, typer.Option(
+        "--out", "-o", help="Results folder (default: results/<scenario name>). Replaced atomically.",
+    )] = None,
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", "-s", help="Override a field, e.g. --set controller.switching=sign "
+        "--set controller.k=[1,1,1,2,2,2] (values are TOML; repeatable).",
+    )] = None,
+    seed: Annotated[int | None, typer.Option(
+        help="Seed of every random draw (overrides simulation.seed).", min=0)] = None,
+    figures: Annotated[bool, typer.Option(help="Write the PNG figures into <out>/figures.")] = True,
+) -> None:
+    """Fly a scenario and write metrics.json, timeseries.csv/.npz, scenario.toml and figures/."""
+    try:
+        sc = load_scenario(scenario, set_ or [], seed)
+    except ScenarioError as exc:
+        fail(str(exc))
+    from quadsmc.results import write_results
+    from quadsmc.sim import simulate
+
+    bar = _LazyProgress(f"flying {sc.name}")
+    try:
+        result = simulate(sc, progress=bar)
+    finally:
+        bar.close()
+    target = out_dir if out_dir is not None else Path("results") / sc.name
+
+    def _figs(folder: Path) -> None:
+        if figures:
+            from quadsmc.plots import make_figures
+
+            make_figures(result, folder / "figures")
+
+    try:
+        write_results(result, target, extra=_figs)
+    except OSError as exc:
+        fail(f"--out {target}: cannot write results: {exc.strerror or exc}", code=1)
+    out.print(result.summary(), markup=False, highlight=False)
+    out.print(f"results: {target}", markup=False, highlight=False)
+
+
+@app.command("scenarios")
+def scenarios_cmd() -> None:
+    """List the scenarios shipped with quadsmc (usable by name in `quadsmc run NAME`)."""
+    for name, desc in packaged_scenarios().items():
+        out.print(f"{name:16s} {desc}", markup=False, highlight=False, soft_wrap=True)
+
+
+def main() -> None:
+    """Entry point of the `quadsmc` console script."""
+    try:
+        app()
+    except KeyboardInterrupt:
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

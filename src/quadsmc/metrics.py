@@ -1,0 +1,52 @@
+"""Scalar figures of merit computed from a flight's arrays (never inside the loop)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+POS = [0, 2, 4]
+
+
+def _rms(a: np.ndarray) -> float:
+    return float(math.sqrt(np.mean(a * a))) if a.size else float("nan")
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Angles wrapped to [-pi, pi)."""
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def flight_metrics(arrays: dict[str, np.ndarray], settle_time: float,
+                   control_dt: float) -> dict[str, Any]:
+    """Tracking, tilt, chattering and saturation metrics.
+
+    position_rmse_m: RMS of the 3-D position error |p - p_ref| over t >= settle_time.
+    thrust_total_variation_N_per_s: sum |u_cmd[k+1] - u_cmd[k]| over control updates, per
+    second of flight (a chattering measure: sign() switching makes it large).
+    rotor_saturation_fraction: fraction of control updates at which a rotor was clipped.
+    """
+    t = arrays["t"]
+    X, R = arrays["X"], arrays["reference"]
+    keep = t >= settle_time - 1e-12
+    perr = X[keep][:, POS] - R[keep][:, POS]
+    yerr = wrap_angle(X[keep, 6] - R[keep, 6])
+    tilt = np.arccos(np.clip(np.cos(X[:, 8]) * np.cos(X[:, 10]), -1.0, 1.0))
+    u = arrays["U_cmd"][:, 0]
+    span = max(float(t[-1] - t[0]), control_dt) if t.size > 1 else control_dt
+    finite = bool(np.all(np.isfinite(X)))
+    return {
+        "position_rmse_m": _rms(np.linalg.norm(perr, axis=1)),
+        "position_max_error_m": float(np.max(np.linalg.norm(perr, axis=1))) if perr.size else 0.0,
+        "position_rmse_xyz_m": [_rms(perr[:, i]) for i in range(3)],
+        "yaw_rmse_rad": _rms(yerr),
+        "max_tilt_rad": float(np.max(tilt)),
+        "thrust_total_variation_N_per_s": float(np.sum(np.abs(np.diff(u)))) / span,
+        "rotor_saturation_fraction": float(np.mean(arrays["saturated"])),
+        "limit_active_fraction": float(np.mean(arrays["limited"])),
+        "max_rotor_speed_radps": float(np.max(arrays["rotor_speeds"])),
+        "finite": finite,
+        "settle_time_s": settle_time,
+    }

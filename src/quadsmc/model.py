@@ -1,0 +1,167 @@
+"""The quadrotor model of the paper (eq. 3 / 14), its Jacobians and an RK4 step.
+
+State (eq. 12): X = [x, xd, y, yd, z, zd, psi, psid, theta, thetad, phi, phid].
+Input:          U = [u, tau_psi, tau_theta, tau_phi]: total thrust [N] and the normalised
+                angular accelerations of eq. 9-11 [rad/s^2].
+z points up; gravity acts along -z.
+
+Every function here is pure, works on flat float64 arrays, and is written in the subset of
+Python that numba compiles, so one source serves the API, the loop and a compiled engine.
+The disturbance D = [ax, ay, az, a_psi, a_theta, a_phi] is an additive generalised
+acceleration (external force / m, external torque / principal inertia), see disturbances.py.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from quadsmc.params import P_G, P_IXX, P_IYY, P_IZZ, P_M
+
+N_STATE = 12
+N_INPUT = 4
+
+# Indices into X (eq. 12) and U.
+X_X, X_XD, X_Y, X_YD, X_Z, X_ZD, X_PSI, X_PSID, X_THETA, X_THETAD, X_PHI, X_PHID = range(12)
+U_THRUST, U_TAU_PSI, U_TAU_THETA, U_TAU_PHI = range(4)
+
+STATE_NAMES = ("x", "xd", "y", "yd", "z", "zd", "psi", "psid", "theta", "thetad", "phi", "phid")
+STATE_UNITS = ("m", "m/s", "m", "m/s", "m", "m/s", "rad", "rad/s", "rad", "rad/s", "rad", "rad/s")
+INPUT_NAMES = ("u", "tau_psi", "tau_theta", "tau_phi")
+INPUT_UNITS = ("N", "rad/s^2", "rad/s^2", "rad/s^2")
+
+
+def f(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray) -> np.ndarray:
+    """Xdot = f(X, U) + D: the state equations (14), from eq. 3 and 11.
+
+    m xdd = -u sin(theta), m ydd = u cos(theta) sin(phi), m zdd = u cos(theta) cos(phi) - m g,
+    psidd = tau_psi, thetadd = tau_theta, phidd = tau_phi.
+    """
+    m = p[P_M]
+    u = U[U_THRUST]
+    st, ct = math.sin(X[X_THETA]), math.cos(X[X_THETA])
+    sp, cp = math.sin(X[X_PHI]), math.cos(X[X_PHI])
+    Xd = np.empty(N_STATE)
+    Xd[X_X] = X[X_XD]
+    Xd[X_XD] = -u * st / m + D[0]
+    Xd[X_Y] = X[X_YD]
+    Xd[X_YD] = u * ct * sp / m + D[1]
+    Xd[X_Z] = X[X_ZD]
+    Xd[X_ZD] = u * ct * cp / m - p[P_G] + D[2]
+    Xd[X_PSI] = X[X_PSID]
+    Xd[X_PSID] = U[U_TAU_PSI] + D[3]
+    Xd[X_THETA] = X[X_THETAD]
+    Xd[X_THETAD] = U[U_TAU_THETA] + D[4]
+    Xd[X_PHI] = X[X_PHID]
+    Xd[X_PHID] = U[U_TAU_PHI] + D[5]
+    return Xd
+
+
+def dfdX(X: np.ndarray, U: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Analytic Jacobian d f / d X of eq. 14 (12 x 12); D is additive and drops out."""
+    m = p[P_M]
+    u = U[U_THRUST]
+    st, ct = math.sin(X[X_THETA]), math.cos(X[X_THETA])
+    sp, cp = math.sin(X[X_PHI]), math.cos(X[X_PHI])
+    A = np.zeros((N_STATE, N_STATE))
+    for i in range(0, N_STATE, 2):
+        A[i, i + 1] = 1.0
+    A[X_XD, X_THETA] = -u * ct / m
+    A[X_YD, X_THETA] = -u * st * sp / m
+    A[X_YD, X_PHI] = u * ct * cp / m
+    A[X_ZD, X_THETA] = -u * st * cp / m
+    A[X_ZD, X_PHI] = -u * ct * sp / m
+    return A
+
+
+def dfdU(X: np.ndarray, U: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Analytic Jacobian d f / d U of eq. 14 (12 x 4)."""
+    m = p[P_M]
+    st, ct = math.sin(X[X_THETA]), math.cos(X[X_THETA])
+    sp, cp = math.sin(X[X_PHI]), math.cos(X[X_PHI])
+    B = np.zeros((N_STATE, N_INPUT))
+    B[X_XD, U_THRUST] = -st / m
+    B[X_YD, U_THRUST] = ct * sp / m
+    B[X_ZD, U_THRUST] = ct * cp / m
+    B[X_PSID, U_TAU_PSI] = 1.0
+    B[X_THETAD, U_TAU_THETA] = 1.0
+    B[X_PHID, U_TAU_PHI] = 1.0
+    return B
+
+
+def rk4_step(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, h: float) -> np.ndarray:
+    """One classical fourth-order Runge-Kutta step of eq. 14, U and D held over the step."""
+    k1 = f(X, U, p, D)
+    k2 = f(X + 0.5 * h * k1, U, p, D)
+    k3 = f(X + 0.5 * h * k2, U, p, D)
+    k4 = f(X + h * k3, U, p, D)
+    return X + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def rk4_step_jacobian(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, h: float) -> np.ndarray:
+    """Exact Jacobian d rk4_step / d X of the discrete map, by the chain rule through the stages.
+
+    This is the F of eq. 16 done right (paper-notes, eq. 18 misprint): the Jacobian of the
+    *discrete* map that the filter actually propagates, not of the continuous model.
+    """
+    eye = np.eye(N_STATE)
+    k1 = f(X, U, p, D)
+    J1 = dfdX(X, U, p)
+    X2 = X + 0.5 * h * k1
+    k2 = f(X2, U, p, D)
+    J2 = dfdX(X2, U, p) @ (eye + 0.5 * h * J1)
+    X3 = X + 0.5 * h * k2
+    k3 = f(X3, U, p, D)
+    J3 = dfdX(X3, U, p) @ (eye + 0.5 * h * J2)
+    X4 = X + h * k3
+    J4 = dfdX(X4, U, p) @ (eye + h * J3)
+    return eye + (h / 6.0) * (J1 + 2.0 * J2 + 2.0 * J3 + J4)
+
+
+def euler_rate_matrix(eta: np.ndarray) -> np.ndarray:
+    """W(eta) with body rates Omega = W(eta) eta_dot, eta = (psi, theta, phi) (ZYX Euler angles).
+
+    eq. 2 prints eta = (phi, psi, theta); the order used throughout is (psi, theta, phi),
+    matching eq. 1 and 12 (paper-notes, eq. 2 misprint).
+    """
+    st, ct = math.sin(eta[1]), math.cos(eta[1])
+    sp, cp = math.sin(eta[2]), math.cos(eta[2])
+    W = np.empty((3, 3))
+    W[0, 0], W[0, 1], W[0, 2] = -st, 0.0, 1.0
+    W[1, 0], W[1, 1], W[1, 2] = ct * sp, cp, 0.0
+    W[2, 0], W[2, 1], W[2, 2] = ct * cp, -sp, 0.0
+    return W
+
+
+def inertia_matrix(eta: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """J(eta) = W^T I W of eq. 8, the inertia matrix in Euler-angle coordinates."""
+    W = euler_rate_matrix(eta)
+    Ib = np.zeros((3, 3))
+    Ib[0, 0], Ib[1, 1], Ib[2, 2] = p[P_IXX], p[P_IYY], p[P_IZZ]
+    return W.T @ Ib @ W
+
+
+def coriolis_vector(eta: np.ndarray, etad: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """C(eta, etad) etad of eq. 8, in closed form.
+
+    From the body-frame Euler equations I Omega_dot + Omega x I Omega = tau_b with
+    Omega = W etad and the generalised torque tau = W^T tau_b:
+    tau = J etadd + W^T (I Wdot etad + Omega x I Omega), so C etad = W^T (I Wdot etad + Omega x I Omega).
+    """
+    st, ct = math.sin(eta[1]), math.cos(eta[1])
+    sp, cp = math.sin(eta[2]), math.cos(eta[2])
+    thd, phd = etad[1], etad[2]
+    W = euler_rate_matrix(eta)
+    Wd = np.empty((3, 3))
+    Wd[0, 0], Wd[0, 1], Wd[0, 2] = -ct * thd, 0.0, 0.0
+    Wd[1, 0], Wd[1, 1], Wd[1, 2] = -st * sp * thd + ct * cp * phd, -sp * phd, 0.0
+    Wd[2, 0], Wd[2, 1], Wd[2, 2] = -st * cp * thd - ct * sp * phd, -cp * phd, 0.0
+    inertia = np.array([p[P_IXX], p[P_IYY], p[P_IZZ]])
+    omega = W @ etad
+    Iw = inertia * omega
+    gyro = np.array(
+        [omega[1] * Iw[2] - omega[2] * Iw[1], omega[2] * Iw[0] - omega[0] * Iw[2],
+         omega[0] * Iw[1] - omega[1] * Iw[0]]
+    )
+    return W.T @ (inertia * (Wd @ etad) + gyro)

@@ -1,0 +1,115 @@
+"""The Result of a flight, and writing it to a folder atomically.
+
+A Result holds named arrays (one row per plant step) and the metrics computed from them;
+plots, writers and metrics read it, none of them sits inside the loop.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadsmc.model import INPUT_NAMES, STATE_NAMES
+from quadsmc.scenario import Scenario
+
+# Column names of each recorded array, for the CSV and for readers.
+COLUMNS: dict[str, tuple[str, ...]] = {
+    "t": ("t",),
+    "X": STATE_NAMES,
+    "X_hat": tuple(f"{n}_hat" for n in STATE_NAMES),
+    "reference": tuple(f"{n}_ref" for n in STATE_NAMES),
+    "U_cmd": tuple(f"{n}_cmd" for n in INPUT_NAMES),
+    "U": INPUT_NAMES,
+    "rotor_speeds": ("w1", "w2", "w3", "w4"),
+    "S": ("S_x", "S_y", "S_z", "S_psi", "S_theta", "S_phi"),
+    "disturbance": ("d_x", "d_y", "d_z", "d_psi", "d_theta", "d_phi"),
+    "saturated": ("saturated",),
+    "limited": ("limited",),
+}
+
+
+@dataclass(frozen=True)
+class Result:
+    """One flight: time series (row n at t = n dt) and its metrics."""
+
+    scenario: Scenario
+    arrays: dict[str, np.ndarray]
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        arrays = self.__dict__.get("arrays", {})
+        if name in arrays:
+            return arrays[name]
+        raise AttributeError(name)
+
+    def summary(self) -> str:
+        """A few lines for a terminal."""
+        m = self.metrics
+        keys = [k for k in m if isinstance(m[k], int | float)]
+        return "\n".join(f"{k:40s} {m[k]:.6g}" for k in keys)
+
+
+def _columns(name: str, arr: np.ndarray) -> tuple[str, ...]:
+    cols = COLUMNS.get(name)
+    width = 1 if arr.ndim == 1 else arr.shape[1]
+    if cols is None or len(cols) != width:
+        cols = (name,) if width == 1 else tuple(f"{name}_{i}" for i in range(width))
+    return cols
+
+
+def write_csv(result: Result, path: Path) -> None:
+    """All per-step arrays side by side, one header row of column names."""
+    names = [n for n, a in result.arrays.items() if a.shape[0] == result.arrays["t"].shape[0]]
+    header: list[str] = []
+    blocks = []
+    for n in names:
+        a = result.arrays[n]
+        header.extend(_columns(n, a))
+        blocks.append(a.reshape(a.shape[0], -1).astype(float))
+    table = np.hstack(blocks)
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for row in table:
+            w.writerow([repr(float(v)) for v in row])
+
+
+def write_results(result: Result, out: Path,
+                  extra: Callable[[Path], None] | None = None) -> Path:
+    """Write metrics.json, timeseries.csv/.npz, scenario.toml (and `extra(tmpdir)`) atomically.
+
+    Everything is written into a temporary folder beside `out`, which is then renamed into
+    place: a reader never sees a half-written results folder, and a failure leaves none.
+    """
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    try:
+        (tmp / "metrics.json").write_text(json.dumps(result.metrics, indent=2, sort_keys=True) + "\n")
+        np.savez_compressed(tmp / "timeseries.npz", **result.arrays)
+        write_csv(result, tmp / "timeseries.csv")
+        (tmp / "scenario.toml").write_text(result.scenario.to_toml())
+        if extra is not None:
+            extra(tmp)
+        if out.exists():
+            old = out.with_name(f".{out.name}.old")
+            if old.exists():
+                shutil.rmtree(old)
+            os.replace(out, old)
+            os.replace(tmp, out)
+            shutil.rmtree(old)
+        else:
+            os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out

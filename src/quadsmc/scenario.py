@@ -1,0 +1,255 @@
+"""The scenario: one typed, validated, immutable description of a flight.
+
+Scenarios are TOML files. Every field has a default, a unit and a range (see each Field's
+description); unknown keys are errors. `load_scenario` reads a file (or a packaged scenario by
+name), applies `--set key=value` overrides and validates once; everything downstream trusts
+the result. Errors are raised as `ScenarioError` with one line naming the field.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import tomli_w
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from quadsmc.disturbances import Disturbance, Gust
+from quadsmc.params import QuadParams
+from quadsmc.references import Helix, PositionReference, YawRamp, YawReference
+
+Vec3 = tuple[float, float, float]
+Gains = tuple[float, float, float, float, float, float]
+PACKAGED = "quadsmc.scenarios"
+
+
+class ScenarioError(ValueError):
+    """A scenario could not be read or validated; the message is one line naming the field."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False,
+                              populate_by_name=True)
+
+
+class Simulation(_Section):
+    duration: float = Field(20.0, gt=0.0, le=36000.0, description="flight length [s]")
+    dt: float = Field(1e-3, gt=0.0, le=0.1, description="plant (RK4) step [s]")
+    control_every: int = Field(1, ge=1, le=1000,
+                               description="controller period in plant steps (zero-order hold)")
+    seed: int = Field(0, ge=0, le=2**63 - 1, description="seed of every random draw")
+
+
+class Initial(_Section):
+    position: Vec3 = Field((1.0, 0.0, 0.0), description="(x, y, z) [m]")
+    velocity: Vec3 = Field((0.0, 0.0, 0.0), description="(xd, yd, zd) [m/s]")
+    attitude: Vec3 = Field((0.0, 0.0, 0.0), description="(psi, theta, phi) [rad], |.| < 1.5")
+    rates: Vec3 = Field((0.0, 0.0, 0.0), description="(psid, thetad, phid) [rad/s]")
+
+    @model_validator(mode="after")
+    def _tilt(self) -> Initial:
+        if max(abs(self.attitude[1]), abs(self.attitude[2])) >= 1.5:
+            raise ValueError("attitude: pitch and roll must lie in (-1.5, 1.5) rad")
+        return self
+
+
+class Controller(_Section):
+    switching: Literal["sign", "sat", "tanh"] = Field(
+        "sat", description="switching function sw(S): the paper's sign, sat or tanh")
+    boundary_layer: float = Field(0.05, gt=0.0, le=100.0,
+                                  description="width of sat / tanh [units of S]")
+    k: Gains = Field((0.5, 0.5, 0.5, 1.0, 1.0, 1.0),
+                     description="switching gains k_1..k_6 (x, y, z, psi, theta, phi) [m/s^2, rad/s^2]")
+    q: Gains = Field((3.0, 3.0, 3.0, 20.0, 20.0, 20.0),
+                     description="proportional reaching gains q_1..q_6 [1/s]")
+    lambda_: Gains = Field((3.0, 3.0, 3.0, 20.0, 20.0, 20.0), alias="lambda",
+                           description="sliding-surface slopes lambda_1..lambda_6 [1/s]")
+    max_tilt: float = Field(0.6, gt=0.0, lt=1.5, description="bound on theta_d, phi_d [rad]")
+    az_min: float = Field(1.0, gt=0.0, le=100.0,
+                          description="floor on a_z + g in eq. 32, 33 and the thrust law [m/s^2]")
+    cos_min: float = Field(0.5, gt=0.0, le=1.0,
+                           description="floor on cos(theta) cos(phi) in the thrust law [-]")
+    filter_wn: float = Field(40.0, gt=0.0, le=1e4,
+                             description="command-filter natural frequency [rad/s]")
+    filter_zeta: float = Field(1.0, gt=0.0, le=10.0, description="command-filter damping [-]")
+
+    @model_validator(mode="after")
+    def _gains(self) -> Controller:
+        for name in ("k", "q", "lambda_"):
+            if any(v < 0.0 for v in getattr(self, name)):
+                raise ValueError(f"{name.rstrip('_')}: gains must be >= 0")
+        if any(v <= 0.0 for v in self.lambda_):
+            raise ValueError("lambda: sliding-surface slopes must be > 0")
+        return self
+
+
+class Reference(_Section):
+    position: PositionReference = Field(default_factory=Helix)
+    yaw: YawReference = Field(default_factory=YawRamp)
+
+
+class Metrics(_Section):
+    settle_time: float = Field(2.0, ge=0.0, description="metrics skip the first settle_time [s]")
+
+
+class Scenario(_Section):
+    name: str = Field("unnamed", max_length=200, description="scenario name")
+    description: str = Field("", max_length=10000, description="what this scenario shows")
+    simulation: Simulation = Field(default_factory=Simulation)
+    vehicle: QuadParams = Field(default_factory=QuadParams)
+    initial: Initial = Field(default_factory=Initial)
+    reference: Reference = Field(default_factory=Reference)
+    controller: Controller = Field(default_factory=Controller)
+    disturbances: list[Annotated[Disturbance, Field()]] = Field(
+        default_factory=lambda: [Gust(force=(0.3, -0.2, 0.1))])
+    metrics: Metrics = Field(default_factory=Metrics)
+
+    @model_validator(mode="after")
+    def _consistency(self) -> Scenario:
+        sim = self.simulation
+        steps = sim.duration / sim.dt
+        if steps > 5e7:
+            raise ValueError("simulation: duration / dt must be at most 5e7 steps")
+        if self.metrics.settle_time >= sim.duration:
+            raise ValueError("metrics.settle_time: must be shorter than simulation.duration")
+        return self
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.simulation.duration / self.simulation.dt))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (TOML-ready: infinities are written as TOML inf)."""
+        return self.model_dump(mode="python", by_alias=True)
+
+    def to_toml(self) -> str:
+        """The resolved scenario as TOML; `load_scenario` reads it back to an equal Scenario."""
+        return tomli_w.dumps(_tomlable(self.to_dict()))
+
+
+def _tomlable(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {k: _tomlable(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_tomlable(x) for x in v]
+    return v
+
+
+def _format_error(err: ValidationError) -> str:
+    e = err.errors()[0]
+    loc = ".".join(str(p) for p in e["loc"] if not (isinstance(p, str) and p in _UNION_TAGS))
+    msg = e["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    extra = f" (got {e['input']!r})" if e["type"] not in ("missing", "extra_forbidden") and \
+        not isinstance(e.get("input"), dict | list) else ""
+    if e["type"] == "extra_forbidden":
+        msg = "unknown field"
+    return f"{loc}: {msg}{extra}" if loc else f"{msg}{extra}"
+
+
+_UNION_TAGS = {"hover", "step", "waypoints", "climb", "circle", "helix", "lemniscate",
+               "constant", "ramp", "sinusoid", "gust"}
+
+
+def packaged_scenarios() -> dict[str, str]:
+    """Names of the scenarios shipped with the package, with their descriptions."""
+    out = {}
+    for entry in sorted(resources.files(PACKAGED).iterdir(), key=lambda e: e.name):
+        if entry.name.endswith(".toml"):
+            data = tomllib.loads(entry.read_text())
+            out[entry.name[:-5]] = str(data.get("description", "")).strip().split("\n")[0]
+    return out
+
+
+def _read_source(source: str | Path) -> tuple[dict[str, Any], str]:
+    path = Path(source)
+    if path.suffix != ".toml" and not path.exists():
+        pkg = resources.files(PACKAGED) / f"{source}.toml"
+        if pkg.is_file():
+            text = pkg.read_text()
+            where = f"packaged scenario {source!r}"
+        else:
+            names = ", ".join(packaged_scenarios())
+            raise ScenarioError(f"scenario: no file or packaged scenario {str(source)!r} "
+                                f"(packaged: {names})")
+    else:
+        try:
+            text = path.read_text()
+        except FileNotFoundError:
+            raise ScenarioError(f"scenario: file not found: {path}") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ScenarioError(f"scenario: cannot read {path}: {exc}") from None
+        where = str(path)
+    try:
+        return tomllib.loads(text), where
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"scenario: {where} is not valid TOML: {exc}") from None
+
+
+def parse_override(item: str) -> tuple[list[str], Any]:
+    """'a.b=value' -> (['a', 'b'], value); the value is read as TOML, else kept as a string."""
+    if "=" not in item:
+        raise ScenarioError(f"--set {item!r}: expected key=value, e.g. controller.switching=sign")
+    key, raw = item.split("=", 1)
+    keys = [k.strip() for k in key.strip().split(".")]
+    if not all(keys):
+        raise ScenarioError(f"--set {item!r}: empty key")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return keys, value
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Return a copy of data with each 'key.path=value' set (lists indexed by number)."""
+    import copy
+
+    data = copy.deepcopy(data)
+    for item in overrides:
+        keys, value = parse_override(item)
+        node: Any = data
+        for i, k in enumerate(keys[:-1]):
+            if isinstance(node, list):
+                try:
+                    node = node[int(k)]
+                except (ValueError, IndexError):
+                    raise ScenarioError(f"--set {item!r}: {'.'.join(keys[:i + 1])} is not a valid "
+                                        f"index (0..{len(node) - 1})") from None
+            else:
+                nxt = node.setdefault(k, {})
+                if not isinstance(nxt, dict | list):
+                    raise ScenarioError(f"--set {item!r}: {'.'.join(keys[:i + 1])} is not a table")
+                node = nxt
+        last = keys[-1]
+        if isinstance(node, list):
+            try:
+                node[int(last)] = value
+            except (ValueError, IndexError):
+                raise ScenarioError(f"--set {item!r}: {last} is not a valid index") from None
+        else:
+            node[last] = value
+    return data
+
+
+def validate_scenario(data: dict[str, Any]) -> Scenario:
+    """Validate plain data into a Scenario or raise a one-line ScenarioError."""
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise ScenarioError(_format_error(exc)) from None
+
+
+def load_scenario(source: str | Path = "paper", overrides: list[str] | None = None,
+                  seed: int | None = None) -> Scenario:
+    """Read a scenario file or packaged scenario name, apply overrides and a seed, validate."""
+    data, _ = _read_source(source)
+    if overrides:
+        data = apply_overrides(data, overrides)
+    if seed is not None:
+        data = apply_overrides(data, [f"simulation.seed={int(seed)}"])
+    return validate_scenario(data)
+
