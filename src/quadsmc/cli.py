@@ -16,6 +16,8 @@ from quadsmc.scenario import ScenarioError, load_scenario, packaged_scenarios
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=False,
+    rich_markup_mode=None,
+    pretty_exceptions_enable=False,
     help="Sliding-mode control of a quadrotor with an EKF observer (the seed paper, made real).",
     context_settings={"help_option_names": ["-h", "--help"]},
 )
@@ -57,17 +59,19 @@ class _LazyProgress:
 @app.command()
 def run(
     scenario: Annotated[str, typer.Argument(
+        metavar="SCENARIO",
         help="Scenario: a TOML file, or the name of a packaged scenario (see `quadsmc scenarios`).",
     )] = "paper",
     out_dir: Annotated[Path | None, typer.Option(
-        "--out", "-o", help="Results folder (default: results/<scenario name>). Replaced atomically.",
+        "--out", "-o", metavar="DIR",
+        help="Results folder (default: results/<scenario name>). Replaced atomically.",
     )] = None,
     set_: Annotated[list[str] | None, typer.Option(
-        "--set", "-s", help="Override a field, e.g. --set controller.switching=sign "
+        "--set", "-s", metavar="KEY=VALUE", help="Override a field, e.g. --set controller.switching=sign "
         "--set controller.k=[1,1,1,2,2,2] (values are TOML; repeatable).",
     )] = None,
     seed: Annotated[int | None, typer.Option(
-        help="Seed of every random draw (overrides simulation.seed).", min=0)] = None,
+        metavar="N", help="Seed of every random draw (overrides simulation.seed).", min=0)] = None,
     figures: Annotated[bool, typer.Option(help="Write the PNG figures into <out>/figures.")] = True,
 ) -> None:
     """Fly a scenario and write metrics.json, timeseries.csv/.npz, scenario.toml and figures/."""

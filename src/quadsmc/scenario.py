@@ -11,7 +11,7 @@ from __future__ import annotations
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Any, Literal
 
 import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -86,8 +86,8 @@ class Controller(_Section):
 
 
 class Reference(_Section):
-    position: PositionReference = Field(default_factory=Helix)
-    yaw: YawReference = Field(default_factory=YawRamp)
+    position: PositionReference = Field(default_factory=Helix, description="x, y, z generator (kind = ...)")
+    yaw: YawReference = Field(default_factory=YawRamp, description="yaw generator (kind = ...)")
 
 
 class Metrics(_Section):
@@ -97,14 +97,16 @@ class Metrics(_Section):
 class Scenario(_Section):
     name: str = Field("unnamed", max_length=200, description="scenario name")
     description: str = Field("", max_length=10000, description="what this scenario shows")
-    simulation: Simulation = Field(default_factory=Simulation)
-    vehicle: QuadParams = Field(default_factory=QuadParams)
-    initial: Initial = Field(default_factory=Initial)
-    reference: Reference = Field(default_factory=Reference)
-    controller: Controller = Field(default_factory=Controller)
-    disturbances: list[Annotated[Disturbance, Field()]] = Field(
-        default_factory=lambda: [Gust(force=(0.3, -0.2, 0.1))])
-    metrics: Metrics = Field(default_factory=Metrics)
+    simulation: Simulation = Field(default_factory=Simulation, description="time base and seed")
+    vehicle: QuadParams = Field(default_factory=QuadParams,
+                                description="physical parameters (defaults: the paper preset)")
+    initial: Initial = Field(default_factory=Initial, description="initial state (eq. 12)")
+    reference: Reference = Field(default_factory=Reference, description="x, y, z and yaw references")
+    controller: Controller = Field(default_factory=Controller, description="sliding-mode controller")
+    disturbances: list[Disturbance] = Field(
+        default_factory=lambda: [Gust(force=(0.3, -0.2, 0.1))],
+        description="additive external forces and torques, summed")
+    metrics: Metrics = Field(default_factory=Metrics, description="how metrics are computed")
 
     @model_validator(mode="after")
     def _consistency(self) -> Scenario:

@@ -1,0 +1,3 @@
+from quadsmc.cli import main
+
+main()

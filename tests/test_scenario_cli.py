@@ -1,0 +1,130 @@
+"""Scenario validation and the CLI: one-line errors with exit 2, atomic results, round trips."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quadsmc.scenario import Scenario, ScenarioError, load_scenario, packaged_scenarios
+
+
+def cli(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "quadsmc", *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_packaged_default_and_toml_round_trip(tmp_path):
+    sc = load_scenario("paper")
+    assert sc.name == "paper" and sc.simulation.duration == 20.0 and sc.simulation.dt == 0.001
+    assert sc.reference.position.kind == "helix" and len(sc.disturbances) >= 1
+    f = tmp_path / "s.toml"
+    f.write_text(sc.to_toml())
+    assert load_scenario(f) == sc
+    assert {"paper", "climb", "hover"} <= set(packaged_scenarios())
+
+
+def test_every_field_has_a_description():
+    from quadsmc import disturbances as dm
+    from quadsmc import references as rm
+    from quadsmc.params import QuadParams
+
+    specs = [getattr(mod, n) for mod in (rm, dm) for n in dir(mod)
+             if isinstance(getattr(mod, n), type) and "encode" in vars(getattr(mod, n))]
+    sections = [Scenario, QuadParams, *specs, *[Scenario.model_fields[n].annotation for n in
+                                              ("simulation", "initial", "reference", "controller",
+                                               "metrics")]]
+    assert len(specs) == 14
+    for model in sections:
+        for name, fld in model.model_fields.items():
+            assert name == "kind" or fld.description, f"{model.__name__}.{name} has no description"
+
+
+def test_overrides_and_seed():
+    sc = load_scenario("paper", ["controller.switching=sign", "controller.k=[1,1,1,2,2,2]",
+                                 "disturbances.0.start=3.5"], seed=7)
+    assert sc.controller.switching == "sign" and sc.controller.k == (1, 1, 1, 2, 2, 2)
+    assert sc.disturbances[0].start == 3.5 and sc.simulation.seed == 7
+
+
+BAD = {
+    "wrong_type.toml": ('[simulation]\nduration = "long"\n', "simulation.duration"),
+    "unknown_key.toml": ("[controller]\ngain = 3\n", "controller.gain"),
+    "negative_dt.toml": ("[simulation]\ndt = -0.001\n", "simulation.dt"),
+    "nan.toml": ("[simulation]\nduration = nan\n", "simulation.duration"),
+    "inf.toml": ("[initial]\nposition = [inf, 0.0, 0.0]\n", "initial.position"),
+    "syntax.toml": ("[simulation\nduration = 3\n", "not valid TOML"),
+    "switching.toml": ('[controller]\nswitching = "bang"\n', "controller.switching"),
+    "gains.toml": ("[controller]\nk = [1.0, 2.0]\n", "controller.k"),
+    "ref_kind.toml": ('[reference.position]\nkind = "spiral"\n', "reference.position"),
+    "negative_lambda.toml": ("[controller]\nlambda = [1, 1, -1, 1, 1, 1]\n", "lambda"),
+    "settle.toml": ("[metrics]\nsettle_time = 30.0\n", "metrics.settle_time"),
+    "unknown_section.toml": ("[wind]\nspeed = 3\n", "wind"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD))
+def test_malformed_scenarios_give_one_line_and_exit_2(tmp_path, name):
+    text, field = BAD[name]
+    (tmp_path / name).write_text(text)
+    r = cli("run", name, "--out", "out", cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert field in lines[0] and "Traceback" not in r.stderr
+    assert not (tmp_path / "out").exists()
+    assert [p.name for p in tmp_path.iterdir()] == [name]  # nothing half-written
+    with pytest.raises(ScenarioError):
+        load_scenario(tmp_path / name)
+
+
+@pytest.mark.parametrize("args,field", [
+    (["missing.toml"], "not found"),
+    (["paper", "--set", "controller.k"], "key=value"),
+    (["paper", "--set", "simulation.dt=0"], "simulation.dt"),
+    (["nonexistent_name"], "packaged"),
+])
+def test_bad_command_lines(tmp_path, args, field):
+    r = cli("run", *args, "--out", "out", cwd=tmp_path)
+    assert r.returncode == 2 and field in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_run_writes_results_and_scenario_reproduces(tmp_path):
+    r = cli("run", "paper", "--set", "simulation.duration=3.0", "--out", "a", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    a = tmp_path / "a"
+    for f in ["metrics.json", "timeseries.csv", "timeseries.npz", "scenario.toml"]:
+        assert (a / f).is_file()
+    figs = sorted(p.name for p in (a / "figures").iterdir())
+    assert figs == ["fig3_position_tracking.png", "fig4_attitude_tracking.png",
+                    "fig5_control_inputs.png", "fig6_trajectory_3d.png", "sliding_surfaces.png"]
+    m = json.loads((a / "metrics.json").read_text())
+    for key in ["position_rmse_m", "yaw_rmse_rad", "max_tilt_rad", "thrust_total_variation_N_per_s",
+                "rotor_saturation_fraction"]:
+        assert np.isfinite(m[key])
+    npz = np.load(a / "timeseries.npz")
+    assert {"t", "X", "X_hat", "reference", "U_cmd", "U", "rotor_speeds", "S"} <= set(npz.files)
+    header = (a / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert header[:3] == ["t", "x", "xd"] and len(header) == sum(
+        1 if npz[k].ndim == 1 else npz[k].shape[1] for k in npz.files)
+    r2 = cli("run", str(a / "scenario.toml"), "--out", "b", "--no-figures", cwd=tmp_path)
+    assert r2.returncode == 0, r2.stderr
+    npz2 = np.load(tmp_path / "b" / "timeseries.npz")
+    for k in npz.files:
+        assert np.array_equal(npz[k], npz2[k]), k
+    assert json.loads((tmp_path / "b" / "metrics.json").read_text()) == m
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b"]  # no temporary leftovers
+
+
+def test_help_explains_options(tmp_path):
+    r = cli("run", "--help", cwd=tmp_path)
+    assert r.returncode == 0
+    for opt in ["--out", "--set", "--seed", "SCENARIO"]:
+        assert opt in r.stdout
+    r = cli("scenarios", cwd=tmp_path)
+    assert r.returncode == 0 and "paper" in r.stdout
+    assert Path(tmp_path).exists()
