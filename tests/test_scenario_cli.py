@@ -100,8 +100,9 @@ def test_run_writes_results_and_scenario_reproduces(tmp_path):
     for f in ["metrics.json", "timeseries.csv", "timeseries.npz", "scenario.toml"]:
         assert (a / f).is_file()
     figs = sorted(p.name for p in (a / "figures").iterdir())
-    assert figs == ["fig3_position_tracking.png", "fig4_attitude_tracking.png",
-                    "fig5_control_inputs.png", "fig6_trajectory_3d.png", "sliding_surfaces.png"]
+    assert figs == ["estimation_error.png", "fig3_position_tracking.png", "fig4_attitude_tracking.png",
+                    "fig5_control_inputs.png", "fig6_trajectory_3d.png", "nis.png",
+                    "sliding_surfaces.png"]
     m = json.loads((a / "metrics.json").read_text())
     for key in ["position_rmse_m", "yaw_rmse_rad", "max_tilt_rad", "thrust_total_variation_N_per_s",
                 "rotor_saturation_fraction"]:

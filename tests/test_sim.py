@@ -31,13 +31,15 @@ def test_recorded_surfaces_match_eq25(paper_result):
     np.testing.assert_allclose(r.S, S, atol=1e-12)
 
 
-def test_sign_chatters_sat_does_not():
-    short = ["simulation.duration=5.0"]
+@pytest.mark.parametrize("estimator,ratio", [("true_state", 1000.0), ("ekf", 2.0)])
+def test_sign_chatters_sat_does_not(estimator, ratio):
+    # On the true state the switching alone decides; with the EKF, sensor noise adds to both.
+    short = ["simulation.duration=5.0", f"estimator.kind='{estimator}'"]
     sign = quadsmc.simulate(load_scenario("paper", [*short, "controller.switching=sign"]))
     sat = quadsmc.simulate(load_scenario("paper", [*short, "controller.switching=sat"]))
     tv_sign = sign.metrics["thrust_total_variation_N_per_s"]
     tv_sat = sat.metrics["thrust_total_variation_N_per_s"]
-    assert tv_sign > 1000 * tv_sat
+    assert tv_sign > ratio * tv_sat
 
 
 def test_hover_steady_state_error_matches_boundary_layer_theory():
@@ -45,7 +47,11 @@ def test_hover_steady_state_error_matches_boundary_layer_theory():
     # closed-loop steady state is S = (F / m) / (q + k / w) and e = S / lambda.
     F, q, k, w, lam = 0.2, 3.0, 0.5, 0.05, 3.0
     sc = load_scenario("hover", ["disturbances=[{kind='constant', force=[0.2, 0.0, 0.0]}]",
-                                 "simulation.duration=15.0"])
+                                 "simulation.duration=15.0", "estimator.kind='true_state'",
+                                 "controller.q=[3, 3, 3, 20, 20, 20]",
+                                 "controller.lambda=[3, 3, 3, 20, 20, 20]",
+                                 "controller.k=[0.5, 0.5, 0.5, 1, 1, 1]",
+                                 "controller.boundary_layer=0.05"])
     r = quadsmc.simulate(sc)
     e_ss = (F / sc.vehicle.m) / (q + k / w) / lam
     assert r.X[-1, 0] == pytest.approx(e_ss, rel=1e-3)
@@ -53,7 +59,8 @@ def test_hover_steady_state_error_matches_boundary_layer_theory():
 
 
 def test_hover_without_disturbance_stays_put():
-    r = quadsmc.simulate(load_scenario("hover", ["disturbances=[]", "simulation.duration=3.0"]))
+    r = quadsmc.simulate(load_scenario("hover", ["disturbances=[]", "simulation.duration=3.0",
+                                                 "estimator.kind='true_state'"]))
     np.testing.assert_allclose(r.X, np.tile(r.X[0], (r.X.shape[0], 1)), atol=1e-12)
 
 

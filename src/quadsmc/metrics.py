@@ -37,9 +37,12 @@ def flight_metrics(arrays: dict[str, np.ndarray], settle_time: float,
     u = arrays["U_cmd"][:, 0]
     span = max(float(t[-1] - t[0]), control_dt) if t.size > 1 else control_dt
     finite = bool(np.all(np.isfinite(X)))
+    E = arrays["X_hat"][keep] - X[keep]
+    nees_k = arrays["nees"][keep]
+    nis_k = arrays["nis"][keep]
     return {
         "position_rmse_m": _rms(np.linalg.norm(perr, axis=1)),
-        "position_max_error_m": float(np.max(np.linalg.norm(perr, axis=1))) if perr.size else 0.0,
+        "position_max_error_m": float(np.max(np.linalg.norm(perr, axis=1))) if perr.size else math.nan,
         "position_rmse_xyz_m": [_rms(perr[:, i]) for i in range(3)],
         "yaw_rmse_rad": _rms(yerr),
         "max_tilt_rad": float(np.max(tilt)),
@@ -47,6 +50,19 @@ def flight_metrics(arrays: dict[str, np.ndarray], settle_time: float,
         "rotor_saturation_fraction": float(np.mean(arrays["saturated"])),
         "limit_active_fraction": float(np.mean(arrays["limited"])),
         "max_rotor_speed_radps": float(np.max(arrays["rotor_speeds"])),
+        "velocity_estimate_rmse_mps": _rms(np.linalg.norm(E[:, 1:6:2], axis=1)),
+        "angle_estimate_rmse_rad": _rms(np.linalg.norm(E[:, 6:12:2], axis=1)),
+        "rate_estimate_rmse_radps": _rms(np.linalg.norm(E[:, 7:12:2], axis=1)),
+        "position_estimate_rmse_m": _rms(np.linalg.norm(E[:, 0:6:2], axis=1)),
+        "nees_mean": _mean_or_none(nees_k),
+        "nis_mean": _mean_or_none(nis_k),
+        "measurements_rejected": int(np.sum(arrays["rejected"])),
         "finite": finite,
         "settle_time_s": settle_time,
     }
+
+
+def _mean_or_none(a: np.ndarray) -> float | None:
+    """Mean of the finite entries; None (JSON null) when there are none, e.g. no covariance."""
+    a = a[np.isfinite(a)]
+    return float(np.mean(a)) if a.size else None

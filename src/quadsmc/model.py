@@ -165,3 +165,19 @@ def coriolis_vector(eta: np.ndarray, etad: np.ndarray, p: np.ndarray) -> np.ndar
          omega[0] * Iw[1] - omega[1] * Iw[0]]
     )
     return W.T @ (inertia * (Wd @ etad) + gyro)
+
+
+def white_accel_covariance(density: np.ndarray, h: float) -> np.ndarray:
+    """Discrete covariance (12 x 12) of continuous white acceleration noise over a step h.
+
+    Each (value, rate) pair of eq. 12 is a double integrator driven by white acceleration of
+    density sigma_i (i = x, y, z, psi, theta, phi): Q_i = sigma_i^2 [[h^3/3, h^2/2], [h^2/2, h]].
+    The same model serves the EKF's Q and the process noise injected into the plant.
+    """
+    Q = np.zeros((N_STATE, N_STATE))
+    for i in range(6):
+        s2 = density[i] * density[i]
+        Q[2 * i, 2 * i] = s2 * h**3 / 3.0
+        Q[2 * i, 2 * i + 1] = Q[2 * i + 1, 2 * i] = s2 * h * h / 2.0
+        Q[2 * i + 1, 2 * i + 1] = s2 * h
+    return Q

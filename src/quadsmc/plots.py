@@ -107,4 +107,57 @@ def make_figures(result: Result, folder: str | Path) -> list[Path]:
     fig.savefig(ps, dpi=110)
     plt.close(fig)
     paths.append(ps)
+    if np.any(np.isfinite(result.arrays.get("P_diag", np.array([np.nan])))):
+        paths.extend(_estimation_figures(result, out))
     return paths
+
+
+def _estimation_figures(result: Result, out: Path) -> list[Path]:
+    """Estimation error per state with +-3 sigma bands, and the NIS with its chi-square bounds."""
+    from scipy.stats import chi2
+
+    t = result.t
+    E = result.X_hat - result.X
+    sig = np.sqrt(result.P_diag)
+    fig, axes = plt.subplots(6, 2, figsize=(11, 13), sharex=True)
+    for i, ax in enumerate(axes.ravel()):
+        ax.fill_between(t, -3 * sig[:, i], 3 * sig[:, i], color="C0", alpha=0.2, lw=0,
+                        label="+-3 sigma")
+        ax.plot(t, E[:, i], "C3", lw=0.5, label="X_hat - X")
+        ax.set_ylabel(_LABELS[i])
+        ax.grid(alpha=0.3)
+        lim = np.nanpercentile(np.abs(E[t >= min(1.0, t[-1]), i]), 99.5) if t.size else 1.0
+        if np.isfinite(lim) and lim > 0:
+            ax.set_ylim(-4 * max(lim, np.nanmedian(sig[:, i])), 4 * max(lim, np.nanmedian(sig[:, i])))
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    inside = np.mean(np.abs(E) <= 3 * sig, axis=0)
+    fig.suptitle("EKF estimation error with +-3 sigma bands (fraction inside: "
+                 f"{np.nanmin(inside):.3f} .. {np.nanmax(inside):.3f})")
+    fig.tight_layout()
+    pe = out / "estimation_error.png"
+    fig.savefig(pe, dpi=110)
+    plt.close(fig)
+
+    nis = result.nis
+    ok = np.isfinite(nis)
+    dof = result.arrays["y"].shape[1]
+    lo, hi = chi2.ppf([0.025, 0.975], dof)
+    fig, ax = plt.subplots(figsize=(10, 4))
+    ax.plot(t[ok], nis[ok], "C0", lw=0.4, label="NIS")
+    ax.axhline(lo, color="k", ls="--", lw=1, label=f"95% chi-square bounds ({dof} dof)")
+    ax.axhline(hi, color="k", ls="--", lw=1)
+    ax.axhline(dof, color="g", lw=1, label=f"expected value {dof}")
+    frac = np.mean((nis[ok] >= lo) & (nis[ok] <= hi)) if ok.any() else float("nan")
+    ax.set_title(f"Normalised innovation squared (inside 95% bounds: {frac:.3f}; "
+                 f"mean {np.nanmean(nis):.2f})")
+    ax.set_xlabel("t [s]")
+    ax.set_yscale("log")
+    ax.legend(loc="upper right", fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    pn = out / "nis.png"
+    fig.savefig(pn, dpi=110)
+    plt.close(fig)
+    return [pe, pn]

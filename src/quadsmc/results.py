@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -34,6 +35,10 @@ COLUMNS: dict[str, tuple[str, ...]] = {
     "disturbance": ("d_x", "d_y", "d_z", "d_psi", "d_theta", "d_phi"),
     "saturated": ("saturated",),
     "limited": ("limited",),
+    "P_diag": tuple(f"P_{n}" for n in STATE_NAMES),
+    "nis": ("nis",),
+    "nees": ("nees",),
+    "rejected": ("rejected",),
 }
 
 
@@ -54,7 +59,7 @@ class Result:
     def summary(self) -> str:
         """A few lines for a terminal."""
         m = self.metrics
-        keys = [k for k in m if isinstance(m[k], int | float)]
+        keys = [k for k in m if isinstance(m[k], int | float) and not isinstance(m[k], bool)]
         return "\n".join(f"{k:40s} {m[k]:.6g}" for k in keys)
 
 
@@ -83,6 +88,17 @@ def write_csv(result: Result, path: Path) -> None:
             w.writerow([repr(float(v)) for v in row])
 
 
+def _json_safe(v: Any) -> Any:
+    """Metrics as strict JSON: NaN and infinities become null."""
+    if isinstance(v, dict):
+        return {k: _json_safe(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_json_safe(x) for x in v]
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
 def write_results(result: Result, out: Path,
                   extra: Callable[[Path], None] | None = None) -> Path:
     """Write metrics.json, timeseries.csv/.npz, scenario.toml (and `extra(tmpdir)`) atomically.
@@ -94,7 +110,8 @@ def write_results(result: Result, out: Path,
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
     try:
-        (tmp / "metrics.json").write_text(json.dumps(result.metrics, indent=2, sort_keys=True) + "\n")
+        (tmp / "metrics.json").write_text(
+            json.dumps(_json_safe(result.metrics), indent=2, sort_keys=True, allow_nan=False) + "\n")
         np.savez_compressed(tmp / "timeseries.npz", **result.arrays)
         write_csv(result, tmp / "timeseries.csv")
         (tmp / "scenario.toml").write_text(result.scenario.to_toml())

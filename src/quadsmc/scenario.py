@@ -17,8 +17,10 @@ import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from quadsmc.disturbances import Disturbance, Gust
+from quadsmc.estimation.quadrotor import EstimatorSpec
 from quadsmc.params import QuadParams
 from quadsmc.references import Helix, PositionReference, YawRamp, YawReference
+from quadsmc.sensors import Sensors
 
 Vec3 = tuple[float, float, float]
 Gains = tuple[float, float, float, float, float, float]
@@ -40,6 +42,10 @@ class Simulation(_Section):
     control_every: int = Field(1, ge=1, le=1000,
                                description="controller period in plant steps (zero-order hold)")
     seed: int = Field(0, ge=0, le=2**63 - 1, description="seed of every random draw")
+    envelope_tilt: float = Field(1.3, gt=0.0, lt=1.57,
+                                 description="a flight whose |theta| or |phi| exceeds this fails [rad]")
+    envelope_error: float = Field(50.0, gt=0.0,
+                                  description="a flight farther than this from its reference fails [m]")
 
 
 class Initial(_Section):
@@ -62,7 +68,7 @@ class Controller(_Section):
                                   description="width of sat / tanh [units of S]")
     k: Gains = Field((0.5, 0.5, 0.5, 1.0, 1.0, 1.0),
                      description="switching gains k_1..k_6 (x, y, z, psi, theta, phi) [m/s^2, rad/s^2]")
-    q: Gains = Field((3.0, 3.0, 3.0, 20.0, 20.0, 20.0),
+    q: Gains = Field((6.0, 6.0, 6.0, 20.0, 20.0, 20.0),
                      description="proportional reaching gains q_1..q_6 [1/s]")
     lambda_: Gains = Field((3.0, 3.0, 3.0, 20.0, 20.0, 20.0), alias="lambda",
                            description="sliding-surface slopes lambda_1..lambda_6 [1/s]")
@@ -71,7 +77,7 @@ class Controller(_Section):
                           description="floor on a_z + g in eq. 32, 33 and the thrust law [m/s^2]")
     cos_min: float = Field(0.5, gt=0.0, le=1.0,
                            description="floor on cos(theta) cos(phi) in the thrust law [-]")
-    filter_wn: float = Field(40.0, gt=0.0, le=1e4,
+    filter_wn: float = Field(20.0, gt=0.0, le=1e4,
                              description="command-filter natural frequency [rad/s]")
     filter_zeta: float = Field(1.0, gt=0.0, le=10.0, description="command-filter damping [-]")
 
@@ -90,6 +96,18 @@ class Reference(_Section):
     yaw: YawReference = Field(default_factory=YawRamp, description="yaw generator (kind = ...)")
 
 
+class PlantNoise(_Section):
+    accel_noise_density: tuple[float, float, float, float, float, float] = Field(
+        (0.0,) * 6, description="white acceleration injected into the plant per axis x, y, z, psi, "
+        "theta, phi [m/s^2/sqrt(Hz), rad/s^2/sqrt(Hz)] (0: none)")
+
+    @model_validator(mode="after")
+    def _nonneg(self) -> PlantNoise:
+        if any(v < 0.0 for v in self.accel_noise_density):
+            raise ValueError("accel_noise_density: must be >= 0")
+        return self
+
+
 class Metrics(_Section):
     settle_time: float = Field(2.0, ge=0.0, description="metrics skip the first settle_time [s]")
 
@@ -106,6 +124,11 @@ class Scenario(_Section):
     disturbances: list[Disturbance] = Field(
         default_factory=lambda: [Gust(force=(0.3, -0.2, 0.1))],
         description="additive external forces and torques, summed")
+    sensors: Sensors = Field(default_factory=Sensors, description="what is measured, how noisily, how often")
+    estimator: EstimatorSpec = Field(default_factory=EstimatorSpec,
+                                     description="where the controller's X_hat comes from")
+    plant_noise: PlantNoise = Field(default_factory=PlantNoise,
+                                    description="process noise injected into the true plant")
     metrics: Metrics = Field(default_factory=Metrics, description="how metrics are computed")
 
     @model_validator(mode="after")
@@ -116,6 +139,10 @@ class Scenario(_Section):
             raise ValueError("simulation: duration / dt must be at most 5e7 steps")
         if self.metrics.settle_time >= sim.duration:
             raise ValueError("metrics.settle_time: must be shorter than simulation.duration")
+        if self.sensors.sample_every % sim.control_every:
+            raise ValueError("sensors.sample_every: must be a multiple of simulation.control_every")
+        if self.estimator.kind == "finite_difference" and self.sensors.measured == "position":
+            raise ValueError("estimator.kind: finite_difference needs sensors.measured = pose or full")
         return self
 
     @property
@@ -132,8 +159,9 @@ class Scenario(_Section):
 
 
 def _tomlable(v: Any) -> Any:
+    # TOML has no null: a None field is left out, which reads back as its default (None).
     if isinstance(v, dict):
-        return {k: _tomlable(x) for k, x in v.items()}
+        return {k: _tomlable(x) for k, x in v.items() if x is not None}
     if isinstance(v, list | tuple):
         return [_tomlable(x) for x in v]
     return v

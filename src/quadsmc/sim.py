@@ -13,27 +13,31 @@ Row n of every recorded array is the situation at t = n dt, before that step's i
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from quadsmc.control.smc import SWITCHING_CODES, SMCController
+from quadsmc.control.smc import SMCController
 from quadsmc.disturbances import disturbance, encode_table
+from quadsmc.estimation.quadrotor import FiniteDifference, QuadrotorEKF, TrueState, nees
 from quadsmc.metrics import flight_metrics
 from quadsmc.mixer import mix, unmix
 from quadsmc.model import N_STATE, rk4_step
 from quadsmc.references import reference
 from quadsmc.results import Result
 from quadsmc.scenario import Scenario
+from quadsmc.sensors import measure
 
 ProgressFn = Callable[[int, int], None]
 
 
 @dataclass(frozen=True)
 class Components:
-    """Everything the loop needs, built once from a validated scenario."""
+    """Everything the loop needs, built once from a validated scenario (random draws included)."""
 
     p: np.ndarray
     pos_kind: int
@@ -42,14 +46,47 @@ class Components:
     yaw_prm: np.ndarray
     dist_table: np.ndarray
     controller: SMCController
+    estimator: Any
     X0: np.ndarray
+    x0_hat: np.ndarray
     dt: float
     control_every: int
+    sample_every: int
     n_steps: int
+    sensor_idx: np.ndarray
+    sensor_noise: np.ndarray  # (samples, ny), pre-drawn
+    plant_noise: np.ndarray | None  # (n_steps, 12) or None
+
+
+def _pair_noise(rng: np.random.Generator, density: np.ndarray, h: float, n: int) -> np.ndarray:
+    """n draws of the discrete white-acceleration noise (model.white_accel_covariance), by the
+    closed-form Cholesky factor of each 2 x 2 block: s [[sqrt(h^3/3), 0], [sqrt(3h)/2, sqrt(h)/2]]."""
+    z = rng.standard_normal((n, 12))
+    w = np.empty((n, 12))
+    a, b, c = math.sqrt(h**3 / 3.0), math.sqrt(3.0 * h) / 2.0, math.sqrt(h) / 2.0
+    for i in range(6):
+        s = density[i]
+        w[:, 2 * i] = s * a * z[:, 2 * i]
+        w[:, 2 * i + 1] = s * (b * z[:, 2 * i] + c * z[:, 2 * i + 1])
+    return w
+
+
+def make_estimator(scenario: Scenario, p: np.ndarray, x0_hat: np.ndarray) -> Any:
+    """The estimator the scenario asks for."""
+    spec, sens, sim = scenario.estimator, scenario.sensors, scenario.simulation
+    if spec.kind == "ekf":
+        return QuadrotorEKF(spec, sens.indices, p, sim.dt * sim.control_every, x0_hat)
+    if spec.kind == "true_state":
+        return TrueState(x0_hat)
+    return FiniteDifference(sens.indices, sim.dt * sens.sample_every, x0_hat)
 
 
 def build(scenario: Scenario) -> Components:
-    """Encode a scenario into flat arrays and configured components."""
+    """Encode a scenario into flat arrays and configured components, and make its random draws.
+
+    Three independent streams are spawned from simulation.seed: sensor noise, plant noise and
+    the initial estimation error, so changing one setting does not reshuffle the others.
+    """
     sim, c, ini = scenario.simulation, scenario.controller, scenario.initial
     p = scenario.vehicle.vector()
     pk, pp = scenario.reference.position.encode()
@@ -60,15 +97,29 @@ def build(scenario: Scenario) -> Components:
     X0 = np.zeros(N_STATE)
     X0[0:6:2], X0[1:6:2] = ini.position, ini.velocity
     X0[6:12:2], X0[7:12:2] = ini.attitude, ini.rates
-    assert c.switching in SWITCHING_CODES
-    return Components(p, pk, pp, yk, yp, encode_table(scenario.disturbances), ctrl, X0, sim.dt,
-                      sim.control_every, scenario.n_steps)
+    n_steps = scenario.n_steps
+    rng_sensor, rng_plant, rng_init = (np.random.default_rng(s) for s in
+                                       np.random.SeedSequence(sim.seed).spawn(3))
+    sens = scenario.sensors
+    n_samples = -(-n_steps // sens.sample_every)
+    sensor_noise = rng_sensor.standard_normal((n_samples, sens.indices.size)) * sens.std()
+    density = np.array(scenario.plant_noise.accel_noise_density)
+    plant_noise = _pair_noise(rng_plant, density, sim.dt, n_steps) if density.any() else None
+    est = scenario.estimator
+    x0_hat = X0 + np.array(est.initial_offset)
+    if est.sample_initial_error:
+        x0_hat = x0_hat + rng_init.standard_normal(N_STATE) * np.array(est.p0_std)
+    estimator = make_estimator(scenario, p, x0_hat)
+    return Components(p, pk, pp, yk, yp, encode_table(scenario.disturbances), ctrl, estimator, X0,
+                      x0_hat, sim.dt, sim.control_every, sens.sample_every, n_steps, sens.indices,
+                      sensor_noise, plant_noise)
 
 
 def simulate(scenario: Scenario, progress: ProgressFn | None = None) -> Result:
     """Fly the scenario on the plain-Python path and return its Result (arrays and metrics)."""
     cp = build(scenario)
     N, dt, every, p = cp.n_steps, cp.dt, cp.control_every, cp.p
+    ny = cp.sensor_idx.size
     rec = {
         "t": np.arange(N) * dt,
         "X": np.empty((N, N_STATE)),
@@ -81,39 +132,92 @@ def simulate(scenario: Scenario, progress: ProgressFn | None = None) -> Result:
         "disturbance": np.empty((N, 6)),
         "saturated": np.zeros(N, dtype=bool),
         "limited": np.zeros(N, dtype=bool),
+        "y": np.full((N, ny), np.nan),
+        "innovation": np.full((N, ny), np.nan),
+        "nis": np.full(N, np.nan),
+        "rejected": np.zeros(N, dtype=bool),
+        "P_diag": np.full((N, N_STATE), np.nan),
+        "nees": np.full(N, np.nan),
     }
-    ctrl = cp.controller
+    ctrl, est = cp.controller, cp.estimator
     X = cp.X0.copy()
-    X_hat = X.copy()  # the estimator slot: the true state until an observer is configured
+    est_state = est.init()
+    X_hat = X.copy() if est.oracle else est.estimate(est_state)
     z = ctrl.init(X_hat)
     ref_row = np.empty(N_STATE)
     U_cmd = np.zeros(4)
+    U_est = np.zeros(4)
     S = np.zeros(6)
     w = np.zeros(4)
     sat = lim = False
+    P = None
     last_report = time.perf_counter()
-    for n in range(N):
-        t = n * dt
-        if n % every == 0:
-            X_hat = X.copy()
-            R = reference(t, cp.pos_kind, cp.pos_prm, cp.yaw_kind, cp.yaw_prm)
-            U_cmd, S, att, z, lim = ctrl.step(z, X_hat, R, p)
-            w, sat = mix(U_cmd, X_hat, p)
-            ref_row[0:6:2], ref_row[1:6:2] = R[0:3, 0], R[0:3, 1]
-            ref_row[6:12:2], ref_row[7:12:2] = att[:, 0], att[:, 1]
-        D = disturbance(t, cp.dist_table, p)
-        U = unmix(w, X, p)
-        rec["X"][n], rec["X_hat"][n], rec["reference"][n] = X, X_hat, ref_row
-        rec["U_cmd"][n], rec["U"][n], rec["rotor_speeds"][n] = U_cmd, U, w
-        rec["S"][n], rec["disturbance"][n] = S, D
-        rec["saturated"][n], rec["limited"][n] = sat, lim
-        X = rk4_step(X, U, p, D, dt)
-        if progress is not None and (n + 1) % 500 == 0:
-            now = time.perf_counter()
-            if now - last_report > 0.1:
-                progress(n + 1, N)
-                last_report = now
+    failure: tuple[str, float] | None = None
+    env_tilt, env_err = scenario.simulation.envelope_tilt, scenario.simulation.envelope_error
+    n = -1
+    try:
+        for n in range(N):
+            failure = _envelope_violation(X, ref_row, n * dt, env_tilt, env_err) if n else None
+            if failure is not None:
+                break
+            t = n * dt
+            if n % every == 0:
+                if n > 0:
+                    est_state = est.predict(est_state, U_est)
+                if n % cp.sample_every == 0:
+                    y = measure(X, cp.sensor_idx, cp.sensor_noise[n // cp.sample_every])
+                    est_state, info = est.update(est_state, y)
+                    rec["y"][n] = y
+                    if info is not None:
+                        rec["innovation"][n], rec["nis"][n] = info.innovation, info.nis
+                        rec["rejected"][n] = not info.accepted and bool(info.present.any())
+                X_hat = X.copy() if est.oracle else est.estimate(est_state)
+                P = est.covariance(est_state)
+                if P is not None:
+                    rec["nees"][n] = nees(X, X_hat, P)
+                R = reference(t, cp.pos_kind, cp.pos_prm, cp.yaw_kind, cp.yaw_prm)
+                U_cmd, S, att, z, lim = ctrl.step(z, X_hat, R, p)
+                w, sat = mix(U_cmd, X_hat, p)
+                U_est = unmix(w, X_hat, p)  # what the rotors give, as far as the vehicle knows
+                ref_row[0:6:2], ref_row[1:6:2] = R[0:3, 0], R[0:3, 1]
+                ref_row[6:12:2], ref_row[7:12:2] = att[:, 0], att[:, 1]
+            D = disturbance(t, cp.dist_table, p)
+            U = unmix(w, X, p)
+            rec["X"][n], rec["X_hat"][n], rec["reference"][n] = X, X_hat, ref_row
+            rec["U_cmd"][n], rec["U"][n], rec["rotor_speeds"][n] = U_cmd, U, w
+            rec["S"][n], rec["disturbance"][n] = S, D
+            rec["saturated"][n], rec["limited"][n] = sat, lim
+            if P is not None:
+                rec["P_diag"][n] = np.diag(P)
+            X = rk4_step(X, U, p, D, dt)
+            if cp.plant_noise is not None:
+                X = X + cp.plant_noise[n]
+            if progress is not None and (n + 1) % 500 == 0:
+                now = time.perf_counter()
+                if now - last_report > 0.1:
+                    progress(n + 1, N)
+                    last_report = now
+    except (np.linalg.LinAlgError, FloatingPointError, ValueError, ZeroDivisionError) as exc:
+        failure = (f"{type(exc).__name__}: {exc}", n * dt)
     if progress is not None:
         progress(N, N)
+    if failure is not None:  # keep the rows flown: row n was not reached
+        rec = {k: v[:max(n, 1)] for k, v in rec.items()}
     metrics = flight_metrics(rec, scenario.metrics.settle_time, dt * every)
+    metrics["failed"] = failure is not None
+    metrics["failure_reason"] = failure[0] if failure else None
+    metrics["failure_time_s"] = failure[1] if failure else None
     return Result(scenario=scenario, arrays=rec, metrics=metrics)
+
+
+def _envelope_violation(X: np.ndarray, ref_row: np.ndarray, t: float, env_tilt: float,
+                        env_err: float) -> tuple[str, float] | None:
+    """Why the flight must stop at time t (state not finite or out of the envelope), or None."""
+    if not np.all(np.isfinite(X)):
+        return "state is not finite", t
+    if abs(X[8]) > env_tilt or abs(X[10]) > env_tilt:
+        return f"tilt beyond envelope_tilt = {env_tilt} rad", t
+    err = math.sqrt((X[0] - ref_row[0]) ** 2 + (X[2] - ref_row[2]) ** 2 + (X[4] - ref_row[4]) ** 2)
+    if err > env_err:
+        return f"position error beyond envelope_error = {env_err} m", t
+    return None

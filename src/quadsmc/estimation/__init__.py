@@ -1,0 +1,33 @@
+"""Estimation: a generic discrete EKF and the quadrotor's estimators built on it."""
+
+from quadsmc.estimation.ekf import (
+    EKFState,
+    ExtendedKalmanFilter,
+    UpdateInfo,
+    chol_solve,
+    covariance_predict,
+    gate_thresholds,
+    joseph_update,
+)
+from quadsmc.estimation.quadrotor import (
+    EstimatorSpec,
+    FiniteDifference,
+    QuadrotorEKF,
+    TrueState,
+    nees,
+)
+
+__all__ = [
+    "EKFState",
+    "EstimatorSpec",
+    "ExtendedKalmanFilter",
+    "FiniteDifference",
+    "QuadrotorEKF",
+    "TrueState",
+    "UpdateInfo",
+    "chol_solve",
+    "covariance_predict",
+    "gate_thresholds",
+    "joseph_update",
+    "nees",
+]

@@ -1,0 +1,180 @@
+"""A generic discrete extended Kalman filter (eq. 15-21, corrected). It knows no quadrotor.
+
+    x(k+1) = f(x(k), u(k)) + w,  w ~ N(0, Q)          y(k) = h(x(k)) + v,  v ~ N(0, R)
+
+Predict (eq. 16, 18):  x- = f(x+, u),  P- = F P+ F^T + Q, F = d f / d x at the posterior x+
+                       (the Jacobian of the *discrete* map: paper-notes, eq. 18 misprint).
+Update (eq. 17, 19-21): nu = y - h(x-), S = H P- H^T + R, K = P- H^T S^-1 by a Cholesky solve,
+                       x+ = x- + K nu (from the *predicted* state: eq. 21 prints X(k) + K[...]),
+                       P+ = (I - K H) P- (I - K H)^T + K R K^T  (Joseph form, kept symmetric).
+
+Missing measurements (NaN entries) are left out: the filter fuses what is there. With chi-square
+gating, a measurement whose NIS = nu^T S^-1 nu exceeds the `gate_probability` quantile of the
+chi-square law (degrees of freedom = entries present) is rejected: the prior is kept.
+
+The kernels (`covariance_predict`, `joseph_update`, `chol_solve`) are pure functions on flat
+arrays; `ExtendedKalmanFilter` binds the model and threads an explicit, immutable state:
+`init() -> EKFState`, `predict(state, u) -> EKFState`, `update(state, y) -> (EKFState, UpdateInfo)`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+from scipy.stats import chi2
+
+
+def cholesky_lower(A: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factor of a symmetric positive-definite matrix (raises if it is not)."""
+    return np.linalg.cholesky(A)
+
+
+def chol_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Solve (L L^T) X = B by forward and back substitution (B is 2-D)."""
+    n, k = B.shape
+    Z = np.empty((n, k))
+    for i in range(n):  # L Z = B
+        Z[i] = (B[i] - L[i, :i] @ Z[:i]) / L[i, i]
+    X = np.empty((n, k))
+    for i in range(n - 1, -1, -1):  # L^T X = Z
+        X[i] = (Z[i] - L[i + 1:, i] @ X[i + 1:]) / L[i, i]
+    return X
+
+
+def symmetrize(P: np.ndarray) -> np.ndarray:
+    return 0.5 * (P + P.T)
+
+
+def covariance_predict(Fm: np.ndarray, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """eq. 18: P- = F P F^T + Q, symmetrised."""
+    return symmetrize(Fm @ P @ Fm.T + Q)
+
+
+def joseph_update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, R: np.ndarray,
+                  gate: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, bool]:
+    """eq. 19-21 on the entries present: returns (x+, P+, S, NIS, accepted).
+
+    nu, Hm and R hold only the measured rows. `gate` is the NIS threshold (inf: no gating).
+    """
+    S = symmetrize(Hm @ P @ Hm.T + R)
+    L = cholesky_lower(S)
+    PHt = P @ Hm.T
+    Kt = chol_solve(L, PHt.T)  # S K^T = H P  (S symmetric)
+    w = np.empty(nu.size)
+    for i in range(nu.size):  # w = L^-1 nu, NIS = |w|^2
+        w[i] = (nu[i] - L[i, :i] @ w[:i]) / L[i, i]
+    nis = float(w @ w)
+    if nis > gate:
+        return x, P, S, nis, False
+    K = Kt.T
+    IKH = np.eye(x.size) - K @ Hm
+    P_new = symmetrize(IKH @ P @ IKH.T + K @ R @ K.T)
+    return x + K @ nu, P_new, S, nis, True
+
+
+class EKFState(NamedTuple):
+    """The filter's state: posterior (or prior, after predict) mean and covariance."""
+
+    x: np.ndarray
+    P: np.ndarray
+
+
+class UpdateInfo(NamedTuple):
+    """What one update saw: innovation (NaN where missing), its covariance S (rows present),
+    the NIS, whether it was fused, and which entries were present."""
+
+    innovation: np.ndarray
+    S: np.ndarray
+    nis: float
+    accepted: bool
+    present: np.ndarray
+
+
+def _check_matrix(name: str, M: np.ndarray, n: int, definite: bool) -> np.ndarray:
+    M = np.asarray(M, dtype=float)
+    if M.shape != (n, n):
+        raise ValueError(f"{name}: expected shape ({n}, {n}), got {M.shape}")
+    if not np.all(np.isfinite(M)):
+        raise ValueError(f"{name}: entries must be finite")
+    if not np.allclose(M, M.T, rtol=1e-10, atol=1e-14):
+        raise ValueError(f"{name}: must be symmetric")
+    ev = np.linalg.eigvalsh(M)
+    if definite and ev.min() <= 0.0:
+        raise ValueError(f"{name}: must be positive-definite (smallest eigenvalue {ev.min():.3g})")
+    if not definite and ev.min() < -1e-12 * max(1.0, ev.max()):
+        raise ValueError(f"{name}: must be positive semi-definite (smallest eigenvalue {ev.min():.3g})")
+    return M
+
+
+def gate_thresholds(m: int, probability: float | None) -> np.ndarray:
+    """NIS thresholds for 0..m entries present: chi-square quantiles, or inf without gating."""
+    out = np.full(m + 1, math.inf)
+    if probability is not None:
+        if not 0.0 < probability < 1.0:
+            raise ValueError(f"gate_probability: must lie in (0, 1), got {probability}")
+        out[1:] = chi2.ppf(probability, np.arange(1, m + 1))
+    return out
+
+
+class ExtendedKalmanFilter:
+    """A discrete EKF with explicit state; see the module docstring for the method.
+
+    f(x, u) -> x_next, F(x, u) -> d x_next / d x (at the posterior), h(x) -> y,
+    H(x) -> d h / d x (at the prior). x0 (n,), P0 (n, n) SPD, Q (n, n) PSD, R (m, m) SPD.
+    Vectors are 1-D in and out; shapes are checked here, once.
+    """
+
+    def __init__(self, f: Callable, F: Callable, h: Callable, H: Callable, Q: np.ndarray,
+                 R: np.ndarray, x0: np.ndarray, P0: np.ndarray,
+                 gate_probability: float | None = None) -> None:
+        x0 = np.asarray(x0, dtype=float)
+        if x0.ndim != 1:
+            raise ValueError(f"x0: expected a 1-D array, got shape {x0.shape}")
+        n = x0.size
+        self.n = n
+        self.Q = _check_matrix("Q", Q, n, definite=False)
+        self.P0 = _check_matrix("P0", P0, n, definite=True)
+        R = np.asarray(R, dtype=float)
+        if R.ndim != 2:
+            raise ValueError(f"R: expected a square matrix, got shape {R.shape}")
+        self.m = R.shape[0]
+        self.R = _check_matrix("R", R, self.m, definite=True)
+        self.x0 = x0.copy()
+        self.f, self.F, self.h, self.H = f, F, h, H
+        self.gates = gate_thresholds(self.m, gate_probability)
+
+    def init(self) -> EKFState:
+        return EKFState(self.x0.copy(), self.P0.copy())
+
+    def predict(self, state: EKFState, u: np.ndarray) -> EKFState:
+        """x- = f(x+, u), P- = F P+ F^T + Q with F evaluated at the posterior."""
+        Fm = np.asarray(self.F(state.x, u), dtype=float)
+        if Fm.shape != (self.n, self.n):
+            raise ValueError(f"F: returned shape {Fm.shape}, expected ({self.n}, {self.n})")
+        x = np.asarray(self.f(state.x, u), dtype=float)
+        if x.shape != (self.n,):
+            raise ValueError(f"f: returned shape {x.shape}, expected ({self.n},)")
+        return EKFState(x, covariance_predict(Fm, state.P, self.Q))
+
+    def update(self, state: EKFState, y: np.ndarray | None) -> tuple[EKFState, UpdateInfo]:
+        """Fuse y (entries may be NaN, or y None: nothing to fuse); H evaluated at the prior."""
+        if y is None:
+            y = np.full(self.m, np.nan)
+        y = np.asarray(y, dtype=float)
+        if y.shape != (self.m,):
+            raise ValueError(f"y: expected shape ({self.m},), got {y.shape}")
+        present = ~np.isnan(y)
+        nu_full = np.full(self.m, np.nan)
+        if not present.any():
+            return state, UpdateInfo(nu_full, np.zeros((0, 0)), math.nan, False, present)
+        Hm = np.asarray(self.H(state.x), dtype=float)
+        if Hm.shape != (self.m, self.n):
+            raise ValueError(f"H: returned shape {Hm.shape}, expected ({self.m}, {self.n})")
+        nu_full = y - np.asarray(self.h(state.x), dtype=float)
+        idx = np.flatnonzero(present)
+        x, P, S, nis, ok = joseph_update(state.x, state.P, nu_full[idx], Hm[idx], self.R[np.ix_(idx, idx)],
+                                         self.gates[idx.size])
+        return EKFState(x, P), UpdateInfo(nu_full, S, nis, ok, present)
