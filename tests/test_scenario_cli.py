@@ -62,6 +62,12 @@ BAD = {
     "negative_lambda.toml": ("[controller]\nlambda = [1, 1, -1, 1, 1, 1]\n", "lambda"),
     "settle.toml": ("[metrics]\nsettle_time = 30.0\n", "metrics.settle_time"),
     "unknown_section.toml": ("[wind]\nspeed = 3\n", "wind"),
+    "negative_r.toml": ("[estimator.measurement_std]\nposition = [0.01, -0.01, 0.01]\n",
+                        "estimator.measurement_std"),
+    "p0.toml": ("[estimator]\np0_std = [0.0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]\n", "estimator"),
+    "sample_rate.toml": ("[simulation]\ncontrol_every = 2\n[sensors]\nsample_every = 3\n",
+                         "sensors.sample_every"),
+    "estimator_kind.toml": ('[estimator]\nkind = "ukf"\n', "estimator.kind"),
 }
 
 

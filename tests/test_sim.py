@@ -70,7 +70,8 @@ def test_same_seed_same_numbers_and_slower_controller():
     for k in a.arrays:
         assert np.array_equal(a.arrays[k], b.arrays[k])
     c = quadsmc.simulate(load_scenario("paper", ["simulation.duration=6.0",
-                                                  "simulation.control_every=4"]))
+                                                  "simulation.control_every=4",
+                                                  "sensors.sample_every=4"]))
     U = c.U_cmd
     assert np.all(U[1:4] == U[0]) and not np.all(U[4] == U[0])  # zero-order hold
     assert c.metrics["position_rmse_m"] < 0.02

@@ -177,6 +177,9 @@ def _format_error(err: ValidationError) -> str:
         not isinstance(e.get("input"), dict | list) else ""
     if e["type"] == "extra_forbidden":
         msg = "unknown field"
+    if e["type"] == "missing" and e["loc"] and isinstance(e["loc"][-1], int):
+        loc = loc.rsplit(".", 1)[0]
+        msg, extra = f"too few values (value {e['loc'][-1]} is missing)", ""
     return f"{loc}: {msg}{extra}" if loc else f"{msg}{extra}"
 
 
