@@ -23,6 +23,7 @@ import numpy as np
 
 from quadsmc.control.smc import SMCController
 from quadsmc.disturbances import disturbance, encode_table
+from quadsmc.envelope import FAIL_NONE, envelope_violation, failure_message
 from quadsmc.estimation.quadrotor import FiniteDifference, QuadrotorEKF, TrueState, nees
 from quadsmc.metrics import flight_metrics
 from quadsmc.mixer import mix, unmix
@@ -115,12 +116,9 @@ def build(scenario: Scenario) -> Components:
                       sensor_noise, plant_noise)
 
 
-def simulate(scenario: Scenario, progress: ProgressFn | None = None) -> Result:
-    """Fly the scenario on the plain-Python path and return its Result (arrays and metrics)."""
-    cp = build(scenario)
-    N, dt, every, p = cp.n_steps, cp.dt, cp.control_every, cp.p
-    ny = cp.sensor_idx.size
-    rec = {
+def new_records(N: int, ny: int, dt: float) -> dict[str, np.ndarray]:
+    """The recorded arrays of a flight of N plant steps with ny measured entries."""
+    return {
         "t": np.arange(N) * dt,
         "X": np.empty((N, N_STATE)),
         "X_hat": np.empty((N, N_STATE)),
@@ -139,6 +137,13 @@ def simulate(scenario: Scenario, progress: ProgressFn | None = None) -> Result:
         "P_diag": np.full((N, N_STATE), np.nan),
         "nees": np.full(N, np.nan),
     }
+
+
+def simulate(scenario: Scenario, progress: ProgressFn | None = None) -> Result:
+    """Fly the scenario on the plain-Python path and return its Result (arrays and metrics)."""
+    cp = build(scenario)
+    N, dt, every, p = cp.n_steps, cp.dt, cp.control_every, cp.p
+    rec = new_records(N, cp.sensor_idx.size, dt)
     ctrl, est = cp.controller, cp.estimator
     X = cp.X0.copy()
     est_state = est.init()
@@ -157,8 +162,9 @@ def simulate(scenario: Scenario, progress: ProgressFn | None = None) -> Result:
     n = -1
     try:
         for n in range(N):
-            failure = _envelope_violation(X, ref_row, n * dt, env_tilt, env_err) if n else None
-            if failure is not None:
+            code = envelope_violation(X, ref_row, env_tilt, env_err) if n else FAIL_NONE
+            if code != FAIL_NONE:
+                failure = (failure_message(code, env_tilt, env_err), n * dt)
                 break
             t = n * dt
             if n % every == 0:
@@ -208,16 +214,3 @@ def simulate(scenario: Scenario, progress: ProgressFn | None = None) -> Result:
     metrics["failure_reason"] = failure[0] if failure else None
     metrics["failure_time_s"] = failure[1] if failure else None
     return Result(scenario=scenario, arrays=rec, metrics=metrics)
-
-
-def _envelope_violation(X: np.ndarray, ref_row: np.ndarray, t: float, env_tilt: float,
-                        env_err: float) -> tuple[str, float] | None:
-    """Why the flight must stop at time t (state not finite or out of the envelope), or None."""
-    if not np.all(np.isfinite(X)):
-        return "state is not finite", t
-    if abs(X[8]) > env_tilt or abs(X[10]) > env_tilt:
-        return f"tilt beyond envelope_tilt = {env_tilt} rad", t
-    err = math.sqrt((X[0] - ref_row[0]) ** 2 + (X[2] - ref_row[2]) ** 2 + (X[4] - ref_row[4]) ** 2)
-    if err > env_err:
-        return f"position error beyond envelope_error = {env_err} m", t
-    return None

@@ -12,7 +12,7 @@ Missing measurements (NaN entries) are left out: the filter fuses what is there.
 gating, a measurement whose NIS = nu^T S^-1 nu exceeds the `gate_probability` quantile of the
 chi-square law (degrees of freedom = entries present) is rejected: the prior is kept.
 
-The kernels (`covariance_predict`, `joseph_update`, `chol_solve`) are pure functions on flat
+The kernels (`covariance_predict`, `ekf_update`, `joseph_update`, `chol_solve`) are pure functions on flat
 arrays; `ExtendedKalmanFilter` binds the model and threads an explicit, immutable state:
 `init() -> EKFState`, `predict(state, u) -> EKFState`, `update(state, y) -> (EKFState, UpdateInfo)`.
 """
@@ -73,6 +73,29 @@ def joseph_update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, 
     IKH = np.eye(x.size) - K @ Hm
     P_new = symmetrize(IKH @ P @ IKH.T + K @ R @ K.T)
     return x + K @ nu, P_new, S, nis, True
+
+
+def ekf_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, y_pred: np.ndarray, Hm: np.ndarray,
+               R: np.ndarray, gates: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, bool, int]:
+    """eq. 19-21 with missing entries: fuse the entries of y that are not NaN.
+
+    y_pred = h(x-), Hm = H(x-) (full m rows), gates[j] = NIS threshold with j entries present.
+    Returns (x+, P+, innovation (NaN where missing), S (present rows), NIS, accepted, present).
+    """
+    m = y.size
+    nu_full = y - y_pred
+    idx = np.empty(m, dtype=np.int64)
+    k = 0
+    for i in range(m):
+        if not math.isnan(y[i]):
+            idx[k] = i
+            k += 1
+    if k == 0:
+        return x, P, nu_full, np.zeros((0, 0)), math.nan, False, 0
+    idx = idx[:k]
+    x_new, P_new, S, nis, ok = joseph_update(x, P, nu_full[idx], Hm[idx], R[idx][:, idx], gates[k])
+    return x_new, P_new, nu_full, S, nis, ok, k
 
 
 class EKFState(NamedTuple):
@@ -167,14 +190,11 @@ class ExtendedKalmanFilter:
         if y.shape != (self.m,):
             raise ValueError(f"y: expected shape ({self.m},), got {y.shape}")
         present = ~np.isnan(y)
-        nu_full = np.full(self.m, np.nan)
         if not present.any():
-            return state, UpdateInfo(nu_full, np.zeros((0, 0)), math.nan, False, present)
+            return state, UpdateInfo(np.full(self.m, np.nan), np.zeros((0, 0)), math.nan, False, present)
         Hm = np.asarray(self.H(state.x), dtype=float)
         if Hm.shape != (self.m, self.n):
             raise ValueError(f"H: returned shape {Hm.shape}, expected ({self.m}, {self.n})")
-        nu_full = y - np.asarray(self.h(state.x), dtype=float)
-        idx = np.flatnonzero(present)
-        x, P, S, nis, ok = joseph_update(state.x, state.P, nu_full[idx], Hm[idx], self.R[np.ix_(idx, idx)],
-                                         self.gates[idx.size])
-        return EKFState(x, P), UpdateInfo(nu_full, S, nis, ok, present)
+        y_pred = np.asarray(self.h(state.x), dtype=float)
+        x, P, nu, S, nis, ok, _ = ekf_update(state.x, state.P, y, y_pred, Hm, self.R, self.gates)
+        return EKFState(x, P), UpdateInfo(nu, S, nis, ok, present)

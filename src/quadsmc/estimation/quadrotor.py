@@ -69,6 +69,7 @@ class QuadrotorEKF:
     def __init__(self, spec: EstimatorSpec, indices: np.ndarray, p: np.ndarray, dt: float,
                  x0: np.ndarray) -> None:
         C = selection_matrix(indices)
+        self.C = C
         r = spec.measurement_std.state_std()[indices]
         Q = white_accel_covariance(np.array(spec.accel_noise_density), dt)
         self.filter = ExtendedKalmanFilter(
@@ -143,15 +144,8 @@ class FiniteDifference:
         return state  # holds between samples
 
     def update(self, state: tuple, y: np.ndarray) -> tuple[tuple, None]:
-        X, last = state
-        X = X.copy()
-        ok = ~np.isnan(y)
-        X[self.indices[ok]] = y[ok]
-        if not self.full:
-            both = ok & ~np.isnan(last)
-            X[self.indices[both] + 1] = (y[both] - last[both]) / self.sensor_dt
-        last = np.where(ok, y, np.nan)
-        return (X, last), None
+        return finite_difference_update(state[0], state[1], y, self.indices, self.sensor_dt,
+                                        self.full), None
 
     @staticmethod
     def estimate(state: tuple) -> np.ndarray:
@@ -162,9 +156,30 @@ class FiniteDifference:
         return None
 
 
+def finite_difference_update(X: np.ndarray, last: np.ndarray, y: np.ndarray, indices: np.ndarray,
+                             sensor_dt: float, full: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Measured entries replace the estimate; with a pose or position fix the rate of each
+    measured value is (y - y_last) / sensor_dt. Missing (NaN) entries keep the old estimate,
+    and the next sample after a gap gives no rate."""
+    Xn = X.copy()
+    lastn = last.copy()
+    for j in range(y.size):
+        if math.isnan(y[j]):
+            lastn[j] = math.nan  # no rate across a gap
+            continue
+        i = indices[j]
+        Xn[i] = y[j]
+        if not full and not math.isnan(last[j]):
+            Xn[i + 1] = (y[j] - last[j]) / sensor_dt
+        lastn[j] = y[j]
+    return Xn, lastn
+
+
 def nees(X: np.ndarray, X_hat: np.ndarray, P: np.ndarray) -> float:
     """Normalised estimation error squared e^T P^-1 e (chi-square with 12 dof if consistent)."""
     e = X - X_hat
     L = np.linalg.cholesky(P)
-    w = np.linalg.solve(L, e)
-    return float(w @ w) if np.all(np.isfinite(w)) else math.nan
+    w = np.empty(e.size)
+    for i in range(e.size):  # forward substitution: w = L^-1 e
+        w[i] = (e[i] - L[i, :i] @ w[:i]) / L[i, i]
+    return float(w @ w)

@@ -1,0 +1,62 @@
+"""Compile the package's pure kernels with numba, from their one source.
+
+The laws and models are written once, as plain Python functions on flat arrays (model.py,
+mixer.py, control/, references.py, disturbances.py, sensors.py, estimation/, metrics' kernels).
+Here each of them is re-bound to a copy of its module's globals in which every other kernel
+name points at the compiled version, then compiled with `numba.njit(cache=True)`. The plain
+functions stay untouched for the Python path; the compiled copies are what the engine runs.
+Nothing is written twice: the compiled code is the same bytecode.
+"""
+
+from __future__ import annotations
+
+import types
+from functools import cache
+from importlib import import_module
+
+# (module, kernel names), callees before callers is not required: globals are resolved when a
+# kernel is first compiled, after every dispatcher exists.
+KERNELS: dict[str, tuple[str, ...]] = {
+    "quadsmc.model": ("f", "dfdX", "rk4_step", "rk4_step_jacobian", "euler_rate_matrix",
+                      "inertia_matrix", "coriolis_vector"),
+    "quadsmc.mixer": ("generalized_torques", "normalized_inputs", "rotor_forces", "forces_to_wrench",
+                      "mix", "unmix"),
+    "quadsmc.control.command_filter": ("command_filter_output", "command_filter_step"),
+    "quadsmc.control.smc": ("switch", "smc_channel", "position_law", "attitude_law",
+                            "controller_step"),
+    "quadsmc.references": ("reference", "_quintic", "_harmonic"),
+    "quadsmc.disturbances": ("disturbance",),
+    "quadsmc.sensors": ("measure",),
+    "quadsmc.envelope": ("envelope_violation",),
+    "quadsmc.estimation.ekf": ("cholesky_lower", "chol_solve", "symmetrize", "covariance_predict",
+                               "joseph_update", "ekf_update"),
+    "quadsmc.estimation.quadrotor": ("nees", "finite_difference_update"),
+    "quadsmc.engine.loop": ("run_flight",),
+}
+
+
+@cache
+def compiled() -> types.SimpleNamespace:
+    """All kernels compiled (lazily, on first call of each), as attributes by name."""
+    import numba
+
+    originals = {}
+    for mod_name, names in KERNELS.items():
+        mod = import_module(mod_name)
+        for name in names:
+            if name in originals:
+                raise RuntimeError(f"kernel name {name!r} is not unique")
+            originals[name] = (mod, getattr(mod, name))
+    overlays: dict[str, dict] = {}
+    jitted = {}
+    for name, (mod, fn) in originals.items():
+        g = overlays.setdefault(mod.__name__, dict(vars(mod)))
+        clone = types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__)
+        clone.__qualname__ = fn.__qualname__
+        clone.__module__ = fn.__module__
+        clone.__doc__ = fn.__doc__
+        nogil = name == "run_flight"
+        jitted[name] = numba.njit(cache=True, nogil=nogil)(clone)
+    for g in overlays.values():
+        g.update(jitted)
+    return types.SimpleNamespace(**jitted)
