@@ -9,6 +9,7 @@ from quadsmc.model import (
     coriolis_vector,
     dfdU,
     dfdX,
+    dfdX_matmul,
     euler_rate_matrix,
     f,
     inertia_matrix,
@@ -41,6 +42,14 @@ def test_jacobians_match_central_differences(p, rng):
         Ju = central_jacobian(lambda u, X=X: f(X, u, p, ZERO), U)
         np.testing.assert_allclose(dfdX(X, U, p), Jx, atol=1e-8)
         np.testing.assert_allclose(dfdU(X, U, p), Ju, atol=1e-8)
+
+
+def test_structured_jacobian_product(p, rng):
+    for _ in range(10):
+        X = random_state(rng)
+        U = np.array([rng.uniform(0, 12), *rng.normal(size=3)])
+        M = rng.normal(size=(12, 12))
+        np.testing.assert_allclose(dfdX_matmul(X, U, p, M), dfdX(X, U, p) @ M, atol=1e-13)
 
 
 def test_rk4_jacobian_is_jacobian_of_discrete_map(p, rng):
@@ -81,9 +90,12 @@ def test_free_fall_closed_form(p):
 def test_inertia_matrix_is_spd_and_hover_diagonal(p, rng):
     J0 = inertia_matrix(np.zeros(3), p)
     np.testing.assert_allclose(J0, np.diag([p[5], p[4], p[3]]), atol=1e-15)  # (Izz, Iyy, Ixx)
+    Ib = np.diag([p[3], p[4], p[5]])
     for _ in range(20):
         eta = np.array([rng.uniform(-3, 3), rng.uniform(-1.2, 1.2), rng.uniform(-1.2, 1.2)])
         J = inertia_matrix(eta, p)
+        W = euler_rate_matrix(eta)
+        np.testing.assert_allclose(J, W.T @ Ib @ W, atol=1e-16)  # closed form = definition
         np.testing.assert_allclose(J, J.T, atol=1e-15)
         assert np.all(np.linalg.eigvalsh(J) > 0)
 

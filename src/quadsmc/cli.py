@@ -103,6 +103,66 @@ def run(
     out.print(f"results: {target}", markup=False, highlight=False)
 
 
+@app.command()
+def montecarlo(
+    scenario: Annotated[str, typer.Argument(
+        metavar="SCENARIO", help="Scenario file or packaged name (see `quadsmc scenarios`).")] = "paper",
+    runs: Annotated[int, typer.Option("--runs", "-n", metavar="N", min=1, max=10_000_000,
+                                      help="Number of flights.")] = 100,
+    vary: Annotated[list[str] | None, typer.Option(
+        "--vary", "-v", metavar="FIELD=DIST",
+        help="Draw a numeric field per flight: uniform(a,b), normal(mu,sigma) or choice(v1,v2,...), "
+        "e.g. --vary vehicle.m=uniform(0.45,0.6) (repeatable).")] = None,
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", "-s", metavar="KEY=VALUE", help="Override a field of the base scenario (repeatable).",
+    )] = None,
+    seed: Annotated[int | None, typer.Option(
+        metavar="N", min=0,
+        help="Base seed (overrides simulation.seed): flight seeds and draws derive from it.",
+    )] = None,
+    out_dir: Annotated[Path | None, typer.Option(
+        "--out", "-o", metavar="DIR", help="Output folder (default: results/<scenario name>-montecarlo).",
+    )] = None,
+    workers: Annotated[int | None, typer.Option(
+        metavar="K", min=1, help="Parallel threads (default: all cores).")] = None,
+) -> None:
+    """Fly N variations on the compiled engine; write runs.csv, summary.json and histograms."""
+    from quadsmc import montecarlo as mc
+
+    try:
+        base = load_scenario(scenario, set_ or [], seed)
+        variations = [mc.parse_variation(v) for v in vary or []]
+        seeds, values, overrides = mc.plan(base, runs, variations)
+    except ScenarioError as exc:
+        fail(str(exc))
+    from quadsmc.engine import simulate_batch
+    from quadsmc.results import write_folder_atomically
+
+    bar = _LazyProgress(f"{runs} flights of {base.name}")
+    t0 = time.perf_counter()
+    try:
+        batch = simulate_batch(base, overrides, workers=workers, progress=bar)
+    finally:
+        bar.close()
+    elapsed = time.perf_counter() - t0
+    target = out_dir if out_dir is not None else Path("results") / f"{base.name}-montecarlo"
+    try:
+        write_folder_atomically(target, lambda d: mc.write_outputs(d, base, seeds, values, variations,
+                                                                   batch.rows))
+    except OSError as exc:
+        fail(f"--out {target}: cannot write results: {exc.strerror or exc}", code=1)
+    summary = mc.summarize(batch.rows)
+    steps = runs * base.n_steps
+    out.print(f"{runs} flights, {summary['failures']} failed, {elapsed:.2f} s "
+              f"({steps / elapsed:,.0f} vehicle-steps/s)", markup=False, highlight=False)
+    for key in ("position_rmse_m", "velocity_estimate_rmse_mps", "max_tilt_rad"):
+        s = summary["metrics"].get(key)
+        if s:
+            out.print(f"{key:32s} mean {s['mean']:.4g}  p50 {s['p50']:.4g}  p95 {s['p95']:.4g}",
+                      markup=False, highlight=False)
+    out.print(f"results: {target}", markup=False, highlight=False)
+
+
 @app.command("scenarios")
 def scenarios_cmd() -> None:
     """List the scenarios shipped with quadsmc (usable by name in `quadsmc run NAME`)."""

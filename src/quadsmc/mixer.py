@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 
+from quadsmc.linalg import matmul3, solve3
 from quadsmc.model import coriolis_vector, inertia_matrix
 from quadsmc.params import P_B, P_D, P_L, P_WMAX
 
@@ -27,7 +28,7 @@ def generalized_torques(U: np.ndarray, X: np.ndarray, p: np.ndarray) -> np.ndarr
     """eq. 9: tau = J(eta) tau~ + C(eta, etad) etad, with eta = X[6:12:2], etad = X[7:12:2]."""
     eta = np.array([X[6], X[8], X[10]])
     etad = np.array([X[7], X[9], X[11]])
-    return inertia_matrix(eta, p) @ U[1:4] + coriolis_vector(eta, etad, p)
+    return matmul3(inertia_matrix(eta, p), U[1:4]) + coriolis_vector(eta, etad, p)
 
 
 def normalized_inputs(u: float, tau: np.ndarray, X: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -36,7 +37,7 @@ def normalized_inputs(u: float, tau: np.ndarray, X: np.ndarray, p: np.ndarray) -
     etad = np.array([X[7], X[9], X[11]])
     U = np.empty(4)
     U[0] = u
-    U[1:4] = np.linalg.solve(inertia_matrix(eta, p), tau - coriolis_vector(eta, etad, p))
+    U[1:4] = solve3(inertia_matrix(eta, p), tau - coriolis_vector(eta, etad, p))
     return U
 
 

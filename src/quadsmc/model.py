@@ -99,6 +99,29 @@ def rk4_step(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, h: floa
     return X + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
+def dfdX_matmul(X: np.ndarray, U: np.ndarray, p: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """dfdX(X, U, p) @ M, using the Jacobian's structure (11 non-zeros) instead of a dense product."""
+    m = p[P_M]
+    u = U[U_THRUST]
+    st, ct = math.sin(X[X_THETA]), math.cos(X[X_THETA])
+    sp, cp = math.sin(X[X_PHI]), math.cos(X[X_PHI])
+    a1t = -u * ct / m
+    a3t, a3p = -u * st * sp / m, u * ct * cp / m
+    a5t, a5p = -u * st * cp / m, -u * ct * sp / m
+    out = np.empty((N_STATE, M.shape[1]))
+    for c in range(M.shape[1]):
+        mt, mp = M[X_THETA, c], M[X_PHI, c]
+        for i in range(0, N_STATE, 2):
+            out[i, c] = M[i + 1, c]
+        out[X_XD, c] = a1t * mt
+        out[X_YD, c] = a3t * mt + a3p * mp
+        out[X_ZD, c] = a5t * mt + a5p * mp
+        out[X_PSID, c] = 0.0
+        out[X_THETAD, c] = 0.0
+        out[X_PHID, c] = 0.0
+    return out
+
+
 def rk4_step_jacobian(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, h: float) -> np.ndarray:
     """Exact Jacobian d rk4_step / d X of the discrete map, by the chain rule through the stages.
 
@@ -110,12 +133,12 @@ def rk4_step_jacobian(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray
     J1 = dfdX(X, U, p)
     X2 = X + 0.5 * h * k1
     k2 = f(X2, U, p, D)
-    J2 = dfdX(X2, U, p) @ (eye + 0.5 * h * J1)
+    J2 = dfdX_matmul(X2, U, p, eye + 0.5 * h * J1)
     X3 = X + 0.5 * h * k2
     k3 = f(X3, U, p, D)
-    J3 = dfdX(X3, U, p) @ (eye + 0.5 * h * J2)
+    J3 = dfdX_matmul(X3, U, p, eye + 0.5 * h * J2)
     X4 = X + h * k3
-    J4 = dfdX(X4, U, p) @ (eye + h * J3)
+    J4 = dfdX_matmul(X4, U, p, eye + h * J3)
     return eye + (h / 6.0) * (J1 + 2.0 * J2 + 2.0 * J3 + J4)
 
 
@@ -135,11 +158,23 @@ def euler_rate_matrix(eta: np.ndarray) -> np.ndarray:
 
 
 def inertia_matrix(eta: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """J(eta) = W^T I W of eq. 8, the inertia matrix in Euler-angle coordinates."""
-    W = euler_rate_matrix(eta)
-    Ib = np.zeros((3, 3))
-    Ib[0, 0], Ib[1, 1], Ib[2, 2] = p[P_IXX], p[P_IYY], p[P_IZZ]
-    return W.T @ Ib @ W
+    """J(eta) = W^T I W of eq. 8, the inertia matrix in Euler-angle coordinates, in closed form:
+
+    J = [[Ixx s_th^2 + Iyy c_th^2 s_ph^2 + Izz c_th^2 c_ph^2, (Iyy - Izz) c_th s_ph c_ph, -Ixx s_th],
+         [(Iyy - Izz) c_th s_ph c_ph, Iyy c_ph^2 + Izz s_ph^2, 0],
+         [-Ixx s_th, 0, Ixx]]
+    """
+    st, ct = math.sin(eta[1]), math.cos(eta[1])
+    sp, cp = math.sin(eta[2]), math.cos(eta[2])
+    Ix, Iy, Iz = p[P_IXX], p[P_IYY], p[P_IZZ]
+    J = np.empty((3, 3))
+    J[0, 0] = Ix * st * st + Iy * ct * ct * sp * sp + Iz * ct * ct * cp * cp
+    J[0, 1] = J[1, 0] = (Iy - Iz) * ct * sp * cp
+    J[0, 2] = J[2, 0] = -Ix * st
+    J[1, 1] = Iy * cp * cp + Iz * sp * sp
+    J[1, 2] = J[2, 1] = 0.0
+    J[2, 2] = Ix
+    return J
 
 
 def coriolis_vector(eta: np.ndarray, etad: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -147,24 +182,30 @@ def coriolis_vector(eta: np.ndarray, etad: np.ndarray, p: np.ndarray) -> np.ndar
 
     From the body-frame Euler equations I Omega_dot + Omega x I Omega = tau_b with
     Omega = W etad and the generalised torque tau = W^T tau_b:
-    tau = J etadd + W^T (I Wdot etad + Omega x I Omega), so C etad = W^T (I Wdot etad + Omega x I Omega).
+    tau = J etadd + W^T (I Wdot etad + Omega x I Omega), so
+    C etad = W^T (I Wdot etad + Omega x I Omega).
     """
     st, ct = math.sin(eta[1]), math.cos(eta[1])
     sp, cp = math.sin(eta[2]), math.cos(eta[2])
-    thd, phd = etad[1], etad[2]
-    W = euler_rate_matrix(eta)
-    Wd = np.empty((3, 3))
-    Wd[0, 0], Wd[0, 1], Wd[0, 2] = -ct * thd, 0.0, 0.0
-    Wd[1, 0], Wd[1, 1], Wd[1, 2] = -st * sp * thd + ct * cp * phd, -sp * phd, 0.0
-    Wd[2, 0], Wd[2, 1], Wd[2, 2] = -st * cp * thd - ct * sp * phd, -cp * phd, 0.0
-    inertia = np.array([p[P_IXX], p[P_IYY], p[P_IZZ]])
-    omega = W @ etad
-    Iw = inertia * omega
-    gyro = np.array(
-        [omega[1] * Iw[2] - omega[2] * Iw[1], omega[2] * Iw[0] - omega[0] * Iw[2],
-         omega[0] * Iw[1] - omega[1] * Iw[0]]
-    )
-    return W.T @ (inertia * (Wd @ etad) + gyro)
+    psd, thd, phd = etad[0], etad[1], etad[2]
+    Ix, Iy, Iz = p[P_IXX], p[P_IYY], p[P_IZZ]
+    # body rates Omega = W etad
+    wx = -st * psd + phd
+    wy = ct * sp * psd + cp * thd
+    wz = ct * cp * psd - sp * thd
+    # Wdot etad
+    ax = -ct * thd * psd
+    ay = (-st * sp * thd + ct * cp * phd) * psd - sp * phd * thd
+    az = (-st * cp * thd - ct * sp * phd) * psd - cp * phd * thd
+    # b = I Wdot etad + Omega x I Omega
+    bx = Ix * ax + (Iz - Iy) * wy * wz
+    by = Iy * ay + (Ix - Iz) * wz * wx
+    bz = Iz * az + (Iy - Ix) * wx * wy
+    c = np.empty(3)
+    c[0] = -st * bx + ct * sp * by + ct * cp * bz
+    c[1] = cp * by - sp * bz
+    c[2] = bx
+    return c
 
 
 def white_accel_covariance(density: np.ndarray, h: float) -> np.ndarray:

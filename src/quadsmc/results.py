@@ -88,35 +88,28 @@ def write_csv(result: Result, path: Path) -> None:
             w.writerow([repr(float(v)) for v in row])
 
 
-def _json_safe(v: Any) -> Any:
+def json_safe(v: Any) -> Any:
     """Metrics as strict JSON: NaN and infinities become null."""
     if isinstance(v, dict):
-        return {k: _json_safe(x) for k, x in v.items()}
+        return {k: json_safe(x) for k, x in v.items()}
     if isinstance(v, list | tuple):
-        return [_json_safe(x) for x in v]
+        return [json_safe(x) for x in v]
     if isinstance(v, float) and not math.isfinite(v):
         return None
     return v
 
 
-def write_results(result: Result, out: Path,
-                  extra: Callable[[Path], None] | None = None) -> Path:
-    """Write metrics.json, timeseries.csv/.npz, scenario.toml (and `extra(tmpdir)`) atomically.
+def write_folder_atomically(out: Path, fill: Callable[[Path], None]) -> Path:
+    """Let `fill` write into a temporary folder beside `out`, then rename it into place.
 
-    Everything is written into a temporary folder beside `out`, which is then renamed into
-    place: a reader never sees a half-written results folder, and a failure leaves none.
+    A reader never sees a half-written folder, and a failure (or Ctrl-C) leaves none behind;
+    an existing `out` is replaced only once the new one is complete.
     """
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
     try:
-        (tmp / "metrics.json").write_text(
-            json.dumps(_json_safe(result.metrics), indent=2, sort_keys=True, allow_nan=False) + "\n")
-        np.savez_compressed(tmp / "timeseries.npz", **result.arrays)
-        write_csv(result, tmp / "timeseries.csv")
-        (tmp / "scenario.toml").write_text(result.scenario.to_toml())
-        if extra is not None:
-            extra(tmp)
+        fill(tmp)
         if out.exists():
             old = out.with_name(f".{out.name}.old")
             if old.exists():
@@ -130,3 +123,19 @@ def write_results(result: Result, out: Path,
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return out
+
+
+def write_results(result: Result, out: Path,
+                  extra: Callable[[Path], None] | None = None) -> Path:
+    """Write metrics.json, timeseries.csv/.npz, scenario.toml (and `extra(folder)`) atomically."""
+
+    def fill(tmp: Path) -> None:
+        (tmp / "metrics.json").write_text(
+            json.dumps(json_safe(result.metrics), indent=2, sort_keys=True, allow_nan=False) + "\n")
+        np.savez_compressed(tmp / "timeseries.npz", **result.arrays)
+        write_csv(result, tmp / "timeseries.csv")
+        (tmp / "scenario.toml").write_text(result.scenario.to_toml())
+        if extra is not None:
+            extra(tmp)
+
+    return write_folder_atomically(out, fill)

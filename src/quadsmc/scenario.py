@@ -158,6 +158,15 @@ class Scenario(_Section):
         return tomli_w.dumps(_tomlable(self.to_dict()))
 
 
+def _lists(v: Any) -> Any:
+    """A deep copy with tuples as lists, so that any element can be set."""
+    if isinstance(v, dict):
+        return {k: _lists(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_lists(x) for x in v]
+    return v
+
+
 def _tomlable(v: Any) -> Any:
     # TOML has no null: a None field is left out, which reads back as its default (None).
     if isinstance(v, dict):
@@ -239,9 +248,7 @@ def parse_override(item: str) -> tuple[list[str], Any]:
 
 def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
     """Return a copy of data with each 'key.path=value' set (lists indexed by number)."""
-    import copy
-
-    data = copy.deepcopy(data)
+    data = _lists(data)
     for item in overrides:
         keys, value = parse_override(item)
         node: Any = data

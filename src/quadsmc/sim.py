@@ -13,6 +13,7 @@ Row n of every recorded array is the situation at t = n dt, before that step's i
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -139,9 +140,20 @@ def new_records(N: int, ny: int, dt: float) -> dict[str, np.ndarray]:
     }
 
 
-def simulate(scenario: Scenario, progress: ProgressFn | None = None) -> Result:
-    """Fly the scenario on the plain-Python path and return its Result (arrays and metrics)."""
+def simulate(scenario: Scenario, progress: ProgressFn | None = None, controller: Any = None,
+             estimator: Any = None) -> Result:
+    """Fly the scenario on the plain-Python path and return its Result (arrays and metrics).
+
+    `controller` and `estimator` replace the built-in ones with your own objects:
+      controller: init(X_hat) -> z;  step(z, X_hat, ref (4 x 5), p) -> (U[4], S[6], att (3 x 3), z', limited)
+      estimator:  oracle (bool); init() -> s; predict(s, u) -> s; update(s, y) -> (s, info or None);
+                  estimate(s) -> X_hat[12]; covariance(s) -> P (12 x 12) or None
+    (info, when not None, has .innovation, .nis, .accepted, .present as UpdateInfo).
+    """
     cp = build(scenario)
+    if controller is not None or estimator is not None:
+        cp = dataclasses.replace(cp, controller=controller or cp.controller,
+                                 estimator=estimator or cp.estimator)
     N, dt, every, p = cp.n_steps, cp.dt, cp.control_every, cp.p
     rec = new_records(N, cp.sensor_idx.size, dt)
     ctrl, est = cp.controller, cp.estimator

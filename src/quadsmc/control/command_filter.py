@@ -18,6 +18,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
+from quadsmc.linalg import matmul
+
 
 def command_filter_matrices(wn: float, zeta: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH discretisation (Ad, Bd) of one channel [c, c_d] with input r over step dt."""
@@ -50,6 +52,6 @@ def command_filter_step(z: np.ndarray, r_theta: float, r_phi: float, Ad: np.ndar
                         Bd: np.ndarray) -> np.ndarray:
     """Advance the filter state by one control step with inputs held (returns a new array)."""
     zn = np.empty(4)
-    zn[0:2] = Ad @ z[0:2] + Bd * r_theta
-    zn[2:4] = Ad @ z[2:4] + Bd * r_phi
+    zn[0:2] = matmul(Ad, z[0:2]) + Bd * r_theta
+    zn[2:4] = matmul(Ad, z[2:4]) + Bd * r_phi
     return zn

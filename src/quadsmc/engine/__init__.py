@@ -7,6 +7,7 @@ metrics per flight, with decimated time series only when asked for.
 """
 
 
+from quadsmc.engine.batch import BatchResult, flight_seeds, simulate_batch
 from quadsmc.engine.single import simulate_fast, warm_up
 
-__all__ = ["simulate_fast", "warm_up"]
+__all__ = ["BatchResult", "flight_seeds", "simulate_batch", "simulate_fast", "warm_up"]

@@ -10,15 +10,19 @@ Nothing is written twice: the compiled code is the same bytecode.
 
 from __future__ import annotations
 
+import hashlib
+import os
 import types
 from functools import cache
 from importlib import import_module
+from pathlib import Path
 
 # (module, kernel names), callees before callers is not required: globals are resolved when a
 # kernel is first compiled, after every dispatcher exists.
 KERNELS: dict[str, tuple[str, ...]] = {
-    "quadsmc.model": ("f", "dfdX", "rk4_step", "rk4_step_jacobian", "euler_rate_matrix",
-                      "inertia_matrix", "coriolis_vector"),
+    "quadsmc.linalg": ("matmul3", "solve3"),
+    "quadsmc.model": ("f", "dfdX", "dfdX_matmul", "rk4_step", "rk4_step_jacobian",
+                      "euler_rate_matrix", "inertia_matrix", "coriolis_vector"),
     "quadsmc.mixer": ("generalized_torques", "normalized_inputs", "rotor_forces", "forces_to_wrench",
                       "mix", "unmix"),
     "quadsmc.control.command_filter": ("command_filter_output", "command_filter_step"),
@@ -28,11 +32,26 @@ KERNELS: dict[str, tuple[str, ...]] = {
     "quadsmc.disturbances": ("disturbance",),
     "quadsmc.sensors": ("measure",),
     "quadsmc.envelope": ("envelope_violation",),
-    "quadsmc.estimation.ekf": ("cholesky_lower", "chol_solve", "symmetrize", "covariance_predict",
-                               "joseph_update", "ekf_update"),
+    "quadsmc.estimation.ekf": ("symmetrize", "covariance_predict", "joseph_update", "ekf_update"),
     "quadsmc.estimation.quadrotor": ("nees", "finite_difference_update"),
     "quadsmc.engine.loop": ("run_flight",),
 }
+
+
+def cache_dir() -> Path:
+    """Where compiled kernels are cached: one folder per version of the kernels' sources.
+
+    numba invalidates a cached function when its own file changes, not when a kernel it calls
+    does; keying the folder by a digest of every kernel source (and numba's version) makes a
+    stale engine impossible. QUADSMC_CACHE_DIR overrides the parent folder.
+    """
+    import numba
+
+    digest = hashlib.sha256(numba.__version__.encode())
+    for mod_name in [*KERNELS, "quadsmc.linalg", "quadsmc.engine.jit"]:
+        digest.update(Path(import_module(mod_name).__file__).read_bytes())
+    root = Path(os.environ.get("QUADSMC_CACHE_DIR", Path.home() / ".cache" / "quadsmc"))
+    return root / f"numba-{digest.hexdigest()[:16]}"
 
 
 @cache
@@ -40,6 +59,18 @@ def compiled() -> types.SimpleNamespace:
     """All kernels compiled (lazily, on first call of each), as attributes by name."""
     import numba
 
+    from quadsmc.linalg import register_overloads
+
+    register_overloads()
+    saved = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = str(cache_dir())  # read when each dispatcher is created, below
+    try:
+        return _compile_all(numba)
+    finally:
+        numba.config.CACHE_DIR = saved
+
+
+def _compile_all(numba: types.ModuleType) -> types.SimpleNamespace:
     originals = {}
     for mod_name, names in KERNELS.items():
         mod = import_module(mod_name)

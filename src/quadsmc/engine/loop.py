@@ -17,6 +17,7 @@ from quadsmc.disturbances import disturbance
 from quadsmc.envelope import FAIL_NONE, envelope_violation
 from quadsmc.estimation.ekf import covariance_predict, ekf_update
 from quadsmc.estimation.quadrotor import finite_difference_update, nees
+from quadsmc.linalg import matmul
 from quadsmc.mixer import mix, unmix
 from quadsmc.model import rk4_step, rk4_step_jacobian
 from quadsmc.references import reference
@@ -67,7 +68,7 @@ def run_flight(p, pos_kind, pos_prm, yaw_kind, yaw_prm, dist_table,
                 y = measure(X, sensor_idx, sensor_noise[n // sample_every])
                 o_y[n] = y
                 if est_kind == EST_EKF:
-                    xh, P, nu, _, nis, ok, present = ekf_update(xh, P, y, C @ xh, C, R, gates)
+                    xh, P, nu, _, nis, ok, present = ekf_update(xh, P, y, matmul(C, xh), C, R, gates)
                     o_innov[n] = nu
                     o_nis[n] = nis
                     o_rej[n] = (not ok) and present > 0

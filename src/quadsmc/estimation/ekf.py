@@ -12,7 +12,7 @@ Missing measurements (NaN entries) are left out: the filter fuses what is there.
 gating, a measurement whose NIS = nu^T S^-1 nu exceeds the `gate_probability` quantile of the
 chi-square law (degrees of freedom = entries present) is rejected: the prior is kept.
 
-The kernels (`covariance_predict`, `ekf_update`, `joseph_update`, `chol_solve`) are pure functions on flat
+The kernels (`covariance_predict`, `ekf_update`, `joseph_update`) are pure functions on flat
 arrays; `ExtendedKalmanFilter` binds the model and threads an explicit, immutable state:
 `init() -> EKFState`, `predict(state, u) -> EKFState`, `update(state, y) -> (EKFState, UpdateInfo)`.
 """
@@ -26,22 +26,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.stats import chi2
 
-
-def cholesky_lower(A: np.ndarray) -> np.ndarray:
-    """Lower Cholesky factor of a symmetric positive-definite matrix (raises if it is not)."""
-    return np.linalg.cholesky(A)
-
-
-def chol_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """Solve (L L^T) X = B by forward and back substitution (B is 2-D)."""
-    n, k = B.shape
-    Z = np.empty((n, k))
-    for i in range(n):  # L Z = B
-        Z[i] = (B[i] - L[i, :i] @ Z[:i]) / L[i, i]
-    X = np.empty((n, k))
-    for i in range(n - 1, -1, -1):  # L^T X = Z
-        X[i] = (Z[i] - L[i + 1:, i] @ X[i + 1:]) / L[i, i]
-    return X
+from quadsmc.linalg import cho_solve, cholesky, matmul, matmul_nt, solve_lower
 
 
 def symmetrize(P: np.ndarray) -> np.ndarray:
@@ -50,7 +35,7 @@ def symmetrize(P: np.ndarray) -> np.ndarray:
 
 def covariance_predict(Fm: np.ndarray, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """eq. 18: P- = F P F^T + Q, symmetrised."""
-    return symmetrize(Fm @ P @ Fm.T + Q)
+    return symmetrize(matmul_nt(matmul(Fm, P), Fm) + Q)
 
 
 def joseph_update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, R: np.ndarray,
@@ -59,20 +44,17 @@ def joseph_update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, 
 
     nu, Hm and R hold only the measured rows. `gate` is the NIS threshold (inf: no gating).
     """
-    S = symmetrize(Hm @ P @ Hm.T + R)
-    L = cholesky_lower(S)
-    PHt = P @ Hm.T
-    Kt = chol_solve(L, PHt.T)  # S K^T = H P  (S symmetric)
-    w = np.empty(nu.size)
-    for i in range(nu.size):  # w = L^-1 nu, NIS = |w|^2
-        w[i] = (nu[i] - L[i, :i] @ w[:i]) / L[i, i]
-    nis = float(w @ w)
+    HP = matmul(Hm, P)
+    S = symmetrize(matmul_nt(HP, Hm) + R)
+    L = cholesky(S)
+    w = solve_lower(L, nu)  # NIS = nu^T S^-1 nu = |L^-1 nu|^2
+    nis = float(np.sum(w * w))
     if nis > gate:
         return x, P, S, nis, False
-    K = Kt.T
-    IKH = np.eye(x.size) - K @ Hm
-    P_new = symmetrize(IKH @ P @ IKH.T + K @ R @ K.T)
-    return x + K @ nu, P_new, S, nis, True
+    K = cho_solve(L, HP).T.copy()  # S K^T = H P (P, S symmetric): no explicit inverse
+    IKH = np.eye(x.size) - matmul(K, Hm)
+    P_new = symmetrize(matmul_nt(matmul(IKH, P), IKH) + matmul_nt(matmul(K, R), K))
+    return x + matmul(K, nu), P_new, S, nis, True
 
 
 def ekf_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, y_pred: np.ndarray, Hm: np.ndarray,

@@ -19,6 +19,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from quadsmc.estimation.ekf import EKFState, ExtendedKalmanFilter, UpdateInfo
+from quadsmc.linalg import cholesky, solve_lower
 from quadsmc.model import rk4_step, rk4_step_jacobian, white_accel_covariance
 from quadsmc.sensors import NoiseStd, selection_matrix
 
@@ -177,9 +178,5 @@ def finite_difference_update(X: np.ndarray, last: np.ndarray, y: np.ndarray, ind
 
 def nees(X: np.ndarray, X_hat: np.ndarray, P: np.ndarray) -> float:
     """Normalised estimation error squared e^T P^-1 e (chi-square with 12 dof if consistent)."""
-    e = X - X_hat
-    L = np.linalg.cholesky(P)
-    w = np.empty(e.size)
-    for i in range(e.size):  # forward substitution: w = L^-1 e
-        w[i] = (e[i] - L[i, :i] @ w[:i]) / L[i, i]
-    return float(w @ w)
+    w = solve_lower(cholesky(P), X - X_hat)
+    return float(np.sum(w * w))

@@ -1,0 +1,79 @@
+"""Many flights of one scenario on the compiled engine, in parallel threads.
+
+Each flight is the base scenario with its own overrides (a seed, varied parameters) applied
+and validated, built, flown by the compiled loop (which releases the GIL, so threads run on
+all cores), reduced to its metrics, and dropped: memory grows with the number of flights'
+metrics rows, not with flights x steps. Decimated time series are kept only when asked for.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from quadsmc.engine.single import run_components
+from quadsmc.scenario import Scenario, apply_overrides, validate_scenario
+from quadsmc.sim import build
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """One metrics row per flight (in order), and decimated series when requested."""
+
+    rows: list[dict[str, Any]]
+    series: list[dict[str, np.ndarray]] | None = None
+    overrides: list[list[str]] = field(default_factory=list)
+
+    @property
+    def failures(self) -> int:
+        return sum(1 for r in self.rows if r.get("failed"))
+
+    def column(self, name: str) -> np.ndarray:
+        """One metric across flights (None becomes NaN)."""
+        return np.array([np.nan if r.get(name) is None else r[name] for r in self.rows], dtype=float)
+
+
+def flight_seeds(base_seed: int, n: int) -> list[int]:
+    """n independent, reproducible seeds derived from one base seed (numpy SeedSequence.spawn)."""
+    return [int(s.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+            for s in np.random.SeedSequence(base_seed).spawn(n)]
+
+
+def _fly(scenario: Scenario, record_every: int) -> tuple[dict[str, Any], dict[str, np.ndarray] | None]:
+    result = run_components(build(scenario), scenario)
+    series = None
+    if record_every > 0:
+        series = {k: v[::record_every].copy() for k, v in result.arrays.items()}
+    return result.metrics, series
+
+
+def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_every: int = 0,
+                   workers: int | None = None,
+                   progress: Callable[[int, int], None] | None = None) -> BatchResult:
+    """Fly len(overrides) variations of `base` (each a list of 'key=value' overrides).
+
+    Every variation is validated before any flight starts, so a bad one fails the batch at once
+    with a ScenarioError naming the field. Rows come back in the order of `overrides`.
+    """
+    data = base.to_dict()
+    scenarios = [validate_scenario(apply_overrides(data, list(ov))) for ov in overrides]
+    n = len(scenarios)
+    workers = workers or min(os.cpu_count() or 1, max(n, 1))
+    rows: list[dict[str, Any] | None] = [None] * n
+    series: list[dict[str, np.ndarray] | None] = [None] * n
+    done = 0
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(_fly, sc, record_every): i for i, sc in enumerate(scenarios)}
+        for fut in as_completed(futures):
+            i = futures[fut]
+            rows[i], series[i] = fut.result()
+            done += 1
+            if progress is not None:
+                progress(done, n)
+    return BatchResult(rows=rows, series=series if record_every > 0 else None,  # type: ignore[arg-type]
+                       overrides=[list(o) for o in overrides])

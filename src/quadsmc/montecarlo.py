@@ -1,0 +1,205 @@
+"""Monte Carlo over a scenario: seeds and distributions on numeric fields, run on the engine.
+
+`--vary FIELD=DIST` with DIST one of
+    uniform(a, b)      normal(mu, sigma)      choice(v1, v2, ...)
+on any numeric scenario field (`vehicle.m`, `controller.k.0`, `disturbances.0.force.1`, ...).
+All draws come from the scenario's seed: the variation values from one stream, each flight's
+own seed from `engine.flight_seeds`, so the same command gives the same numbers.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadsmc.scenario import Scenario, ScenarioError, apply_overrides, validate_scenario
+
+_DIST = re.compile(r"^\s*(uniform|normal|choice)\s*\((.*)\)\s*$")
+SUMMARY_PERCENTILES = (5, 25, 50, 75, 95)
+
+
+@dataclass(frozen=True)
+class Variation:
+    """One --vary: a scenario field and the distribution its values are drawn from."""
+
+    field: str
+    kind: str
+    args: tuple[float, ...]
+
+    def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        if self.kind == "uniform":
+            return rng.uniform(self.args[0], self.args[1], n)
+        if self.kind == "normal":
+            return rng.normal(self.args[0], self.args[1], n)
+        return np.asarray(self.args, dtype=float)[rng.integers(0, len(self.args), n)]
+
+
+def parse_variation(text: str) -> Variation:
+    """'vehicle.m=uniform(0.4, 0.6)' -> Variation; one-line ScenarioError when malformed."""
+    if "=" not in text:
+        raise ScenarioError(f"--vary {text!r}: expected FIELD=DIST, e.g. vehicle.m=uniform(0.4,0.6)")
+    fld, dist = (s.strip() for s in text.split("=", 1))
+    m = _DIST.match(dist)
+    if not fld or m is None:
+        raise ScenarioError(f"--vary {text!r}: DIST must be uniform(a,b), normal(mu,sigma) or "
+                            "choice(v1,v2,...)")
+    kind = m.group(1)
+    try:
+        args = tuple(float(v) for v in tomllib.loads(f"v = [{m.group(2)}]")["v"])
+    except (tomllib.TOMLDecodeError, TypeError, ValueError):
+        raise ScenarioError(f"--vary {text!r}: arguments must be numbers") from None
+    if not all(math.isfinite(a) for a in args):
+        raise ScenarioError(f"--vary {text!r}: arguments must be finite")
+    if kind in ("uniform", "normal") and len(args) != 2:
+        raise ScenarioError(f"--vary {text!r}: {kind} takes two numbers")
+    if kind == "uniform" and not args[0] < args[1]:
+        raise ScenarioError(f"--vary {text!r}: uniform(a, b) needs a < b")
+    if kind == "normal" and args[1] < 0:
+        raise ScenarioError(f"--vary {text!r}: normal(mu, sigma) needs sigma >= 0")
+    if kind == "choice" and not args:
+        raise ScenarioError(f"--vary {text!r}: choice needs at least one value")
+    return Variation(fld, kind, args)
+
+
+def plan(base: Scenario, runs: int, variations: list[Variation]) -> tuple[list[int], np.ndarray,
+                                                                         list[list[str]]]:
+    """Flight seeds, drawn values (runs x variations) and each flight's overrides.
+
+    Every variation is applied once to the base before drawing, so an unknown or non-numeric
+    field is reported at once.
+    """
+    from quadsmc.engine.batch import flight_seeds
+
+    data = base.to_dict()
+    for v in variations:
+        probe = apply_overrides(data, [f"{v.field}={v.args[0]!r}"])
+        if _lookup(data, v.field) is None or not isinstance(_lookup(data, v.field), int | float):
+            raise ScenarioError(f"--vary {v.field}: not a numeric field of the scenario")
+        validate_scenario(probe)
+    seeds = flight_seeds(base.simulation.seed, runs)
+    rng = np.random.default_rng([base.simulation.seed, 0x5EED])
+    values = np.column_stack([v.draw(rng, runs) for v in variations]) if variations \
+        else np.zeros((runs, 0))
+    overrides = []
+    for i in range(runs):
+        ov = [f"simulation.seed={seeds[i]}"]
+        for j, v in enumerate(variations):
+            current = _lookup(data, v.field)
+            val = int(round(values[i, j])) if isinstance(current, int) and not isinstance(
+                current, bool) else float(values[i, j])
+            ov.append(f"{v.field}={val!r}")
+        overrides.append(ov)
+    return seeds, values, overrides
+
+
+def _lookup(data: Any, dotted: str) -> Any:
+    node = data
+    for k in dotted.split("."):
+        if isinstance(node, list | tuple):
+            try:
+                node = node[int(k)]
+            except (ValueError, IndexError):
+                return None
+        elif isinstance(node, dict) and k in node:
+            node = node[k]
+        else:
+            return None
+    return node
+
+
+def _scalar_metrics(row: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in row.items():
+        if isinstance(v, list | tuple):
+            for i, x in enumerate(v):
+                out[f"{k}_{i}"] = x
+        else:
+            out[k] = v
+    return out
+
+
+def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Mean, std and percentiles of every numeric metric over the flights that did not fail,
+    and the failure count with the reasons."""
+    flat = [_scalar_metrics(r) for r in rows]
+    ok = [r for r in flat if not r.get("failed")]
+    stats: dict[str, Any] = {}
+    keys = [k for k, v in flat[0].items() if isinstance(v, int | float) and not isinstance(v, bool)
+            ] if flat else []
+    for k in keys:
+        a = np.array([r[k] for r in ok if r.get(k) is not None], dtype=float)
+        a = a[np.isfinite(a)]
+        if a.size == 0:
+            continue
+        stats[k] = {"mean": float(a.mean()), "std": float(a.std(ddof=1)) if a.size > 1 else 0.0,
+                    "min": float(a.min()), "max": float(a.max()),
+                    **{f"p{q}": float(np.percentile(a, q)) for q in SUMMARY_PERCENTILES}}
+    reasons: dict[str, int] = {}
+    for r in flat:
+        if r.get("failed"):
+            reasons[str(r.get("failure_reason"))] = reasons.get(str(r.get("failure_reason")), 0) + 1
+    return {"runs": len(rows), "failures": sum(reasons.values()), "failure_reasons": reasons,
+            "metrics": stats}
+
+
+def write_runs_csv(path: Path, seeds: list[int], values: np.ndarray, variations: list[Variation],
+                   rows: list[dict[str, Any]]) -> None:
+    flat = [_scalar_metrics(r) for r in rows]
+    keys = list(flat[0]) if flat else []
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["run", "seed", *[v.field for v in variations], *keys])
+        for i, r in enumerate(flat):
+            w.writerow([i, seeds[i], *[repr(float(x)) for x in values[i]],
+                        *["" if r.get(k) is None else r.get(k) for k in keys]])
+
+
+def write_histograms(path: Path, rows: list[dict[str, Any]]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = ["position_rmse_m", "velocity_estimate_rmse_mps", "thrust_total_variation_N_per_s",
+            "max_tilt_rad"]
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7))
+    ok = [r for r in rows if not r.get("failed")]
+    for ax, k in zip(axes.ravel(), keys, strict=True):
+        a = np.array([r[k] for r in ok if r.get(k) is not None], dtype=float)
+        a = a[np.isfinite(a)]
+        if a.size:
+            ax.hist(a, bins=min(50, max(5, a.size // 5)), color="C0", alpha=0.8)
+            ax.axvline(np.median(a), color="k", ls="--", lw=1, label=f"median {np.median(a):.3g}")
+            ax.legend(fontsize=8)
+        ax.set_xlabel(k)
+        ax.set_ylabel("flights")
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"Monte Carlo: {len(rows)} flights, {len(rows) - len(ok)} failed")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_outputs(folder: Path, base: Scenario, seeds: list[int], values: np.ndarray,
+                  variations: list[Variation], rows: list[dict[str, Any]]) -> None:
+    """runs.csv, summary.json, scenario.toml (the base) and figures/histograms.png in folder."""
+    from quadsmc.results import json_safe
+
+    write_runs_csv(folder / "runs.csv", seeds, values, variations, rows)
+    summary = summarize(rows)
+    summary["variations"] = [{"field": v.field, "distribution": v.kind, "args": list(v.args)}
+                             for v in variations]
+    summary["base_seed"] = base.simulation.seed
+    (folder / "summary.json").write_text(json.dumps(json_safe(summary), indent=2, allow_nan=False)
+                                         + "\n")
+    (folder / "scenario.toml").write_text(base.to_toml())
+    (folder / "figures").mkdir()
+    write_histograms(folder / "figures" / "histograms.png", rows)

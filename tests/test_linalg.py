@@ -1,0 +1,54 @@
+"""The compiled linear-algebra primitives against numpy's, on random matrices."""
+
+import numpy as np
+import pytest
+
+from quadsmc import linalg
+
+
+@pytest.fixture(scope="module")
+def jit():
+    import numba
+
+    linalg.register_overloads()
+
+    @numba.njit
+    def run(A, B, v, S, b3, A3):
+        return (linalg.matmul(A, B), linalg.matmul(A, v), linalg.matmul_nt(A, B),
+                linalg.cholesky(S), linalg.cho_solve(linalg.cholesky(S), B),
+                linalg.solve_lower(linalg.cholesky(S), v), linalg.solve(A3, b3),
+                linalg.solve3(A3, b3), linalg.matmul3(A3, b3))
+    return run
+
+
+def test_compiled_primitives_match_numpy(jit):
+    rng = np.random.default_rng(1)
+    for n in (1, 3, 6, 12):
+        A = rng.normal(size=(n, n))
+        A[rng.random((n, n)) < 0.3] = 0.0  # the zero-skipping paths
+        B = rng.normal(size=(n, n))
+        v = rng.normal(size=n)
+        G = rng.normal(size=(n, n))
+        S = G @ G.T + n * np.eye(n)
+        A3 = rng.normal(size=(3, 3)) + 3 * np.eye(3)
+        b3 = rng.normal(size=3)
+        mm, mv, mnt, L, cs, sl, s, s3, m3 = jit(A, B, v, S, b3, A3)
+        np.testing.assert_allclose(mm, A @ B, atol=1e-12)
+        np.testing.assert_allclose(mv, A @ v, atol=1e-12)
+        np.testing.assert_allclose(mnt, A @ B.T, atol=1e-12)
+        np.testing.assert_allclose(L, np.linalg.cholesky(S), atol=1e-12)
+        np.testing.assert_allclose(cs, np.linalg.solve(S, B), atol=1e-10)
+        np.testing.assert_allclose(sl, np.linalg.solve(np.linalg.cholesky(S), v), atol=1e-10)
+        np.testing.assert_allclose(s, np.linalg.solve(A3, b3), atol=1e-12)
+        np.testing.assert_allclose(s3, np.linalg.solve(A3, b3), atol=1e-12)
+        np.testing.assert_allclose(m3, A3 @ b3, atol=1e-14)
+        # the Python versions are numpy's
+        np.testing.assert_allclose(linalg.solve3(A3, b3), np.linalg.solve(A3, b3), atol=1e-12)
+
+
+def test_compiled_cholesky_refuses_indefinite(jit):
+    S = np.diag([1.0, -1.0, 1.0])
+    with pytest.raises(np.linalg.LinAlgError):
+        jit(np.eye(3), np.eye(3), np.ones(3), S, np.ones(3), np.eye(3))
+    with pytest.raises(np.linalg.LinAlgError):
+        linalg.solve3(np.zeros((3, 3)), np.ones(3))
