@@ -10,14 +10,17 @@ from quadsmc import linalg
 def jit():
     import numba
 
-    linalg.register_overloads()
+    from quadsmc.engine.jit import compiled
+
+    K = compiled()  # registers the overloads; solve3 and matmul3 are compiled kernels
+    solve3, matmul3 = K.solve3, K.matmul3
 
     @numba.njit
     def run(A, B, v, S, b3, A3):
         return (linalg.matmul(A, B), linalg.matmul(A, v), linalg.matmul_nt(A, B),
                 linalg.cholesky(S), linalg.cho_solve(linalg.cholesky(S), B),
                 linalg.solve_lower(linalg.cholesky(S), v), linalg.solve(A3, b3),
-                linalg.solve3(A3, b3), linalg.matmul3(A3, b3))
+                solve3(A3, b3), matmul3(A3, b3))
     return run
 
 
@@ -49,6 +52,6 @@ def test_compiled_primitives_match_numpy(jit):
 def test_compiled_cholesky_refuses_indefinite(jit):
     S = np.diag([1.0, -1.0, 1.0])
     with pytest.raises(np.linalg.LinAlgError):
-        jit(np.eye(3), np.eye(3), np.ones(3), S, np.ones(3), np.eye(3))
+        jit(np.eye(3), np.eye(3), np.ones(3), S, np.ones(3), np.eye(3) * 2)
     with pytest.raises(np.linalg.LinAlgError):
         linalg.solve3(np.zeros((3, 3)), np.ones(3))

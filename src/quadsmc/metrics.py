@@ -10,8 +10,16 @@ import numpy as np
 POS = [0, 2, 4]
 
 
+# Sums use math.fsum (correctly rounded): numpy's reductions can round differently depending
+# on where an array happens to sit in memory, and the same seed must give the same numbers.
+
+
+def _mean(a: np.ndarray) -> float:
+    return math.fsum(a.ravel().tolist()) / a.size if a.size else float("nan")
+
+
 def _rms(a: np.ndarray) -> float:
-    return float(math.sqrt(np.mean(a * a))) if a.size else float("nan")
+    return math.sqrt(_mean(a * a)) if a.size else float("nan")
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
@@ -46,9 +54,9 @@ def flight_metrics(arrays: dict[str, np.ndarray], settle_time: float,
         "position_rmse_xyz_m": [_rms(perr[:, i]) for i in range(3)],
         "yaw_rmse_rad": _rms(yerr),
         "max_tilt_rad": float(np.max(tilt)),
-        "thrust_total_variation_N_per_s": float(np.sum(np.abs(np.diff(u)))) / span,
-        "rotor_saturation_fraction": float(np.mean(arrays["saturated"])),
-        "limit_active_fraction": float(np.mean(arrays["limited"])),
+        "thrust_total_variation_N_per_s": math.fsum(np.abs(np.diff(u)).tolist()) / span,
+        "rotor_saturation_fraction": float(np.count_nonzero(arrays["saturated"])) / t.size,
+        "limit_active_fraction": float(np.count_nonzero(arrays["limited"])) / t.size,
         "max_rotor_speed_radps": float(np.max(arrays["rotor_speeds"])),
         "velocity_estimate_rmse_mps": _rms(np.linalg.norm(E[:, 1:6:2], axis=1)),
         "angle_estimate_rmse_rad": _rms(np.linalg.norm(E[:, 6:12:2], axis=1)),
@@ -65,4 +73,4 @@ def flight_metrics(arrays: dict[str, np.ndarray], settle_time: float,
 def _mean_or_none(a: np.ndarray) -> float | None:
     """Mean of the finite entries; None (JSON null) when there are none, e.g. no covariance."""
     a = a[np.isfinite(a)]
-    return float(np.mean(a)) if a.size else None
+    return _mean(a) if a.size else None

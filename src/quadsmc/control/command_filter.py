@@ -18,8 +18,6 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
-from quadsmc.linalg import matmul
-
 
 def command_filter_matrices(wn: float, zeta: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH discretisation (Ad, Bd) of one channel [c, c_d] with input r over step dt."""
@@ -52,6 +50,7 @@ def command_filter_step(z: np.ndarray, r_theta: float, r_phi: float, Ad: np.ndar
                         Bd: np.ndarray) -> np.ndarray:
     """Advance the filter state by one control step with inputs held (returns a new array)."""
     zn = np.empty(4)
-    zn[0:2] = matmul(Ad, z[0:2]) + Bd * r_theta
-    zn[2:4] = matmul(Ad, z[2:4]) + Bd * r_phi
+    for j, r in ((0, r_theta), (2, r_phi)):  # written out: the same arithmetic compiled or not
+        zn[j] = Ad[0, 0] * z[j] + Ad[0, 1] * z[j + 1] + Bd[0] * r
+        zn[j + 1] = Ad[1, 0] * z[j] + Ad[1, 1] * z[j + 1] + Bd[1] * r
     return zn

@@ -60,8 +60,11 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     Every variation is validated before any flight starts, so a bad one fails the batch at once
     with a ScenarioError naming the field. Rows come back in the order of `overrides`.
     """
+    from quadsmc.engine.jit import compiled
+
     data = base.to_dict()
     scenarios = [validate_scenario(apply_overrides(data, list(ov))) for ov in overrides]
+    compiled()  # make the dispatchers before the threads start
     n = len(scenarios)
     workers = workers or min(os.cpu_count() or 1, max(n, 1))
     rows: list[dict[str, Any] | None] = [None] * n

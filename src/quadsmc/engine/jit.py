@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import threading
 import types
 from functools import cache
 from importlib import import_module
@@ -54,9 +55,11 @@ def cache_dir() -> Path:
     return root / f"numba-{digest.hexdigest()[:16]}"
 
 
+_lock = threading.Lock()
+
+
 @cache
-def compiled() -> types.SimpleNamespace:
-    """All kernels compiled (lazily, on first call of each), as attributes by name."""
+def _compiled_once() -> types.SimpleNamespace:
     import numba
 
     from quadsmc.linalg import register_overloads
@@ -68,6 +71,17 @@ def compiled() -> types.SimpleNamespace:
         return _compile_all(numba)
     finally:
         numba.config.CACHE_DIR = saved
+
+
+def compiled() -> types.SimpleNamespace:
+    """All kernels compiled (lazily, on first call of each), as attributes by name.
+
+    Thread-safe: the dispatchers are made once, under a lock, with numba's cache folder
+    pointed at `cache_dir()` while they are made (two threads racing here once picked up a
+    stale cache from another folder).
+    """
+    with _lock:
+        return _compiled_once()
 
 
 def _compile_all(numba: types.ModuleType) -> types.SimpleNamespace:

@@ -1,0 +1,142 @@
+"""The compiled engine against the Python path, the batch, and Monte Carlo."""
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import quadsmc
+from quadsmc.engine import flight_seeds, simulate_batch, simulate_fast
+from quadsmc.estimation import TrueState
+from quadsmc.scenario import load_scenario
+
+
+def assert_same(a, b, tol=1e-9):
+    assert a.arrays.keys() == b.arrays.keys()
+    for k in a.arrays:
+        x, y = a.arrays[k].astype(float), b.arrays[k].astype(float)
+        assert x.shape == y.shape, k
+        both_nan = np.isnan(x) & np.isnan(y)
+        assert not np.any(np.isnan(x) ^ np.isnan(y)), k
+        err = np.abs(np.where(both_nan, 0.0, x - y))
+        # relative to the magnitude: a failed flight's states grow large before it is stopped
+        assert np.all(err <= tol * np.maximum(1.0, np.abs(np.where(both_nan, 0.0, y)))), k
+    for k, v in b.metrics.items():
+        if isinstance(v, float) or isinstance(v, list):
+            assert a.metrics[k] == pytest.approx(v, rel=1e-9, abs=1e-12, nan_ok=True), k
+        else:
+            assert a.metrics[k] == v, k
+
+
+@pytest.mark.parametrize("estimator", ["ekf", "true_state", "finite_difference"])
+@pytest.mark.parametrize("name", sorted(quadsmc.packaged_scenarios()))
+def test_fast_engine_matches_python_path(name, estimator):
+    sc = load_scenario(name, ["simulation.duration=4.0", f"estimator.kind='{estimator}'"])
+    assert_same(simulate_fast(sc), quadsmc.simulate(sc))
+
+
+def test_fast_engine_matches_with_every_option():
+    # slower control and sensor rates, gating, plant noise, a sampled initial error, position fix
+    sc = load_scenario("lemniscate", [
+        "simulation.duration=3.0", "simulation.control_every=2", "sensors.sample_every=4",
+        "sensors.measured='position'", "estimator.gate_probability=0.99",
+        "estimator.sample_initial_error=true", "controller.switching='sign'",
+        "plant_noise.accel_noise_density=[0.1, 0.1, 0.1, 0.1, 0.1, 0.1]"])
+    fast, slow = simulate_fast(sc), quadsmc.simulate(sc)
+    assert_same(fast, slow)
+    assert slow.metrics["measurements_rejected"] > 0  # gating really ran on both paths
+
+
+def test_user_components_run_on_the_python_path():
+    class DeadReckoning(TrueState):
+        """A user estimator that ignores the sensors: it keeps its initial guess."""
+
+        oracle = False
+
+        def update(self, state, y):
+            return state, None
+
+    class Hold:
+        """A user controller: hover thrust, no torques."""
+
+        def init(self, X_hat):
+            return np.zeros(4)
+
+        def step(self, z, X_hat, ref, p):
+            return np.array([p[0] * p[2], 0.0, 0.0, 0.0]), np.zeros(6), np.zeros((3, 3)), z, False
+
+    sc = load_scenario("hover", ["simulation.duration=3.0", "disturbances=[]"])
+    x0 = np.zeros(12)
+    x0[4] = 1.0
+    r = quadsmc.simulate(sc, controller=Hold(), estimator=DeadReckoning(x0))
+    np.testing.assert_allclose(r.X, np.tile(x0, (r.X.shape[0], 1)), atol=1e-9)  # hover holds
+    np.testing.assert_array_equal(r.X_hat, np.tile(x0, (r.X.shape[0], 1)))
+    from dataclasses import replace
+
+    from quadsmc.engine.single import run_components
+    from quadsmc.sim import build
+
+    with pytest.raises(TypeError, match="built-in"):
+        run_components(replace(build(sc), controller=Hold()), sc)
+
+
+def test_batch_rows_equal_single_flights_in_order():
+    base = load_scenario("paper", ["simulation.duration=2.0", "metrics.settle_time=1.0"])
+    seeds = flight_seeds(7, 4)
+    assert len(set(seeds)) == 4 and seeds == flight_seeds(7, 4)
+    overrides = [[f"simulation.seed={s}", f"vehicle.m={m}"] for s, m in zip(seeds, [0.5, 0.52, 0.55, 0.6],
+                                                                             strict=True)]
+    batch = simulate_batch(base, overrides, record_every=10, workers=2)
+    assert len(batch.rows) == 4 and batch.failures == 0
+    for ov, row, ser in zip(overrides, batch.rows, batch.series, strict=True):
+        single = simulate_fast(load_scenario("paper", ["simulation.duration=2.0",
+                                                       "metrics.settle_time=1.0", *ov]))
+        assert row == single.metrics
+        assert ser["X"].shape == (200, 12)
+        np.testing.assert_array_equal(ser["X"], single.X[::10])
+    assert len({r["position_rmse_m"] for r in batch.rows}) == 4
+
+
+def test_batch_keeps_failures_and_goes_on():
+    base = load_scenario("paper", ["simulation.duration=5.0", "metrics.settle_time=0.5"])
+    batch = simulate_batch(base, [[], ["estimator.kind='finite_difference'"], []])
+    assert [r["failed"] for r in batch.rows] == [False, True, False]
+    assert batch.rows[1]["failure_time_s"] < 5.0 and "envelope" in batch.rows[1]["failure_reason"]
+
+
+def test_montecarlo_cli_writes_and_reproduces(tmp_path):
+    args = [sys.executable, "-m", "quadsmc", "montecarlo", "paper", "--runs", "6",
+            "--set", "simulation.duration=2.0", "--set", "metrics.settle_time=1.0",
+            "--vary", "vehicle.m=uniform(0.45, 0.6)", "--vary", "controller.k.0=choice(0.2, 1.0)"]
+    r1 = subprocess.run([*args, "--out", "a"], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert r1.returncode == 0, r1.stderr
+    r2 = subprocess.run([*args, "--out", "b"], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert r2.returncode == 0, r2.stderr
+    a = (tmp_path / "a" / "runs.csv").read_text()
+    assert a == (tmp_path / "b" / "runs.csv").read_text()
+    rows = list(csv.DictReader(a.splitlines()))
+    assert len(rows) == 6 and all(0.45 <= float(r["vehicle.m"]) <= 0.6 for r in rows)
+    assert {float(r["controller.k.0"]) for r in rows} <= {0.2, 1.0}
+    summary = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert summary["runs"] == 6 and summary["failures"] == 0
+    pr = summary["metrics"]["position_rmse_m"]
+    vals = [float(r["position_rmse_m"]) for r in rows]
+    assert pr["mean"] == pytest.approx(np.mean(vals)) and pr["p50"] == pytest.approx(np.median(vals))
+    assert (tmp_path / "a" / "figures" / "histograms.png").is_file()
+
+
+@pytest.mark.parametrize("vary,msg", [
+    ("vehicle.mass=uniform(1,2)", "not a numeric field"),
+    ("vehicle.m=uniform(2,1)", "a < b"),
+    ("vehicle.m=gauss(1,2)", "DIST must be"),
+    ("vehicle.m=uniform(-2,-1)", "vehicle.m"),
+    ("vehicle.m", "FIELD=DIST"),
+])
+def test_montecarlo_bad_vary(tmp_path, vary, msg):
+    r = subprocess.run([sys.executable, "-m", "quadsmc", "montecarlo", "--runs", "2", "--vary", vary,
+                        "--out", "o"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and msg in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
