@@ -208,30 +208,31 @@ def test_covariance_stays_symmetric_positive_definite_for_1e5_steps():
     assert min_eig > 0.0
 
 
-NEES_OVERRIDES = ["disturbances=[]", "simulation.duration=5.0", "metrics.settle_time=0.0",
+NEES_OVERRIDES = ["disturbances=[]", "metrics.settle_time=0.0",
                   "plant_noise.accel_noise_density=[0.1, 0.1, 0.1, 0.1, 0.1, 0.1]",
                   "estimator.accel_noise_density=[0.1, 0.1, 0.1, 0.1, 0.1, 0.1]",
                   "estimator.sample_initial_error=true"]
 
 
-def _nees_run(seed):
-    return quadsmc.simulate(load_scenario("paper", NEES_OVERRIDES, seed=seed)).nees
-
-
 def test_nees_is_consistent_over_50_monte_carlo_runs():
-    from concurrent.futures import ProcessPoolExecutor
+    # The default scenario (20 s at 1 kHz), its disturbances replaced by process noise that
+    # matches the filter's Q, flown 50 times on the compiled engine (equal to the Python path).
+    from quadsmc.engine import flight_seeds, simulate_batch
 
-    with ProcessPoolExecutor(2) as ex:
-        runs = np.array(list(ex.map(_nees_run, range(50))))
+    base = load_scenario("paper", NEES_OVERRIDES)
+    assert base.simulation.duration == 20.0
+    batch = simulate_batch(base, [[f"simulation.seed={s}"] for s in flight_seeds(0, 50)],
+                           record_every=1, series_keys=("nees",))
+    runs = np.array([s["nees"] for s in batch.series])
+    assert runs.shape == (50, 20000)
     avg = runs.mean(axis=0)  # average over runs at each step: chi2(50 * 12) / 50 if consistent
     lo, hi = chi2.ppf([0.025, 0.975], 50 * 12) / 50
     assert lo <= avg.mean() <= hi
     assert np.mean((avg >= lo) & (avg <= hi)) > 0.9
     # and a mismatched filter (Q ten times too small) is caught by the same statistic
-    bad = quadsmc.simulate(load_scenario("paper", [*NEES_OVERRIDES,
-                                                   "estimator.accel_noise_density=[0.01, 0.01, 0.01, "
-                                                   "0.01, 0.01, 0.01]"], seed=0)).nees
-    assert bad.mean() > 2 * hi
+    bad = simulate_batch(base, [["estimator.accel_noise_density=[0.01, 0.01, 0.01, 0.01, 0.01, 0.01]",
+                                 "simulation.duration=5.0"]])
+    assert bad.rows[0]["nees_mean"] > 2 * hi
 
 
 def test_default_scenario_with_ekf_meets_the_targets():

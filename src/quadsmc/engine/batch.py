@@ -44,18 +44,23 @@ def flight_seeds(base_seed: int, n: int) -> list[int]:
             for s in np.random.SeedSequence(base_seed).spawn(n)]
 
 
-def _fly(scenario: Scenario, record_every: int) -> tuple[dict[str, Any], dict[str, np.ndarray] | None]:
+def _fly(scenario: Scenario, record_every: int, keys: Sequence[str] | None
+         ) -> tuple[dict[str, Any], dict[str, np.ndarray] | None]:
     result = run_components(build(scenario), scenario)
     series = None
     if record_every > 0:
-        series = {k: v[::record_every].copy() for k, v in result.arrays.items()}
+        series = {k: v[::record_every].copy() for k, v in result.arrays.items()
+                  if keys is None or k in keys}
     return result.metrics, series
 
 
 def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_every: int = 0,
-                   workers: int | None = None,
-                   progress: Callable[[int, int], None] | None = None) -> BatchResult:
+                   workers: int | None = None, progress: Callable[[int, int], None] | None = None,
+                   series_keys: Sequence[str] | None = None) -> BatchResult:
     """Fly len(overrides) variations of `base` (each a list of 'key=value' overrides).
+
+    record_every > 0 keeps every record_every-th row of the time series (of `series_keys`
+    only, if given: e.g. ("t", "nees")); 0 keeps metrics only.
 
     Every variation is validated before any flight starts, so a bad one fails the batch at once
     with a ScenarioError naming the field. Rows come back in the order of `overrides`.
@@ -71,7 +76,8 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     series: list[dict[str, np.ndarray] | None] = [None] * n
     done = 0
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(_fly, sc, record_every): i for i, sc in enumerate(scenarios)}
+        futures = {pool.submit(_fly, sc, record_every, series_keys): i
+                   for i, sc in enumerate(scenarios)}
         for fut in as_completed(futures):
             i = futures[fut]
             rows[i], series[i] = fut.result()
