@@ -177,6 +177,22 @@ def inertia_matrix(eta: np.ndarray, p: np.ndarray) -> np.ndarray:
     return J
 
 
+def euler_rate_terms(eta: np.ndarray, etad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Body rates Omega = W(eta) etad and Wdot(eta, etad) etad, in closed form (eta = (psi, theta, phi))."""
+    st, ct = math.sin(eta[1]), math.cos(eta[1])
+    sp, cp = math.sin(eta[2]), math.cos(eta[2])
+    psd, thd, phd = etad[0], etad[1], etad[2]
+    om = np.empty(3)
+    om[0] = -st * psd + phd
+    om[1] = ct * sp * psd + cp * thd
+    om[2] = ct * cp * psd - sp * thd
+    a = np.empty(3)
+    a[0] = -ct * thd * psd
+    a[1] = (-st * sp * thd + ct * cp * phd) * psd - sp * phd * thd
+    a[2] = (-st * cp * thd - ct * sp * phd) * psd - cp * phd * thd
+    return om, a
+
+
 def coriolis_vector(eta: np.ndarray, etad: np.ndarray, p: np.ndarray) -> np.ndarray:
     """C(eta, etad) etad of eq. 8, in closed form.
 
@@ -187,20 +203,13 @@ def coriolis_vector(eta: np.ndarray, etad: np.ndarray, p: np.ndarray) -> np.ndar
     """
     st, ct = math.sin(eta[1]), math.cos(eta[1])
     sp, cp = math.sin(eta[2]), math.cos(eta[2])
-    psd, thd, phd = etad[0], etad[1], etad[2]
     Ix, Iy, Iz = p[P_IXX], p[P_IYY], p[P_IZZ]
-    # body rates Omega = W etad
-    wx = -st * psd + phd
-    wy = ct * sp * psd + cp * thd
-    wz = ct * cp * psd - sp * thd
-    # Wdot etad
-    ax = -ct * thd * psd
-    ay = (-st * sp * thd + ct * cp * phd) * psd - sp * phd * thd
-    az = (-st * cp * thd - ct * sp * phd) * psd - cp * phd * thd
+    om, a = euler_rate_terms(eta, etad)
+    wx, wy, wz = om[0], om[1], om[2]
     # b = I Wdot etad + Omega x I Omega
-    bx = Ix * ax + (Iz - Iy) * wy * wz
-    by = Iy * ay + (Ix - Iz) * wz * wx
-    bz = Iz * az + (Iy - Ix) * wx * wy
+    bx = Ix * a[0] + (Iz - Iy) * wy * wz
+    by = Iy * a[1] + (Ix - Iz) * wz * wx
+    bz = Iz * a[2] + (Iy - Ix) * wx * wy
     c = np.empty(3)
     c[0] = -st * bx + ct * sp * by + ct * cp * bz
     c[1] = cp * by - sp * bz

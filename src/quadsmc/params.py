@@ -18,9 +18,12 @@ import math
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-# Indices into the flat parameter vector.
+# Indices into the flat parameter vector. The first nine describe the vehicle as the paper
+# model, the controller and the EKF know it; the rest only the rigid-body plant uses.
 P_M, P_L, P_G, P_IXX, P_IYY, P_IZZ, P_B, P_D, P_WMAX = range(9)
+P_TAU_M, P_JR, P_KT, P_KR = range(9, 13)
 N_PARAMS = 9
+N_PLANT_PARAMS = 13
 
 
 class QuadParams(BaseModel):
