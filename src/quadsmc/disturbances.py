@@ -30,6 +30,21 @@ Vec3 = tuple[float, float, float]
 
 def disturbance(t: float, table: np.ndarray, p: np.ndarray) -> np.ndarray:
     """Sum of the table's disturbances at time t, as generalised accelerations (6,)."""
+    return wrench_to_accel(disturbance_wrench(t, table), p)
+
+
+def wrench_to_accel(wrench: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(force [N], generalised torque [N m]) -> the generalised acceleration D of model.f."""
+    D = np.empty(6)
+    D[0:3] = wrench[0:3] / p[P_M]
+    D[3] = wrench[3] / p[P_IZZ]
+    D[4] = wrench[4] / p[P_IYY]
+    D[5] = wrench[5] / p[P_IXX]
+    return D
+
+
+def disturbance_wrench(t: float, table: np.ndarray) -> np.ndarray:
+    """Sum of the table's disturbances at time t: (force x, y, z [N], torque psi, theta, phi [N m])."""
     wrench = np.zeros(6)
     for r in range(table.shape[0]):
         kind = int(table[r, COL_KIND])
@@ -43,12 +58,7 @@ def disturbance(t: float, table: np.ndarray, p: np.ndarray) -> np.ndarray:
         else:
             s = 0.5 * (1.0 - math.cos(2.0 * math.pi * (t - t0) / T)) if t0 <= t <= t0 + T else 0.0
         wrench += s * table[r, COL_FORCE:COL_FORCE + 6]
-    D = np.empty(6)
-    D[0:3] = wrench[0:3] / p[P_M]
-    D[3] = wrench[3] / p[P_IZZ]
-    D[4] = wrench[4] / p[P_IYY]
-    D[5] = wrench[5] / p[P_IXX]
-    return D
+    return wrench
 
 
 class _Dist(BaseModel):

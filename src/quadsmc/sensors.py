@@ -47,6 +47,23 @@ class NoiseStd(BaseModel):
         return s
 
 
+class Faults(BaseModel):
+    """Sensor faults, drawn from the scenario seed and applied to the measurements."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    outlier_fraction: float = Field(0.0, ge=0.0, le=1.0,
+                                    description="fraction of samples whose position is off by an outlier")
+    outlier_magnitude: float = Field(1.0, ge=0.0, le=1e4,
+                                     description="outlier size: a random direction, this long [m]")
+    dropout_fraction: float = Field(0.0, ge=0.0, le=1.0,
+                                    description="fraction of samples lost entirely (NaN)")
+    bias: tuple[float, ...] = Field((0.0,) * 12, min_length=12, max_length=12,
+                                    description="constant bias per state, eq. 12 order [SI]")
+    position_every: int = Field(1, ge=1, le=100000,
+                                description="position entries arrive every k-th sample only (lower rate)")
+
+
 class Sensors(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
@@ -55,6 +72,7 @@ class Sensors(BaseModel):
     noise: NoiseStd = Field(default_factory=NoiseStd, description="injected noise std per channel")
     sample_every: int = Field(1, ge=1, le=100000,
                               description="sensor period in plant steps (a multiple of control_every)")
+    faults: Faults = Field(default_factory=Faults, description="outliers, dropouts, bias, lower rates")
 
     @property
     def indices(self) -> np.ndarray:
@@ -63,6 +81,28 @@ class Sensors(BaseModel):
     def std(self) -> np.ndarray:
         """Injected noise std of each measured entry."""
         return self.noise.state_std()[self.indices]
+
+
+def measurement_errors(sensors: Sensors, n_samples: int, rng: np.random.Generator,
+                       fault_rng: np.random.Generator) -> np.ndarray:
+    """All that is added to the measured states, one row per sample: Gaussian noise, bias,
+    outliers, and NaN for dropouts and for position entries between their (lower-rate) samples."""
+    idx = sensors.indices
+    err = rng.standard_normal((n_samples, idx.size)) * sensors.std()
+    fl = sensors.faults
+    err += np.asarray(fl.bias)[idx]
+    pos = np.array([j for j, i in enumerate(idx) if i in (0, 2, 4)], dtype=np.int64)
+    if fl.outlier_fraction > 0.0 and pos.size:
+        hit = fault_rng.random(n_samples) < fl.outlier_fraction
+        d = fault_rng.standard_normal((n_samples, pos.size))
+        d *= fl.outlier_magnitude / np.linalg.norm(d, axis=1, keepdims=True)
+        err[np.ix_(hit, pos)] += d[hit]
+    if fl.dropout_fraction > 0.0:
+        err[fault_rng.random(n_samples) < fl.dropout_fraction] = np.nan
+    if fl.position_every > 1 and pos.size:
+        late = (np.arange(n_samples) % fl.position_every) != 0
+        err[np.ix_(late, pos)] = np.nan
+    return err
 
 
 def selection_matrix(indices: np.ndarray) -> np.ndarray:

@@ -23,16 +23,18 @@ from typing import Any
 import numpy as np
 
 from quadsmc.control.smc import SMCController
-from quadsmc.disturbances import disturbance, encode_table
+from quadsmc.disturbances import encode_table
 from quadsmc.envelope import FAIL_NONE, envelope_violation, failure_message
 from quadsmc.estimation.quadrotor import FiniteDifference, QuadrotorEKF, TrueState, nees
 from quadsmc.metrics import flight_metrics
 from quadsmc.mixer import mix, unmix
-from quadsmc.model import N_STATE, rk4_step
+from quadsmc.model import N_STATE
+from quadsmc.plant import PLANT_CODES, plant_step
 from quadsmc.references import reference
 from quadsmc.results import Result
 from quadsmc.scenario import Scenario
-from quadsmc.sensors import measure
+from quadsmc.sensors import measure, measurement_errors
+from quadsmc.wind import filter_series, wind_series
 
 ProgressFn = Callable[[int, int], None]
 
@@ -56,8 +58,11 @@ class Components:
     sample_every: int
     n_steps: int
     sensor_idx: np.ndarray
-    sensor_noise: np.ndarray  # (samples, ny), pre-drawn
+    sensor_noise: np.ndarray  # (samples, ny), pre-drawn: noise, bias, outliers, NaN = missing
     plant_noise: np.ndarray | None  # (n_steps, 12) or None
+    plant_kind: int
+    pp: np.ndarray  # the true plant's parameters (model error: may differ from p)
+    wind: np.ndarray  # (n_steps, 3) world-frame wind velocity, or (0, 3) without wind
 
 
 def _pair_noise(rng: np.random.Generator, density: np.ndarray, h: float, n: int) -> np.ndarray:
@@ -83,11 +88,13 @@ def make_estimator(scenario: Scenario, p: np.ndarray, x0_hat: np.ndarray) -> Any
     return FiniteDifference(sens.indices, sim.dt * sens.sample_every, x0_hat)
 
 
-def build(scenario: Scenario) -> Components:
+def build(scenario: Scenario, filter_run: Callable | None = None) -> Components:
     """Encode a scenario into flat arrays and configured components, and make its random draws.
 
-    Three independent streams are spawned from simulation.seed: sensor noise, plant noise and
-    the initial estimation error, so changing one setting does not reshuffle the others.
+    Five independent streams are spawned from simulation.seed: sensor noise, plant noise, the
+    initial estimation error, turbulence and sensor faults, so changing one setting does not
+    reshuffle the others. `filter_run` is the turbulence filter recursion (the engine passes
+    its compiled twin; the numbers are the same).
     """
     sim, c, ini = scenario.simulation, scenario.controller, scenario.initial
     p = scenario.vehicle.vector()
@@ -95,16 +102,18 @@ def build(scenario: Scenario) -> Components:
     yk, yp = scenario.reference.yaw.encode()
     ctrl = SMCController(c.k, c.q, c.lambda_, c.switching, c.boundary_layer, c.max_tilt, c.az_min,
                          c.cos_min, scenario.vehicle.max_thrust, c.filter_wn, c.filter_zeta,
-                         sim.dt * sim.control_every)
+                         sim.dt * sim.control_every, c.yaw_compensation)
     X0 = np.zeros(N_STATE)
     X0[0:6:2], X0[1:6:2] = ini.position, ini.velocity
     X0[6:12:2], X0[7:12:2] = ini.attitude, ini.rates
     n_steps = scenario.n_steps
-    rng_sensor, rng_plant, rng_init = (np.random.default_rng(s) for s in
-                                       np.random.SeedSequence(sim.seed).spawn(3))
+    rng_sensor, rng_plant, rng_init, rng_wind, rng_fault = (
+        np.random.default_rng(s) for s in np.random.SeedSequence(sim.seed).spawn(5))
     sens = scenario.sensors
     n_samples = -(-n_steps // sens.sample_every)
-    sensor_noise = rng_sensor.standard_normal((n_samples, sens.indices.size)) * sens.std()
+    sensor_noise = measurement_errors(sens, n_samples, rng_sensor, rng_fault)
+    wind = (wind_series(scenario.wind, n_steps, sim.dt, rng_wind, filter_run or filter_series)
+            if scenario.wind.active else np.zeros((0, 3)))
     density = np.array(scenario.plant_noise.accel_noise_density)
     plant_noise = _pair_noise(rng_plant, density, sim.dt, n_steps) if density.any() else None
     est = scenario.estimator
@@ -114,7 +123,8 @@ def build(scenario: Scenario) -> Components:
     estimator = make_estimator(scenario, p, x0_hat)
     return Components(p, pk, pp, yk, yp, encode_table(scenario.disturbances), ctrl, estimator, X0,
                       x0_hat, sim.dt, sim.control_every, sens.sample_every, n_steps, sens.indices,
-                      sensor_noise, plant_noise)
+                      sensor_noise, plant_noise, PLANT_CODES[scenario.plant.kind],
+                      scenario.plant.vector(scenario.vehicle), wind)
 
 
 def new_records(N: int, ny: int, dt: float) -> dict[str, np.ndarray]:
@@ -158,6 +168,9 @@ def simulate(scenario: Scenario, progress: ProgressFn | None = None, controller:
     rec = new_records(N, cp.sensor_idx.size, dt)
     ctrl, est = cp.controller, cp.estimator
     X = cp.X0.copy()
+    s_plant = np.zeros(16)
+    s_plant[0:12] = X
+    no_wind = np.zeros(3)
     est_state = est.init()
     X_hat = X.copy() if est.oracle else est.estimate(est_state)
     z = ctrl.init(X_hat)
@@ -199,17 +212,19 @@ def simulate(scenario: Scenario, progress: ProgressFn | None = None, controller:
                 U_est = unmix(w, X_hat, p)  # what the rotors give, as far as the vehicle knows
                 ref_row[0:6:2], ref_row[1:6:2] = R[0:3, 0], R[0:3, 1]
                 ref_row[6:12:2], ref_row[7:12:2] = att[:, 0], att[:, 1]
-            D = disturbance(t, cp.dist_table, p)
-            U = unmix(w, X, p)
+            if n == 0:
+                s_plant[12:16] = w  # rotors start at their first command
+            s_now, s_plant, U, D = plant_step(cp.plant_kind, s_plant, w, cp.pp, t, cp.dist_table,
+                                              cp.wind[n] if cp.wind.shape[0] else no_wind, dt)
             rec["X"][n], rec["X_hat"][n], rec["reference"][n] = X, X_hat, ref_row
-            rec["U_cmd"][n], rec["U"][n], rec["rotor_speeds"][n] = U_cmd, U, w
+            rec["U_cmd"][n], rec["U"][n], rec["rotor_speeds"][n] = U_cmd, U, s_now[12:16]
             rec["S"][n], rec["disturbance"][n] = S, D
             rec["saturated"][n], rec["limited"][n] = sat, lim
             if P is not None:
                 rec["P_diag"][n] = np.diag(P)
-            X = rk4_step(X, U, p, D, dt)
             if cp.plant_noise is not None:
-                X = X + cp.plant_noise[n]
+                s_plant[0:12] += cp.plant_noise[n]
+            X = s_plant[0:12].copy()
             if progress is not None and (n + 1) % 500 == 0:
                 now = time.perf_counter()
                 if now - last_report > 0.1:

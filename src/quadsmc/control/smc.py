@@ -13,7 +13,9 @@ xdd_9d); eq. 32 is exact with the actual roll: theta_d = atan(-(a_x / (a_z + g))
 
 Gains are 6-vectors in channel order (x, y, z, psi, theta, phi). The paper's sw is sign(),
 which chatters; sat (boundary layer of half-width `width`) and tanh(S / width) are offered.
-Singularities are bounded by `limits` = [max_tilt, az_min, cos_min, u_max]:
+With limits[4] = 1 (yaw compensation) a_x, a_y are first rotated into the yaw frame,
+(a_x, a_y) <- Rz(-psi_hat) (a_x, a_y), for plants whose thrust direction turns with yaw (eq. 3
+assumes it does not). Singularities are bounded by `limits` = [max_tilt, az_min, cos_min, u_max, .]:
   a_z + g is floored at az_min > 0 (no negative or zero thrust demand),
   cos(theta) cos(phi) is floored at cos_min in the thrust division,
   theta_d and phi_d are clipped to +-max_tilt, and u to [0, u_max].
@@ -36,7 +38,7 @@ from quadsmc.params import P_G, P_M
 SW_SIGN, SW_SAT, SW_TANH = 0, 1, 2
 SWITCHING_CODES = {"sign": SW_SIGN, "sat": SW_SAT, "tanh": SW_TANH}
 
-LIM_MAX_TILT, LIM_AZ_MIN, LIM_COS_MIN, LIM_U_MAX = range(4)
+LIM_MAX_TILT, LIM_AZ_MIN, LIM_COS_MIN, LIM_U_MAX, LIM_YAW_COMP = range(5)
 
 
 def switch(S: float, kind: int, width: float) -> float:
@@ -86,8 +88,12 @@ def position_law(X: np.ndarray, ref: np.ndarray, k: np.ndarray, q: np.ndarray, l
     phi = X[10]
     theta = X[8]
     max_tilt = limits[LIM_MAX_TILT]
-    theta_d = math.atan(-(a[0] / azg) * math.cos(phi))
-    phi_d = math.atan(a[1] / azg)
+    ax, ay = a[0], a[1]
+    if limits.size > LIM_YAW_COMP and limits[LIM_YAW_COMP] > 0.0:
+        cs, sn = math.cos(X[6]), math.sin(X[6])
+        ax, ay = cs * ax + sn * ay, -sn * ax + cs * ay
+    theta_d = math.atan(-(ax / azg) * math.cos(phi))
+    phi_d = math.atan(ay / azg)
     if abs(theta_d) > max_tilt:
         theta_d = math.copysign(max_tilt, theta_d)
         limited = True
@@ -153,13 +159,13 @@ class SMCController:
     def __init__(self, k: np.ndarray, q: np.ndarray, lam: np.ndarray, switching: str = "sat",
                  width: float = 0.05, max_tilt: float = 0.6, az_min: float = 1.0,
                  cos_min: float = 0.5, u_max: float = math.inf, filter_wn: float = 40.0,
-                 filter_zeta: float = 1.0, dt: float = 1e-3) -> None:
+                 filter_zeta: float = 1.0, dt: float = 1e-3, yaw_compensation: bool = False) -> None:
         self.k, self.q, self.lam = (np.array(v, dtype=float).reshape(6) for v in (k, q, lam))
         if switching not in SWITCHING_CODES:
             raise ValueError(f"switching: must be one of {sorted(SWITCHING_CODES)}, got {switching!r}")
         self.kind = SWITCHING_CODES[switching]
         self.width = float(width)
-        self.limits = np.array([max_tilt, az_min, cos_min, u_max], dtype=float)
+        self.limits = np.array([max_tilt, az_min, cos_min, u_max, float(yaw_compensation)])
         self.wn, self.zeta = float(filter_wn), float(filter_zeta)
         self.Ad, self.Bd = command_filter_matrices(self.wn, self.zeta, dt)
 

@@ -46,7 +46,9 @@ def flight_seeds(base_seed: int, n: int) -> list[int]:
 
 def _fly(scenario: Scenario, record_every: int, keys: Sequence[str] | None
          ) -> tuple[dict[str, Any], dict[str, np.ndarray] | None]:
-    result = run_components(build(scenario), scenario)
+    from quadsmc.engine.jit import compiled
+
+    result = run_components(build(scenario, compiled().filter_series), scenario)
     series = None
     if record_every > 0:
         series = {k: v[::record_every].copy() for k, v in result.arrays.items()

@@ -4,7 +4,7 @@ Same order of operations as `sim.simulate` (which is the reference and the path 
 components): at a control step, EKF predict with the previous input, then the sensor update if
 a sample is due, then the controller on X_hat, the mixer, and the input the rotors give as the
 estimator believes it; every plant step, the disturbance, the input the held rotor speeds give
-at the true state, one RK4 step and the injected process noise. The envelope is checked at the
+at the true state, one plant step (plant.py) and the injected process noise. The envelope is checked at the
 start of each step after the first.
 """
 
@@ -13,13 +13,13 @@ from __future__ import annotations
 import numpy as np
 
 from quadsmc.control.smc import controller_step
-from quadsmc.disturbances import disturbance
 from quadsmc.envelope import FAIL_NONE, envelope_violation
 from quadsmc.estimation.ekf import covariance_predict, ekf_update
 from quadsmc.estimation.quadrotor import finite_difference_update, nees
 from quadsmc.linalg import matmul
 from quadsmc.mixer import mix, unmix
 from quadsmc.model import rk4_step, rk4_step_jacobian
+from quadsmc.plant import plant_step
 from quadsmc.references import reference
 from quadsmc.sensors import measure
 
@@ -30,12 +30,17 @@ def run_flight(p, pos_kind, pos_prm, yaw_kind, yaw_prm, dist_table,
                k, q, lam, sw_kind, width, limits, wn, zeta, Ad, Bd,
                est_kind, sensor_idx, C, R, Q, gates, x0_hat, P0, sensor_dt,
                sensor_noise, plant_noise, X0, dt, every, sample_every, n_steps, env_tilt, env_err,
+               plant_kind, pp, wind,
                o_X, o_Xh, o_ref, o_Ucmd, o_U, o_w, o_S, o_D, o_sat, o_lim, o_y, o_innov, o_nis, o_rej,
                o_Pd, o_nees, status):  # noqa: ANN001, ANN201 (typed by numba from the call)
     """Fly n_steps; fill the o_* rows; status = [rows written, failure code]."""
     zero6 = np.zeros(6)
     dt_c = dt * every
     X = X0.copy()
+    s_plant = np.zeros(16)
+    s_plant[0:12] = X
+    no_wind = np.zeros(3)
+    has_wind = wind.shape[0] > 0
     xh = x0_hat.copy()
     P = P0.copy()
     last = np.full(sensor_idx.size, np.nan)
@@ -91,14 +96,16 @@ def run_flight(p, pos_kind, pos_prm, yaw_kind, yaw_prm, dist_table,
                 ref_row[2 * i + 1] = Rf[i, 1]
                 ref_row[6 + 2 * i] = att[i, 0]
                 ref_row[7 + 2 * i] = att[i, 1]
-        D = disturbance(t, dist_table, p)
-        U = unmix(w, X, p)
+        if n == 0:
+            s_plant[12:16] = w
+        s_now, s_plant, U, D = plant_step(plant_kind, s_plant, w, pp, t, dist_table,
+                                          wind[n] if has_wind else no_wind, dt)
         o_X[n] = X
         o_Xh[n] = X_hat
         o_ref[n] = ref_row
         o_Ucmd[n] = U_cmd
         o_U[n] = U
-        o_w[n] = w
+        o_w[n] = s_now[12:16]
         o_S[n] = S
         o_D[n] = D
         o_sat[n] = sat
@@ -106,7 +113,8 @@ def run_flight(p, pos_kind, pos_prm, yaw_kind, yaw_prm, dist_table,
         if est_kind == EST_EKF:
             for i in range(12):
                 o_Pd[n, i] = P[i, i]
-        X = rk4_step(X, U, p, D, dt)
         if has_noise:
-            X = X + plant_noise[n]
+            for i in range(12):
+                s_plant[i] += plant_noise[n, i]
+        X = s_plant[0:12].copy()
         status[0] = n + 1

@@ -49,7 +49,7 @@ def run_components(cp: Components, scenario: Scenario) -> Result:
                  ctrl.k, ctrl.q, ctrl.lam, ctrl.kind, ctrl.width, ctrl.limits, ctrl.wn, ctrl.zeta,
                  ctrl.Ad, ctrl.Bd, est_kind, cp.sensor_idx, C, R, Q, gates, cp.x0_hat, P0, sensor_dt,
                  cp.sensor_noise, plant_noise, cp.X0, cp.dt, cp.control_every, cp.sample_every, N,
-                 sim.envelope_tilt, sim.envelope_error,
+                 sim.envelope_tilt, sim.envelope_error, cp.plant_kind, cp.pp, cp.wind,
                  rec["X"], rec["X_hat"], rec["reference"], rec["U_cmd"], rec["U"], rec["rotor_speeds"],
                  rec["S"], rec["disturbance"], rec["saturated"], rec["limited"], rec["y"],
                  rec["innovation"], rec["nis"], rec["rejected"], rec["P_diag"], rec["nees"], status)
@@ -67,7 +67,7 @@ def run_components(cp: Components, scenario: Scenario) -> Result:
 
 def simulate_fast(scenario: Scenario) -> Result:
     """`quadsmc.simulate` on the compiled engine (built-in components)."""
-    return run_components(build(scenario), scenario)
+    return run_components(build(scenario, compiled().filter_series), scenario)
 
 
 def warm_up() -> float:
