@@ -171,6 +171,7 @@ def test_gating_rejects_outliers_and_keeps_the_prior():
     ("P0 not PD", {"P0": np.zeros((2, 2))}, "P0: must be positive-definite"),
     ("x0 column", {"x0": np.zeros((2, 1))}, "x0: expected a 1-D array"),
     ("gate", {"gate_probability": 1.5}, "gate_probability"),
+    ("gate0", {"gate_probability": 0.0}, "gate_probability"),
 ])
 def test_bad_construction_is_named(what, kwargs, match):
     base = dict(f=lambda x, u: x, F=lambda x, u: np.eye(2), h=lambda x: x, H=lambda x: np.eye(2),

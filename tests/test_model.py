@@ -132,3 +132,15 @@ def test_torque_free_rotation_conserves_energy(p):
     assert abs(e1 - e0) / e0 < 1e-8
     w = euler_rate_matrix(s[:3]) @ s[3:]
     assert abs(0.5 * np.sum(np.array([p[3], p[4], p[5]]) * w * w) - e1) < 1e-12
+
+
+def test_rk4_jacobian_wrt_disturbance(p, rng):
+    from quadsmc.model import rk4_step_jacobian_D
+
+    h = 0.01
+    for _ in range(5):
+        X = random_state(rng)
+        U = np.array([rng.uniform(0, 12), *rng.normal(size=3)])
+        D = rng.normal(size=6)
+        J = central_jacobian(lambda d, X=X, U=U: rk4_step(X, U, p, d, h), D)
+        np.testing.assert_allclose(rk4_step_jacobian_D(X, U, p, D, h), J, atol=1e-9)

@@ -122,7 +122,7 @@ def test_run_writes_results_and_scenario_reproduces(tmp_path):
     assert r2.returncode == 0, r2.stderr
     npz2 = np.load(tmp_path / "b" / "timeseries.npz")
     for k in npz.files:
-        assert np.array_equal(npz[k], npz2[k]), k
+        assert np.array_equal(npz[k], npz2[k], equal_nan=True), k
     assert json.loads((tmp_path / "b" / "metrics.json").read_text()) == m
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b"]  # no temporary leftovers
 

@@ -68,7 +68,7 @@ def test_same_seed_same_numbers_and_slower_controller():
     a = quadsmc.simulate(load_scenario("paper", ["simulation.duration=3.0"]))
     b = quadsmc.simulate(load_scenario("paper", ["simulation.duration=3.0"]))
     for k in a.arrays:
-        assert np.array_equal(a.arrays[k], b.arrays[k])
+        assert np.array_equal(a.arrays[k], b.arrays[k], equal_nan=True), k
     c = quadsmc.simulate(load_scenario("paper", ["simulation.duration=6.0",
                                                   "simulation.control_every=4",
                                                   "sensors.sample_every=4"]))

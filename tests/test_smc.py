@@ -22,7 +22,7 @@ from quadsmc.control import (
 from quadsmc.model import f
 from quadsmc.params import P_G, P_M
 
-LIMITS = np.array([1.4, 0.01, 0.01, 1e9])  # wide: test the laws, not the bounds
+LIMITS = np.array([1.4, 0.01, 0.01, 1e9, 0.0])  # wide: test the laws, not the bounds
 ZERO = np.zeros(6)
 
 
@@ -53,16 +53,16 @@ def test_position_law_gives_the_reaching_law(p, rng, kind):
         X = random_state(rng, tilt=0.3) * np.r_[[1] * 6, [1] * 6]
         X[1:6:2] *= 0.5  # moderate speeds keep a_z + g > 0
         ref = rng.normal(scale=0.5, size=(4, 5))
-        u, th_d, ph_d, S, a, limited = position_law(X, ref, k, q, lam, kind, width, LIMITS, p)
+        u, th_d, ph_d, S, a, limited = position_law(X, ref, k, q, lam, kind, width, LIMITS, p, ZERO)
         if limited:  # a bound is active: the inversion is deliberately not exact there
             continue
         checked += 1
         # put the vehicle on the commanded attitude; the inversion must then be exact.
         # phi_d does not depend on the attitude, theta_d depends on the actual roll (eq. 32).
         X[10] = ph_d
-        _, th_d, *_ = position_law(X, ref, k, q, lam, kind, width, LIMITS, p)
+        _, th_d, *_ = position_law(X, ref, k, q, lam, kind, width, LIMITS, p, ZERO)
         X[8] = th_d
-        u, th_d2, ph_d2, S, a, _ = position_law(X, ref, k, q, lam, kind, width, LIMITS, p)
+        u, th_d2, ph_d2, S, a, _ = position_law(X, ref, k, q, lam, kind, width, LIMITS, p, ZERO)
         assert th_d2 == th_d and ph_d2 == ph_d
         Xd = f(X, np.array([u, 0, 0, 0]), p, ZERO)
         for ch in range(3):
@@ -86,15 +86,15 @@ def test_desired_angles_invert_eq14(p):
     ref = np.zeros((4, 5))
     ref[0:3, 2] = a  # on the reference with zero error: a equals the reference acceleration
     k = np.zeros(6)
-    u, th, ph, S, acmd, _ = position_law(X, ref, k, k, np.ones(6), SW_SAT, 1.0, LIMITS, p)
+    u, th, ph, S, acmd, _ = position_law(X, ref, k, k, np.ones(6), SW_SAT, 1.0, LIMITS, p, ZERO)
     np.testing.assert_allclose(acmd, a, atol=1e-15)
     assert ph == pytest.approx(math.atan(a[1] / (a[2] + g)))
     assert th == pytest.approx(math.atan(-a[0] / (a[2] + g)))  # cos(phi) = 1 at phi = 0
     X[10] = ph
-    _, th, *_ = position_law(X, ref, k, k, np.ones(6), SW_SAT, 1.0, LIMITS, p)
+    _, th, *_ = position_law(X, ref, k, k, np.ones(6), SW_SAT, 1.0, LIMITS, p, ZERO)
     assert th == pytest.approx(math.atan(-a[0] / (a[2] + g) * math.cos(ph)))
     X[8] = th
-    u, *_ = position_law(X, ref, k, k, np.ones(6), SW_SAT, 1.0, LIMITS, p)
+    u, *_ = position_law(X, ref, k, k, np.ones(6), SW_SAT, 1.0, LIMITS, p, ZERO)
     Xd = f(X, np.array([u, 0, 0, 0]), p, ZERO)
     np.testing.assert_allclose(Xd[[1, 3, 5]], a, atol=1e-12)
     # eq. 32 with the actual roll, as corrected: -u sin(theta) / m = a_x exactly
@@ -107,7 +107,7 @@ def test_attitude_law_gives_the_reaching_law(p, rng, kind):
         k, q, lam = gains(rng)
         X = random_state(rng)
         ref = rng.normal(size=(3, 3))
-        tau, S = attitude_law(X, ref, k, q, lam, kind, 0.2)
+        tau, S = attitude_law(X, ref, k, q, lam, kind, 0.2, ZERO)
         Xd = f(X, np.array([5.0, *tau]), p, ZERO)
         for j in range(3):
             i = 3 + j
@@ -126,7 +126,7 @@ def test_theta_channel_uses_its_own_surface_and_phi_its_own_reference(p):
     ref = np.zeros((3, 3))
     ref[1, 2], ref[2, 2] = 5.0, -2.0  # thetadd_d, phidd_d
     k = np.zeros(6)
-    tau, S = attitude_law(X, ref, k, np.ones(6), np.ones(6), SW_SAT, 1.0)
+    tau, S = attitude_law(X, ref, k, np.ones(6), np.ones(6), SW_SAT, 1.0, ZERO)
     assert S[0] == 0.0 and S[1] == pytest.approx(0.1)
     assert tau[0] == 0.0
     assert tau[1] == pytest.approx(5.0 - 0.1)
@@ -135,17 +135,17 @@ def test_theta_channel_uses_its_own_surface_and_phi_its_own_reference(p):
 
 def test_singularities_are_bounded(p):
     k, q, lam = np.ones(6), np.ones(6), np.ones(6)
-    limits = np.array([0.6, 1.0, 0.5, 20.0])
+    limits = np.array([0.6, 1.0, 0.5, 20.0, 0.0])
     ref = np.zeros((4, 5))
     ref[2, 2] = -30.0  # a_z + g < 0: free fall demanded
     X = np.zeros(12)
-    u, th, ph, S, a, limited = position_law(X, ref, k, q, lam, SW_SIGN, 1.0, limits, p)
+    u, th, ph, S, a, limited = position_law(X, ref, k, q, lam, SW_SIGN, 1.0, limits, p, ZERO)
     assert limited and u > 0 and math.isfinite(th) and math.isfinite(ph)
     assert u == pytest.approx(p[P_M] * 1.0)
     X[8], X[10] = math.pi / 2, 1.5  # cos(theta) cos(phi) -> 0
     ref[2, 2] = 0.0
     ref[0, 2] = 1e6  # absurd lateral demand
-    u, th, ph, *_, limited = position_law(X, ref, k, q, lam, SW_SIGN, 1.0, limits, p)
+    u, th, ph, *_, limited = position_law(X, ref, k, q, lam, SW_SIGN, 1.0, limits, p, ZERO)
     assert limited and 0 < u <= 20.0 and abs(th) <= 0.6 and abs(ph) <= 0.6
 
 
@@ -177,3 +177,32 @@ def test_controller_object_threads_state(p):
     assert not np.array_equal(z1, z0)
     with pytest.raises(ValueError, match="switching"):
         SMCController(np.ones(6), np.ones(6), np.ones(6), "bang")
+
+
+def test_estimated_disturbance_is_cancelled_exactly(p, rng):
+    # With the model's additive D known (d_hat = D), Sdot is again -k sw(S) - q S on every channel.
+    checked = 0
+    for _ in range(30):
+        k, q, lam = gains(rng)
+        D = rng.normal(scale=0.5, size=6)
+        X = random_state(rng, tilt=0.2) * 0.3
+        ref = rng.normal(scale=0.3, size=(4, 5))
+        u, th, ph, S, a, lim = position_law(X, ref, k, q, lam, SW_TANH, 0.3, LIMITS, p, D)
+        X[10] = ph
+        _, th, *_ = position_law(X, ref, k, q, lam, SW_TANH, 0.3, LIMITS, p, D)
+        X[8] = th
+        u, _, _, S, a, lim = position_law(X, ref, k, q, lam, SW_TANH, 0.3, LIMITS, p, D)
+        if lim:
+            continue
+        checked += 1
+        att = rng.normal(size=(3, 3))
+        tau, Sa = attitude_law(X, att, k, q, lam, SW_TANH, 0.3, D)
+        Xd = f(X, np.array([u, *tau]), p, D)
+        for ch in range(3):
+            Sdot = (Xd[2 * ch + 1] - ref[ch, 2]) + lam[ch] * (X[2 * ch + 1] - ref[ch, 1])
+            assert Sdot == pytest.approx(-k[ch] * math.tanh(S[ch] / 0.3) - q[ch] * S[ch], abs=1e-9)
+        for j in range(3):
+            i = 3 + j
+            Sdot = (Xd[7 + 2 * j] - att[j, 2]) + lam[i] * (X[7 + 2 * j] - att[j, 1])
+            assert Sdot == pytest.approx(-k[i] * math.tanh(Sa[j] / 0.3) - q[i] * Sa[j], abs=1e-9)
+    assert checked >= 20

@@ -142,6 +142,25 @@ def rk4_step_jacobian(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray
     return eye + (h / 6.0) * (J1 + 2.0 * J2 + 2.0 * J3 + J4)
 
 
+def rk4_step_jacobian_D(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray,
+                        h: float) -> np.ndarray:
+    """Exact Jacobian d rk4_step / d D (12 x 6) of the discrete map w.r.t. the additive
+    disturbance D, which enters eq. 14 on the rate rows (xd, yd, zd, psid, thetad, phid)."""
+    E = np.zeros((N_STATE, 6))
+    for i in range(6):
+        E[2 * i + 1, i] = 1.0
+    k1 = f(X, U, p, D)
+    G1 = E
+    X2 = X + 0.5 * h * k1
+    k2 = f(X2, U, p, D)
+    G2 = dfdX_matmul(X2, U, p, 0.5 * h * G1) + E
+    X3 = X + 0.5 * h * k2
+    G3 = dfdX_matmul(X3, U, p, 0.5 * h * G2) + E
+    X4 = X + h * f(X3, U, p, D)
+    G4 = dfdX_matmul(X4, U, p, h * G3) + E
+    return (h / 6.0) * (G1 + 2.0 * G2 + 2.0 * G3 + G4)
+
+
 def euler_rate_matrix(eta: np.ndarray) -> np.ndarray:
     """W(eta) with body rates Omega = W(eta) eta_dot, eta = (psi, theta, phi) (ZYX Euler angles).
 

@@ -39,6 +39,7 @@ COLUMNS: dict[str, tuple[str, ...]] = {
     "nis": ("nis",),
     "nees": ("nees",),
     "rejected": ("rejected",),
+    "d_hat": ("dhat_x", "dhat_y", "dhat_z", "dhat_psi", "dhat_theta", "dhat_phi"),
 }
 
 

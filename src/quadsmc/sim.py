@@ -147,6 +147,7 @@ def new_records(N: int, ny: int, dt: float) -> dict[str, np.ndarray]:
         "rejected": np.zeros(N, dtype=bool),
         "P_diag": np.full((N, N_STATE), np.nan),
         "nees": np.full(N, np.nan),
+        "d_hat": np.full((N, 6), np.nan),
     }
 
 
@@ -157,7 +158,8 @@ def simulate(scenario: Scenario, progress: ProgressFn | None = None, controller:
     `controller` and `estimator` replace the built-in ones with your own objects:
       controller: init(X_hat) -> z;  step(z, X_hat, ref (4 x 5), p) -> (U[4], S[6], att (3 x 3), z', limited)
       estimator:  oracle (bool); init() -> s; predict(s, u) -> s; update(s, y) -> (s, info or None);
-                  estimate(s) -> X_hat[12]; covariance(s) -> P (12 x 12) or None
+                  estimate(s) -> X_hat[12]; covariance(s) -> P (12 x 12) or None;
+                  optionally disturbance(s) -> d_hat[6], which the built-in controller cancels
     (info, when not None, has .innovation, .nis, .accepted, .present as UpdateInfo).
     """
     cp = build(scenario)
@@ -181,6 +183,9 @@ def simulate(scenario: Scenario, progress: ProgressFn | None = None, controller:
     w = np.zeros(4)
     sat = lim = False
     P = None
+    d_hat = np.zeros(6)
+    estimates_d = hasattr(est, "disturbance") and getattr(est, "n_dist", 6) > 0
+    builtin_ctrl = isinstance(ctrl, SMCController)
     last_report = time.perf_counter()
     failure: tuple[str, float] | None = None
     env_tilt, env_err = scenario.simulation.envelope_tilt, scenario.simulation.envelope_error
@@ -206,8 +211,13 @@ def simulate(scenario: Scenario, progress: ProgressFn | None = None, controller:
                 P = est.covariance(est_state)
                 if P is not None:
                     rec["nees"][n] = nees(X, X_hat, P)
+                if estimates_d:
+                    d_hat = est.disturbance(est_state)
                 R = reference(t, cp.pos_kind, cp.pos_prm, cp.yaw_kind, cp.yaw_prm)
-                U_cmd, S, att, z, lim = ctrl.step(z, X_hat, R, p)
+                if builtin_ctrl:
+                    U_cmd, S, att, z, lim = ctrl.step(z, X_hat, R, p, d_hat)
+                else:
+                    U_cmd, S, att, z, lim = ctrl.step(z, X_hat, R, p)
                 w, sat = mix(U_cmd, X_hat, p)
                 U_est = unmix(w, X_hat, p)  # what the rotors give, as far as the vehicle knows
                 ref_row[0:6:2], ref_row[1:6:2] = R[0:3, 0], R[0:3, 1]
@@ -222,6 +232,8 @@ def simulate(scenario: Scenario, progress: ProgressFn | None = None, controller:
             rec["saturated"][n], rec["limited"][n] = sat, lim
             if P is not None:
                 rec["P_diag"][n] = np.diag(P)
+            if estimates_d:
+                rec["d_hat"][n] = d_hat
             if cp.plant_noise is not None:
                 s_plant[0:12] += cp.plant_noise[n]
             X = s_plant[0:12].copy()

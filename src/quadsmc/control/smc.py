@@ -66,13 +66,15 @@ def smc_channel(x: float, xd: float, r: float, rd: float, rdd: float, k: float, 
 
 
 def position_law(X: np.ndarray, ref: np.ndarray, k: np.ndarray, q: np.ndarray, lam: np.ndarray,
-                 kind: int, width: float, limits: np.ndarray,
-                 p: np.ndarray) -> tuple[float, float, float, np.ndarray, np.ndarray, bool]:
+                 kind: int, width: float, limits: np.ndarray, p: np.ndarray,
+                 d_hat: np.ndarray) -> tuple[float, float, float, np.ndarray, np.ndarray, bool]:
     """Position SMC (eq. 23 rows u_x, u_y, u; eq. 32, 33): X_hat -> (u, theta_d, phi_d).
 
     ref is (>=3, >=3): rows x, y, z; columns value, first and second derivative.
     Returns (u, theta_d, phi_d, S[3], a[3], limited) where a = (a_x, a_y, a_z) are the
     commanded accelerations (u_x = m a_x, u_y = m a_y) and `limited` says a bound was active.
+    d_hat[0:3] is an estimated additive acceleration (disturbance estimation, not in the paper;
+    zeros for the paper's law): the model is asked for a - d_hat, so that with it a results.
     """
     m, g = p[P_M], p[P_G]
     S = np.empty(3)
@@ -80,6 +82,7 @@ def position_law(X: np.ndarray, ref: np.ndarray, k: np.ndarray, q: np.ndarray, l
     for i in range(3):
         a[i], S[i] = smc_channel(X[2 * i], X[2 * i + 1], ref[i, 0], ref[i, 1], ref[i, 2],
                                  k[i], q[i], lam[i], kind, width)
+        a[i] -= d_hat[i]
     limited = False
     azg = a[2] + g
     if azg < limits[LIM_AZ_MIN]:
@@ -112,11 +115,12 @@ def position_law(X: np.ndarray, ref: np.ndarray, k: np.ndarray, q: np.ndarray, l
 
 
 def attitude_law(X: np.ndarray, ref: np.ndarray, k: np.ndarray, q: np.ndarray, lam: np.ndarray,
-                 kind: int, width: float) -> tuple[np.ndarray, np.ndarray]:
+                 kind: int, width: float, d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Attitude SMC (eq. 23 rows tau~_psi, tau~_theta, tau~_phi), corrected.
 
     ref is (3, >=3): rows psi, theta, phi; columns value, first, second derivative.
-    Gains are the full 6-vectors; channels 3, 4, 5 are used. Returns (tau~[3], S[3]).
+    Gains are the full 6-vectors; channels 3, 4, 5 are used; d_hat[3:6] is cancelled as in
+    `position_law`. Returns (tau~[3], S[3]).
     """
     tau = np.empty(3)
     S = np.empty(3)
@@ -124,23 +128,25 @@ def attitude_law(X: np.ndarray, ref: np.ndarray, k: np.ndarray, q: np.ndarray, l
         i = 3 + j
         tau[j], S[j] = smc_channel(X[6 + 2 * j], X[7 + 2 * j], ref[j, 0], ref[j, 1], ref[j, 2],
                                    k[i], q[i], lam[i], kind, width)
+        tau[j] -= d_hat[i]
     return tau, S
 
 
 def controller_step(z: np.ndarray, X: np.ndarray, ref: np.ndarray, k: np.ndarray, q: np.ndarray,
                     lam: np.ndarray, kind: int, width: float, limits: np.ndarray, wn: float,
-                    zeta: float, Ad: np.ndarray, Bd: np.ndarray,
-                    p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+                    zeta: float, Ad: np.ndarray, Bd: np.ndarray, p: np.ndarray,
+                    d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
     """The chained controller of Fig. 2: position SMC -> command filter -> attitude SMC.
 
     z is the command-filter state; ref is the (4, >=3) reference for x, y, z, psi.
     Returns (U_cmd[4], S[6], attitude reference (3 x 3) for psi, theta, phi, new z, limited).
     """
-    u, theta_d, phi_d, S_pos, _, limited = position_law(X, ref, k, q, lam, kind, width, limits, p)
+    u, theta_d, phi_d, S_pos, _, limited = position_law(X, ref, k, q, lam, kind, width, limits, p,
+                                                        d_hat)
     att = np.empty((3, 3))
     att[0, :] = ref[3, 0:3]
     att[1:3, :] = command_filter_output(z, theta_d, phi_d, wn, zeta)
-    tau, S_att = attitude_law(X, att, k, q, lam, kind, width)
+    tau, S_att = attitude_law(X, att, k, q, lam, kind, width, d_hat)
     U = np.empty(4)
     U[0] = u
     U[1:4] = tau
@@ -173,8 +179,10 @@ class SMCController:
         """Command filter at rest on the estimated pitch and roll."""
         return command_filter_init(float(X_hat[8]), float(X_hat[10]))
 
-    def step(self, z: np.ndarray, X_hat: np.ndarray, ref: np.ndarray,
-             p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
-        """One control step; see `controller_step`."""
+    def step(self, z: np.ndarray, X_hat: np.ndarray, ref: np.ndarray, p: np.ndarray,
+             d_hat: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+        """One control step; see `controller_step` (d_hat: estimated disturbance, or none)."""
         return controller_step(z, X_hat, ref, self.k, self.q, self.lam, self.kind, self.width,
-                               self.limits, self.wn, self.zeta, self.Ad, self.Bd, p)
+                               self.limits, self.wn, self.zeta, self.Ad, self.Bd, p,
+                               np.zeros(6) if d_hat is None else d_hat)

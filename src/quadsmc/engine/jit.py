@@ -23,7 +23,8 @@ from pathlib import Path
 KERNELS: dict[str, tuple[str, ...]] = {
     "quadsmc.linalg": ("matmul3", "solve3"),
     "quadsmc.model": ("f", "dfdX", "dfdX_matmul", "rk4_step", "rk4_step_jacobian",
-                      "euler_rate_matrix", "euler_rate_terms", "inertia_matrix", "coriolis_vector"),
+                      "rk4_step_jacobian_D", "euler_rate_matrix", "euler_rate_terms",
+                      "inertia_matrix", "coriolis_vector"),
     "quadsmc.mixer": ("generalized_torques", "normalized_inputs", "rotor_forces", "forces_to_wrench",
                       "mix", "unmix"),
     "quadsmc.control.command_filter": ("command_filter_output", "command_filter_step"),
@@ -37,7 +38,8 @@ KERNELS: dict[str, tuple[str, ...]] = {
     "quadsmc.wind": ("filter_series",),
     "quadsmc.rigid_body": ("rotation_matrix", "rigid_body_derivative", "rigid_body_rk4_step"),
     "quadsmc.estimation.ekf": ("symmetrize", "covariance_predict", "joseph_update", "ekf_update"),
-    "quadsmc.estimation.quadrotor": ("nees", "finite_difference_update"),
+    "quadsmc.estimation.quadrotor": ("nees", "finite_difference_update", "ekf_process",
+                                     "ekf_process_jacobian"),
     "quadsmc.engine.loop": ("run_flight",),
 }
 

@@ -15,10 +15,14 @@ import numpy as np
 from quadsmc.control.smc import controller_step
 from quadsmc.envelope import FAIL_NONE, envelope_violation
 from quadsmc.estimation.ekf import covariance_predict, ekf_update
-from quadsmc.estimation.quadrotor import finite_difference_update, nees
+from quadsmc.estimation.quadrotor import (
+    ekf_process,
+    ekf_process_jacobian,
+    finite_difference_update,
+    nees,
+)
 from quadsmc.linalg import matmul
 from quadsmc.mixer import mix, unmix
-from quadsmc.model import rk4_step, rk4_step_jacobian
 from quadsmc.plant import plant_step
 from quadsmc.references import reference
 from quadsmc.sensors import measure
@@ -30,11 +34,10 @@ def run_flight(p, pos_kind, pos_prm, yaw_kind, yaw_prm, dist_table,
                k, q, lam, sw_kind, width, limits, wn, zeta, Ad, Bd,
                est_kind, sensor_idx, C, R, Q, gates, x0_hat, P0, sensor_dt,
                sensor_noise, plant_noise, X0, dt, every, sample_every, n_steps, env_tilt, env_err,
-               plant_kind, pp, wind,
+               plant_kind, pp, wind, n_dist,
                o_X, o_Xh, o_ref, o_Ucmd, o_U, o_w, o_S, o_D, o_sat, o_lim, o_y, o_innov, o_nis, o_rej,
-               o_Pd, o_nees, status):  # noqa: ANN001, ANN201 (typed by numba from the call)
+               o_Pd, o_nees, o_dhat, status):  # noqa: ANN001, ANN201 (typed by numba from the call)
     """Fly n_steps; fill the o_* rows; status = [rows written, failure code]."""
-    zero6 = np.zeros(6)
     dt_c = dt * every
     X = X0.copy()
     s_plant = np.zeros(16)
@@ -44,7 +47,8 @@ def run_flight(p, pos_kind, pos_prm, yaw_kind, yaw_prm, dist_table,
     xh = x0_hat.copy()
     P = P0.copy()
     last = np.full(sensor_idx.size, np.nan)
-    X_hat = X.copy() if est_kind == EST_TRUE else xh.copy()
+    X_hat = X.copy() if est_kind == EST_TRUE else xh[0:12].copy()
+    d_hat = np.zeros(6)
     z = np.empty(4)
     z[0], z[1], z[2], z[3] = X_hat[8], 0.0, X_hat[10], 0.0
     ref_row = np.empty(12)
@@ -66,8 +70,8 @@ def run_flight(p, pos_kind, pos_prm, yaw_kind, yaw_prm, dist_table,
         t = n * dt
         if n % every == 0:
             if est_kind == EST_EKF and n > 0:
-                Fm = rk4_step_jacobian(xh, U_est, p, zero6, dt_c)
-                xh = rk4_step(xh, U_est, p, zero6, dt_c)
+                Fm = ekf_process_jacobian(xh, U_est, p, dt_c, n_dist)
+                xh = ekf_process(xh, U_est, p, dt_c, n_dist)
                 P = covariance_predict(Fm, P, Q)
             if n % sample_every == 0:
                 y = measure(X, sensor_idx, sensor_noise[n // sample_every])
@@ -83,12 +87,14 @@ def run_flight(p, pos_kind, pos_prm, yaw_kind, yaw_prm, dist_table,
             if est_kind == EST_TRUE:
                 X_hat = X.copy()
             else:
-                X_hat = xh.copy()
+                X_hat = xh[0:12].copy()
             if est_kind == EST_EKF:
-                o_nees[n] = nees(X, X_hat, P)
+                o_nees[n] = nees(X, X_hat, P[0:12, 0:12])
+                if n_dist > 0:
+                    d_hat = xh[12:18].copy()
             Rf = reference(t, pos_kind, pos_prm, yaw_kind, yaw_prm)
             U_cmd, S, att, z, lim = controller_step(z, X_hat, Rf, k, q, lam, sw_kind, width, limits,
-                                                    wn, zeta, Ad, Bd, p)
+                                                    wn, zeta, Ad, Bd, p, d_hat)
             w, sat = mix(U_cmd, X_hat, p)
             U_est = unmix(w, X_hat, p)
             for i in range(3):
@@ -113,6 +119,8 @@ def run_flight(p, pos_kind, pos_prm, yaw_kind, yaw_prm, dist_table,
         if est_kind == EST_EKF:
             for i in range(12):
                 o_Pd[n, i] = P[i, i]
+            if n_dist > 0:
+                o_dhat[n] = d_hat
         if has_noise:
             for i in range(12):
                 s_plant[i] += plant_noise[n, i]

@@ -115,11 +115,12 @@ def _check_matrix(name: str, M: np.ndarray, n: int, definite: bool) -> np.ndarra
 
 
 def gate_thresholds(m: int, probability: float | None) -> np.ndarray:
-    """NIS thresholds for 0..m entries present: chi-square quantiles, or inf without gating."""
+    """NIS thresholds for 0..m entries present: chi-square quantiles, or inf without gating
+    (probability None or 1)."""
     out = np.full(m + 1, math.inf)
-    if probability is not None:
+    if probability is not None and probability != 1.0:
         if not 0.0 < probability < 1.0:
-            raise ValueError(f"gate_probability: must lie in (0, 1), got {probability}")
+            raise ValueError(f"gate_probability: must lie in (0, 1], got {probability}")
         out[1:] = chi2.ppf(probability, np.arange(1, m + 1))
     return out
 

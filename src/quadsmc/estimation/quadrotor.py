@@ -20,12 +20,11 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from quadsmc.estimation.ekf import EKFState, ExtendedKalmanFilter, UpdateInfo
 from quadsmc.linalg import cholesky, solve_lower
-from quadsmc.model import rk4_step, rk4_step_jacobian, white_accel_covariance
+from quadsmc.model import rk4_step, rk4_step_jacobian, rk4_step_jacobian_D, white_accel_covariance
 from quadsmc.sensors import NoiseStd, selection_matrix
 
 Vec6 = tuple[float, float, float, float, float, float]
 Vec12 = tuple[float, float, float, float, float, float, float, float, float, float, float, float]
-_ZERO6 = np.zeros(6)
 
 
 class EstimatorSpec(BaseModel):
@@ -45,7 +44,17 @@ class EstimatorSpec(BaseModel):
     sample_initial_error: bool = Field(
         False, description="draw x0 - X(0) from N(initial_offset, P0) with the scenario seed")
     gate_probability: float | None = Field(
-        None, gt=0.0, lt=1.0, description="chi-square gate on the NIS (None: no gating)")
+        None, gt=0.0, le=1.0,
+        description="chi-square gate on the NIS: reject a sample beyond this quantile (1 or unset: none)")
+    estimate_disturbances: bool = Field(
+        False, description="augment the EKF with the additive disturbance D of eq. 14 (random walk; "
+        "not in the paper) and let the controller cancel it")
+    disturbance_density: Vec6 = Field(
+        (1.0, 1.0, 1.0, 5.0, 5.0, 5.0),
+        description="random-walk density of D per axis x, y, z, psi, theta, phi "
+        "[m/s^3/sqrt(Hz), rad/s^3/sqrt(Hz)]")
+    disturbance_p0_std: Vec6 = Field((0.5, 0.5, 0.5, 2.0, 2.0, 2.0),
+                                     description="sqrt of P0 for D [m/s^2, rad/s^2]")
 
     @model_validator(mode="after")
     def _check(self) -> EstimatorSpec:
@@ -57,9 +66,23 @@ class EstimatorSpec(BaseModel):
             raise ValueError("measurement_std: must be > 0 for the EKF (R positive-definite)")
         return self
 
+    @property
+    def n_dist(self) -> int:
+        """How many disturbance states augment the 12 of eq. 12 (0 or 6)."""
+        return 6 if self.estimate_disturbances else 0
+
     def P0(self) -> np.ndarray:
-        s = np.array(self.p0_std)
+        s = np.array(self.p0_std + (self.disturbance_p0_std if self.n_dist else ()))
         return np.diag(s * s)
+
+    def Q(self, dt: float) -> np.ndarray:
+        """Process noise of the (augmented) state over one control step."""
+        n = 12 + self.n_dist
+        Q = np.zeros((n, n))
+        Q[:12, :12] = white_accel_covariance(np.array(self.accel_noise_density), dt)
+        for i in range(self.n_dist):
+            Q[12 + i, 12 + i] = self.disturbance_density[i] ** 2 * dt
+        return Q
 
 
 class QuadrotorEKF:
@@ -69,16 +92,18 @@ class QuadrotorEKF:
 
     def __init__(self, spec: EstimatorSpec, indices: np.ndarray, p: np.ndarray, dt: float,
                  x0: np.ndarray) -> None:
-        C = selection_matrix(indices)
+        nd = spec.n_dist
+        self.n_dist = nd
+        C = np.zeros((indices.size, 12 + nd))
+        C[:, :12] = selection_matrix(indices)
         self.C = C
         r = spec.measurement_std.state_std()[indices]
-        Q = white_accel_covariance(np.array(spec.accel_noise_density), dt)
         self.filter = ExtendedKalmanFilter(
-            f=lambda x, u: rk4_step(x, u, p, _ZERO6, dt),
-            F=lambda x, u: rk4_step_jacobian(x, u, p, _ZERO6, dt),
+            f=lambda x, u: ekf_process(x, u, p, dt, nd),
+            F=lambda x, u: ekf_process_jacobian(x, u, p, dt, nd),
             h=lambda x: C @ x,
             H=lambda x: C,
-            Q=Q, R=np.diag(r * r), x0=x0, P0=spec.P0(),
+            Q=spec.Q(dt), R=np.diag(r * r), x0=np.concatenate([x0, np.zeros(nd)]), P0=spec.P0(),
             gate_probability=spec.gate_probability,
         )
 
@@ -93,11 +118,15 @@ class QuadrotorEKF:
 
     @staticmethod
     def estimate(state: EKFState) -> np.ndarray:
-        return state.x
+        return state.x[:12]
 
     @staticmethod
     def covariance(state: EKFState) -> np.ndarray | None:
-        return state.P
+        return state.P[:12, :12]
+
+    def disturbance(self, state: EKFState) -> np.ndarray:
+        """The estimated additive disturbance D (zeros when it is not estimated)."""
+        return state.x[12:18].copy() if self.n_dist else np.zeros(6)
 
 
 class TrueState:
@@ -155,6 +184,31 @@ class FiniteDifference:
     @staticmethod
     def covariance(state: Any) -> None:
         return None
+
+
+def ekf_process(x: np.ndarray, U: np.ndarray, p: np.ndarray, dt: float, n_dist: int) -> np.ndarray:
+    """The EKF's process model: one RK4 step of eq. 14; with n_dist = 6 the state carries the
+    additive disturbance D (x[12:18]) as a random walk that enters eq. 14."""
+    out = x.copy()
+    D = np.zeros(6)
+    if n_dist > 0:
+        D[:] = x[12:18]
+    out[0:12] = rk4_step(x[0:12], U, p, D, dt)
+    return out
+
+
+def ekf_process_jacobian(x: np.ndarray, U: np.ndarray, p: np.ndarray, dt: float,
+                         n_dist: int) -> np.ndarray:
+    """Exact Jacobian of `ekf_process` (the discrete map, at the posterior)."""
+    n = 12 + n_dist
+    D = np.zeros(6)
+    if n_dist > 0:
+        D[:] = x[12:18]
+    F = np.eye(n)
+    F[0:12, 0:12] = rk4_step_jacobian(x[0:12], U, p, D, dt)
+    if n_dist > 0:
+        F[0:12, 12:18] = rk4_step_jacobian_D(x[0:12], U, p, D, dt)
+    return F
 
 
 def finite_difference_update(X: np.ndarray, last: np.ndarray, y: np.ndarray, indices: np.ndarray,
