@@ -163,6 +163,28 @@ def montecarlo(
     out.print(f"results: {target}", markup=False, highlight=False)
 
 
+@app.command()
+def robustness(
+    runs: Annotated[int, typer.Option("--runs", "-n", metavar="N", min=1,
+                                      help="Flights per table cell.")] = 1000,
+    duration: Annotated[float, typer.Option(metavar="SECONDS", min=1.0,
+                                            help="Length of each flight [s].")] = 10.0,
+    seed: Annotated[int, typer.Option(metavar="N", min=0, help="Base seed.")] = 0,
+    out_file: Annotated[Path, typer.Option("--out", "-o", metavar="FILE",
+                                           help="Markdown file to write.")] = Path("docs/robustness.md"),
+) -> None:
+    """Monte Carlo robustness tables (wind, mass error, outliers x switching x DE x plant)."""
+    from quadsmc import robustness as rb
+
+    t0 = time.perf_counter()
+    cells = rb.tables(runs, duration, seed,
+                      progress=lambda s: err.print(s, markup=False, highlight=False))
+    elapsed = time.perf_counter() - t0
+    command = f"quadsmc robustness --runs {runs} --duration {duration:g} --seed {seed} --out {out_file}"
+    rb.write_markdown(out_file, cells, runs, duration, seed, command, elapsed)
+    out.print(f"wrote {out_file} ({elapsed / 60:.1f} min)", markup=False, highlight=False)
+
+
 @app.command("scenarios")
 def scenarios_cmd() -> None:
     """List the scenarios shipped with quadsmc (usable by name in `quadsmc run NAME`)."""
