@@ -8,13 +8,68 @@ Wind acts through drag on the rigid body, and as the force k_t v_wind on the pap
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 
 from quadsmc.disturbances import disturbance_wrench, wrench_to_accel
 from quadsmc.mixer import unmix
 from quadsmc.model import rk4_step
-from quadsmc.params import P_KT, P_M
+from quadsmc.params import (
+    N_PARAMS,
+    N_PLANT_PARAMS,
+    P_B,
+    P_D,
+    P_IXX,
+    P_IYY,
+    P_IZZ,
+    P_JR,
+    P_KR,
+    P_KT,
+    P_L,
+    P_M,
+    P_TAU_M,
+    QuadParams,
+)
 from quadsmc.rigid_body import rigid_body_rk4_step
+
+
+class PlantSpec(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    kind: Literal["paper", "rigid_body"] = Field(
+        "paper", description="the true plant: the paper's model (eq. 14) or a Newton-Euler rigid body")
+    mass_scale: float = Field(1.0, ge=0.1, le=10.0,
+                              description="true mass / vehicle.m (model error; the controller and EKF "
+                              "keep vehicle.*) [-]")
+    inertia_scale: float = Field(1.0, ge=0.1, le=10.0, description="true inertias / vehicle.I* [-]")
+    thrust_scale: float = Field(1.0, ge=0.1, le=10.0, description="true b (and d) / vehicle.b [-]")
+    arm_scale: float = Field(1.0, ge=0.1, le=10.0, description="true arm length / vehicle.l [-]")
+    motor_time_constant: float = Field(0.02, ge=0.0, le=1.0,
+                                       description="first-order rotor lag, rigid body only (0: none) [s]")
+    rotor_inertia: float = Field(6e-5, ge=0.0, le=1.0,
+                                 description="rotor inertia for the gyroscopic torque, rigid body [kg m^2]")
+    linear_drag: float = Field(0.1, ge=0.0, le=100.0,
+                               description="translational drag k_t (rigid body: -k_t (v - wind); paper "
+                               "plant: wind force k_t wind) [N s/m]")
+    angular_drag: float = Field(1e-4, ge=0.0, le=10.0,
+                                description="rotational drag k_r, rigid body only [N m s/rad]")
+
+    def vector(self, vehicle: QuadParams) -> np.ndarray:
+        """The true plant's parameter vector (params.N_PLANT_PARAMS entries)."""
+        pp = np.zeros(N_PLANT_PARAMS)
+        pp[:N_PARAMS] = vehicle.vector()
+        pp[P_M] *= self.mass_scale
+        pp[P_L] *= self.arm_scale
+        for i in (P_IXX, P_IYY, P_IZZ):
+            pp[i] *= self.inertia_scale
+        pp[P_B] *= self.thrust_scale
+        pp[P_D] *= self.thrust_scale
+        pp[P_TAU_M], pp[P_JR] = self.motor_time_constant, self.rotor_inertia
+        pp[P_KT], pp[P_KR] = self.linear_drag, self.angular_drag
+        return pp
+
 
 PLANT_PAPER, PLANT_RIGID = 0, 1
 PLANT_CODES = {"paper": PLANT_PAPER, "rigid_body": PLANT_RIGID}
