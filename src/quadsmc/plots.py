@@ -109,7 +109,32 @@ def make_figures(result: Result, folder: str | Path) -> list[Path]:
     paths.append(ps)
     if np.any(np.isfinite(result.arrays.get("P_diag", np.array([np.nan])))):
         paths.extend(_estimation_figures(result, out))
+    if np.any(np.isfinite(result.arrays.get("d_hat", np.array([np.nan])))):
+        paths.append(_disturbance_figure(result, out))
     return paths
+
+
+def _disturbance_figure(result: Result, out: Path) -> Path:
+    """The EKF's estimate of the additive disturbance D against the scripted one (which does
+    not include model error, drag or turbulence: those the estimate takes up too)."""
+    t = result.t
+    names = ["x [m/s^2]", "y [m/s^2]", "z [m/s^2]", "psi [rad/s^2]", "theta [rad/s^2]",
+             "phi [rad/s^2]"]
+    fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
+    for i, ax in enumerate(axes.T.ravel()):
+        ax.plot(t, result.arrays["d_hat"][:, i], "C1", lw=0.7, label="estimate d_hat")
+        ax.plot(t, result.disturbance[:, i], "k--", lw=1.0, label="scripted D + wind force")
+        ax.set_ylabel(names[i])
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    fig.suptitle("Disturbance estimation: the additive D of eq. 14 as the EKF sees it")
+    fig.tight_layout()
+    path = out / "disturbance_estimate.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def _estimation_figures(result: Result, out: Path) -> list[Path]:
