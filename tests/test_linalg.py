@@ -19,8 +19,7 @@ def jit():
     def run(A, B, v, S, b3, A3):
         return (linalg.matmul(A, B), linalg.matmul(A, v), linalg.matmul_nt(A, B),
                 linalg.cholesky(S), linalg.cho_solve(linalg.cholesky(S), B),
-                linalg.solve_lower(linalg.cholesky(S), v), linalg.solve(A3, b3),
-                solve3(A3, b3), matmul3(A3, b3))
+                linalg.solve_lower(linalg.cholesky(S), v), solve3(A3, b3), matmul3(A3, b3))
     return run
 
 
@@ -35,14 +34,13 @@ def test_compiled_primitives_match_numpy(jit):
         S = G @ G.T + n * np.eye(n)
         A3 = rng.normal(size=(3, 3)) + 3 * np.eye(3)
         b3 = rng.normal(size=3)
-        mm, mv, mnt, L, cs, sl, s, s3, m3 = jit(A, B, v, S, b3, A3)
+        mm, mv, mnt, L, cs, sl, s3, m3 = jit(A, B, v, S, b3, A3)
         np.testing.assert_allclose(mm, A @ B, atol=1e-12)
         np.testing.assert_allclose(mv, A @ v, atol=1e-12)
         np.testing.assert_allclose(mnt, A @ B.T, atol=1e-12)
         np.testing.assert_allclose(L, np.linalg.cholesky(S), atol=1e-12)
         np.testing.assert_allclose(cs, np.linalg.solve(S, B), atol=1e-10)
         np.testing.assert_allclose(sl, np.linalg.solve(np.linalg.cholesky(S), v), atol=1e-10)
-        np.testing.assert_allclose(s, np.linalg.solve(A3, b3), atol=1e-12)
         np.testing.assert_allclose(s3, np.linalg.solve(A3, b3), atol=1e-12)
         np.testing.assert_allclose(m3, A3 @ b3, atol=1e-14)
         # the Python versions are numpy's

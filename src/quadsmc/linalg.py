@@ -30,11 +30,6 @@ def cholesky(A: np.ndarray) -> np.ndarray:
     return np.linalg.cholesky(A)
 
 
-def solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """x with A x = b for a small square A and 1-D b."""
-    return np.linalg.solve(A, b)
-
-
 def matmul3(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """A @ b for a 3 x 3 A, written out (the same arithmetic in Python and compiled)."""
     out = np.empty(3)
@@ -147,37 +142,6 @@ def register_overloads() -> None:
                         s -= L[i, k] * L[j, k]
                     L[i, j] = s / d
             return L
-        return impl
-
-    @overload(solve, jit_options={"cache": True})  # noqa: B023
-    def _solve(A, b):
-        def impl(A, b):  # Gaussian elimination with partial pivoting
-            n = A.shape[0]
-            M = A.copy()
-            x = b.copy()
-            for c in range(n):
-                piv = c
-                for r in range(c + 1, n):
-                    if abs(M[r, c]) > abs(M[piv, c]):
-                        piv = r
-                if M[piv, c] == 0.0:
-                    raise np.linalg.LinAlgError("Singular matrix")
-                if piv != c:
-                    for j in range(n):
-                        M[c, j], M[piv, j] = M[piv, j], M[c, j]
-                    x[c], x[piv] = x[piv], x[c]
-                for r in range(c + 1, n):
-                    fct = M[r, c] / M[c, c]
-                    if fct != 0.0:
-                        for j in range(c, n):
-                            M[r, j] -= fct * M[c, j]
-                        x[r] -= fct * x[c]
-            for r in range(n - 1, -1, -1):
-                s = x[r]
-                for j in range(r + 1, n):
-                    s -= M[r, j] * x[j]
-                x[r] = s / M[r, r]
-            return x
         return impl
 
     @overload(cho_solve, jit_options={"cache": True})
