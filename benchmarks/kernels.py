@@ -37,7 +37,7 @@ def main() -> None:
         "ekf_update": (K.ekf_update, (X, P, y, X[:6].copy(), C, R, gates)),
         "nees": (K.nees, (X, X, P)),
         "controller_step": (K.controller_step, (z, X, ref, c.k, c.q, c.lam, c.kind, c.width, c.limits,
-                                                c.wn, c.zeta, c.Ad, c.Bd, p)),
+                                                c.wn, c.zeta, c.Ad, c.Bd, p, np.zeros(6))),
         "mix": (K.mix, (U, X, p)),
         "unmix": (K.unmix, (w, X, p)),
         "reference": (K.reference, (1.0, cp.pos_kind, cp.pos_prm, cp.yaw_kind, cp.yaw_prm)),

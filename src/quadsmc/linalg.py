@@ -112,15 +112,14 @@ def register_overloads() -> None:
         def impl(A, B):
             n, k = A.shape
             m = B.shape[0]
-            At = A.T.copy()  # rows of At are columns of A: the inner loop runs contiguous
-            outT = np.zeros((m, n))
+            out = np.zeros((n, m))
             for c in range(m):
                 for j in range(k):
                     b = B[c, j]
                     if b != 0.0:
                         for i in range(n):
-                            outT[c, i] += b * At[j, i]
-            return outT.T.copy()
+                            out[i, c] += A[i, j] * b
+            return out
         return impl
 
     @overload(cholesky, jit_options={"cache": True})

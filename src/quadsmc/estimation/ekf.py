@@ -75,6 +75,9 @@ def ekf_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, y_pred: np.ndarray, 
             k += 1
     if k == 0:
         return x, P, nu_full, np.zeros((0, 0)), math.nan, False, 0
+    if k == m:  # everything present: no copies
+        x_new, P_new, S, nis, ok = joseph_update(x, P, nu_full, Hm, R, gates[k])
+        return x_new, P_new, nu_full, S, nis, ok, k
     idx = idx[:k]
     x_new, P_new, S, nis, ok = joseph_update(x, P, nu_full[idx], Hm[idx], R[idx][:, idx], gates[k])
     return x_new, P_new, nu_full, S, nis, ok, k
