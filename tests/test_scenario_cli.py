@@ -124,7 +124,12 @@ def test_run_writes_results_and_scenario_reproduces(tmp_path):
     for k in npz.files:
         assert np.array_equal(npz[k], npz2[k], equal_nan=True), k
     assert json.loads((tmp_path / "b" / "metrics.json").read_text()) == m
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b"]  # no temporary leftovers
+    r3 = cli("run", str(a / "scenario.toml"), "--out", "c", "--no-figures", "--compiled", cwd=tmp_path)
+    assert r3.returncode == 0, r3.stderr
+    npz3 = np.load(tmp_path / "c" / "timeseries.npz")
+    for k in npz.files:  # the engine flies the same numbers
+        np.testing.assert_allclose(npz3[k].astype(float), npz[k].astype(float), rtol=1e-9, atol=1e-9)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b", "c"]  # no temporary leftovers
 
 
 def test_help_explains_options(tmp_path):

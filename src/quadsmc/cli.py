@@ -73,6 +73,10 @@ def run(
     seed: Annotated[int | None, typer.Option(
         metavar="N", help="Seed of every random draw (overrides simulation.seed).", min=0)] = None,
     figures: Annotated[bool, typer.Option(help="Write the PNG figures into <out>/figures.")] = True,
+    compiled: Annotated[bool, typer.Option(
+        "--compiled/--python",
+        help="Fly on the compiled engine (same numbers; ~18 s to compile the first time, then "
+        "~30x faster) or on the plain Python path.")] = False,
 ) -> None:
     """Fly a scenario and write metrics.json, timeseries.csv/.npz, scenario.toml and figures/."""
     try:
@@ -82,11 +86,16 @@ def run(
     from quadsmc.results import write_results
     from quadsmc.sim import simulate
 
-    bar = _LazyProgress(f"flying {sc.name}")
-    try:
-        result = simulate(sc, progress=bar)
-    finally:
-        bar.close()
+    if compiled:
+        from quadsmc.engine import simulate_fast
+
+        result = simulate_fast(sc)
+    else:
+        bar = _LazyProgress(f"flying {sc.name}")
+        try:
+            result = simulate(sc, progress=bar)
+        finally:
+            bar.close()
     target = out_dir if out_dir is not None else Path("results") / sc.name
 
     def _figs(folder: Path) -> None:
