@@ -45,6 +45,29 @@ def run_components(cp: Components, scenario: Scenario) -> Result:
     sim = scenario.simulation
     plant_noise = cp.plant_noise if cp.plant_noise is not None else np.zeros((0, N_STATE))
     sensor_dt = cp.dt * cp.sample_every
+    error = None
+    try:
+        _call(K, cp, ctrl, est_kind, C, R, Q, gates, x0, P0, sensor_dt, plant_noise, N, sim, n_dist,
+              rec, status)
+    except (np.linalg.LinAlgError, FloatingPointError, ValueError, ZeroDivisionError) as exc:
+        error = f"{type(exc).__name__}: {exc}"  # as the Python path words it
+    rows, code = int(status[0]), int(status[1])
+    failure = None
+    if error is not None:
+        failure = (error, rows * cp.dt)
+        rec = {k: v[:max(rows, 1)] for k, v in rec.items()}
+    elif code != FAIL_NONE:
+        failure = (failure_message(code, sim.envelope_tilt, sim.envelope_error), rows * cp.dt)
+        rec = {k: v[:max(rows, 1)] for k, v in rec.items()}
+    metrics = flight_metrics(rec, scenario.metrics.settle_time, cp.dt * cp.control_every)
+    metrics["failed"] = failure is not None
+    metrics["failure_reason"] = failure[0] if failure else None
+    metrics["failure_time_s"] = failure[1] if failure else None
+    return Result(scenario=scenario, arrays=rec, metrics=metrics)
+
+
+def _call(K, cp, ctrl, est_kind, C, R, Q, gates, x0, P0, sensor_dt, plant_noise, N, sim, n_dist,
+          rec, status) -> None:  # noqa: ANN001
     K.run_flight(cp.p, cp.pos_kind, cp.pos_prm, cp.yaw_kind, cp.yaw_prm, cp.dist_table,
                  ctrl.k, ctrl.q, ctrl.lam, ctrl.kind, ctrl.width, ctrl.limits, ctrl.wn, ctrl.zeta,
                  ctrl.Ad, ctrl.Bd, est_kind, cp.sensor_idx, C, R, Q, gates, x0, P0, sensor_dt,
@@ -54,16 +77,6 @@ def run_components(cp: Components, scenario: Scenario) -> Result:
                  rec["S"], rec["disturbance"], rec["saturated"], rec["limited"], rec["y"],
                  rec["innovation"], rec["nis"], rec["rejected"], rec["P_diag"], rec["nees"],
                  rec["d_hat"], status)
-    rows, code = int(status[0]), int(status[1])
-    failure = None
-    if code != FAIL_NONE:
-        failure = (failure_message(code, sim.envelope_tilt, sim.envelope_error), rows * cp.dt)
-        rec = {k: v[:max(rows, 1)] for k, v in rec.items()}
-    metrics = flight_metrics(rec, scenario.metrics.settle_time, cp.dt * cp.control_every)
-    metrics["failed"] = failure is not None
-    metrics["failure_reason"] = failure[0] if failure else None
-    metrics["failure_time_s"] = failure[1] if failure else None
-    return Result(scenario=scenario, arrays=rec, metrics=metrics)
 
 
 def simulate_fast(scenario: Scenario) -> Result:
