@@ -39,8 +39,10 @@ def test_estimated_disturbance_matches_the_mass_error_in_closed_form(plant):
 
 def test_without_gating_the_outliers_win(headline):
     r = simulate_fast(load_scenario("robust_rigid", ["estimator.gate_probability=1.0"]))
-    assert r.metrics["measurements_rejected"] == 0
-    assert r.metrics["failed"] or r.metrics["position_rmse_m"] > 5 * headline.metrics["position_rmse_m"]
+    m, h = r.metrics, headline.metrics
+    assert m["measurements_rejected"] == 0
+    assert m["failed"] or (m["position_rmse_m"] > 2 * h["position_rmse_m"]
+                           and m["rotor_saturation_fraction"] > 10 * h["rotor_saturation_fraction"])
 
 
 def test_disturbance_estimation_buys_accuracy_under_mass_error_and_wind(headline):
