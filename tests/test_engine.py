@@ -140,3 +140,18 @@ def test_montecarlo_bad_vary(tmp_path, vary, msg):
                         "--out", "o"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and msg in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
+
+
+def test_a_flight_that_raises_fails_the_same_way_on_both_paths():
+    from quadsmc.engine.single import run_components
+    from quadsmc.sim import build
+
+    sc = load_scenario("paper", ["simulation.duration=1.0", "metrics.settle_time=0.5"])
+    cp = build(sc)
+    cp.estimator.filter.R = -np.eye(6)  # past the constructor's check: S is not positive-definite
+    fast = run_components(cp, sc).metrics
+    slow = quadsmc.simulate(sc, estimator=cp.estimator).metrics
+    for m in (fast, slow):
+        assert m["failed"] and m["failure_reason"].startswith("LinAlgError")
+        assert m["failure_time_s"] == 0.0
+    assert fast["failure_reason"] == slow["failure_reason"]
