@@ -3,7 +3,6 @@
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -139,4 +138,3 @@ def test_help_explains_options(tmp_path):
         assert opt in r.stdout
     r = cli("scenarios", cwd=tmp_path)
     assert r.returncode == 0 and "paper" in r.stdout
-    assert Path(tmp_path).exists()

@@ -80,10 +80,9 @@ def plan(base: Scenario, runs: int, variations: list[Variation]) -> tuple[list[i
 
     data = base.to_dict()
     for v in variations:
-        probe = apply_overrides(data, [f"{v.field}={v.args[0]!r}"])
-        if _lookup(data, v.field) is None or not isinstance(_lookup(data, v.field), int | float):
+        if not isinstance(_lookup(data, v.field), int | float):
             raise ScenarioError(f"--vary {v.field}: not a numeric field of the scenario")
-        validate_scenario(probe)
+        validate_scenario(apply_overrides(data, [f"{v.field}={v.args[0]!r}"]))
     seeds = flight_seeds(base.simulation.seed, runs)
     rng = np.random.default_rng([base.simulation.seed, 0x5EED])
     values = np.column_stack([v.draw(rng, runs) for v in variations]) if variations \

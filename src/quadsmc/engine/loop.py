@@ -36,7 +36,7 @@ def run_flight(p, pos_kind, pos_prm, yaw_kind, yaw_prm, dist_table,
                sensor_noise, plant_noise, X0, dt, every, sample_every, n_steps, env_tilt, env_err,
                plant_kind, pp, wind, n_dist,
                o_X, o_Xh, o_ref, o_Ucmd, o_U, o_w, o_S, o_D, o_sat, o_lim, o_y, o_innov, o_nis, o_rej,
-               o_Pd, o_nees, o_dhat, status):  # noqa: ANN001, ANN201 (typed by numba from the call)
+               o_Pd, o_nees, o_dhat, status):  # untyped: numba types it from the call
     """Fly n_steps; fill the o_* rows; status = [rows written, failure code]."""
     dt_c = dt * every
     X = X0.copy()

@@ -67,7 +67,7 @@ def run_components(cp: Components, scenario: Scenario) -> Result:
 
 
 def _call(K, cp, ctrl, est_kind, C, R, Q, gates, x0, P0, sensor_dt, plant_noise, N, sim, n_dist,
-          rec, status) -> None:  # noqa: ANN001
+          rec, status) -> None:
     K.run_flight(cp.p, cp.pos_kind, cp.pos_prm, cp.yaw_kind, cp.yaw_prm, cp.dist_table,
                  ctrl.k, ctrl.q, ctrl.lam, ctrl.kind, ctrl.width, ctrl.limits, ctrl.wn, ctrl.zeta,
                  ctrl.Ad, ctrl.Bd, est_kind, cp.sensor_idx, C, R, Q, gates, x0, P0, sensor_dt,
