@@ -112,13 +112,13 @@ def register_overloads() -> None:
         def impl(A, B):
             n, k = A.shape
             m = B.shape[0]
-            out = np.zeros((n, m))
-            for c in range(m):
-                for j in range(k):
-                    b = B[c, j]
-                    if b != 0.0:
-                        for i in range(n):
-                            out[i, c] += A[i, j] * b
+            out = np.empty((n, m))
+            for i in range(n):  # rows of both factors are contiguous: a dot product each
+                for c in range(m):
+                    s = 0.0
+                    for j in range(k):
+                        s += A[i, j] * B[c, j]
+                    out[i, c] = s
             return out
         return impl
 
@@ -147,18 +147,23 @@ def register_overloads() -> None:
     def _cho_solve(L, B):
         def impl(L, B):
             n, k = B.shape
-            Z = np.empty((n, k))
-            for c in range(k):
-                for i in range(n):  # L Z = B
-                    s = B[i, c]
-                    for j in range(i):
-                        s -= L[i, j] * Z[j, c]
-                    Z[i, c] = s / L[i, i]
-                for i in range(n - 1, -1, -1):  # L^T X = Z
-                    s = Z[i, c]
-                    for j in range(i + 1, n):
-                        s -= L[j, i] * Z[j, c]
-                    Z[i, c] = s / L[i, i]
+            Z = B.copy()
+            for i in range(n):  # L Z = B, all columns at once (rows are contiguous)
+                for j in range(i):
+                    a = L[i, j]
+                    for c in range(k):
+                        Z[i, c] -= a * Z[j, c]
+                d = L[i, i]
+                for c in range(k):
+                    Z[i, c] /= d
+            for i in range(n - 1, -1, -1):  # L^T X = Z
+                for j in range(i + 1, n):
+                    a = L[j, i]
+                    for c in range(k):
+                        Z[i, c] -= a * Z[j, c]
+                d = L[i, i]
+                for c in range(k):
+                    Z[i, c] /= d
             return Z
         return impl
 

@@ -6,7 +6,8 @@ Predict (eq. 16, 18):  x- = f(x+, u),  P- = F P+ F^T + Q, F = d f / d x at the p
                        (the Jacobian of the *discrete* map: paper-notes, eq. 18 misprint).
 Update (eq. 17, 19-21): nu = y - h(x-), S = H P- H^T + R, K = P- H^T S^-1 by a Cholesky solve,
                        x+ = x- + K nu (from the *predicted* state: eq. 21 prints X(k) + K[...]),
-                       P+ = (I - K H) P- (I - K H)^T + K R K^T  (Joseph form, kept symmetric).
+                       P+ = (I - K H) P- (I - K H)^T + K R K^T  (Joseph form, kept symmetric;
+                       evaluated expanded, see `joseph_update`).
 
 Missing measurements (NaN entries) are left out: the filter fuses what is there. With chi-square
 gating, a measurement whose NIS = nu^T S^-1 nu exceeds the `gate_probability` quantile of the
@@ -34,8 +35,9 @@ def symmetrize(P: np.ndarray) -> np.ndarray:
 
 
 def covariance_predict(Fm: np.ndarray, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
-    """eq. 18: P- = F P F^T + Q, symmetrised."""
-    return symmetrize(matmul_nt(matmul(Fm, P), Fm) + Q)
+    """eq. 18: P- = F P F^T + Q, symmetrised. F P F^T is taken as F (F P)^T (P is symmetric),
+    so both products have F on the left, where `matmul` skips its zeros."""
+    return symmetrize(matmul(Fm, matmul(Fm, P).T.copy()) + Q)
 
 
 def joseph_update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, R: np.ndarray,
@@ -43,6 +45,9 @@ def joseph_update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, 
     """eq. 19-21 on the entries present: returns (x+, P+, S, NIS, accepted).
 
     nu, Hm and R hold only the measured rows. `gate` is the NIS threshold (inf: no gating).
+    The Joseph form (I - K H) P (I - K H)^T + K R K^T is evaluated expanded, as
+    P - G - G^T + K S K^T with G = K (H P), symmetrised: the same expression for any K (the
+    gain's rounding error stays second order, as in the Joseph form), at n^2 m cost, not n^3.
     """
     HP = matmul(Hm, P)
     S = symmetrize(matmul_nt(HP, Hm) + R)
@@ -52,8 +57,8 @@ def joseph_update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, 
     if nis > gate:
         return x, P, S, nis, False
     K = cho_solve(L, HP).T.copy()  # S K^T = H P (P, S symmetric): no explicit inverse
-    IKH = np.eye(x.size) - matmul(K, Hm)
-    P_new = symmetrize(matmul_nt(matmul(IKH, P), IKH) + matmul_nt(matmul(K, R), K))
+    # symmetrize(P - 2 G + K S K^T) = P - G - G^T + K S K^T for a symmetric P
+    P_new = symmetrize(P - 2.0 * matmul(K, HP) + matmul(K, matmul_nt(S, K)))
     return x + matmul(K, nu), P_new, S, nis, True
 
 
