@@ -180,18 +180,28 @@ def robustness(
                                             help="Length of each flight [s].")] = 10.0,
     seed: Annotated[int, typer.Option(metavar="N", min=0, help="Base seed.")] = 0,
     out_file: Annotated[Path, typer.Option("--out", "-o", metavar="FILE",
-                                           help="Markdown file to write.")] = Path("docs/robustness.md"),
+                                           help="Markdown file to write; its figures go in the "
+                                                "folder of the same name.")] = Path("docs/robustness.md"),
+    fresh: Annotated[bool, typer.Option(
+        "--fresh", help="Fly every cell again, ignoring cells cached by an earlier (or interrupted) run.")
+    ] = False,
 ) -> None:
-    """Monte Carlo robustness tables (wind, mass error, outliers x switching x DE x plant)."""
+    """Monte Carlo robustness tables and figures (wind, mass error, outliers x switching x DE x plant)."""
     from quadsmc import robustness as rb
 
+    if out_file.suffix != ".md":
+        fail(f"--out: expected a .md file, got {str(out_file)!r}")
     t0 = time.perf_counter()
-    cells = rb.tables(runs, duration, seed,
+    cells = rb.tables(runs, duration, seed, fresh=fresh,
                       progress=lambda s: err.print(s, markup=False, highlight=False))
     elapsed = time.perf_counter() - t0
     command = f"quadsmc robustness --runs {runs} --duration {duration:g} --seed {seed} --out {out_file}"
-    rb.write_markdown(out_file, cells, runs, duration, seed, command, elapsed)
-    out.print(f"wrote {out_file} ({elapsed / 60:.1f} min)", markup=False, highlight=False)
+    try:
+        written = rb.write_markdown(out_file, cells, runs, duration, seed, command, elapsed)
+    except OSError as exc:
+        fail(f"--out {out_file}: cannot write: {exc.strerror or exc}", code=1)
+    out.print(f"wrote {', '.join(map(str, written))} ({elapsed / 60:.1f} min)", markup=False,
+              highlight=False)
 
 
 @app.command("scenarios")

@@ -1,44 +1,70 @@
 """Monte Carlo robustness tables: success rate and position-RMSE percentiles against wind
 strength, mass error and outlier rate, for each switching function, with and without
-disturbance estimation, on both plants. `quadsmc robustness` writes docs/robustness.md.
+disturbance estimation, on both plants. `quadsmc robustness` writes docs/robustness.md and
+its figures.
 
 Each factor is swept with the other two at their nominal level (3 m/s mean wind with Dryden
-turbulence, 20% mass error, 1% of position fixes 1 m off). Every cell is `runs` flights of
-the `robust_rigid` scenario shortened to `duration`, each with its own seed (flight_seeds of
-the base seed) and the cell's settings; the same command gives the same tables.
+turbulence, 20% mass error, 1% of position fixes 1 m off: the `robust_rigid` headline). Every
+cell is `runs` flights of the `robust_rigid` scenario shortened to `duration`, each with its
+own seed (flight_seeds of the base seed) and the cell's settings; the same command gives the
+same tables.
+
+A finished cell is kept in a cache folder under a digest of everything that decides its
+numbers (the cell's resolved scenario, the flight count, the seed and the engine's kernel
+sources), so a run that is interrupted resumes where it stopped and a re-run with nothing
+changed only re-renders.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+import math
 import time
+from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from quadsmc.engine import flight_seeds, simulate_batch
-from quadsmc.scenario import load_scenario
+from quadsmc.scenario import Scenario, load_scenario
 
 FACTORS: dict[str, tuple[str, list[float], Callable[[float], list[str]]]] = {
-    "wind": ("mean wind [m/s] (+ Dryden)", [0.0, 3.0, 6.0],
+    "wind": ("mean wind [m/s] (+ Dryden)", [0.0, 3.0, 10.0],
              lambda v: [f"wind.mean=[{v}, 0.0, 0.0]", f"wind.dryden.enabled={'true' if v else 'false'}"]),
-    "mass": ("mass error [%]", [0.0, 20.0, 40.0],
+    "mass": ("mass error [%]", [0.0, 20.0, 60.0],
              lambda v: [f"plant.mass_scale={1 + v / 100}"]),
-    "outliers": ("position outliers [% of fixes]", [0.0, 1.0, 5.0],
+    "outliers": ("position outliers [% of fixes]", [0.0, 1.0, 20.0],
                  lambda v: [f"sensors.faults.outlier_fraction={v / 100}"]),
 }
 NOMINAL = {"wind": 3.0, "mass": 20.0, "outliers": 1.0}
 PLANTS = ("paper", "rigid_body")
 SWITCHING = ("sign", "sat", "tanh")
+PERCENTILES = (5, 25, 50, 75, 95)
+CellKey = tuple[str, float, str, str, bool]  # factor, level, plant, switching, DE
 
 
 @dataclass(frozen=True)
 class Cell:
+    """One cell's flights reduced: success rate, RMSE percentiles [cm] over the flights that
+    succeeded (NaN if none did), mean rejected fixes per flight, failure reasons counted."""
+
+    runs: int
     success: float
-    p50_cm: float
-    p95_cm: float
+    rmse_cm: dict[str, float]  # "p5" ... "p95", "mean"
     rejected: float
+    failures: dict[str, int]
+    seconds: float
+
+    @property
+    def p50_cm(self) -> float:
+        return self.rmse_cm["p50"]
+
+    @property
+    def p95_cm(self) -> float:
+        return self.rmse_cm["p95"]
 
 
 def _config_overrides(plant: str, switching: str, de: bool) -> list[str]:
@@ -47,25 +73,72 @@ def _config_overrides(plant: str, switching: str, de: bool) -> list[str]:
             f"controller.yaw_compensation={'true' if plant == 'rigid_body' else 'false'}"]
 
 
-def run_cell(settings: list[str], runs: int, duration: float, seed: int) -> Cell:
-    base = load_scenario("robust_rigid", [f"simulation.duration={duration}",
+def cell_scenario(settings: list[str], duration: float) -> Scenario:
+    """robust_rigid shortened to `duration`, its scripted gust removed, with `settings`."""
+    return load_scenario("robust_rigid", [f"simulation.duration={duration}",
                                           f"metrics.settle_time={min(2.0, duration / 4)}",
                                           "disturbances=[]", *settings])
-    batch = simulate_batch(base, [[f"simulation.seed={s}"] for s in flight_seeds(seed, runs)])
-    ok = [r for r in batch.rows if not r["failed"]]
-    rmse = np.array([r["position_rmse_m"] for r in ok]) * 100
-    rej = np.array([r["measurements_rejected"] for r in batch.rows], dtype=float)
-    return Cell(success=len(ok) / runs,
-                p50_cm=float(np.percentile(rmse, 50)) if rmse.size else float("nan"),
-                p95_cm=float(np.percentile(rmse, 95)) if rmse.size else float("nan"),
-                rejected=float(rej.mean()))
+
+
+def reduce_rows(rows: list[dict], seconds: float = 0.0) -> Cell:
+    """A cell from the metrics rows of its flights."""
+    ok = [r for r in rows if not r["failed"]]
+    rmse = np.array([r["position_rmse_m"] for r in ok], dtype=float) * 100
+    stats = {f"p{q}": float(np.percentile(rmse, q)) if rmse.size else math.nan for q in PERCENTILES}
+    stats["mean"] = math.fsum(rmse) / rmse.size if rmse.size else math.nan
+    reasons = Counter(str(r["failure_reason"]).split(" (")[0] for r in rows if r["failed"])
+    return Cell(runs=len(rows), success=len(ok) / len(rows), rmse_cm=stats,
+                rejected=math.fsum(float(r["measurements_rejected"]) for r in rows) / len(rows),
+                failures=dict(sorted(reasons.items())), seconds=seconds)
+
+
+def run_cell(settings: list[str], runs: int, duration: float, seed: int) -> Cell:
+    """Fly one cell: `runs` seeded flights of `cell_scenario(settings, duration)`."""
+    t = time.perf_counter()
+    batch = simulate_batch(cell_scenario(settings, duration),
+                           [[f"simulation.seed={s}"] for s in flight_seeds(seed, runs)])
+    return reduce_rows(batch.rows, time.perf_counter() - t)
+
+
+def cache_folder() -> Path:
+    from quadsmc.engine.jit import cache_dir
+
+    return cache_dir().parent / "robustness"
+
+
+def _cell_digest(settings: list[str], runs: int, duration: float, seed: int) -> str:
+    from quadsmc.engine.jit import cache_dir
+
+    blob = json.dumps({"scenario": cell_scenario(settings, duration).to_dict(), "runs": runs,
+                       "seed": seed, "kernels": cache_dir().name}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:24]
+
+
+def _cached_cell(settings: list[str], runs: int, duration: float, seed: int, fresh: bool
+                 ) -> tuple[Cell, bool]:
+    """The cell from the cache if it is there (and `fresh` is off), else flown and stored."""
+    path = cache_folder() / f"{_cell_digest(settings, runs, duration, seed)}.json"
+    if not fresh and path.exists():
+        try:
+            return Cell(**json.loads(path.read_text())), True
+        except (ValueError, TypeError):
+            pass  # a torn or foreign file: fly the cell again
+    cell = run_cell(settings, runs, duration, seed)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(asdict(cell), allow_nan=True))
+    tmp.replace(path)
+    return cell, False
 
 
 def tables(runs: int, duration: float, seed: int = 0,
-           progress: Callable[[str], None] | None = None) -> dict:
-    """All cells, keyed by (factor, level, plant, switching, de); the nominal point is flown once."""
-    cells: dict = {}
-    cache: dict = {}
+           progress: Callable[[str], None] | None = None, fresh: bool = False) -> dict[CellKey, Cell]:
+    """All cells, keyed by (factor, level, plant, switching, de); the nominal point, common to
+    the three sweeps, is flown once. Cached cells are reused unless `fresh`."""
+    cells: dict[CellKey, Cell] = {}
+    done: dict = {}
+    total = len({(tuple(sorted({**NOMINAL, f: v}.items()))) for f, (_, lv, _) in FACTORS.items()
+                 for v in lv}) * len(PLANTS) * len(SWITCHING) * 2
     for factor, (_, levels, _) in FACTORS.items():
         for level in levels:
             point = {**NOMINAL, factor: level}
@@ -74,25 +147,88 @@ def tables(runs: int, duration: float, seed: int = 0,
                 for sw in SWITCHING:
                     for de in (False, True):
                         key = (tuple(sorted(point.items())), plant, sw, de)
-                        if key not in cache:
-                            t = time.perf_counter()
-                            cache[key] = run_cell([*settings, *_config_overrides(plant, sw, de)],
-                                                  runs, duration, seed)
+                        if key not in done:
+                            done[key], cached = _cached_cell(
+                                [*settings, *_config_overrides(plant, sw, de)], runs, duration, seed, fresh)
                             if progress is not None:
-                                progress(f"{factor}={level:g} {plant} {sw} de={de}: "
-                                         f"{time.perf_counter() - t:.1f} s")
-                        cells[(factor, level, plant, sw, de)] = cache[key]
+                                c = done[key]
+                                progress(f"[{len(done)}/{total}] {factor}={level:g} {plant} {sw} "
+                                         f"de={'on' if de else 'off'}: {100 * c.success:.1f}% ok, "
+                                         f"p50 {c.p50_cm:.2f} cm "
+                                         + ("(cached)" if cached else f"({c.seconds:.1f} s)"))
+                        cells[(factor, level, plant, sw, de)] = done[key]
     return cells
 
 
 def _fmt(c: Cell) -> str:
     if c.success == 0:
         return "0% ok"
-    return f"{100 * c.success:.0f}% ok, {c.p50_cm:.2f} / {c.p95_cm:.2f}"
+    pct = f"{100 * c.success:.1f}".rstrip("0").rstrip(".")
+    return f"{pct}% ok, {c.p50_cm:.2f} / {c.p95_cm:.2f}"
 
 
-def write_markdown(path: Path, cells: dict, runs: int, duration: float, seed: int,
-                   command: str, elapsed: float) -> None:
+def _save_atomically(fig, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+
+
+def write_figures(folder: Path, cells: dict[CellKey, Cell]) -> list[Path]:
+    """One figure per factor: success rate (top) and the RMSE median with its 5-95% band
+    (bottom), one column per plant, one colour per switching function, DE solid / off dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only, never a window
+    import matplotlib.pyplot as plt
+
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for factor, (label, levels, _) in FACTORS.items():
+        fig, axes = plt.subplots(2, len(PLANTS), figsize=(11, 6.5), sharex=True, sharey="row")
+        x = np.array(levels)
+        for j, plant in enumerate(PLANTS):
+            for i, sw in enumerate(SWITCHING):
+                for de in (False, True):
+                    cs = [cells[(factor, v, plant, sw, de)] for v in levels]
+                    style = dict(color=f"C{i}", ls="-" if de else "--", marker="o", ms=3,
+                                 label=f"{sw}, DE {'on' if de else 'off'}")
+                    axes[0, j].plot(x, [100 * c.success for c in cs], **style)
+                    med = np.array([c.rmse_cm["p50"] for c in cs])
+                    axes[1, j].plot(x, med, **style)
+                    axes[1, j].fill_between(x, [c.rmse_cm["p5"] for c in cs],
+                                            [c.rmse_cm["p95"] for c in cs], color=f"C{i}", alpha=0.12)
+            axes[0, j].set_title(f"plant = {plant}")
+            axes[0, j].set_ylim(-5, 105)
+            axes[1, j].set_yscale("log")
+            axes[1, j].set_xlabel(label)
+            for ax in axes[:, j]:
+                ax.grid(alpha=0.3, which="both")
+        axes[0, 0].set_ylabel("success [%]")
+        axes[1, 0].set_ylabel("position RMSE [cm]\nmedian, 5-95% band")
+        axes[0, 0].legend(fontsize=7, ncol=2)
+        runs = next(iter(cells.values())).runs
+        fig.suptitle(f"{label}: {runs} flights per point (others nominal)")
+        fig.tight_layout()
+        path = folder / f"{factor}.png"
+        _save_atomically(fig, path)
+        paths.append(path)
+    return paths
+
+
+def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: float, seed: int,
+                   command: str, elapsed: float) -> list[Path]:
+    """docs/robustness.md and its figures (in a folder named after it); returns what was written."""
+    fig_dir = path.with_suffix("")
+    figures = write_figures(fig_dir, cells)
+    flown = {id(c): c for c in cells.values()}.values()
+    cpu = sum(c.seconds for c in flown)
+    failed = {}
+    for (factor, level, plant, sw, de), c in cells.items():
+        if c.failures:
+            failed[f"{factor}={level:g}, {plant}, {sw}, DE {'on' if de else 'off'}"] = c.failures
     lines = [
         "# Robustness",
         "",
@@ -102,28 +238,40 @@ def write_markdown(path: Path, cells: dict, runs: int, duration: float, seed: in
         command,
         "```",
         "",
-        f"({elapsed / 60:.1f} minutes on this project's 2-core machine). Base: the `robust_rigid` "
-        f"scenario (helix, yaw ramp) shortened to {duration:g} s, its scripted gust removed; every cell "
-        f"is **{runs} flights** with their own seeds (base seed {seed}). One factor is swept at a "
-        "time, the others at their nominal level: 3 m/s mean wind with Dryden turbulence, 20% mass "
-        "error, 1% of position fixes 1 m off. Gating (chi-square, 0.999) is on everywhere; yaw "
-        "compensation is on for the rigid body. A flight fails when it leaves the envelope "
-        "(tilt > 1.3 rad, or 50 m from the reference).",
+        f"({elapsed / 60:.1f} minutes of wall time on this project's 2-core machine; the cells took "
+        f"{cpu / 60:.1f} minutes to fly when they were flown, cached cells are reused). Base: the "
+        f"`robust_rigid` scenario (helix, yaw ramp) shortened to {duration:g} s (position RMSE after "
+        f"{min(2.0, duration / 4):g} s), its scripted gust removed; every cell is **{runs} flights** "
+        f"with their own seeds (base seed {seed}). One factor is swept at a time, the others at "
+        "their nominal level: 3 m/s mean wind with Dryden turbulence, 20% mass error, 1% of "
+        "position fixes 1 m off. Gating (chi-square, 0.999) is on everywhere; yaw compensation is "
+        "on for the rigid body. A flight fails when it leaves the envelope (tilt > 1.3 rad, or 50 m "
+        "from the reference) or its numbers stop being finite.",
         "",
-        "Each cell: success rate, then the median / 95th percentile of the position RMSE (after "
-        "the settle time) over the flights that succeeded, in **cm**. DE = disturbance estimation.",
+        "Each cell: success rate, then the median / 95th percentile of the position RMSE over the "
+        "flights that succeeded, in **cm**. DE = disturbance estimation (augmented EKF).",
         "",
     ]
-    for factor, (label, levels, _) in FACTORS.items():
-        lines += [f"## {label}", "", "| plant | switching | DE | " + " | ".join(f"{v:g}" for v in levels)
-                  + " |", "|---|---|---|" + "---|" * len(levels)]
+    for (factor, (label, levels, _)), fig in zip(FACTORS.items(), figures, strict=True):
+        lines += [f"## {label}", "", f"![{factor}]({fig_dir.name}/{fig.name})", "",
+                  "| plant | switching | DE | " + " | ".join(f"{v:g}" for v in levels) + " |",
+                  "|---|---|---|" + "---|" * len(levels)]
         for plant in PLANTS:
             for sw in SWITCHING:
                 for de in (False, True):
                     row = [_fmt(cells[(factor, v, plant, sw, de)]) for v in levels]
                     lines.append(f"| {plant} | {sw} | {'on' if de else 'off'} | " + " | ".join(row) + " |")
         lines.append("")
+    lines += ["## Failures", ""]
+    if failed:
+        lines += ["| cell | reasons (flights) |", "|---|---|"]
+        lines += [f"| {k} | " + ", ".join(f"{r}: {n}" for r, n in v.items()) + " |"
+                  for k, v in failed.items()]
+    else:
+        lines.append(f"None: every one of the {sum(c.runs for c in flown)} flights completed.")
+    lines.append("")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text("\n".join(lines) + "\n")
     tmp.replace(path)
+    return [*figures, path]

@@ -1,0 +1,107 @@
+"""`quadsmc robustness`: the cells, their cache, the Markdown and figures it writes."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from quadsmc import robustness as rb
+from quadsmc.engine import flight_seeds, simulate_fast
+
+
+@pytest.fixture()
+def cache(tmp_path, monkeypatch):
+    folder = tmp_path / "cells"
+    monkeypatch.setattr(rb, "cache_folder", lambda: folder)
+    return folder
+
+
+@pytest.fixture()
+def small(cache):
+    return rb.tables(runs=3, duration=1.0, seed=7)
+
+
+def test_every_cell_is_there_and_the_nominal_point_is_flown_once(small, cache):
+    n_levels = sum(len(levels) for _, levels, _ in rb.FACTORS.values())
+    assert len(small) == n_levels * len(rb.PLANTS) * len(rb.SWITCHING) * 2
+    nominal = [small[(f, rb.NOMINAL[f], "rigid_body", "sat", True)] for f in rb.FACTORS]
+    assert nominal[0] is nominal[1] is nominal[2]
+    distinct = 1 + sum(len(levels) - 1 for _, levels, _ in rb.FACTORS.values())
+    assert len(list(cache.glob("*.json"))) == distinct * len(rb.PLANTS) * len(rb.SWITCHING) * 2
+    assert all(c.runs == 3 for c in small.values())
+
+
+def test_a_cell_is_the_percentiles_of_its_flights_flown_one_by_one(small):
+    point = {**rb.NOMINAL, "mass": 60.0}
+    settings = [s for f, (_, _, make) in rb.FACTORS.items() for s in make(point[f])]
+    settings += rb._config_overrides("paper", "tanh", False)
+    base = rb.cell_scenario(settings, 1.0)
+    rmse = []
+    for s in flight_seeds(7, 3):
+        m = simulate_fast(rb.cell_scenario([*settings, f"simulation.seed={s}"], 1.0)).metrics
+        assert not m["failed"]
+        rmse.append(100 * m["position_rmse_m"])
+    cell = small[("mass", 60.0, "paper", "tanh", False)]
+    assert base.plant.mass_scale == pytest.approx(1.6) and base.simulation.duration == 1.0
+    assert cell.success == 1.0
+    assert cell.p50_cm == pytest.approx(np.median(rmse), rel=1e-12)
+    assert cell.rmse_cm["p95"] == pytest.approx(np.percentile(rmse, 95), rel=1e-12)
+
+
+def test_a_second_run_reuses_the_cache_and_fresh_or_a_new_seed_flies_again(small, cache, monkeypatch):
+    calls = []
+    real = rb.run_cell
+
+    def counting(*args):
+        calls.append(args)
+        return real(*args)
+
+    monkeypatch.setattr(rb, "run_cell", counting)
+    again = rb.tables(runs=3, duration=1.0, seed=7)
+    assert calls == [] and again == small
+    victim = sorted(cache.glob("*.json"))[0]
+    victim.write_text("{torn")
+    rb.tables(runs=3, duration=1.0, seed=7)
+    assert len(calls) == 1  # only the unreadable cell is flown again
+    calls.clear()
+    rb.tables(runs=2, duration=1.0, seed=8)
+    assert len(calls) == len(list(cache.glob("*.json"))) // 2
+    calls.clear()
+    monkeypatch.setattr(rb, "FACTORS", {"mass": rb.FACTORS["mass"]})
+    rb.tables(runs=3, duration=1.0, seed=7, fresh=True)
+    assert len(calls) == 3 * len(rb.PLANTS) * len(rb.SWITCHING) * 2
+
+
+def test_failures_are_counted_by_reason():
+    rows = [{"failed": False, "position_rmse_m": 0.01, "measurements_rejected": 2},
+            {"failed": True, "position_rmse_m": 9.0, "measurements_rejected": 4,
+             "failure_reason": "tilt beyond envelope_tilt = 1.3 rad"}]
+    c = rb.reduce_rows(rows)
+    assert c.success == 0.5 and c.p50_cm == pytest.approx(1.0) and c.rejected == 3.0
+    assert c.failures == {"tilt beyond envelope_tilt = 1.3 rad": 1}
+    none_ok = rb.reduce_rows(rows[1:])
+    assert none_ok.success == 0.0 and np.isnan(none_ok.p50_cm)
+
+
+def test_markdown_and_figures(small, tmp_path):
+    md = tmp_path / "docs" / "robustness.md"
+    written = rb.write_markdown(md, small, 3, 1.0, 7, "quadsmc robustness ...", 12.0)
+    text = md.read_text()
+    assert [p.name for p in written] == ["wind.png", "mass.png", "outliers.png", "robustness.md"]
+    for p in written[:3]:
+        assert p.parent == tmp_path / "docs" / "robustness" and p.read_bytes()[:4] == b"\x89PNG"
+        assert f"](robustness/{p.name})" in text
+    assert "**3 flights**" in text
+    rows = [ln for ln in text.splitlines() if ln.startswith("| paper") or ln.startswith("| rigid_body")]
+    assert len(rows) == len(rb.FACTORS) * len(rb.PLANTS) * len(rb.SWITCHING) * 2
+    assert all(ln.count("% ok") == 3 for ln in rows)
+    assert not list(tmp_path.rglob(".*tmp*"))
+
+
+def test_cli_rejects_an_out_file_that_is_not_markdown(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "quadsmc", "robustness", "--runs", "1", "--out",
+                        str(tmp_path / "x.txt")], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == [f"error: --out: expected a .md file, got '{tmp_path / 'x.txt'}'"]
+    assert not list(tmp_path.iterdir())
