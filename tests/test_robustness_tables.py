@@ -1,5 +1,6 @@
 """`quadsmc robustness`: the cells, their cache, the Markdown and figures it writes."""
 
+import shutil
 import subprocess
 import sys
 
@@ -10,16 +11,26 @@ from quadsmc import robustness as rb
 from quadsmc.engine import flight_seeds, simulate_fast
 
 
+@pytest.fixture(scope="module")
+def flown(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("cells")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(rb, "cache_folder", lambda: folder)
+        return folder, rb.tables(runs=3, duration=1.0, seed=7)
+
+
 @pytest.fixture()
-def cache(tmp_path, monkeypatch):
+def small(flown):
+    return flown[1]
+
+
+@pytest.fixture()
+def cache(flown, tmp_path, monkeypatch):
+    """A private copy of the module's cache, in use for the test."""
     folder = tmp_path / "cells"
+    shutil.copytree(flown[0], folder)
     monkeypatch.setattr(rb, "cache_folder", lambda: folder)
     return folder
-
-
-@pytest.fixture()
-def small(cache):
-    return rb.tables(runs=3, duration=1.0, seed=7)
 
 
 def test_every_cell_is_there_and_the_nominal_point_is_flown_once(small, cache):
