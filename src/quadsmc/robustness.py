@@ -73,10 +73,15 @@ def _config_overrides(plant: str, switching: str, de: bool) -> list[str]:
             f"controller.yaw_compensation={'true' if plant == 'rigid_body' else 'false'}"]
 
 
+def settle_time(duration: float) -> float:
+    """The position RMSE counts from here: 2 s (the headline's), or a third of a short flight."""
+    return min(2.0, duration / 3)
+
+
 def cell_scenario(settings: list[str], duration: float) -> Scenario:
     """robust_rigid shortened to `duration`, its scripted gust removed, with `settings`."""
     return load_scenario("robust_rigid", [f"simulation.duration={duration}",
-                                          f"metrics.settle_time={min(2.0, duration / 4)}",
+                                          f"metrics.settle_time={settle_time(duration)}",
                                           "disturbances=[]", *settings])
 
 
@@ -241,7 +246,7 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
         f"({elapsed / 60:.1f} minutes of wall time on this project's 2-core machine; the cells took "
         f"{cpu / 60:.1f} minutes to fly when they were flown, cached cells are reused). Base: the "
         f"`robust_rigid` scenario (helix, yaw ramp) shortened to {duration:g} s (position RMSE after "
-        f"{min(2.0, duration / 4):g} s), its scripted gust removed; every cell is **{runs} flights** "
+        f"{settle_time(duration):g} s), its scripted gust removed; every cell is **{runs} flights** "
         f"with their own seeds (base seed {seed}). One factor is swept at a time, the others at "
         "their nominal level: 3 m/s mean wind with Dryden turbulence, 20% mass error, 1% of "
         "position fixes 1 m off. Gating (chi-square, 0.999) is on everywhere; yaw compensation is "
