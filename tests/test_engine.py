@@ -44,6 +44,7 @@ def test_fast_engine_matches_with_every_option():
         "simulation.duration=3.0", "simulation.control_every=2", "sensors.sample_every=4",
         "sensors.measured='position'", "estimator.gate_probability=0.99",
         "estimator.sample_initial_error=true", "controller.switching='sign'",
+        "estimator.process_model='rotated_thrust'", "reference.yaw={kind='ramp', rate=0.3}",
         "plant_noise.accel_noise_density=[0.1, 0.1, 0.1, 0.1, 0.1, 0.1]"])
     fast, slow = simulate_fast(sc), quadsmc.simulate(sc)
     assert_same(fast, slow)

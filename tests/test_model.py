@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 from conftest import central_jacobian, random_state
 
 from quadsmc.model import (
@@ -15,6 +16,8 @@ from quadsmc.model import (
     inertia_matrix,
     rk4_step,
     rk4_step_jacobian,
+    thrust_axis,
+    thrust_axis_partials,
 )
 from quadsmc.params import P_G, P_M
 
@@ -34,33 +37,62 @@ def test_state_equations_by_hand(p):
                                atol=1e-13)
 
 
-def test_jacobians_match_central_differences(p, rng):
+@pytest.mark.parametrize("rotated", [False, True])
+def test_jacobians_match_central_differences(p, rng, rotated):
     for _ in range(20):
         X = random_state(rng)
         U = np.array([rng.uniform(0, 12), *rng.normal(size=3)])
-        Jx = central_jacobian(lambda x, U=U: f(x, U, p, ZERO), X)
-        Ju = central_jacobian(lambda u, X=X: f(X, u, p, ZERO), U)
-        np.testing.assert_allclose(dfdX(X, U, p), Jx, atol=1e-8)
-        np.testing.assert_allclose(dfdU(X, U, p), Ju, atol=1e-8)
+        Jx = central_jacobian(lambda x, U=U: f(x, U, p, ZERO, rotated), X)
+        Ju = central_jacobian(lambda u, X=X: f(X, u, p, ZERO, rotated), U)
+        np.testing.assert_allclose(dfdX(X, U, p, rotated), Jx, atol=1e-8)
+        np.testing.assert_allclose(dfdU(X, U, p, rotated), Ju, atol=1e-8)
+        Ja = central_jacobian(lambda e, X=X: np.array(thrust_axis(np.r_[X[:6], e[0], X[7], e[1], X[9],
+                                                                         e[2], X[11]], rotated)),
+                              X[6:12:2])
+        np.testing.assert_allclose(np.reshape(thrust_axis_partials(X, rotated), (3, 3)), Ja, atol=1e-9)
+    if rotated:  # yaw really enters: x and y accelerations depend on psi
+        assert np.abs(dfdX(X, U, p, True)[[1, 3], 6]).min() > 1e-6
+    else:
+        assert np.all(dfdX(X, U, p)[:, 6] == 0.0)
 
 
-def test_structured_jacobian_product(p, rng):
+def test_rotated_thrust_axis_is_the_rigid_body_R_e3(rng):
+    def rot(axis, a):
+        c, s = math.cos(a), math.sin(a)
+        i, j = [(1, 2), (2, 0), (0, 1)][axis]
+        R = np.eye(3)
+        R[i, i], R[i, j], R[j, i], R[j, j] = c, -s, s, c
+        return R
+
+    for _ in range(20):
+        X = random_state(rng, tilt=1.2)
+        R = rot(2, X[6]) @ rot(1, -X[8]) @ rot(0, -X[10])  # Rz(psi) Ry(-theta) Rx(-phi)
+        np.testing.assert_allclose(thrust_axis(X, True), R[:, 2], atol=1e-15)
+        # at zero yaw the paper's direction is the same to first order in the tilt
+        X[6], X[8], X[10] = 0.0, 1e-3 * X[8], 1e-3 * X[10]
+        assert np.max(np.abs(np.subtract(thrust_axis(X, True), thrust_axis(X, False)))) < 2e-6
+
+
+@pytest.mark.parametrize("rotated", [False, True])
+def test_structured_jacobian_product(p, rng, rotated):
     for _ in range(10):
         X = random_state(rng)
         U = np.array([rng.uniform(0, 12), *rng.normal(size=3)])
         M = rng.normal(size=(12, 12))
-        np.testing.assert_allclose(dfdX_matmul(X, U, p, M), dfdX(X, U, p) @ M, atol=1e-13)
+        np.testing.assert_allclose(dfdX_matmul(X, U, p, M, rotated), dfdX(X, U, p, rotated) @ M,
+                                   atol=1e-13)
 
 
-def test_rk4_jacobian_is_jacobian_of_discrete_map(p, rng):
+@pytest.mark.parametrize("rotated", [False, True])
+def test_rk4_jacobian_is_jacobian_of_discrete_map(p, rng, rotated):
     h = 0.01
     for _ in range(10):
         X = random_state(rng)
         U = np.array([rng.uniform(0, 12), *rng.normal(size=3)])
-        J = central_jacobian(lambda x, U=U: rk4_step(x, U, p, ZERO, h), X)
-        np.testing.assert_allclose(rk4_step_jacobian(X, U, p, ZERO, h), J, atol=1e-8)
+        J = central_jacobian(lambda x, U=U: rk4_step(x, U, p, ZERO, h, rotated), X)
+        np.testing.assert_allclose(rk4_step_jacobian(X, U, p, ZERO, h, rotated), J, atol=1e-8)
         # and it is not the continuous Jacobian's Euler approximation (eq. 18 misprint)
-        assert np.max(np.abs(J - (np.eye(12) + h * dfdX(X, U, p)))) > 1e-6
+        assert np.max(np.abs(J - (np.eye(12) + h * dfdX(X, U, p, rotated)))) > 1e-6
 
 
 def test_hover_is_an_equilibrium(p):
@@ -134,7 +166,8 @@ def test_torque_free_rotation_conserves_energy(p):
     assert abs(0.5 * np.sum(np.array([p[3], p[4], p[5]]) * w * w) - e1) < 1e-12
 
 
-def test_rk4_jacobian_wrt_disturbance(p, rng):
+@pytest.mark.parametrize("rotated", [False, True])
+def test_rk4_jacobian_wrt_disturbance(p, rng, rotated):
     from quadsmc.model import rk4_step_jacobian_D
 
     h = 0.01
@@ -142,5 +175,5 @@ def test_rk4_jacobian_wrt_disturbance(p, rng):
         X = random_state(rng)
         U = np.array([rng.uniform(0, 12), *rng.normal(size=3)])
         D = rng.normal(size=6)
-        J = central_jacobian(lambda d, X=X, U=U: rk4_step(X, U, p, d, h), D)
-        np.testing.assert_allclose(rk4_step_jacobian_D(X, U, p, D, h), J, atol=1e-9)
+        J = central_jacobian(lambda d, X=X, U=U: rk4_step(X, U, p, d, h, rotated), D)
+        np.testing.assert_allclose(rk4_step_jacobian_D(X, U, p, D, h, rotated), J, atol=1e-9)

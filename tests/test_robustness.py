@@ -84,3 +84,17 @@ def test_model_error_fields_are_validated():
         load_scenario("paper", ["wind.dryden.length=[1, 2]"])
     with pytest.raises(ScenarioError, match="sensors.faults.outlier_fraction"):
         load_scenario("paper", ["sensors.faults.outlier_fraction=1.5"])
+
+
+def test_the_rotated_thrust_ekf_flies_the_rigid_body_where_the_papers_crashes():
+    # Rigid body, yaw ramp, instantaneous motors, no disturbance estimation: the paper's process
+    # model (eq. 14) keeps the thrust's horizontal part fixed while the body turns, its velocity
+    # predictions go wrong and the flight is lost; the rotated-thrust model is the plant's own.
+    base = ["plant.kind='rigid_body'", "plant.motor_time_constant=0.0", "controller.yaw_compensation=true",
+            "reference.yaw={kind='ramp', rate=0.3}", "simulation.duration=8.0"]
+    paper = simulate_fast(load_scenario("paper", base)).metrics
+    rotated = simulate_fast(load_scenario("paper", [*base, "estimator.process_model='rotated_thrust'"]))
+    rotated = rotated.metrics
+    assert paper["failed"] or paper["position_rmse_m"] > 0.1
+    assert not rotated["failed"] and rotated["position_rmse_m"] < 0.015
+    assert 6.0 < rotated["nees_mean"] < 18.0  # about 12 (the state's dimension) if consistent

@@ -67,6 +67,7 @@ BAD = {
     "sample_rate.toml": ("[simulation]\ncontrol_every = 2\n[sensors]\nsample_every = 3\n",
                          "sensors.sample_every"),
     "estimator_kind.toml": ('[estimator]\nkind = "ukf"\n', "estimator.kind"),
+    "process_model.toml": ('[estimator]\nprocess_model = "euler"\n', "estimator.process_model"),
 }
 
 

@@ -32,23 +32,53 @@ INPUT_NAMES = ("u", "tau_psi", "tau_theta", "tau_phi")
 INPUT_UNITS = ("N", "rad/s^2", "rad/s^2", "rad/s^2")
 
 
-def f(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray) -> np.ndarray:
+def thrust_axis(X: np.ndarray, rotated: bool) -> tuple[float, float, float]:
+    """Direction of the thrust in the world frame, per unit thrust.
+
+    rotated False (eq. 3 / 14): (-sin theta, cos theta sin phi, cos theta cos phi), which
+    ignores yaw. rotated True (not in the paper): the third column of the rigid-body plant's
+    R = Rz(psi) Ry(-theta) Rx(-phi) (rigid_body.rotation_matrix), so yaw turns the thrust's
+    horizontal part; at psi = 0 the two agree to first order in theta and phi.
+    """
+    st, ct = math.sin(X[X_THETA]), math.cos(X[X_THETA])
+    sp, cp = math.sin(X[X_PHI]), math.cos(X[X_PHI])
+    if not rotated:
+        return -st, ct * sp, ct * cp
+    ss, cs = math.sin(X[X_PSI]), math.cos(X[X_PSI])
+    return -cs * st * cp - ss * sp, -ss * st * cp + cs * sp, ct * cp
+
+
+def thrust_axis_partials(X: np.ndarray, rotated: bool) -> tuple[float, float, float, float, float,
+                                                                 float, float, float, float]:
+    """d thrust_axis / d (psi, theta, phi), row by row: (ax_psi, ax_theta, ax_phi, ay_psi, ...)."""
+    st, ct = math.sin(X[X_THETA]), math.cos(X[X_THETA])
+    sp, cp = math.sin(X[X_PHI]), math.cos(X[X_PHI])
+    if not rotated:
+        return 0.0, -ct, 0.0, 0.0, -st * sp, ct * cp, 0.0, -st * cp, -ct * sp
+    ss, cs = math.sin(X[X_PSI]), math.cos(X[X_PSI])
+    ax, ay = -cs * st * cp - ss * sp, -ss * st * cp + cs * sp
+    return (-ay, -cs * ct * cp, cs * st * sp - ss * cp,
+            ax, -ss * ct * cp, ss * st * sp + cs * cp,
+            0.0, -st * cp, -ct * sp)
+
+
+def f(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, rotated: bool = False) -> np.ndarray:
     """Xdot = f(X, U) + D: the state equations (14), from eq. 3 and 11.
 
     m xdd = -u sin(theta), m ydd = u cos(theta) sin(phi), m zdd = u cos(theta) cos(phi) - m g,
     psidd = tau_psi, thetadd = tau_theta, phidd = tau_phi.
+    With `rotated`, the thrust acts along `thrust_axis(X, True)` instead (not in the paper).
     """
     m = p[P_M]
     u = U[U_THRUST]
-    st, ct = math.sin(X[X_THETA]), math.cos(X[X_THETA])
-    sp, cp = math.sin(X[X_PHI]), math.cos(X[X_PHI])
+    ax, ay, az = thrust_axis(X, rotated)
     Xd = np.empty(N_STATE)
     Xd[X_X] = X[X_XD]
-    Xd[X_XD] = -u * st / m + D[0]
+    Xd[X_XD] = u * ax / m + D[0]
     Xd[X_Y] = X[X_YD]
-    Xd[X_YD] = u * ct * sp / m + D[1]
+    Xd[X_YD] = u * ay / m + D[1]
     Xd[X_Z] = X[X_ZD]
-    Xd[X_ZD] = u * ct * cp / m - p[P_G] + D[2]
+    Xd[X_ZD] = u * az / m - p[P_G] + D[2]
     Xd[X_PSI] = X[X_PSID]
     Xd[X_PSID] = U[U_TAU_PSI] + D[3]
     Xd[X_THETA] = X[X_THETAD]
@@ -58,106 +88,92 @@ def f(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray) -> np.ndarray:
     return Xd
 
 
-def dfdX(X: np.ndarray, U: np.ndarray, p: np.ndarray) -> np.ndarray:
+def dfdX(X: np.ndarray, U: np.ndarray, p: np.ndarray, rotated: bool = False) -> np.ndarray:
     """Analytic Jacobian d f / d X of eq. 14 (12 x 12); D is additive and drops out."""
-    m = p[P_M]
-    u = U[U_THRUST]
-    st, ct = math.sin(X[X_THETA]), math.cos(X[X_THETA])
-    sp, cp = math.sin(X[X_PHI]), math.cos(X[X_PHI])
-    A = np.zeros((N_STATE, N_STATE))
-    for i in range(0, N_STATE, 2):
-        A[i, i + 1] = 1.0
-    A[X_XD, X_THETA] = -u * ct / m
-    A[X_YD, X_THETA] = -u * st * sp / m
-    A[X_YD, X_PHI] = u * ct * cp / m
-    A[X_ZD, X_THETA] = -u * st * cp / m
-    A[X_ZD, X_PHI] = -u * ct * sp / m
-    return A
+    return dfdX_matmul(X, U, p, np.eye(N_STATE), rotated)
 
 
-def dfdU(X: np.ndarray, U: np.ndarray, p: np.ndarray) -> np.ndarray:
+def dfdU(X: np.ndarray, U: np.ndarray, p: np.ndarray, rotated: bool = False) -> np.ndarray:
     """Analytic Jacobian d f / d U of eq. 14 (12 x 4)."""
     m = p[P_M]
-    st, ct = math.sin(X[X_THETA]), math.cos(X[X_THETA])
-    sp, cp = math.sin(X[X_PHI]), math.cos(X[X_PHI])
+    ax, ay, az = thrust_axis(X, rotated)
     B = np.zeros((N_STATE, N_INPUT))
-    B[X_XD, U_THRUST] = -st / m
-    B[X_YD, U_THRUST] = ct * sp / m
-    B[X_ZD, U_THRUST] = ct * cp / m
+    B[X_XD, U_THRUST] = ax / m
+    B[X_YD, U_THRUST] = ay / m
+    B[X_ZD, U_THRUST] = az / m
     B[X_PSID, U_TAU_PSI] = 1.0
     B[X_THETAD, U_TAU_THETA] = 1.0
     B[X_PHID, U_TAU_PHI] = 1.0
     return B
 
 
-def rk4_step(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, h: float) -> np.ndarray:
+def rk4_step(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, h: float,
+             rotated: bool = False) -> np.ndarray:
     """One classical fourth-order Runge-Kutta step of eq. 14, U and D held over the step."""
-    k1 = f(X, U, p, D)
-    k2 = f(X + 0.5 * h * k1, U, p, D)
-    k3 = f(X + 0.5 * h * k2, U, p, D)
-    k4 = f(X + h * k3, U, p, D)
+    k1 = f(X, U, p, D, rotated)
+    k2 = f(X + 0.5 * h * k1, U, p, D, rotated)
+    k3 = f(X + 0.5 * h * k2, U, p, D, rotated)
+    k4 = f(X + h * k3, U, p, D, rotated)
     return X + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-def dfdX_matmul(X: np.ndarray, U: np.ndarray, p: np.ndarray, M: np.ndarray) -> np.ndarray:
-    """dfdX(X, U, p) @ M, using the Jacobian's structure (11 non-zeros) instead of a dense product."""
-    m = p[P_M]
-    u = U[U_THRUST]
-    st, ct = math.sin(X[X_THETA]), math.cos(X[X_THETA])
-    sp, cp = math.sin(X[X_PHI]), math.cos(X[X_PHI])
-    a1t = -u * ct / m
-    a3t, a3p = -u * st * sp / m, u * ct * cp / m
-    a5t, a5p = -u * st * cp / m, -u * ct * sp / m
+def dfdX_matmul(X: np.ndarray, U: np.ndarray, p: np.ndarray, M: np.ndarray,
+                rotated: bool = False) -> np.ndarray:
+    """dfdX(X, U, p) @ M, using the Jacobian's structure (at most 15 non-zeros) instead of a
+    dense product."""
+    g = U[U_THRUST] / p[P_M]
+    a1s, a1t, a1p, a3s, a3t, a3p, a5s, a5t, a5p = thrust_axis_partials(X, rotated)
     out = np.empty((N_STATE, M.shape[1]))
     for c in range(M.shape[1]):
-        mt, mp = M[X_THETA, c], M[X_PHI, c]
+        ms, mt, mp = g * M[X_PSI, c], g * M[X_THETA, c], g * M[X_PHI, c]
         for i in range(0, N_STATE, 2):
             out[i, c] = M[i + 1, c]
-        out[X_XD, c] = a1t * mt
-        out[X_YD, c] = a3t * mt + a3p * mp
-        out[X_ZD, c] = a5t * mt + a5p * mp
+        out[X_XD, c] = a1s * ms + a1t * mt + a1p * mp
+        out[X_YD, c] = a3s * ms + a3t * mt + a3p * mp
+        out[X_ZD, c] = a5s * ms + a5t * mt + a5p * mp
         out[X_PSID, c] = 0.0
         out[X_THETAD, c] = 0.0
         out[X_PHID, c] = 0.0
     return out
 
 
-def rk4_step_jacobian(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, h: float) -> np.ndarray:
+def rk4_step_jacobian(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, h: float,
+                      rotated: bool = False) -> np.ndarray:
     """Exact Jacobian d rk4_step / d X of the discrete map, by the chain rule through the stages.
 
     This is the F of eq. 16 done right (paper-notes, eq. 18 misprint): the Jacobian of the
     *discrete* map that the filter actually propagates, not of the continuous model.
     """
     eye = np.eye(N_STATE)
-    k1 = f(X, U, p, D)
-    J1 = dfdX(X, U, p)
+    k1 = f(X, U, p, D, rotated)
+    J1 = dfdX(X, U, p, rotated)
     X2 = X + 0.5 * h * k1
-    k2 = f(X2, U, p, D)
-    J2 = dfdX_matmul(X2, U, p, eye + 0.5 * h * J1)
+    k2 = f(X2, U, p, D, rotated)
+    J2 = dfdX_matmul(X2, U, p, eye + 0.5 * h * J1, rotated)
     X3 = X + 0.5 * h * k2
-    k3 = f(X3, U, p, D)
-    J3 = dfdX_matmul(X3, U, p, eye + 0.5 * h * J2)
+    k3 = f(X3, U, p, D, rotated)
+    J3 = dfdX_matmul(X3, U, p, eye + 0.5 * h * J2, rotated)
     X4 = X + h * k3
-    J4 = dfdX_matmul(X4, U, p, eye + h * J3)
+    J4 = dfdX_matmul(X4, U, p, eye + h * J3, rotated)
     return eye + (h / 6.0) * (J1 + 2.0 * J2 + 2.0 * J3 + J4)
 
 
 def rk4_step_jacobian_D(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray,
-                        h: float) -> np.ndarray:
+                        h: float, rotated: bool = False) -> np.ndarray:
     """Exact Jacobian d rk4_step / d D (12 x 6) of the discrete map w.r.t. the additive
     disturbance D, which enters eq. 14 on the rate rows (xd, yd, zd, psid, thetad, phid)."""
     E = np.zeros((N_STATE, 6))
     for i in range(6):
         E[2 * i + 1, i] = 1.0
-    k1 = f(X, U, p, D)
+    k1 = f(X, U, p, D, rotated)
     G1 = E
     X2 = X + 0.5 * h * k1
-    k2 = f(X2, U, p, D)
-    G2 = dfdX_matmul(X2, U, p, 0.5 * h * G1) + E
+    k2 = f(X2, U, p, D, rotated)
+    G2 = dfdX_matmul(X2, U, p, 0.5 * h * G1, rotated) + E
     X3 = X + 0.5 * h * k2
-    G3 = dfdX_matmul(X3, U, p, 0.5 * h * G2) + E
-    X4 = X + h * f(X3, U, p, D)
-    G4 = dfdX_matmul(X4, U, p, h * G3) + E
+    G3 = dfdX_matmul(X3, U, p, 0.5 * h * G2, rotated) + E
+    X4 = X + h * f(X3, U, p, D, rotated)
+    G4 = dfdX_matmul(X4, U, p, h * G3, rotated) + E
     return (h / 6.0) * (G1 + 2.0 * G2 + 2.0 * G3 + G4)
 
 

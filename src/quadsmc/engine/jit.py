@@ -22,8 +22,8 @@ from pathlib import Path
 # kernel is first compiled, after every dispatcher exists.
 KERNELS: dict[str, tuple[str, ...]] = {
     "quadsmc.linalg": ("matmul3", "solve3"),
-    "quadsmc.model": ("f", "dfdX", "dfdX_matmul", "rk4_step", "rk4_step_jacobian",
-                      "rk4_step_jacobian_D", "euler_rate_matrix", "euler_rate_terms",
+    "quadsmc.model": ("thrust_axis", "thrust_axis_partials", "f", "dfdX", "dfdX_matmul", "rk4_step",
+                      "rk4_step_jacobian", "rk4_step_jacobian_D", "euler_rate_matrix", "euler_rate_terms",
                       "inertia_matrix", "coriolis_vector"),
     "quadsmc.mixer": ("generalized_torques", "normalized_inputs", "rotor_forces", "forces_to_wrench",
                       "mix", "unmix"),

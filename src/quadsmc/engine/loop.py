@@ -34,7 +34,7 @@ def run_flight(p, pos_kind, pos_prm, yaw_kind, yaw_prm, dist_table,
                k, q, lam, sw_kind, width, limits, wn, zeta, Ad, Bd,
                est_kind, sensor_idx, C, R, Q, gates, x0_hat, P0, sensor_dt,
                sensor_noise, plant_noise, X0, dt, every, sample_every, n_steps, env_tilt, env_err,
-               plant_kind, pp, wind, n_dist,
+               plant_kind, pp, wind, n_dist, rotated,
                o_X, o_Xh, o_ref, o_Ucmd, o_U, o_w, o_S, o_D, o_sat, o_lim, o_y, o_innov, o_nis, o_rej,
                o_Pd, o_nees, o_dhat, status):  # untyped: numba types it from the call
     """Fly n_steps; fill the o_* rows; status = [rows written, failure code]."""
@@ -70,8 +70,8 @@ def run_flight(p, pos_kind, pos_prm, yaw_kind, yaw_prm, dist_table,
         t = n * dt
         if n % every == 0:
             if est_kind == EST_EKF and n > 0:
-                Fm = ekf_process_jacobian(xh, U_est, p, dt_c, n_dist)
-                xh = ekf_process(xh, U_est, p, dt_c, n_dist)
+                Fm = ekf_process_jacobian(xh, U_est, p, dt_c, n_dist, rotated)
+                xh = ekf_process(xh, U_est, p, dt_c, n_dist, rotated)
                 P = covariance_predict(Fm, P, Q)
             if n % sample_every == 0:
                 y = measure(X, sensor_idx, sensor_noise[n // sample_every])

@@ -22,9 +22,10 @@ def _estimator_arrays(cp: Components) -> tuple:
     ny = idx.size
     if isinstance(est, QuadrotorEKF):
         flt = est.filter
-        return EST_EKF, est.C, flt.R, flt.Q, flt.gates, flt.P0, flt.x0, est.n_dist
+        return EST_EKF, est.C, flt.R, flt.Q, flt.gates, flt.P0, flt.x0, est.n_dist, est.rotated
     eye = np.eye(N_STATE)
-    dummy = (np.zeros((ny, N_STATE)), np.eye(ny), eye, np.full(ny + 1, np.inf), eye, cp.x0_hat, 0)
+    dummy = (np.zeros((ny, N_STATE)), np.eye(ny), eye, np.full(ny + 1, np.inf), eye, cp.x0_hat, 0,
+             False)
     if isinstance(est, TrueState):
         return (EST_TRUE, *dummy)
     if isinstance(est, FiniteDifference):
@@ -38,7 +39,7 @@ def run_components(cp: Components, scenario: Scenario) -> Result:
     if type(ctrl) is not SMCController:
         raise TypeError("the compiled engine runs the built-in SMC controller only")
     K = compiled()
-    est_kind, C, R, Q, gates, P0, x0, n_dist = _estimator_arrays(cp)
+    est_kind, C, R, Q, gates, P0, x0, n_dist, rotated = _estimator_arrays(cp)
     N = cp.n_steps
     rec = new_records(N, cp.sensor_idx.size, cp.dt)
     status = np.zeros(2, dtype=np.int64)
@@ -48,7 +49,7 @@ def run_components(cp: Components, scenario: Scenario) -> Result:
     error = None
     try:
         _call(K, cp, ctrl, est_kind, C, R, Q, gates, x0, P0, sensor_dt, plant_noise, N, sim, n_dist,
-              rec, status)
+              rotated, rec, status)
     except (np.linalg.LinAlgError, FloatingPointError, ValueError, ZeroDivisionError) as exc:
         error = f"{type(exc).__name__}: {exc}"  # as the Python path words it
     rows, code = int(status[0]), int(status[1])
@@ -67,12 +68,12 @@ def run_components(cp: Components, scenario: Scenario) -> Result:
 
 
 def _call(K, cp, ctrl, est_kind, C, R, Q, gates, x0, P0, sensor_dt, plant_noise, N, sim, n_dist,
-          rec, status) -> None:
+          rotated, rec, status) -> None:
     K.run_flight(cp.p, cp.pos_kind, cp.pos_prm, cp.yaw_kind, cp.yaw_prm, cp.dist_table,
                  ctrl.k, ctrl.q, ctrl.lam, ctrl.kind, ctrl.width, ctrl.limits, ctrl.wn, ctrl.zeta,
                  ctrl.Ad, ctrl.Bd, est_kind, cp.sensor_idx, C, R, Q, gates, x0, P0, sensor_dt,
                  cp.sensor_noise, plant_noise, cp.X0, cp.dt, cp.control_every, cp.sample_every, N,
-                 sim.envelope_tilt, sim.envelope_error, cp.plant_kind, cp.pp, cp.wind, n_dist,
+                 sim.envelope_tilt, sim.envelope_error, cp.plant_kind, cp.pp, cp.wind, n_dist, rotated,
                  rec["X"], rec["X_hat"], rec["reference"], rec["U_cmd"], rec["U"], rec["rotor_speeds"],
                  rec["S"], rec["disturbance"], rec["saturated"], rec["limited"], rec["y"],
                  rec["innovation"], rec["nis"], rec["rejected"], rec["P_diag"], rec["nees"],

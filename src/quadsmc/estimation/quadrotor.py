@@ -46,6 +46,9 @@ class EstimatorSpec(BaseModel):
     gate_probability: float | None = Field(
         None, gt=0.0, le=1.0,
         description="chi-square gate on the NIS: reject a sample beyond this quantile (1 or unset: none)")
+    process_model: Literal["paper", "rotated_thrust"] = Field(
+        "paper", description="paper: eq. 14, whose thrust direction ignores yaw; rotated_thrust: "
+        "the thrust along the rigid body's R(psi, theta, phi) e3, so yaw turns it (not in the paper)")
     estimate_disturbances: bool = Field(
         False, description="augment the EKF with the additive disturbance D of eq. 14 (random walk; "
         "not in the paper) and let the controller cancel it")
@@ -86,7 +89,8 @@ class EstimatorSpec(BaseModel):
 
 
 class QuadrotorEKF:
-    """The paper's EKF on eq. 14 with the generic filter of estimation/ekf.py."""
+    """The paper's EKF on eq. 14 (or its rotated-thrust variant) with the generic filter of
+    estimation/ekf.py."""
 
     oracle = False
 
@@ -94,13 +98,15 @@ class QuadrotorEKF:
                  x0: np.ndarray) -> None:
         nd = spec.n_dist
         self.n_dist = nd
+        rot = spec.process_model == "rotated_thrust"
+        self.rotated = rot
         C = np.zeros((indices.size, 12 + nd))
         C[:, :12] = selection_matrix(indices)
         self.C = C
         r = spec.measurement_std.state_std()[indices]
         self.filter = ExtendedKalmanFilter(
-            f=lambda x, u: ekf_process(x, u, p, dt, nd),
-            F=lambda x, u: ekf_process_jacobian(x, u, p, dt, nd),
+            f=lambda x, u: ekf_process(x, u, p, dt, nd, rot),
+            F=lambda x, u: ekf_process_jacobian(x, u, p, dt, nd, rot),
             h=lambda x: C @ x,
             H=lambda x: C,
             Q=spec.Q(dt), R=np.diag(r * r), x0=np.concatenate([x0, np.zeros(nd)]), P0=spec.P0(),
@@ -186,28 +192,30 @@ class FiniteDifference:
         return None
 
 
-def ekf_process(x: np.ndarray, U: np.ndarray, p: np.ndarray, dt: float, n_dist: int) -> np.ndarray:
-    """The EKF's process model: one RK4 step of eq. 14; with n_dist = 6 the state carries the
-    additive disturbance D (x[12:18]) as a random walk that enters eq. 14."""
+def ekf_process(x: np.ndarray, U: np.ndarray, p: np.ndarray, dt: float, n_dist: int,
+                rotated: bool = False) -> np.ndarray:
+    """The EKF's process model: one RK4 step of eq. 14 (with `rotated`, the thrust along the
+    rigid body's R e3: model.thrust_axis); with n_dist = 6 the state carries the additive
+    disturbance D (x[12:18]) as a random walk that enters eq. 14."""
     out = x.copy()
     D = np.zeros(6)
     if n_dist > 0:
         D[:] = x[12:18]
-    out[0:12] = rk4_step(x[0:12], U, p, D, dt)
+    out[0:12] = rk4_step(x[0:12], U, p, D, dt, rotated)
     return out
 
 
 def ekf_process_jacobian(x: np.ndarray, U: np.ndarray, p: np.ndarray, dt: float,
-                         n_dist: int) -> np.ndarray:
+                         n_dist: int, rotated: bool = False) -> np.ndarray:
     """Exact Jacobian of `ekf_process` (the discrete map, at the posterior)."""
     n = 12 + n_dist
     D = np.zeros(6)
     if n_dist > 0:
         D[:] = x[12:18]
     F = np.eye(n)
-    F[0:12, 0:12] = rk4_step_jacobian(x[0:12], U, p, D, dt)
+    F[0:12, 0:12] = rk4_step_jacobian(x[0:12], U, p, D, dt, rotated)
     if n_dist > 0:
-        F[0:12, 12:18] = rk4_step_jacobian_D(x[0:12], U, p, D, dt)
+        F[0:12, 12:18] = rk4_step_jacobian_D(x[0:12], U, p, D, dt, rotated)
     return F
 
 
