@@ -35,26 +35,28 @@ def cache(flown, tmp_path, monkeypatch):
 
 def test_every_cell_is_there_and_the_nominal_point_is_flown_once(small, cache):
     n_levels = sum(len(levels) for _, levels, _ in rb.FACTORS.values())
-    assert len(small) == n_levels * len(rb.PLANTS) * len(rb.SWITCHING) * 2
-    nominal = [small[(f, rb.NOMINAL[f], "rigid_body", "sat", True)] for f in rb.FACTORS]
+    assert len(small) == n_levels * len(rb.ROWS)
+    assert len(set(rb.ROWS)) == len(rb.PLANTS) * len(rb.SWITCHING) * 2 + 2
+    nominal = [small[(f, rb.NOMINAL[f], "rigid_body", "sat", True, "paper")] for f in rb.FACTORS]
     assert nominal[0] is nominal[1] is nominal[2]
     distinct = 1 + sum(len(levels) - 1 for _, levels, _ in rb.FACTORS.values())
-    assert len(list(cache.glob("*.json"))) == distinct * len(rb.PLANTS) * len(rb.SWITCHING) * 2
+    assert len(list(cache.glob("*.json"))) == distinct * len(rb.ROWS)
     assert all(c.runs == 3 for c in small.values())
 
 
 def test_a_cell_is_the_percentiles_of_its_flights_flown_one_by_one(small):
     point = {**rb.NOMINAL, "mass": 60.0}
     settings = [s for f, (_, _, make) in rb.FACTORS.items() for s in make(point[f])]
-    settings += rb._config_overrides("paper", "tanh", False)
+    settings += rb._config_overrides("rigid_body", "sat", False, "rotated_thrust")
     base = rb.cell_scenario(settings, 1.0)
     rmse = []
     for s in flight_seeds(7, 3):
         m = simulate_fast(rb.cell_scenario([*settings, f"simulation.seed={s}"], 1.0)).metrics
         assert not m["failed"]
         rmse.append(100 * m["position_rmse_m"])
-    cell = small[("mass", 60.0, "paper", "tanh", False)]
+    cell = small[("mass", 60.0, "rigid_body", "sat", False, "rotated_thrust")]
     assert base.plant.mass_scale == pytest.approx(1.6) and base.simulation.duration == 1.0
+    assert base.plant.kind == "rigid_body" and base.estimator.process_model == "rotated_thrust"
     assert cell.success == 1.0
     assert cell.p50_cm == pytest.approx(np.median(rmse), rel=1e-12)
     assert cell.rmse_cm["p95"] == pytest.approx(np.percentile(rmse, 95), rel=1e-12)
@@ -81,7 +83,7 @@ def test_a_second_run_reuses_the_cache_and_fresh_or_a_new_seed_flies_again(small
     calls.clear()
     monkeypatch.setattr(rb, "FACTORS", {"mass": rb.FACTORS["mass"]})
     rb.tables(runs=3, duration=1.0, seed=7, fresh=True)
-    assert len(calls) == 3 * len(rb.PLANTS) * len(rb.SWITCHING) * 2
+    assert len(calls) == 3 * len(rb.ROWS)
 
 
 def test_failures_are_counted_by_reason():
@@ -105,7 +107,8 @@ def test_markdown_and_figures(small, tmp_path):
         assert f"](robustness/{p.name})" in text
     assert "**3 flights**" in text
     rows = [ln for ln in text.splitlines() if ln.startswith("| paper") or ln.startswith("| rigid_body")]
-    assert len(rows) == len(rb.FACTORS) * len(rb.PLANTS) * len(rb.SWITCHING) * 2
+    assert len(rows) == len(rb.FACTORS) * len(rb.ROWS)
+    assert sum(" | rotated | " in ln for ln in rows) == 2 * len(rb.FACTORS)
     assert all(ln.count("% ok") == 3 for ln in rows)
     assert not list(tmp_path.rglob(".*tmp*"))
 

@@ -42,8 +42,15 @@ FACTORS: dict[str, tuple[str, list[float], Callable[[float], list[str]]]] = {
 NOMINAL = {"wind": 3.0, "mass": 20.0, "outliers": 1.0}
 PLANTS = ("paper", "rigid_body")
 SWITCHING = ("sign", "sat", "tanh")
+PROCESS_MODELS = ("paper", "rotated_thrust")
+# Table rows: (plant, switching, DE, the EKF's process model). The paper's EKF everywhere; the
+# rotated-thrust EKF (not in the paper) on the rigid body, whose thrust it models, with sat.
+ROWS: tuple[tuple[str, str, bool, str], ...] = (
+    *((plant, sw, de, "paper") for plant in PLANTS for sw in SWITCHING for de in (False, True)),
+    ("rigid_body", "sat", False, "rotated_thrust"), ("rigid_body", "sat", True, "rotated_thrust"),
+)
 PERCENTILES = (5, 25, 50, 75, 95)
-CellKey = tuple[str, float, str, str, bool]  # factor, level, plant, switching, DE
+CellKey = tuple[str, float, str, str, bool, str]  # factor, level, plant, switching, DE, process model
 
 
 @dataclass(frozen=True)
@@ -67,9 +74,10 @@ class Cell:
         return self.rmse_cm["p95"]
 
 
-def _config_overrides(plant: str, switching: str, de: bool) -> list[str]:
+def _config_overrides(plant: str, switching: str, de: bool, process_model: str = "paper") -> list[str]:
     return [f"plant.kind='{plant}'", f"controller.switching='{switching}'",
             f"estimator.estimate_disturbances={'true' if de else 'false'}",
+            f"estimator.process_model='{process_model}'",
             f"controller.yaw_compensation={'true' if plant == 'rigid_body' else 'false'}"]
 
 
@@ -138,31 +146,33 @@ def _cached_cell(settings: list[str], runs: int, duration: float, seed: int, fre
 
 def tables(runs: int, duration: float, seed: int = 0,
            progress: Callable[[str], None] | None = None, fresh: bool = False) -> dict[CellKey, Cell]:
-    """All cells, keyed by (factor, level, plant, switching, de); the nominal point, common to
-    the three sweeps, is flown once. Cached cells are reused unless `fresh`."""
+    """All cells, keyed by (factor, level, *row) for each row of ROWS; the nominal point, common
+    to the three sweeps, is flown once. Cached cells are reused unless `fresh`."""
     cells: dict[CellKey, Cell] = {}
     done: dict = {}
     total = len({(tuple(sorted({**NOMINAL, f: v}.items()))) for f, (_, lv, _) in FACTORS.items()
-                 for v in lv}) * len(PLANTS) * len(SWITCHING) * 2
+                 for v in lv}) * len(ROWS)
     for factor, (_, levels, _) in FACTORS.items():
         for level in levels:
             point = {**NOMINAL, factor: level}
             settings = [s for f, (_, _, make) in FACTORS.items() for s in make(point[f])]
-            for plant in PLANTS:
-                for sw in SWITCHING:
-                    for de in (False, True):
-                        key = (tuple(sorted(point.items())), plant, sw, de)
-                        if key not in done:
-                            done[key], cached = _cached_cell(
-                                [*settings, *_config_overrides(plant, sw, de)], runs, duration, seed, fresh)
-                            if progress is not None:
-                                c = done[key]
-                                progress(f"[{len(done)}/{total}] {factor}={level:g} {plant} {sw} "
-                                         f"de={'on' if de else 'off'}: {100 * c.success:.1f}% ok, "
-                                         f"p50 {c.p50_cm:.2f} cm "
-                                         + ("(cached)" if cached else f"({c.seconds:.1f} s)"))
-                        cells[(factor, level, plant, sw, de)] = done[key]
+            for row in ROWS:
+                key = (tuple(sorted(point.items())), row)
+                if key not in done:
+                    done[key], cached = _cached_cell([*settings, *_config_overrides(*row)], runs,
+                                                     duration, seed, fresh)
+                    if progress is not None:
+                        c = done[key]
+                        progress(f"[{len(done)}/{total}] {factor}={level:g} {_row_label(row)}: "
+                                 f"{100 * c.success:.1f}% ok, p50 {c.p50_cm:.2f} cm "
+                                 + ("(cached)" if cached else f"({c.seconds:.1f} s)"))
+                cells[(factor, level, *row)] = done[key]
     return cells
+
+
+def _row_label(row: tuple[str, str, bool, str]) -> str:
+    plant, sw, de, pm = row
+    return f"{plant} {sw} DE {'on' if de else 'off'}" + (" rotated-thrust EKF" if pm != "paper" else "")
 
 
 def _fmt(c: Cell) -> str:
@@ -183,11 +193,13 @@ def _save_atomically(fig, path: Path) -> None:
 
 def write_figures(folder: Path, cells: dict[CellKey, Cell]) -> list[Path]:
     """One figure per factor: success rate (top) and the RMSE median with its 5-95% band
-    (bottom), one column per plant, one colour per switching function, DE solid / off dashed."""
+    (bottom), one column per plant, one colour per switching function (and one for the
+    rotated-thrust EKF), DE on solid, off dashed."""
     import matplotlib
 
     matplotlib.use("Agg")  # files only, never a window
     import matplotlib.pyplot as plt
+    from matplotlib import ticker
 
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -195,25 +207,27 @@ def write_figures(folder: Path, cells: dict[CellKey, Cell]) -> list[Path]:
         fig, axes = plt.subplots(2, len(PLANTS), figsize=(11, 6.5), sharex=True, sharey="row")
         x = np.array(levels)
         for j, plant in enumerate(PLANTS):
-            for i, sw in enumerate(SWITCHING):
-                for de in (False, True):
-                    cs = [cells[(factor, v, plant, sw, de)] for v in levels]
-                    style = dict(color=f"C{i}", ls="-" if de else "--", marker="o", ms=3,
-                                 label=f"{sw}, DE {'on' if de else 'off'}")
-                    axes[0, j].plot(x, [100 * c.success for c in cs], **style)
-                    med = np.array([c.rmse_cm["p50"] for c in cs])
-                    axes[1, j].plot(x, med, **style)
-                    axes[1, j].fill_between(x, [c.rmse_cm["p5"] for c in cs],
-                                            [c.rmse_cm["p95"] for c in cs], color=f"C{i}", alpha=0.12)
+            for row in (r for r in ROWS if r[0] == plant):
+                _, sw, de, pm = row
+                colour = f"C{SWITCHING.index(sw) if pm == 'paper' else len(SWITCHING)}"
+                cs = [cells[(factor, v, *row)] for v in levels]
+                style = dict(color=colour, ls="-" if de else "--", marker="o", ms=3,
+                             label=_row_label(row).removeprefix(f"{plant} "))
+                axes[0, j].plot(x, [100 * c.success for c in cs], **style)
+                axes[1, j].plot(x, [c.rmse_cm["p50"] for c in cs], **style)
+                axes[1, j].fill_between(x, [c.rmse_cm["p5"] for c in cs],
+                                        [c.rmse_cm["p95"] for c in cs], color=colour, alpha=0.12)
             axes[0, j].set_title(f"plant = {plant}")
+            axes[0, j].legend(fontsize=7, ncol=2)
             axes[0, j].set_ylim(-5, 105)
             axes[1, j].set_yscale("log")
+            axes[1, j].yaxis.set_major_formatter(ticker.FormatStrFormatter("%g"))
+            axes[1, j].yaxis.set_minor_formatter(ticker.FormatStrFormatter("%g"))
             axes[1, j].set_xlabel(label)
             for ax in axes[:, j]:
                 ax.grid(alpha=0.3, which="both")
         axes[0, 0].set_ylabel("success [%]")
         axes[1, 0].set_ylabel("position RMSE [cm]\nmedian, 5-95% band")
-        axes[0, 0].legend(fontsize=7, ncol=2)
         runs = next(iter(cells.values())).runs
         fig.suptitle(f"{label}: {runs} flights per point (others nominal)")
         fig.tight_layout()
@@ -231,9 +245,9 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
     flown = {id(c): c for c in cells.values()}.values()
     cpu = sum(c.seconds for c in flown)
     failed = {}
-    for (factor, level, plant, sw, de), c in cells.items():
+    for (factor, level, *row), c in cells.items():
         if c.failures:
-            failed[f"{factor}={level:g}, {plant}, {sw}, DE {'on' if de else 'off'}"] = c.failures
+            failed[f"{factor}={level:g}, {_row_label(tuple(row))}"] = c.failures
     lines = [
         "# Robustness",
         "",
@@ -246,7 +260,7 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
         f"({elapsed / 60:.1f} minutes of wall time on this project's 2-core machine; the cells took "
         f"{cpu / 60:.1f} minutes to fly when they were flown, cached cells are reused). Base: the "
         f"`robust_rigid` scenario (helix, yaw ramp) shortened to {duration:g} s (position RMSE after "
-        f"{settle_time(duration):g} s), its scripted gust removed; every cell is **{runs} flights** "
+        f"{settle_time(duration):.3g} s), its scripted gust removed; every cell is **{runs} flights** "
         f"with their own seeds (base seed {seed}). One factor is swept at a time, the others at "
         "their nominal level: 3 m/s mean wind with Dryden turbulence, 20% mass error, 1% of "
         "position fixes 1 m off. Gating (chi-square, 0.999) is on everywhere; yaw compensation is "
@@ -254,18 +268,20 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
         "from the reference) or its numbers stop being finite.",
         "",
         "Each cell: success rate, then the median / 95th percentile of the position RMSE over the "
-        "flights that succeeded, in **cm**. DE = disturbance estimation (augmented EKF).",
+        "flights that succeeded, in **cm**. DE = disturbance estimation (augmented EKF). EKF: "
+        "`paper` is eq. 14, whose thrust direction ignores yaw; `rotated` models the thrust along "
+        "the rigid body's R e3 (`estimator.process_model = \"rotated_thrust\"`, not in the paper).",
         "",
     ]
     for (factor, (label, levels, _)), fig in zip(FACTORS.items(), figures, strict=True):
         lines += [f"## {label}", "", f"![{factor}]({fig_dir.name}/{fig.name})", "",
-                  "| plant | switching | DE | " + " | ".join(f"{v:g}" for v in levels) + " |",
-                  "|---|---|---|" + "---|" * len(levels)]
-        for plant in PLANTS:
-            for sw in SWITCHING:
-                for de in (False, True):
-                    row = [_fmt(cells[(factor, v, plant, sw, de)]) for v in levels]
-                    lines.append(f"| {plant} | {sw} | {'on' if de else 'off'} | " + " | ".join(row) + " |")
+                  "| plant | switching | DE | EKF | " + " | ".join(f"{v:g}" for v in levels) + " |",
+                  "|---|---|---|---|" + "---|" * len(levels)]
+        for row in ROWS:
+            plant, sw, de, pm = row
+            entries = [_fmt(cells[(factor, v, *row)]) for v in levels]
+            lines.append(f"| {plant} | {sw} | {'on' if de else 'off'} | {pm.split('_')[0]} | "
+                         + " | ".join(entries) + " |")
         lines.append("")
     lines += ["## Failures", ""]
     if failed:
