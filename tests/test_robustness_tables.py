@@ -106,6 +106,10 @@ def test_markdown_and_figures(small, tmp_path):
         assert p.parent == tmp_path / "docs" / "robustness" and p.read_bytes()[:4] == b"\x89PNG"
         assert f"](robustness/{p.name})" in text
     assert "**3 flights**" in text
+    nominal = small[("wind", 3.0, "paper", "sat", False, "paper")]
+    de = small[("wind", 3.0, "paper", "sat", True, "paper")]
+    assert (f"- Disturbance estimation at the nominal point, paper, sat: median RMSE "
+            f"{nominal.p50_cm:.2f} -> {de.p50_cm:.2f} cm") in text
     rows = [ln for ln in text.splitlines() if ln.startswith("| paper") or ln.startswith("| rigid_body")]
     assert len(rows) == len(rb.FACTORS) * len(rb.ROWS)
     assert sum(" | rotated | " in ln for ln in rows) == 2 * len(rb.FACTORS)

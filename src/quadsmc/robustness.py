@@ -237,6 +237,36 @@ def write_figures(folder: Path, cells: dict[CellKey, Cell]) -> list[Path]:
     return paths
 
 
+def summary_lines(cells: dict[CellKey, Cell]) -> list[str]:
+    """The findings, computed from the cells (so they stay true when the tables are re-run)."""
+    factor = next(iter(FACTORS))
+    nominal = NOMINAL[factor]
+
+    def p50(plant: str, sw: str, de: bool, pm: str = "paper") -> float:
+        return cells[(factor, nominal, plant, sw, de, pm)].p50_cm
+
+    worst_key, worst = min(cells.items(), key=lambda kv: kv[1].success)
+    out = [f"- Lowest success rate of any cell: {100 * worst.success:.1f}% "
+           f"({worst_key[0]} = {worst_key[1]:g}, {_row_label(tuple(worst_key[2:]))})."]
+    for plant in PLANTS:
+        off, on = p50(plant, "sat", False), p50(plant, "sat", True)
+        out.append(f"- Disturbance estimation at the nominal point, {plant}, sat: median RMSE "
+                   f"{off:.2f} -> {on:.2f} cm ({off / on:.1f}x).")
+    if ("rigid_body", "sat", True, "rotated_thrust") in ROWS:
+        for de in (False, True):
+            a, b = p50("rigid_body", "sat", de), p50("rigid_body", "sat", de, "rotated_thrust")
+            out.append(f"- Rotated-thrust EKF instead of the paper's, rigid body, sat, DE "
+                       f"{'on' if de else 'off'}: {a:.2f} -> {b:.2f} cm at the nominal point.")
+    spread = 0.0
+    for f, v, plant, sw, de, pm in cells:
+        if pm == "paper" and sw == SWITCHING[0]:
+            vals = [cells[(f, v, plant, s, de, pm)].p50_cm for s in SWITCHING]
+            spread = max(spread, (max(vals) - min(vals)) / min(vals))
+    out.append(f"- Switching function (sign / sat / tanh): the medians of one point differ by at "
+               f"most {100 * spread:.1f}% between them.")
+    return out
+
+
 def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: float, seed: int,
                    command: str, elapsed: float) -> list[Path]:
     """docs/robustness.md and its figures (in a folder named after it); returns what was written."""
@@ -271,6 +301,10 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
         "flights that succeeded, in **cm**. DE = disturbance estimation (augmented EKF). EKF: "
         "`paper` is eq. 14, whose thrust direction ignores yaw; `rotated` models the thrust along "
         "the rigid body's R e3 (`estimator.process_model = \"rotated_thrust\"`, not in the paper).",
+        "",
+        "## What the tables say",
+        "",
+        *summary_lines(cells),
         "",
     ]
     for (factor, (label, levels, _)), fig in zip(FACTORS.items(), figures, strict=True):
