@@ -19,6 +19,13 @@ def flown(tmp_path_factory):
         return folder, rb.tables(runs=3, duration=1.0, seed=7)
 
 
+@pytest.fixture(scope="module")
+def steps(flown):
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(rb, "cache_folder", lambda: flown[0])
+        return rb.ablation(runs=3, duration=1.0, seed=7)
+
+
 @pytest.fixture()
 def small(flown):
     return flown[1]
@@ -46,7 +53,7 @@ def test_every_cell_is_there_and_the_nominal_point_is_flown_once(small, cache):
 
 def test_a_cell_is_the_percentiles_of_its_flights_flown_one_by_one(small):
     point = {**rb.NOMINAL, "mass": 60.0}
-    settings = [s for f, (_, _, make) in rb.FACTORS.items() for s in make(point[f])]
+    settings = rb.point_settings(point)
     settings += rb._config_overrides("rigid_body", "sat", False, "rotated_thrust")
     base = rb.cell_scenario(settings, 1.0)
     rmse = []
@@ -86,6 +93,30 @@ def test_a_second_run_reuses_the_cache_and_fresh_or_a_new_seed_flies_again(small
     assert len(calls) == 3 * len(rb.ROWS)
 
 
+def test_the_ablation_goes_from_the_paper_settings_to_robust_rigid(small, steps):
+    configs = rb.ablation_configs()
+    assert [label for label, _ in configs] == [label for label, _ in steps]
+    n = len(rb.DEPARTURES)
+    assert len(steps) == 1 + n + 1 + n
+    first = rb.cell_scenario(configs[0][1], 1.0)
+    paper = rb.load_scenario("paper")
+    assert first.plant.kind == "rigid_body" and first.plant.mass_scale == pytest.approx(1.2)
+    assert first.controller.yaw_compensation is False and not first.estimator.estimate_disturbances
+    assert first.estimator.gate_probability == 1.0
+    assert first.estimator.accel_noise_density == paper.estimator.accel_noise_density
+    assert (first.controller.lambda_, first.controller.q, first.controller.filter_wn) == (
+        paper.controller.lambda_, paper.controller.q, paper.controller.filter_wn)
+    full = rb.cell_scenario(configs[n][1], 1.0)
+    robust = rb.load_scenario("robust_rigid")
+    assert full.estimator == robust.estimator and full.controller == robust.controller
+    # the full set and "without DE" are cells of the tables: the same flights, the same numbers
+    by_label = dict(steps)
+    nominal = ("wind", 3.0, "rigid_body", "sat")
+    assert steps[n][1] == small[(*nominal, True, "paper")]
+    assert steps[n + 1][1] == small[(*nominal, True, "rotated_thrust")]
+    assert by_label["robust_rigid without disturbance estimation"] == small[(*nominal, False, "paper")]
+
+
 def test_failures_are_counted_by_reason():
     rows = [{"failed": False, "position_rmse_m": 0.01, "measurements_rejected": 2},
             {"failed": True, "position_rmse_m": 9.0, "measurements_rejected": 4,
@@ -97,9 +128,9 @@ def test_failures_are_counted_by_reason():
     assert none_ok.success == 0.0 and np.isnan(none_ok.p50_cm)
 
 
-def test_markdown_and_figures(small, tmp_path):
+def test_markdown_and_figures(small, steps, tmp_path):
     md = tmp_path / "docs" / "robustness.md"
-    written = rb.write_markdown(md, small, 3, 1.0, 7, "quadsmc robustness ...", 12.0)
+    written = rb.write_markdown(md, small, 3, 1.0, 7, "quadsmc robustness ...", 12.0, steps)
     text = md.read_text()
     assert [p.name for p in written] == ["wind.png", "mass.png", "outliers.png", "robustness.md"]
     for p in written[:3]:
@@ -110,11 +141,14 @@ def test_markdown_and_figures(small, tmp_path):
     de = small[("wind", 3.0, "paper", "sat", True, "paper")]
     assert (f"- Disturbance estimation at the nominal point, paper, sat: median RMSE "
             f"{nominal.p50_cm:.2f} -> {de.p50_cm:.2f} cm") in text
-    rows = [ln for ln in text.splitlines() if ln.startswith("| paper") or ln.startswith("| rigid_body")]
+    rows = [ln for ln in text.splitlines() if ln.startswith(("| paper |", "| rigid_body |"))]
     assert len(rows) == len(rb.FACTORS) * len(rb.ROWS)
     assert sum(" | rotated | " in ln for ln in rows) == 2 * len(rb.FACTORS)
     assert all(ln.count("% ok") == 3 for ln in rows)
     assert not list(tmp_path.rglob(".*tmp*"))
+    assert "## From the paper scenario's settings to robust_rigid" in text
+    assert sum(ln.startswith("| + ") or ln.startswith("| robust_rigid without") for ln in text.splitlines()) \
+        == 2 * len(rb.DEPARTURES) + 1
 
 
 def test_cli_rejects_an_out_file_that_is_not_markdown(tmp_path):

@@ -192,12 +192,15 @@ def robustness(
     if out_file.suffix != ".md":
         fail(f"--out: expected a .md file, got {str(out_file)!r}")
     t0 = time.perf_counter()
-    cells = rb.tables(runs, duration, seed, fresh=fresh,
-                      progress=lambda s: err.print(s, markup=False, highlight=False))
+    def say(line: str) -> None:
+        err.print(line, markup=False, highlight=False)
+
+    cells = rb.tables(runs, duration, seed, fresh=fresh, progress=say)
+    steps = rb.ablation(runs, duration, seed, fresh=fresh, progress=say)
     elapsed = time.perf_counter() - t0
     command = f"quadsmc robustness --runs {runs} --duration {duration:g} --seed {seed} --out {out_file}"
     try:
-        written = rb.write_markdown(out_file, cells, runs, duration, seed, command, elapsed)
+        written = rb.write_markdown(out_file, cells, runs, duration, seed, command, elapsed, steps)
     except OSError as exc:
         fail(f"--out {out_file}: cannot write: {exc.strerror or exc}", code=1)
     out.print(f"wrote {', '.join(map(str, written))} ({elapsed / 60:.1f} min)", markup=False,

@@ -155,7 +155,7 @@ def tables(runs: int, duration: float, seed: int = 0,
     for factor, (_, levels, _) in FACTORS.items():
         for level in levels:
             point = {**NOMINAL, factor: level}
-            settings = [s for f, (_, _, make) in FACTORS.items() for s in make(point[f])]
+            settings = point_settings(point)
             for row in ROWS:
                 key = (tuple(sorted(point.items())), row)
                 if key not in done:
@@ -168,6 +168,54 @@ def tables(runs: int, duration: float, seed: int = 0,
                                  + ("(cached)" if cached else f"({c.seconds:.1f} s)"))
                 cells[(factor, level, *row)] = done[key]
     return cells
+
+
+# What robust_rigid changes from the paper scenario's estimator and controller, and the settings
+# that undo each change (the paper's values; no gating is gate_probability = 1).
+DEPARTURES: dict[str, list[str]] = {
+    "chi-square gating (0.999)": ["estimator.gate_probability=1.0"],
+    "yaw compensation": ["controller.yaw_compensation=false"],
+    "EKF Q density 1 (paper scenario: 0.1)": ["estimator.accel_noise_density=[0.1, 0.1, 0.1, 0.1, 0.1, 0.1]"],
+    "disturbance estimation": ["estimator.estimate_disturbances=false"],
+    "softer attitude loop (lambda = q = 12, 12 rad/s filter; paper scenario: 20, 20, 20)": [
+        "controller.lambda=[3.0, 3.0, 3.0, 20.0, 20.0, 20.0]",
+        "controller.q=[6.0, 6.0, 6.0, 20.0, 20.0, 20.0]", "controller.filter_wn=20.0"],
+}
+
+
+def point_settings(point: dict[str, float]) -> list[str]:
+    """The overrides that set every factor to its level at `point`."""
+    return [s for f, (_, _, make) in FACTORS.items() for s in make(point[f])]
+
+
+def ablation_configs() -> list[tuple[str, list[str]]]:
+    """At the nominal perturbation, rigid body, sat: the paper scenario's settings, then each of
+    robust_rigid's departures added in turn, then the rotated-thrust EKF; and robust_rigid with
+    each departure alone undone. (label, settings) for each."""
+    base = [*point_settings(NOMINAL), *_config_overrides("rigid_body", "sat", True)]
+    names = list(DEPARTURES)
+    configs: list[tuple[str, list[str]]] = []
+    for i in range(len(names) + 1):
+        undo = [u for n in names[i:] for u in DEPARTURES[n]]
+        configs.append(("paper scenario's settings" if i == 0 else f"+ {names[i - 1]}", [*base, *undo]))
+    rotated = _config_overrides("rigid_body", "sat", True, "rotated_thrust")
+    configs.append(("+ rotated-thrust EKF (not in the paper)", [*point_settings(NOMINAL), *rotated]))
+    configs += [(f"robust_rigid without {n}", [*base, *DEPARTURES[n]]) for n in names]
+    return configs
+
+
+def ablation(runs: int, duration: float, seed: int = 0, progress: Callable[[str], None] | None = None,
+             fresh: bool = False) -> list[tuple[str, Cell]]:
+    """The cells of `ablation_configs`, shared with (and cached like) those of `tables`."""
+    configs = ablation_configs()
+    out = []
+    for k, (label, settings) in enumerate(configs, 1):
+        cell, cached = _cached_cell(settings, runs, duration, seed, fresh)
+        if progress is not None:
+            progress(f"[ablation {k}/{len(configs)}] {label}: {100 * cell.success:.1f}% ok"
+                     + (" (cached)" if cached else f" ({cell.seconds:.1f} s)"))
+        out.append((label, cell))
+    return out
 
 
 def _row_label(row: tuple[str, str, bool, str]) -> str:
@@ -268,11 +316,12 @@ def summary_lines(cells: dict[CellKey, Cell]) -> list[str]:
 
 
 def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: float, seed: int,
-                   command: str, elapsed: float) -> list[Path]:
+                   command: str, elapsed: float,
+                   steps: list[tuple[str, Cell]] | None = None) -> list[Path]:
     """docs/robustness.md and its figures (in a folder named after it); returns what was written."""
     fig_dir = path.with_suffix("")
     figures = write_figures(fig_dir, cells)
-    flown = {id(c): c for c in cells.values()}.values()
+    flown = {id(c): c for c in [*cells.values(), *(c for _, c in steps or [])]}.values()
     cpu = sum(c.seconds for c in flown)
     failed = {}
     for (factor, level, *row), c in cells.items():
@@ -316,6 +365,17 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
             entries = [_fmt(cells[(factor, v, *row)]) for v in levels]
             lines.append(f"| {plant} | {sw} | {'on' if de else 'off'} | {pm.split('_')[0]} | "
                          + " | ".join(entries) + " |")
+        lines.append("")
+    if steps:
+        lines += ["## From the paper scenario's settings to robust_rigid", "",
+                  "The nominal perturbation on the rigid body (sat): first with the paper scenario's "
+                  "estimator and controller settings, then adding robust_rigid's departures one at a "
+                  "time; below, robust_rigid with one departure undone.", "",
+                  "| configuration | success | RMSE p50 / p95 [cm] | fixes rejected per flight |",
+                  "|---|---|---|---|"]
+        for label, c in steps:
+            rmse = f"{c.p50_cm:.2f} / {c.p95_cm:.2f}" if c.success > 0 else "-"
+            lines.append(f"| {label} | {100 * c.success:.1f}% | {rmse} | {c.rejected:.0f} |")
         lines.append("")
     lines += ["## Failures", ""]
     if failed:
