@@ -7,7 +7,10 @@ Each factor is swept with the other two at their nominal level (3 m/s mean wind 
 turbulence, 20% mass error, 1% of position fixes 1 m off: the `robust_rigid` headline). Every
 cell is `runs` flights of the `robust_rigid` scenario shortened to `duration`, each with its
 own seed (flight_seeds of the base seed) and the cell's settings; the same command gives the
-same tables.
+same tables. The rows are the paper's EKF on both plants for every switching function, with and
+without disturbance estimation, plus the rotated-thrust EKF on the rigid body. An ablation then
+goes from the paper scenario's estimator and controller settings to robust_rigid's, one
+departure at a time.
 
 A finished cell is kept in a cache folder under a digest of everything that decides its
 numbers (the cell's resolved scenario, the flight count, the seed and the engine's kernel
@@ -42,7 +45,6 @@ FACTORS: dict[str, tuple[str, list[float], Callable[[float], list[str]]]] = {
 NOMINAL = {"wind": 3.0, "mass": 20.0, "outliers": 1.0}
 PLANTS = ("paper", "rigid_body")
 SWITCHING = ("sign", "sat", "tanh")
-PROCESS_MODELS = ("paper", "rotated_thrust")
 # Table rows: (plant, switching, DE, the EKF's process model). The paper's EKF everywhere; the
 # rotated-thrust EKF (not in the paper) on the rigid body, whose thrust it models, with sat.
 ROWS: tuple[tuple[str, str, bool, str], ...] = (
