@@ -346,7 +346,9 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
         "their nominal level: 3 m/s mean wind with Dryden turbulence, 20% mass error, 1% of "
         "position fixes 1 m off. Gating (chi-square, 0.999) is on everywhere; yaw compensation is "
         "on for the rigid body. A flight fails when it leaves the envelope (tilt > 1.3 rad, or 50 m "
-        "from the reference) or its numbers stop being finite.",
+        "from the reference) or its numbers stop being finite: a flight that stays inside it counts "
+        f"as a success however poorly it tracks (read the RMSE beside it), and one that would fail "
+        f"after {duration:g} s is not seen here (the README's 20 s flights show such cases).",
         "",
         "Each cell: success rate, then the median / 95th percentile of the position RMSE over the "
         "flights that succeeded, in **cm**. DE = disturbance estimation (augmented EKF). EKF: "
