@@ -2,6 +2,7 @@
 
     python benchmarks/bench.py            # the full run (about 5 minutes on 2 cores)
     python benchmarks/bench.py --quick    # smaller batches, for a smoke test
+    python benchmarks/bench.py --sizes 1,100,1000
 
 Prints, side by side on this machine: closed-loop us/step for one flight (default scenario,
 20 s at 1 kHz, EKF on) on the engine and on the Python path; vehicle-steps/s for batches of
@@ -142,6 +143,8 @@ def ekf_step() -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="batches of 1, 10, 100 only")
+    ap.add_argument("--sizes", default=None, metavar="N,N,...",
+                    help="batch sizes (default 1,100,1000,10000; --quick: 1,10,100)")
     ap.add_argument("--flight-seconds", type=float, default=2.0,
                     help="flight length in the batch runs [s] (default 2)")
     args = ap.parse_args()
@@ -169,7 +172,10 @@ def main() -> None:
     ratio = e["filterpy_us"] / e["engine_us"]
     print(f"  FilterPy 2.0 {e['filterpy_us']:.1f} us  (engine x{ratio:.0f} faster)")
 
-    sizes = (1, 10, 100) if args.quick else (1, 100, 1000, 10000)
+    if args.sizes:
+        sizes = tuple(int(v) for v in args.sizes.split(","))
+    else:
+        sizes = (1, 10, 100) if args.quick else (1, 100, 1000, 10000)
     print(f"batches of {args.flight_seconds:g} s flights (default scenario, EKF on), metrics only:")
     for n in sizes:
         r = _child(BATCH.format(n=n, secs=args.flight_seconds))
