@@ -3,7 +3,7 @@
 In Python they are numpy's (BLAS, LAPACK). When the engine compiles the kernels, numba
 overloads (`register_overloads`) replace them with plain loops: for the 3 x 3 to 12 x 12
 matrices of this problem a loop with its inner dimension vectorised beats a BLAS or LAPACK
-call, whose fixed cost is larger than the arithmetic. The loops skip exact zeros of the left
+call, whose fixed cost is larger than the arithmetic. `matmul` skips exact zeros of its left
 factor, which changes no result: the model's Jacobians and the measurement matrices are sparse.
 The two implementations compute the same thing; tests/test_linalg.py checks one against the other.
 """

@@ -44,6 +44,18 @@ KERNELS: dict[str, tuple[str, ...]] = {
 }
 
 
+@cache
+def _kernel_digest() -> str:
+    # Read once per process: the sources that were compiled are the ones that name the folder,
+    # even if a file is edited while a long batch runs.
+    import numba
+
+    digest = hashlib.sha256(numba.__version__.encode())
+    for mod_name in [*KERNELS, "quadsmc.linalg", "quadsmc.engine.jit"]:
+        digest.update(Path(import_module(mod_name).__file__).read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def cache_dir() -> Path:
     """Where compiled kernels are cached: one folder per version of the kernels' sources.
 
@@ -51,13 +63,8 @@ def cache_dir() -> Path:
     does; keying the folder by a digest of every kernel source (and numba's version) makes a
     stale engine impossible. QUADSMC_CACHE_DIR overrides the parent folder.
     """
-    import numba
-
-    digest = hashlib.sha256(numba.__version__.encode())
-    for mod_name in [*KERNELS, "quadsmc.linalg", "quadsmc.engine.jit"]:
-        digest.update(Path(import_module(mod_name).__file__).read_bytes())
     root = Path(os.environ.get("QUADSMC_CACHE_DIR", Path.home() / ".cache" / "quadsmc"))
-    return root / f"numba-{digest.hexdigest()[:16]}"
+    return root / f"numba-{_kernel_digest()}"
 
 
 _lock = threading.Lock()
