@@ -157,3 +157,22 @@ def test_cli_rejects_an_out_file_that_is_not_markdown(tmp_path):
     assert r.returncode == 2
     assert r.stderr.strip().splitlines() == [f"error: --out: expected a .md file, got '{tmp_path / 'x.txt'}'"]
     assert not list(tmp_path.iterdir())
+
+
+def test_cells_live_beside_the_document_and_prune_keeps_exactly_this_runs(steps, cache, tmp_path):
+    assert rb.cells_folder(tmp_path / "docs" / "robustness.md") == tmp_path / "docs" / "robustness" / "cells"
+    before = {p.name for p in cache.glob("*.json")}
+    old = cache / "0123456789abcdef01234567.json"  # a cell of an older run
+    old.write_text("{}")
+    assert rb.prune(cache, runs=3, duration=1.0, seed=7) == [old]
+    assert {p.name for p in cache.glob("*.json")} == before
+    # the same tables read from an explicit folder, and a different seed's run keeps none of them
+    moved = tmp_path / "elsewhere"
+    shutil.move(cache, moved)
+    calls = []
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(rb, "run_cell", lambda *a: calls.append(a))
+        rb.tables(runs=3, duration=1.0, seed=7, folder=moved)
+    assert calls == []
+    assert len(rb.prune(moved, runs=3, duration=1.0, seed=8)) == len(before)
+    assert not list(moved.glob("*.json"))

@@ -183,7 +183,8 @@ def robustness(
                                            help="Markdown file to write; its figures go in the "
                                                 "folder of the same name.")] = Path("docs/robustness.md"),
     fresh: Annotated[bool, typer.Option(
-        "--fresh", help="Fly every cell again, ignoring cells cached by an earlier (or interrupted) run.")
+        "--fresh", help="Fly every cell again, ignoring the cells an earlier (or interrupted) run left in "
+                   "the cells folder beside --out.")
     ] = False,
 ) -> None:
     """Monte Carlo robustness tables and figures (wind, mass error, outliers x switching x DE x plant)."""
@@ -195,14 +196,16 @@ def robustness(
     def say(line: str) -> None:
         err.print(line, markup=False, highlight=False)
 
-    cells = rb.tables(runs, duration, seed, fresh=fresh, progress=say)
-    steps = rb.ablation(runs, duration, seed, fresh=fresh, progress=say)
+    folder = rb.cells_folder(out_file)
+    cells = rb.tables(runs, duration, seed, fresh=fresh, progress=say, folder=folder)
+    steps = rb.ablation(runs, duration, seed, fresh=fresh, progress=say, folder=folder)
     elapsed = time.perf_counter() - t0
     command = f"quadsmc robustness --runs {runs} --duration {duration:g} --seed {seed} --out {out_file}"
     try:
         written = rb.write_markdown(out_file, cells, runs, duration, seed, command, elapsed, steps)
     except OSError as exc:
         fail(f"--out {out_file}: cannot write: {exc.strerror or exc}", code=1)
+    rb.prune(folder, runs, duration, seed)
     out.print(f"wrote {', '.join(map(str, written))} ({elapsed / 60:.1f} min)", markup=False,
               highlight=False)
 

@@ -12,10 +12,12 @@ without disturbance estimation, plus the rotated-thrust EKF on the rigid body. A
 goes from the paper scenario's estimator and controller settings to robust_rigid's, one
 departure at a time.
 
-A finished cell is kept in a cache folder under a digest of everything that decides its
+A finished cell is kept as one JSON file named by a digest of everything that decides its
 numbers (the cell's resolved scenario, the flight count, the seed and the engine's kernel
-sources), so a run that is interrupted resumes where it stopped and a re-run with nothing
-changed only re-renders.
+sources), in a `cells` folder beside the markdown (docs/robustness/cells for the shipped
+document, which is committed with it). A run that is interrupted, even on another machine,
+resumes where it stopped; a re-run with nothing changed only re-renders; a change to a kernel
+flies everything again. After a complete run the folder holds exactly that run's cells.
 """
 
 from __future__ import annotations
@@ -115,6 +117,11 @@ def run_cell(settings: list[str], runs: int, duration: float, seed: int) -> Cell
     return reduce_rows(batch.rows, time.perf_counter() - t)
 
 
+def cells_folder(markdown: Path) -> Path:
+    """Where the cells of a document go: `cells` in the folder of its figures."""
+    return markdown.with_suffix("") / "cells"
+
+
 def cache_folder() -> Path:
     from quadsmc.engine.jit import cache_dir
 
@@ -129,10 +136,12 @@ def _cell_digest(settings: list[str], runs: int, duration: float, seed: int) -> 
     return hashlib.sha256(blob.encode()).hexdigest()[:24]
 
 
-def _cached_cell(settings: list[str], runs: int, duration: float, seed: int, fresh: bool
-                 ) -> tuple[Cell, bool]:
-    """The cell from the cache if it is there (and `fresh` is off), else flown and stored."""
-    path = cache_folder() / f"{_cell_digest(settings, runs, duration, seed)}.json"
+def _cached_cell(settings: list[str], runs: int, duration: float, seed: int, fresh: bool,
+                 folder: Path | None = None) -> tuple[Cell, bool]:
+    """The cell from `folder` (default `cache_folder()`) if it is there and `fresh` is off,
+    else flown and stored there."""
+    folder = cache_folder() if folder is None else folder
+    path = folder / f"{_cell_digest(settings, runs, duration, seed)}.json"
     if not fresh and path.exists():
         try:
             return Cell(**json.loads(path.read_text())), True
@@ -146,30 +155,48 @@ def _cached_cell(settings: list[str], runs: int, duration: float, seed: int, fre
     return cell, False
 
 
-def tables(runs: int, duration: float, seed: int = 0,
-           progress: Callable[[str], None] | None = None, fresh: bool = False) -> dict[CellKey, Cell]:
-    """All cells, keyed by (factor, level, *row) for each row of ROWS; the nominal point, common
-    to the three sweeps, is flown once. Cached cells are reused unless `fresh`."""
-    cells: dict[CellKey, Cell] = {}
-    done: dict = {}
-    total = len({(tuple(sorted({**NOMINAL, f: v}.items()))) for f, (_, lv, _) in FACTORS.items()
-                 for v in lv}) * len(ROWS)
+def table_configs() -> list[tuple[CellKey, list[str]]]:
+    """Every cell of the tables, (factor, level, *row), with its settings; the nominal point
+    appears once per sweep, with the same settings each time."""
+    configs = []
     for factor, (_, levels, _) in FACTORS.items():
         for level in levels:
-            point = {**NOMINAL, factor: level}
-            settings = point_settings(point)
-            for row in ROWS:
-                key = (tuple(sorted(point.items())), row)
-                if key not in done:
-                    done[key], cached = _cached_cell([*settings, *_config_overrides(*row)], runs,
-                                                     duration, seed, fresh)
-                    if progress is not None:
-                        c = done[key]
-                        progress(f"[{len(done)}/{total}] {factor}={level:g} {_row_label(row)}: "
-                                 f"{100 * c.success:.1f}% ok, p50 {c.p50_cm:.2f} cm "
-                                 + ("(cached)" if cached else f"({c.seconds:.1f} s)"))
-                cells[(factor, level, *row)] = done[key]
+            settings = point_settings({**NOMINAL, factor: level})
+            configs += [((factor, level, *row), [*settings, *_config_overrides(*row)]) for row in ROWS]
+    return configs
+
+
+def tables(runs: int, duration: float, seed: int = 0,
+           progress: Callable[[str], None] | None = None, fresh: bool = False,
+           folder: Path | None = None) -> dict[CellKey, Cell]:
+    """All cells of `table_configs`; the nominal point, common to the three sweeps, is flown
+    once. Cells stored in `folder` (default `cache_folder()`) are reused unless `fresh`."""
+    configs = table_configs()
+    cells: dict[CellKey, Cell] = {}
+    done: dict[tuple[str, ...], Cell] = {}
+    total = len({tuple(settings) for _, settings in configs})
+    for key, settings in configs:
+        if tuple(settings) not in done:
+            c, cached = _cached_cell(settings, runs, duration, seed, fresh, folder)
+            done[tuple(settings)] = c
+            if progress is not None:
+                factor, level, *row = key
+                progress(f"[{len(done)}/{total}] {factor}={level:g} {_row_label(tuple(row))}: "
+                         f"{100 * c.success:.1f}% ok, p50 {c.p50_cm:.2f} cm "
+                         + ("(cached)" if cached else f"({c.seconds:.1f} s)"))
+        cells[key] = done[tuple(settings)]
     return cells
+
+
+def prune(folder: Path, runs: int, duration: float, seed: int) -> list[Path]:
+    """Remove the cell files in `folder` that neither the tables nor the ablation of this run
+    use (cells of older kernels, flight counts or seeds); returns what was removed."""
+    keep = {_cell_digest(settings, runs, duration, seed)
+            for settings in [*(s for _, s in table_configs()), *(s for _, s in ablation_configs())]}
+    stale = [p for p in folder.glob("*.json") if p.stem not in keep]
+    for p in stale:
+        p.unlink()
+    return stale
 
 
 # What robust_rigid changes from the paper scenario's estimator and controller, and the settings
@@ -207,12 +234,12 @@ def ablation_configs() -> list[tuple[str, list[str]]]:
 
 
 def ablation(runs: int, duration: float, seed: int = 0, progress: Callable[[str], None] | None = None,
-             fresh: bool = False) -> list[tuple[str, Cell]]:
-    """The cells of `ablation_configs`, shared with (and cached like) those of `tables`."""
+             fresh: bool = False, folder: Path | None = None) -> list[tuple[str, Cell]]:
+    """The cells of `ablation_configs`, shared with (and stored like) those of `tables`."""
     configs = ablation_configs()
     out = []
     for k, (label, settings) in enumerate(configs, 1):
-        cell, cached = _cached_cell(settings, runs, duration, seed, fresh)
+        cell, cached = _cached_cell(settings, runs, duration, seed, fresh, folder)
         if progress is not None:
             progress(f"[ablation {k}/{len(configs)}] {label}: {100 * cell.success:.1f}% ok"
                      + (" (cached)" if cached else f" ({cell.seconds:.1f} s)"))
@@ -338,8 +365,11 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
         command,
         "```",
         "",
-        f"({elapsed / 60:.1f} minutes of wall time on this project's 2-core machine; the cells took "
-        f"{cpu / 60:.1f} minutes to fly when they were flown, cached cells are reused). Base: the "
+        f"({elapsed / 60:.1f} minutes of wall time for this rendering; the cells took {cpu / 60:.1f} "
+        "minutes to fly on this project's 2-core machine, perhaps over several runs. Each cell is a "
+        f"JSON file in `{cells_folder(path).as_posix()}`, named by a digest of its scenario, flight "
+        "count, seed and the engine's sources: the same command re-renders from them, and flies "
+        "again only what a change to those touches; `--fresh` flies everything.) Base: the "
         f"`robust_rigid` scenario (helix, yaw ramp) shortened to {duration:g} s (position RMSE after "
         f"{settle_time(duration):.3g} s), its scripted gust removed; every cell is **{runs} flights** "
         f"with their own seeds (base seed {seed}). One factor is swept at a time, the others at "
