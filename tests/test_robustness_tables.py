@@ -176,3 +176,45 @@ def test_cells_live_beside_the_document_and_prune_keeps_exactly_this_runs(steps,
     assert calls == []
     assert len(rb.prune(moved, runs=3, duration=1.0, seed=8)) == len(before)
     assert not list(moved.glob("*.json"))
+
+
+def test_no_fly_renders_part_way_from_the_cells_present(small, steps, cache, tmp_path, monkeypatch):
+    configs = dict(rb.table_configs())
+    nominal = ("wind", rb.NOMINAL["wind"], "rigid_body", "sat", True, "paper")  # robust_rigid itself
+    for key in (next(iter(configs)), nominal):
+        (cache / f"{rb._cell_digest(configs[key], 3, 1.0, 7)}.json").unlink()
+    monkeypatch.setattr(rb, "run_cell", lambda *a: pytest.fail("--no-fly must not fly"))
+    part = rb.tables(runs=3, duration=1.0, seed=7, fly=False)
+    part_steps = rb.ablation(runs=3, duration=1.0, seed=7, fly=False)
+    assert 0 < len(part) < len(small)
+    assert all(part[k] == small[k] for k in part)
+    gone = rb._cell_digest(configs[nominal], 3, 1.0, 7)
+    assert [c for _, c in part_steps] == [
+        None if rb._cell_digest(settings, 3, 1.0, 7) == gone else c
+        for (_, settings), (_, c) in zip(rb.ablation_configs(), steps, strict=True)]
+    assert len(part) == len(small) - 1 - len(rb.FACTORS)
+    md = tmp_path / "part.md"
+    rb.write_markdown(md, part, 3, 1.0, 7, "quadsmc robustness ...", 1.0, part_steps)
+    text = md.read_text()
+    n_cells = len(small)
+    assert f"**Part-way**: {len(part)} of the {n_cells} table cells" in text
+    table_rows = [ln for ln in text.splitlines() if ln.startswith(("| paper |", "| rigid_body |"))]
+    assert sum(ln.count("not flown") for ln in table_rows) == n_cells - len(part)
+    ablation_rows = [ln for ln in text.splitlines()
+                     if ln.startswith(("| + ", "| robust_rigid", "| paper scenario"))]
+    assert len(ablation_rows) == len(steps)
+    assert sum("| not flown |" in ln for ln in ablation_rows) == sum(c is None for _, c in part_steps) == 1
+    assert all((md.with_suffix("") / f"{f}.png").read_bytes()[:4] == b"\x89PNG" for f in rb.FACTORS)
+    # with every cell present the same render is not marked part-way
+    full = tmp_path / "full.md"
+    rb.write_markdown(full, small, 3, 1.0, 7, "quadsmc robustness ...", 1.0, steps)
+    assert "Part-way" not in full.read_text() and "not flown" not in full.read_text()
+
+
+def test_cli_rejects_fresh_with_no_fly(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "quadsmc", "robustness", "--fresh", "--no-fly", "--out",
+                        str(tmp_path / "r.md")], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == ["error: --fresh and --no-fly: choose one (--fresh flies every "
+                                             "cell, --no-fly none)"]
+    assert not list(tmp_path.iterdir())

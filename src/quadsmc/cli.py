@@ -186,6 +186,9 @@ def robustness(
         "--fresh", help="Fly every cell again, ignoring the cells an earlier (or interrupted) run left in "
                    "the cells folder beside --out.")
     ] = False,
+    no_fly: Annotated[bool, typer.Option(
+        "--no-fly", help="Fly nothing: render from the cells already in the cells folder, the others "
+                         "shown as not flown (to read a long run part-way).")] = False,
 ) -> None:
     """Monte Carlo robustness tables and figures (wind, mass error, outliers x switching x DE x plant)."""
     from quadsmc import robustness as rb
@@ -196,16 +199,19 @@ def robustness(
     def say(line: str) -> None:
         err.print(line, markup=False, highlight=False)
 
+    if fresh and no_fly:
+        fail("--fresh and --no-fly: choose one (--fresh flies every cell, --no-fly none)")
     folder = rb.cells_folder(out_file)
-    cells = rb.tables(runs, duration, seed, fresh=fresh, progress=say, folder=folder)
-    steps = rb.ablation(runs, duration, seed, fresh=fresh, progress=say, folder=folder)
+    cells = rb.tables(runs, duration, seed, fresh=fresh, progress=say, folder=folder, fly=not no_fly)
+    steps = rb.ablation(runs, duration, seed, fresh=fresh, progress=say, folder=folder, fly=not no_fly)
     elapsed = time.perf_counter() - t0
     command = f"quadsmc robustness --runs {runs} --duration {duration:g} --seed {seed} --out {out_file}"
     try:
         written = rb.write_markdown(out_file, cells, runs, duration, seed, command, elapsed, steps)
     except OSError as exc:
         fail(f"--out {out_file}: cannot write: {exc.strerror or exc}", code=1)
-    rb.prune(folder, runs, duration, seed)
+    if not no_fly:  # a complete run: the folder keeps exactly its cells
+        rb.prune(folder, runs, duration, seed)
     out.print(f"wrote {', '.join(map(str, written))} ({elapsed / 60:.1f} min)", markup=False,
               highlight=False)
 

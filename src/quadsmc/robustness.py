@@ -137,9 +137,9 @@ def _cell_digest(settings: list[str], runs: int, duration: float, seed: int) -> 
 
 
 def _cached_cell(settings: list[str], runs: int, duration: float, seed: int, fresh: bool,
-                 folder: Path | None = None) -> tuple[Cell, bool]:
+                 folder: Path | None = None, fly: bool = True) -> tuple[Cell | None, bool]:
     """The cell from `folder` (default `cache_folder()`) if it is there and `fresh` is off,
-    else flown and stored there."""
+    else flown and stored there (or None if `fly` is off)."""
     folder = cache_folder() if folder is None else folder
     path = folder / f"{_cell_digest(settings, runs, duration, seed)}.json"
     if not fresh and path.exists():
@@ -147,6 +147,8 @@ def _cached_cell(settings: list[str], runs: int, duration: float, seed: int, fre
             return Cell(**json.loads(path.read_text())), True
         except (ValueError, TypeError):
             pass  # a torn or foreign file: fly the cell again
+    if not fly:
+        return None, False
     cell = run_cell(settings, runs, duration, seed)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
@@ -168,23 +170,26 @@ def table_configs() -> list[tuple[CellKey, list[str]]]:
 
 def tables(runs: int, duration: float, seed: int = 0,
            progress: Callable[[str], None] | None = None, fresh: bool = False,
-           folder: Path | None = None) -> dict[CellKey, Cell]:
+           folder: Path | None = None, fly: bool = True) -> dict[CellKey, Cell]:
     """All cells of `table_configs`; the nominal point, common to the three sweeps, is flown
-    once. Cells stored in `folder` (default `cache_folder()`) are reused unless `fresh`."""
+    once. Cells stored in `folder` (default `cache_folder()`) are reused unless `fresh`. With
+    `fly` off nothing is flown and the cells not stored yet are left out."""
     configs = table_configs()
     cells: dict[CellKey, Cell] = {}
-    done: dict[tuple[str, ...], Cell] = {}
+    done: dict[tuple[str, ...], Cell | None] = {}
     total = len({tuple(settings) for _, settings in configs})
     for key, settings in configs:
         if tuple(settings) not in done:
-            c, cached = _cached_cell(settings, runs, duration, seed, fresh, folder)
+            c, cached = _cached_cell(settings, runs, duration, seed, fresh, folder, fly)
             done[tuple(settings)] = c
             if progress is not None:
                 factor, level, *row = key
-                progress(f"[{len(done)}/{total}] {factor}={level:g} {_row_label(tuple(row))}: "
-                         f"{100 * c.success:.1f}% ok, p50 {c.p50_cm:.2f} cm "
+                head = f"[{len(done)}/{total}] {factor}={level:g} {_row_label(tuple(row))}: "
+                progress(head + "not flown" if c is None else
+                         head + f"{100 * c.success:.1f}% ok, p50 {c.p50_cm:.2f} cm "
                          + ("(cached)" if cached else f"({c.seconds:.1f} s)"))
-        cells[key] = done[tuple(settings)]
+        if (c := done[tuple(settings)]) is not None:
+            cells[key] = c
     return cells
 
 
@@ -234,14 +239,18 @@ def ablation_configs() -> list[tuple[str, list[str]]]:
 
 
 def ablation(runs: int, duration: float, seed: int = 0, progress: Callable[[str], None] | None = None,
-             fresh: bool = False, folder: Path | None = None) -> list[tuple[str, Cell]]:
-    """The cells of `ablation_configs`, shared with (and stored like) those of `tables`."""
+             fresh: bool = False, folder: Path | None = None, fly: bool = True
+             ) -> list[tuple[str, Cell | None]]:
+    """The cells of `ablation_configs`, shared with (and stored like) those of `tables`; None
+    for a cell not stored yet when `fly` is off."""
     configs = ablation_configs()
     out = []
     for k, (label, settings) in enumerate(configs, 1):
-        cell, cached = _cached_cell(settings, runs, duration, seed, fresh, folder)
+        cell, cached = _cached_cell(settings, runs, duration, seed, fresh, folder, fly)
         if progress is not None:
-            progress(f"[ablation {k}/{len(configs)}] {label}: {100 * cell.success:.1f}% ok"
+            head = f"[ablation {k}/{len(configs)}] {label}: "
+            progress(head + "not flown" if cell is None else
+                     head + f"{100 * cell.success:.1f}% ok"
                      + (" (cached)" if cached else f" ({cell.seconds:.1f} s)"))
         out.append((label, cell))
     return out
@@ -252,7 +261,9 @@ def _row_label(row: tuple[str, str, bool, str]) -> str:
     return f"{plant} {sw} DE {'on' if de else 'off'}" + (" rotated-thrust EKF" if pm != "paper" else "")
 
 
-def _fmt(c: Cell) -> str:
+def _fmt(c: Cell | None) -> str:
+    if c is None:
+        return "not flown"
     if c.success == 0:
         return "0% ok"
     pct = f"{100 * c.success:.1f}".rstrip("0").rstrip(".")
@@ -268,10 +279,10 @@ def _save_atomically(fig, path: Path) -> None:
     tmp.replace(path)
 
 
-def write_figures(folder: Path, cells: dict[CellKey, Cell]) -> list[Path]:
+def write_figures(folder: Path, cells: dict[CellKey, Cell], runs: int) -> list[Path]:
     """One figure per factor: success rate (top) and the RMSE median with its 5-95% band
     (bottom), one column per plant, one colour per switching function (and one for the
-    rotated-thrust EKF), DE on solid, off dashed."""
+    rotated-thrust EKF), DE on solid, off dashed. A cell not flown yet leaves a gap."""
     import matplotlib
 
     matplotlib.use("Agg")  # files only, never a window
@@ -287,17 +298,22 @@ def write_figures(folder: Path, cells: dict[CellKey, Cell]) -> list[Path]:
             for row in (r for r in ROWS if r[0] == plant):
                 _, sw, de, pm = row
                 colour = f"C{SWITCHING.index(sw) if pm == 'paper' else len(SWITCHING)}"
-                cs = [cells[(factor, v, *row)] for v in levels]
+                cs = [cells.get((factor, v, *row)) for v in levels]
+
+                def col(get: Callable[[Cell], float], cs: list[Cell | None] = cs) -> list[float]:
+                    return [math.nan if c is None else get(c) for c in cs]
+
                 style = dict(color=colour, ls="-" if de else "--", marker="o", ms=3,
                              label=_row_label(row).removeprefix(f"{plant} "))
-                axes[0, j].plot(x, [100 * c.success for c in cs], **style)
-                axes[1, j].plot(x, [c.rmse_cm["p50"] for c in cs], **style)
-                axes[1, j].fill_between(x, [c.rmse_cm["p5"] for c in cs],
-                                        [c.rmse_cm["p95"] for c in cs], color=colour, alpha=0.12)
+                axes[0, j].plot(x, col(lambda c: 100 * c.success), **style)
+                axes[1, j].plot(x, col(lambda c: c.rmse_cm["p50"]), **style)
+                axes[1, j].fill_between(x, col(lambda c: c.rmse_cm["p5"]),
+                                        col(lambda c: c.rmse_cm["p95"]), color=colour, alpha=0.12)
             axes[0, j].set_title(f"plant = {plant}")
             axes[0, j].legend(fontsize=7, ncol=2)
             axes[0, j].set_ylim(-5, 105)
-            axes[1, j].set_yscale("log")
+            if any(np.isfinite(ln.get_ydata()).any() for ln in axes[1, j].get_lines()):
+                axes[1, j].set_yscale("log")  # (not on an axis whose cells are all still to fly)
             axes[1, j].yaxis.set_major_formatter(ticker.FormatStrFormatter("%g"))
             axes[1, j].yaxis.set_minor_formatter(ticker.FormatStrFormatter("%g"))
             axes[1, j].set_xlabel(label)
@@ -305,8 +321,9 @@ def write_figures(folder: Path, cells: dict[CellKey, Cell]) -> list[Path]:
                 ax.grid(alpha=0.3, which="both")
         axes[0, 0].set_ylabel("success [%]")
         axes[1, 0].set_ylabel("position RMSE [cm]\nmedian, 5-95% band")
-        runs = next(iter(cells.values())).runs
-        fig.suptitle(f"{label}: {runs} flights per point (others nominal)")
+        missing = sum((factor, v, *row) not in cells for v in levels for row in ROWS)
+        fig.suptitle(f"{label}: {runs} flights per point (others nominal)"
+                     + (f"; {missing} of {len(levels) * len(ROWS)} points not flown yet" if missing else ""))
         fig.tight_layout()
         path = folder / f"{factor}.png"
         _save_atomically(fig, path)
@@ -315,42 +332,57 @@ def write_figures(folder: Path, cells: dict[CellKey, Cell]) -> list[Path]:
 
 
 def summary_lines(cells: dict[CellKey, Cell]) -> list[str]:
-    """The findings, computed from the cells (so they stay true when the tables are re-run)."""
+    """The findings, computed from the cells (so they stay true when the tables are re-run);
+    a finding whose cells are not flown yet is left out."""
     factor = next(iter(FACTORS))
     nominal = NOMINAL[factor]
 
-    def p50(plant: str, sw: str, de: bool, pm: str = "paper") -> float:
-        return cells[(factor, nominal, plant, sw, de, pm)].p50_cm
+    def p50(plant: str, sw: str, de: bool, pm: str = "paper") -> float | None:
+        c = cells.get((factor, nominal, plant, sw, de, pm))
+        return None if c is None else c.p50_cm
 
-    worst_key, worst = min(cells.items(), key=lambda kv: kv[1].success)
-    out = [f"- Lowest success rate of any cell: {100 * worst.success:.1f}% "
-           f"({worst_key[0]} = {worst_key[1]:g}, {_row_label(tuple(worst_key[2:]))})."]
+    out = []
+    if cells:
+        worst_key, worst = min(cells.items(), key=lambda kv: kv[1].success)
+        out.append(f"- Lowest success rate of any cell flown: {100 * worst.success:.1f}% "
+                   f"({worst_key[0]} = {worst_key[1]:g}, {_row_label(tuple(worst_key[2:]))}).")
     for plant in PLANTS:
         off, on = p50(plant, "sat", False), p50(plant, "sat", True)
-        out.append(f"- Disturbance estimation at the nominal point, {plant}, sat: median RMSE "
-                   f"{off:.2f} -> {on:.2f} cm ({off / on:.1f}x).")
+        if off is not None and on is not None:
+            out.append(f"- Disturbance estimation at the nominal point, {plant}, sat: median RMSE "
+                       f"{off:.2f} -> {on:.2f} cm ({off / on:.1f}x).")
     if ("rigid_body", "sat", True, "rotated_thrust") in ROWS:
         for de in (False, True):
             a, b = p50("rigid_body", "sat", de), p50("rigid_body", "sat", de, "rotated_thrust")
-            out.append(f"- Rotated-thrust EKF instead of the paper's, rigid body, sat, DE "
-                       f"{'on' if de else 'off'}: {a:.2f} -> {b:.2f} cm at the nominal point.")
-    spread = 0.0
+            if a is not None and b is not None:
+                out.append(f"- Rotated-thrust EKF instead of the paper's, rigid body, sat, DE "
+                           f"{'on' if de else 'off'}: {a:.2f} -> {b:.2f} cm at the nominal point.")
+    spread, compared = 0.0, 0
     for f, v, plant, sw, de, pm in cells:
-        if pm == "paper" and sw == SWITCHING[0]:
-            vals = [cells[(f, v, plant, s, de, pm)].p50_cm for s in SWITCHING]
+        group = [cells.get((f, v, plant, s, de, pm)) for s in SWITCHING]
+        if pm == "paper" and sw == SWITCHING[0] and None not in group:
+            vals = [c.p50_cm for c in group]  # type: ignore[union-attr]
             spread = max(spread, (max(vals) - min(vals)) / min(vals))
-    out.append(f"- Switching function (sign / sat / tanh): the medians of one point differ by at "
-               f"most {100 * spread:.1f}% between them.")
+            compared += 1
+    if compared:
+        out.append(f"- Switching function (sign / sat / tanh): the medians of one point differ by "
+                   f"at most {100 * spread:.1f}% between them.")
     return out
 
 
 def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: float, seed: int,
                    command: str, elapsed: float,
-                   steps: list[tuple[str, Cell]] | None = None) -> list[Path]:
-    """docs/robustness.md and its figures (in a folder named after it); returns what was written."""
+                   steps: list[tuple[str, Cell | None]] | None = None) -> list[Path]:
+    """docs/robustness.md and its figures (in a folder named after it); returns what was written.
+    Cells missing from `cells` (and None in `steps`) are shown as not flown yet."""
     fig_dir = path.with_suffix("")
-    figures = write_figures(fig_dir, cells)
-    flown = {id(c): c for c in [*cells.values(), *(c for _, c in steps or [])]}.values()
+    figures = write_figures(fig_dir, cells, runs)
+    flown = {id(c): c for c in [*cells.values(), *(c for _, c in steps or [])] if c is not None}.values()
+    expected = sum(len(lv) for _, lv, _ in FACTORS.values()) * len(ROWS)
+    partial = [] if len(cells) == expected and all(c is not None for _, c in steps or []) else [
+        f"**Part-way**: {len(cells)} of the {expected} table cells and "
+        f"{sum(c is not None for _, c in steps or [])} of the {len(steps or [])} ablation rows are "
+        "flown; the others show *not flown*. Run the command above to fly the rest.", ""]
     cpu = sum(c.seconds for c in flown)
     failed = {}
     for (factor, level, *row), c in cells.items():
@@ -385,6 +417,7 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
         "`paper` is eq. 14, whose thrust direction ignores yaw; `rotated` models the thrust along "
         "the rigid body's R e3 (`estimator.process_model = \"rotated_thrust\"`, not in the paper).",
         "",
+        *partial,
         "## What the tables say",
         "",
         *summary_lines(cells),
@@ -396,7 +429,7 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
                   "|---|---|---|---|" + "---|" * len(levels)]
         for row in ROWS:
             plant, sw, de, pm = row
-            entries = [_fmt(cells[(factor, v, *row)]) for v in levels]
+            entries = [_fmt(cells.get((factor, v, *row))) for v in levels]
             lines.append(f"| {plant} | {sw} | {'on' if de else 'off'} | {pm.split('_')[0]} | "
                          + " | ".join(entries) + " |")
         lines.append("")
@@ -408,6 +441,9 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
                   "| configuration | success | RMSE p50 / p95 [cm] | fixes rejected per flight |",
                   "|---|---|---|---|"]
         for label, c in steps:
+            if c is None:
+                lines.append(f"| {label} | not flown | | |")
+                continue
             rmse = f"{c.p50_cm:.2f} / {c.p95_cm:.2f}" if c.success > 0 else "-"
             lines.append(f"| {label} | {100 * c.success:.1f}% | {rmse} | {c.rejected:.0f} |")
         lines.append("")
