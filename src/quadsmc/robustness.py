@@ -317,6 +317,9 @@ def write_figures(folder: Path, cells: dict[CellKey, Cell], runs: int) -> list[P
             axes[1, j].yaxis.set_major_formatter(ticker.FormatStrFormatter("%g"))
             axes[1, j].yaxis.set_minor_formatter(ticker.FormatStrFormatter("%g"))
             axes[1, j].set_xlabel(label)
+            pad = 0.05 * (x[-1] - x[0])
+            axes[1, j].set_xlim(x[0] - pad, x[-1] + pad)  # the whole sweep, flown or not
+            axes[1, j].set_xticks(x)
             for ax in axes[:, j]:
                 ax.grid(alpha=0.3, which="both")
         axes[0, 0].set_ylabel("success [%]")
