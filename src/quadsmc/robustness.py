@@ -122,6 +122,12 @@ def cells_folder(markdown: Path) -> Path:
     return markdown.with_suffix("") / "cells"
 
 
+def _engine_version() -> str:
+    from quadsmc.engine.jit import cache_dir
+
+    return cache_dir().name  # numba-<digest of numba's version and every kernel source>
+
+
 def cache_folder() -> Path:
     from quadsmc.engine.jit import cache_dir
 
@@ -129,10 +135,8 @@ def cache_folder() -> Path:
 
 
 def _cell_digest(settings: list[str], runs: int, duration: float, seed: int) -> str:
-    from quadsmc.engine.jit import cache_dir
-
     blob = json.dumps({"scenario": cell_scenario(settings, duration).to_dict(), "runs": runs,
-                       "seed": seed, "kernels": cache_dir().name}, sort_keys=True, default=str)
+                       "seed": seed, "kernels": _engine_version()}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:24]
 
 
@@ -403,8 +407,9 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
         f"({elapsed / 60:.1f} minutes of wall time for this rendering; the cells took {cpu / 60:.1f} "
         "minutes to fly on this project's 2-core machine, perhaps over several runs. Each cell is a "
         f"JSON file in `{cells_folder(path).as_posix()}`, named by a digest of its scenario, flight "
-        "count, seed and the engine's sources: the same command re-renders from them, and flies "
-        "again only what a change to those touches; `--fresh` flies everything.) Base: the "
+        "count, seed and the engine's sources (here the kernels of "
+        f"`{_engine_version()}`): the same command re-renders from them, and flies again only "
+        "what a change to those touches; `--fresh` flies everything.) Base: the "
         f"`robust_rigid` scenario (helix, yaw ramp) shortened to {duration:g} s (position RMSE after "
         f"{settle_time(duration):.3g} s), its scripted gust removed; every cell is **{runs} flights** "
         f"with their own seeds (base seed {seed}). One factor is swept at a time, the others at "
