@@ -1,5 +1,6 @@
 """`quadsmc robustness`: the cells, their cache, the Markdown and figures it writes."""
 
+import json
 import shutil
 import subprocess
 import sys
@@ -128,10 +129,14 @@ def test_failures_are_counted_by_reason():
     assert none_ok.success == 0.0 and np.isnan(none_ok.p50_cm)
 
 
-def test_markdown_and_figures(small, steps, tmp_path):
+def test_markdown_and_figures(flown, small, steps, tmp_path):
     md = tmp_path / "docs" / "robustness.md"
     written = rb.write_markdown(md, small, 3, 1.0, 7, "quadsmc robustness ...", 12.0, steps)
     text = md.read_text()
+    # a cell shared by a table and the ablation is counted once: the folder holds each cell once
+    stored = [json.loads(p.read_text()) for p in flown[0].glob("*.json")]
+    assert (f"the {len(stored)} cells ({3 * len(stored)} flights) took "
+            f"{sum(c['seconds'] for c in stored) / 60:.1f} minutes") in text
     assert [p.name for p in written] == ["wind.png", "mass.png", "outliers.png", "robustness.md"]
     for p in written[:3]:
         assert p.parent == tmp_path / "docs" / "robustness" and p.read_bytes()[:4] == b"\x89PNG"

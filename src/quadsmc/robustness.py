@@ -384,7 +384,10 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
     Cells missing from `cells` (and None in `steps`) are shown as not flown yet."""
     fig_dir = path.with_suffix("")
     figures = write_figures(fig_dir, cells, runs)
-    flown = {id(c): c for c in [*cells.values(), *(c for _, c in steps or [])] if c is not None}.values()
+    flown: list[Cell] = []  # each cell once: a table and the ablation may share one (equal, if read twice)
+    for c in [*cells.values(), *(c for _, c in steps or [])]:
+        if c is not None and all(c != d for d in flown):
+            flown.append(c)
     expected = sum(len(lv) for _, lv, _ in FACTORS.values()) * len(ROWS)
     partial = [] if len(cells) == expected and all(c is not None for _, c in steps or []) else [
         f"**Part-way**: {len(cells)} of the {expected} table cells and "
@@ -404,8 +407,9 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
         command,
         "```",
         "",
-        f"({elapsed / 60:.1f} minutes of wall time for this rendering; the cells took {cpu / 60:.1f} "
-        "minutes to fly on this project's 2-core machine, perhaps over several runs. Each cell is a "
+        f"({elapsed / 60:.1f} minutes of wall time for this rendering; the {len(flown)} cells "
+        f"({sum(c.runs for c in flown)} flights) took {cpu / 60:.1f} minutes to fly on this "
+        "project's 2-core machine, perhaps over several runs. Each cell is a "
         f"JSON file in `{cells_folder(path).as_posix()}`, named by a digest of its scenario, flight "
         "count, seed and the engine's sources (here the kernels of "
         f"`{_engine_version()}`): the same command re-renders from them, and flies again only "
