@@ -182,7 +182,8 @@ def tables(runs: int, duration: float, seed: int = 0,
     cells: dict[CellKey, Cell] = {}
     done: dict[tuple[str, ...], Cell | None] = {}
     total = len({tuple(settings) for _, settings in configs})
-    for key, settings in configs:
+    # the paper's EKF first: the rows the tables exist for are done first if a long run stops
+    for key, settings in sorted(configs, key=lambda ks: ks[0][5] != "paper"):
         if tuple(settings) not in done:
             c, cached = _cached_cell(settings, runs, duration, seed, fresh, folder, fly)
             done[tuple(settings)] = c
