@@ -389,7 +389,7 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
     for c in [*cells.values(), *(c for _, c in steps or [])]:
         if c is not None and all(c != d for d in flown):
             flown.append(c)
-    expected = sum(len(lv) for _, lv, _ in FACTORS.values()) * len(ROWS)
+    expected = len(table_configs())
     partial = [] if len(cells) == expected and all(c is not None for _, c in steps or []) else [
         f"**Part-way**: {len(cells)} of the {expected} table cells and "
         f"{sum(c is not None for _, c in steps or [])} of the {len(steps or [])} ablation rows are "
