@@ -9,6 +9,7 @@ from scipy.stats import chi2
 
 import quadsmc
 from quadsmc.estimation import EstimatorSpec, ExtendedKalmanFilter, QuadrotorEKF
+from quadsmc.estimation.ekf import gate_thresholds
 from quadsmc.model import rk4_step, rk4_step_jacobian, white_accel_covariance
 from quadsmc.params import QuadParams
 from quadsmc.scenario import load_scenario
@@ -189,23 +190,54 @@ def test_wrong_measurement_length_is_named():
         kf.update(kf.init(), np.zeros((2, 1)))  # FilterPy's column vector is refused, not broadcast
 
 
-def test_covariance_stays_symmetric_positive_definite_for_1e5_steps():
+def _hover_problem(steps: int):
     p = QuadParams().vector()
     spec = EstimatorSpec()
-    dt = 1e-3
-    ekf = QuadrotorEKF(spec, np.array([0, 2, 4, 6, 8, 10]), p, dt, np.zeros(12))
-    rng = np.random.default_rng(0)
-    st = ekf.init()
     U = np.array([p[0] * p[2], 0.0, 0.0, 0.0])
-    ys = rng.normal(0.0, 0.01, (100_000, 6))
+    ys = np.random.default_rng(0).normal(0.0, 0.01, (steps, 6))
+    return p, spec, U, ys
+
+
+def test_covariance_stays_symmetric_positive_definite_on_the_python_filter():
+    # The public class, 1e4 steps at 1 kHz; the 1e5-step run below uses the compiled kernels.
+    p, spec, U, ys = _hover_problem(10_000)
+    ekf = QuadrotorEKF(spec, np.array([0, 2, 4, 6, 8, 10]), p, 1e-3, np.zeros(12))
+    st = ekf.init()
     min_eig = math.inf
-    for k in range(100_000):
+    for k in range(ys.shape[0]):
         st = ekf.predict(st, U)
         st, _ = ekf.update(st, ys[k])
         assert np.array_equal(st.P, st.P.T)
-        if k % 1000 == 999:
+        if k % 500 == 499:
             min_eig = min(min_eig, np.linalg.eigvalsh(st.P).min())
     np.linalg.cholesky(st.P)
+    assert min_eig > 0.0
+
+
+def test_covariance_stays_symmetric_positive_definite_for_1e5_compiled_steps():
+    # The engine's kernels (the same source, compiled), called one step at a time so that every
+    # posterior P is checked: exactly symmetric, and positive-definite every 1000 steps.
+    from quadsmc.engine.jit import compiled
+
+    K = compiled()
+    p, spec, U, ys = _hover_problem(100_000)
+    dt = 1e-3
+    Q, R = spec.Q(dt), np.diag(spec.measurement_std.state_std()[::2] ** 2)
+    Hm = np.zeros((6, 12))
+    Hm[np.arange(6), np.arange(0, 12, 2)] = 1.0
+    gates = gate_thresholds(6, spec.gate_probability)
+    x, P = np.zeros(12), spec.P0()
+    min_eig = math.inf
+    for k in range(ys.shape[0]):
+        Fm = K.ekf_process_jacobian(x, U, p, dt, 0, False)
+        x = K.ekf_process(x, U, p, dt, 0, False)
+        P = K.covariance_predict(Fm, P, Q)
+        x, P, _, _, _, _, _ = K.ekf_update(x, P, ys[k], Hm @ x, Hm, R, gates)
+        if not np.array_equal(P, P.T):
+            raise AssertionError(f"P not symmetric at step {k}")
+        if k % 1000 == 999:
+            min_eig = min(min_eig, np.linalg.eigvalsh(P).min())
+    np.linalg.cholesky(P)
     assert min_eig > 0.0
 
 
