@@ -223,3 +223,22 @@ def test_cli_rejects_fresh_with_no_fly(tmp_path):
     assert r.stderr.strip().splitlines() == ["error: --fresh and --no-fly: choose one (--fresh flies every "
                                              "cell, --no-fly none)"]
     assert not list(tmp_path.iterdir())
+
+
+def test_failures_section_lists_the_ablation_and_findings_cover_each_sweep(small, steps, tmp_path):
+    bad = rb.reduce_rows([{"failed": True, "position_rmse_m": 9.0, "measurements_rejected": 0,
+                           "failure_reason": "tilt beyond envelope_tilt = 1.3 rad"}] * 2)
+    md = tmp_path / "robustness.md"
+    rb.write_markdown(md, small, 3, 1.0, 7, "quadsmc robustness ...", 1.0,
+                      [("a failing step", bad), *steps[1:]])
+    text = md.read_text()
+    failures = text.split("## Failures")[1]
+    assert "| ablation: a failing step | tilt beyond envelope_tilt = 1.3 rad: 2 |" in failures
+    assert "None: every one" not in failures
+    for f, (label, levels, _) in rb.FACTORS.items():
+        a = small[(f, levels[0], "rigid_body", "sat", True, "paper")]
+        b = small[(f, levels[-1], "rigid_body", "sat", True, "paper")]
+        line = next(ln for ln in text.splitlines()
+                    if ln.startswith(f"- {label.split(' [')[0].capitalize()} {levels[0]:g} -> "
+                                     f"{levels[-1]:g}") and ", rigid_body, sat:" in ln)
+        assert f"DE on {a.p50_cm:.2f} -> {b.p50_cm:.2f} cm" in line

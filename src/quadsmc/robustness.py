@@ -352,8 +352,22 @@ def summary_lines(cells: dict[CellKey, Cell]) -> list[str]:
     out = []
     if cells:
         worst_key, worst = min(cells.items(), key=lambda kv: kv[1].success)
-        out.append(f"- Lowest success rate of any cell flown: {100 * worst.success:.1f}% "
-                   f"({worst_key[0]} = {worst_key[1]:g}, {_row_label(tuple(worst_key[2:]))}).")
+        if worst.success == 1.0:
+            out.append("- Every flight in the tables stays in the envelope.")
+        else:
+            out.append(f"- Lowest success rate of any cell flown: {100 * worst.success:.1f}% "
+                       f"({worst_key[0]} = {worst_key[1]:g}, {_row_label(tuple(worst_key[2:]))}).")
+    for f, (label, levels, _) in FACTORS.items():
+        lo, hi = levels[0], levels[-1]
+        for plant in PLANTS:
+            ends = {de: (cells.get((f, lo, plant, "sat", de, "paper")),
+                         cells.get((f, hi, plant, "sat", de, "paper"))) for de in (False, True)}
+            parts = [f"DE {'on' if de else 'off'} {a.p50_cm:.2f} -> {b.p50_cm:.2f} cm"
+                     for de, (a, b) in ends.items() if a is not None and b is not None]
+            if parts:
+                name, unit = label.split(" [")[0], label[label.index("[") + 1:label.index("]")]
+                out.append(f"- {name.capitalize()} {lo:g} -> {hi:g} {unit}, {plant}, sat: "
+                           f"median RMSE {', '.join(parts)}.")
     for plant in PLANTS:
         off, on = p50(plant, "sat", False), p50(plant, "sat", True)
         if off is not None and on is not None:
@@ -365,16 +379,19 @@ def summary_lines(cells: dict[CellKey, Cell]) -> list[str]:
             if a is not None and b is not None:
                 out.append(f"- Rotated-thrust EKF instead of the paper's, rigid body, sat, DE "
                            f"{'on' if de else 'off'}: {a:.2f} -> {b:.2f} cm at the nominal point.")
-    spread, compared = 0.0, 0
+    spread, where = -1.0, None
     for f, v, plant, sw, de, pm in cells:
         group = [cells.get((f, v, plant, s, de, pm)) for s in SWITCHING]
         if pm == "paper" and sw == SWITCHING[0] and None not in group:
             vals = [c.p50_cm for c in group]  # type: ignore[union-attr]
-            spread = max(spread, (max(vals) - min(vals)) / min(vals))
-            compared += 1
-    if compared:
+            if (max(vals) - min(vals)) / min(vals) > spread:
+                spread = (max(vals) - min(vals)) / min(vals)
+                where = (f, v, plant, de, vals)
+    if where is not None:
+        f, v, plant, de, vals = where
         out.append(f"- Switching function (sign / sat / tanh): the medians of one point differ by "
-                   f"at most {100 * spread:.1f}% between them.")
+                   f"at most {100 * spread:.1f}% between them ({f} = {v:g}, {plant}, DE "
+                   f"{'on' if de else 'off'}: " + " / ".join(f"{x:.2f}" for x in vals) + " cm).")
     return out
 
 
@@ -399,6 +416,9 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
     for (factor, level, *row), c in cells.items():
         if c.failures:
             failed[f"{factor}={level:g}, {_row_label(tuple(row))}"] = c.failures
+    for label, c in steps or []:
+        if c is not None and c.failures and all(c != d for d in cells.values()):
+            failed[f"ablation: {label}"] = c.failures
     lines = [
         "# Robustness",
         "",
@@ -461,6 +481,8 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
             lines.append(f"| {label} | {100 * c.success:.1f}% | {rmse} | {c.rejected:.0f} |")
         lines.append("")
     lines += ["## Failures", ""]
+    if failed and not any(c.failures for c in cells.values()):
+        lines += ["No flight in the tables failed; the ablation's failures:", ""]
     if failed:
         lines += ["| cell | reasons (flights) |", "|---|---|"]
         lines += [f"| {k} | " + ", ".join(f"{r}: {n}" for r, n in v.items()) + " |"
