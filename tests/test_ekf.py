@@ -13,6 +13,7 @@ from quadsmc.estimation.ekf import gate_thresholds
 from quadsmc.model import rk4_step, rk4_step_jacobian, white_accel_covariance
 from quadsmc.params import QuadParams
 from quadsmc.scenario import load_scenario
+from quadsmc.sensors import selection_matrix
 
 DT = 0.05
 
@@ -222,9 +223,9 @@ def test_covariance_stays_symmetric_positive_definite_for_1e5_compiled_steps():
     K = compiled()
     p, spec, U, ys = _hover_problem(100_000)
     dt = 1e-3
-    Q, R = spec.Q(dt), np.diag(spec.measurement_std.state_std()[::2] ** 2)
-    Hm = np.zeros((6, 12))
-    Hm[np.arange(6), np.arange(0, 12, 2)] = 1.0
+    indices = np.array([0, 2, 4, 6, 8, 10])
+    Q, R = spec.Q(dt), np.diag(spec.measurement_std.state_std()[indices] ** 2)
+    Hm = selection_matrix(indices)
     gates = gate_thresholds(6, spec.gate_probability)
     x, P = np.zeros(12), spec.P0()
     min_eig = math.inf

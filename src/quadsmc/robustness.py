@@ -384,9 +384,9 @@ def summary_lines(cells: dict[CellKey, Cell]) -> list[str]:
         group = [cells.get((f, v, plant, s, de, pm)) for s in SWITCHING]
         if pm == "paper" and sw == SWITCHING[0] and None not in group:
             vals = [c.p50_cm for c in group]  # type: ignore[union-attr]
-            if (max(vals) - min(vals)) / min(vals) > spread:
-                spread = (max(vals) - min(vals)) / min(vals)
-                where = (f, v, plant, de, vals)
+            rel = (max(vals) - min(vals)) / min(vals)
+            if rel > spread:
+                spread, where = rel, (f, v, plant, de, vals)
     if where is not None:
         f, v, plant, de, vals = where
         out.append(f"- Switching function (sign / sat / tanh): the medians of one point differ by "
