@@ -319,8 +319,10 @@ def write_figures(folder: Path, cells: dict[CellKey, Cell], runs: int) -> list[P
             axes[0, j].set_ylim(-5, 105)
             if any(np.isfinite(ln.get_ydata()).any() for ln in axes[1, j].get_lines()):
                 axes[1, j].set_yscale("log")  # (not on an axis whose cells are all still to fly)
+                # labels at 1-2-5 only: labelled minor ticks crowd below 1 cm
+                axes[1, j].yaxis.set_major_locator(ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+                axes[1, j].yaxis.set_minor_formatter(ticker.NullFormatter())
             axes[1, j].yaxis.set_major_formatter(ticker.FormatStrFormatter("%g"))
-            axes[1, j].yaxis.set_minor_formatter(ticker.FormatStrFormatter("%g"))
             axes[1, j].set_xlabel(label)
             pad = 0.05 * (x[-1] - x[0])
             axes[1, j].set_xlim(x[0] - pad, x[-1] + pad)  # the whole sweep, flown or not
