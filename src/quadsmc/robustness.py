@@ -347,8 +347,9 @@ def summary_lines(cells: dict[CellKey, Cell]) -> list[str]:
     factor = next(iter(FACTORS))
     nominal = NOMINAL[factor]
 
-    def p50(plant: str, sw: str, de: bool, pm: str = "paper") -> float | None:
-        c = cells.get((factor, nominal, plant, sw, de, pm))
+    def p50(plant: str, sw: str, de: bool, pm: str = "paper", f: str = factor,
+            v: float = nominal) -> float | None:
+        c = cells.get((f, v, plant, sw, de, pm))
         return None if c is None else c.p50_cm
 
     out = []
@@ -362,9 +363,9 @@ def summary_lines(cells: dict[CellKey, Cell]) -> list[str]:
     for f, (label, levels, _) in FACTORS.items():
         lo, hi = levels[0], levels[-1]
         for plant in PLANTS:
-            ends = {de: (cells.get((f, lo, plant, "sat", de, "paper")),
-                         cells.get((f, hi, plant, "sat", de, "paper"))) for de in (False, True)}
-            parts = [f"DE {'on' if de else 'off'} {a.p50_cm:.2f} -> {b.p50_cm:.2f} cm"
+            ends = {de: (p50(plant, "sat", de, f=f, v=lo), p50(plant, "sat", de, f=f, v=hi))
+                    for de in (False, True)}
+            parts = [f"DE {'on' if de else 'off'} {a:.2f} -> {b:.2f} cm"
                      for de, (a, b) in ends.items() if a is not None and b is not None]
             if parts:
                 name, unit = label.split(" [")[0], label[label.index("[") + 1:label.index("]")]
@@ -414,13 +415,12 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
         f"{sum(c is not None for _, c in steps or [])} of the {len(steps or [])} ablation rows are "
         "flown; the others show *not flown*. Run the command above to fly the rest.", ""]
     cpu = sum(c.seconds for c in flown)
-    failed = {}
-    for (factor, level, *row), c in cells.items():
-        if c.failures:
-            failed[f"{factor}={level:g}, {_row_label(tuple(row))}"] = c.failures
-    for label, c in steps or []:
-        if c is not None and c.failures and all(c != d for d in cells.values()):
-            failed[f"ablation: {label}"] = c.failures
+    table_failed = {f"{factor}={level:g}, {_row_label(tuple(row))}": c.failures
+                    for (factor, level, *row), c in cells.items() if c.failures}
+    # an ablation row that is also a table cell is listed once, under the table's name
+    ablation_failed = {f"ablation: {label}": c.failures for label, c in steps or []
+                       if c is not None and c.failures and all(c != d for d in cells.values())}
+    failed = {**table_failed, **ablation_failed}
     lines = [
         "# Robustness",
         "",
@@ -483,7 +483,7 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
             lines.append(f"| {label} | {100 * c.success:.1f}% | {rmse} | {c.rejected:.0f} |")
         lines.append("")
     lines += ["## Failures", ""]
-    if failed and not any(c.failures for c in cells.values()):
+    if ablation_failed and not table_failed:
         lines += ["No flight in the tables failed; the ablation's failures:", ""]
     if failed:
         lines += ["| cell | reasons (flights) |", "|---|---|"]
