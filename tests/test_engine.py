@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 import quadsmc
+from quadsmc.components import plain
 from quadsmc.engine import flight_seeds, simulate_batch, simulate_fast
-from quadsmc.estimation import TrueState
+from quadsmc.loop import bind
 from quadsmc.scenario import load_scenario
 
 
@@ -49,39 +50,6 @@ def test_fast_engine_matches_with_every_option():
     fast, slow = simulate_fast(sc), quadsmc.simulate(sc)
     assert_same(fast, slow)
     assert slow.metrics["measurements_rejected"] > 0  # gating really ran on both paths
-
-
-def test_user_components_run_on_the_python_path():
-    class DeadReckoning(TrueState):
-        """A user estimator that ignores the sensors: it keeps its initial guess."""
-
-        oracle = False
-
-        def update(self, state, y):
-            return state, None
-
-    class Hold:
-        """A user controller: hover thrust, no torques."""
-
-        def init(self, X_hat):
-            return np.zeros(4)
-
-        def step(self, z, X_hat, ref, p):
-            return np.array([p[0] * p[2], 0.0, 0.0, 0.0]), np.zeros(6), np.zeros((3, 3)), z, False
-
-    sc = load_scenario("hover", ["simulation.duration=3.0", "disturbances=[]"])
-    x0 = np.zeros(12)
-    x0[4] = 1.0
-    r = quadsmc.simulate(sc, controller=Hold(), estimator=DeadReckoning(x0))
-    np.testing.assert_allclose(r.X, np.tile(x0, (r.X.shape[0], 1)), atol=1e-9)  # hover holds
-    np.testing.assert_array_equal(r.X_hat, np.tile(x0, (r.X.shape[0], 1)))
-    from dataclasses import replace
-
-    from quadsmc.engine.single import run_components
-    from quadsmc.sim import build
-
-    with pytest.raises(TypeError, match="built-in"):
-        run_components(replace(build(sc), controller=Hold()), sc)
 
 
 def test_batch_rows_equal_single_flights_in_order():
@@ -144,14 +112,17 @@ def test_montecarlo_bad_vary(tmp_path, vary, msg):
 
 
 def test_a_flight_that_raises_fails_the_same_way_on_both_paths():
-    from quadsmc.engine.single import run_components
-    from quadsmc.sim import build
+    from dataclasses import replace
+
+    from quadsmc.engine.single import fly_compiled
+    from quadsmc.sim import build, finish, run
 
     sc = load_scenario("paper", ["simulation.duration=1.0", "metrics.settle_time=0.5"])
     cp = build(sc)
-    cp.estimator.filter.R = -np.eye(6)  # past the constructor's check: S is not positive-definite
-    fast = run_components(cp, sc).metrics
-    slow = quadsmc.simulate(sc, estimator=cp.estimator).metrics
+    est = replace(cp.estimator, cfg=cp.estimator.cfg._replace(R=-np.eye(6)))  # S not positive-definite
+    cp = replace(cp, estimator=est)
+    fast = fly_compiled(cp, sc).metrics
+    slow = finish(sc, cp, *run(cp, bind({k: plain(v) for k, v in cp.functions().items()}))).metrics
     for m in (fast, slow):
         assert m["failed"] and m["failure_reason"].startswith("LinAlgError")
         assert m["failure_time_s"] == 0.0

@@ -7,18 +7,20 @@ import pytest
 from conftest import random_state
 
 from quadsmc.control import (
+    SMC,
     SW_SAT,
     SW_SIGN,
     SW_TANH,
-    SMCController,
     attitude_law,
     command_filter_init,
     command_filter_matrices,
     command_filter_output,
     command_filter_step,
     position_law,
+    smc_config,
     switch,
 )
+from quadsmc.control.smc import controller_step
 from quadsmc.model import f
 from quadsmc.params import P_G, P_M
 
@@ -166,17 +168,21 @@ def test_command_filter_matches_closed_form_step(rng):
     assert out[0, 2] == pytest.approx(cdd, abs=1e-8)
 
 
-def test_controller_object_threads_state(p):
-    ctrl = SMCController(np.ones(6), np.ones(6), np.ones(6), "tanh", dt=1e-3)
+def test_controller_component_threads_state(p):
+    cfg = smc_config(np.ones(6), np.ones(6), np.ones(6), p, 1e-3, "tanh")
     X = np.zeros(12)
     ref = np.zeros((4, 5))
     ref[0, 0] = 1.0
-    z0 = ctrl.init(X)
-    U, S, att, z1, _ = ctrl.step(z0, X, ref, p)
+    z0 = SMC.init(cfg, X)
+    U, S, att, z1, _ = SMC.step(cfg, z0, 0.0, X, ref, np.zeros(6))
     assert np.array_equal(z0, command_filter_init(0.0, 0.0))  # not mutated
     assert not np.array_equal(z1, z0)
+    # the component is the chained law itself
+    U2, S2, att2, z2, _ = controller_step(z0, X, ref, cfg.k, cfg.q, cfg.lam, cfg.kind, cfg.width,
+                                          cfg.limits, cfg.wn, cfg.zeta, cfg.Ad, cfg.Bd, p, np.zeros(6))
+    assert np.array_equal(U, U2) and np.array_equal(z1, z2)
     with pytest.raises(ValueError, match="switching"):
-        SMCController(np.ones(6), np.ones(6), np.ones(6), "bang")
+        smc_config(np.ones(6), np.ones(6), np.ones(6), p, 1e-3, "bang")
 
 
 def test_estimated_disturbance_is_cancelled_exactly(p, rng):

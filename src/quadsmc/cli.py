@@ -83,19 +83,23 @@ def run(
         sc = load_scenario(scenario, set_ or [], seed)
     except ScenarioError as exc:
         fail(str(exc))
+    from quadsmc.components import ComponentError
     from quadsmc.results import write_results
     from quadsmc.sim import simulate
 
-    if compiled:
-        from quadsmc.engine import simulate_fast
+    try:
+        if compiled:
+            from quadsmc.engine import simulate_fast
 
-        result = simulate_fast(sc)
-    else:
-        bar = _LazyProgress(f"flying {sc.name}")
-        try:
-            result = simulate(sc, progress=bar)
-        finally:
-            bar.close()
+            result = simulate_fast(sc)
+        else:
+            bar = _LazyProgress(f"flying {sc.name}")
+            try:
+                result = simulate(sc, progress=bar)
+            finally:
+                bar.close()
+    except ComponentError as exc:
+        fail(str(exc))
     target = out_dir if out_dir is not None else Path("results") / sc.name
 
     def _figs(folder: Path) -> None:
@@ -144,6 +148,7 @@ def montecarlo(
         seeds, values, overrides = mc.plan(base, runs, variations)
     except ScenarioError as exc:
         fail(str(exc))
+    from quadsmc.components import ComponentError
     from quadsmc.engine import simulate_batch
     from quadsmc.results import write_folder_atomically
 
@@ -151,6 +156,8 @@ def montecarlo(
     t0 = time.perf_counter()
     try:
         batch = simulate_batch(base, overrides, workers=workers, progress=bar)
+    except (ScenarioError, ComponentError) as exc:
+        fail(str(exc))
     finally:
         bar.close()
     elapsed = time.perf_counter() - t0
@@ -213,6 +220,70 @@ def robustness(
     if not no_fly:  # a complete run: the folder keeps exactly its cells
         rb.prune(folder, runs, duration, seed)
     out.print(f"wrote {', '.join(map(str, written))} ({elapsed / 60:.1f} min)", markup=False,
+              highlight=False)
+
+
+@app.command()
+def compare(
+    scenario: Annotated[str, typer.Argument(
+        metavar="SCENARIO", help="Scenario file or packaged name; its controller section is the SMC "
+        "every baseline is matched to.")] = "paper",
+    controllers: Annotated[str, typer.Option(
+        "--controllers", "-c", metavar="K,K,...",
+        help="Controller kinds (built-in: smc, pid, lqr, backstepping, fl, sta; or 'pkg.mod:Name').",
+    )] = "smc,pid,lqr,backstepping,fl,sta",
+    estimators: Annotated[str, typer.Option(
+        "--estimators", "-e", metavar="K,K,...",
+        help="Estimator kinds (built-in: ekf, ukf, luenberger, true_state, finite_difference).",
+    )] = "ekf,ukf,true_state",
+    runs: Annotated[int, typer.Option("--runs", "-n", metavar="N", min=1, max=1_000_000,
+                                      help="Flights per combination (the same seeds for each).")] = 100,
+    vary: Annotated[list[str] | None, typer.Option(
+        "--vary", "-v", metavar="FIELD=DIST", help="As in montecarlo (the same draws for each).")] = None,
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", "-s", metavar="KEY=VALUE", help="Override a field of the base scenario (repeatable).",
+    )] = None,
+    seed: Annotated[int | None, typer.Option(metavar="N", min=0, help="Base seed.")] = None,
+    out_dir: Annotated[Path | None, typer.Option(
+        "--out", "-o", metavar="DIR", help="Output folder (default: results/<scenario name>-compare).",
+    )] = None,
+    workers: Annotated[int | None, typer.Option(
+        metavar="K", min=1, help="Parallel threads (default: all cores).")] = None,
+) -> None:
+    """Fly every controller x estimator combination on identical seeds; write flights.csv,
+    summary.json, summary.md and figures."""
+    from quadsmc import compare as cmp
+    from quadsmc import montecarlo as mc
+    from quadsmc.components import ComponentError
+
+    try:
+        base = load_scenario(scenario, set_ or [], seed)
+        ctrl = cmp.parse_kinds(controllers, "controller")
+        est = cmp.parse_kinds(estimators, "estimator")
+        variations = [mc.parse_variation(v) for v in vary or []]
+        mc.plan(base, 1, variations)
+        cmp.combinations(base, ctrl, est)
+    except (ScenarioError, ComponentError) as exc:
+        fail(str(exc))
+    from quadsmc.results import write_folder_atomically
+
+    n = len(ctrl) * len(est)
+    bar = _LazyProgress(f"{n} combinations x {runs} flights of {base.name}")
+    t0 = time.perf_counter()
+    try:
+        result = cmp.run_compare(base, ctrl, est, runs, variations, workers=workers, progress=bar)
+    except (ScenarioError, ComponentError) as exc:
+        fail(str(exc))
+    finally:
+        bar.close()
+    elapsed = time.perf_counter() - t0
+    target = out_dir if out_dir is not None else Path("results") / f"{base.name}-compare"
+    try:
+        write_folder_atomically(target, lambda d: cmp.write_outputs(d, base, result))
+    except OSError as exc:
+        fail(f"--out {target}: cannot write results: {exc.strerror or exc}", code=1)
+    out.print(cmp.summary_markdown(base, result), markup=False, highlight=False, soft_wrap=True)
+    out.print(f"{n * runs} flights in {elapsed:.1f} s; results: {target}", markup=False,
               highlight=False)
 
 

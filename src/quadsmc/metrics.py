@@ -35,6 +35,8 @@ def flight_metrics(arrays: dict[str, np.ndarray], settle_time: float,
     thrust_total_variation_N_per_s: sum |u_cmd[k+1] - u_cmd[k]| over control updates, per
     second of flight (a chattering measure: sign() switching makes it large).
     rotor_saturation_fraction: fraction of control updates at which a rotor was clipped.
+    torque_rms_radps2: RMS of the commanded angular accelerations |(tau_psi, tau_theta, tau_phi)|
+    over t >= settle_time (the attitude loop's control effort).
     """
     t = arrays["t"]
     X, R = arrays["X"], arrays["reference"]
@@ -55,6 +57,7 @@ def flight_metrics(arrays: dict[str, np.ndarray], settle_time: float,
         "yaw_rmse_rad": _rms(yerr),
         "max_tilt_rad": float(np.max(tilt)),
         "thrust_total_variation_N_per_s": math.fsum(np.abs(np.diff(u)).tolist()) / span,
+        "torque_rms_radps2": _rms(np.linalg.norm(arrays["U_cmd"][keep, 1:4], axis=1)),
         "rotor_saturation_fraction": float(np.count_nonzero(arrays["saturated"])) / t.size,
         "limit_active_fraction": float(np.count_nonzero(arrays["limited"])) / t.size,
         "max_rotor_speed_radps": float(np.max(arrays["rotor_speeds"])),

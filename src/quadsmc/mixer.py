@@ -89,3 +89,4 @@ def unmix(w: np.ndarray, X: np.ndarray, p: np.ndarray) -> np.ndarray:
     """Rotor speeds -> the normalised inputs U they produce at state X (eq. 5, 4, 7, 9)."""
     u, tau = forces_to_wrench(p[P_B] * w * w, p)
     return normalized_inputs(u, tau, X, p)
+

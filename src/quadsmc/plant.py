@@ -8,7 +8,7 @@ Wind acts through drag on the rigid body, and as the force k_t v_wind on the pap
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -71,32 +71,71 @@ class PlantSpec(BaseModel):
         return pp
 
 
-PLANT_PAPER, PLANT_RIGID = 0, 1
-PLANT_CODES = {"paper": PLANT_PAPER, "rigid_body": PLANT_RIGID}
+class PlantConfig(NamedTuple):
+    """The plant components' record: the true plant's parameters and the disturbance table."""
+
+    pp: np.ndarray     # params.N_PLANT_PARAMS entries (PlantSpec.vector)
+    table: np.ndarray  # disturbances.encode_table
 
 
-def plant_step(kind: int, s: np.ndarray, w_cmd: np.ndarray, pp: np.ndarray, t: float,
-               table: np.ndarray, wind: np.ndarray, dt: float
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """One plant step of dt with the rotor commands held.
+def plant_init(cfg: PlantConfig, X: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Plant state [X, rotor speeds]: the rotors start at their first command."""
+    s = np.empty(16)
+    s[0:12] = X
+    s[12:16] = w
+    return s
 
-    Returns (s at the start of the step as flown, new s, the inputs U the rotors give at the
-    start, the external generalised acceleration D at the start, wind force included).
-    """
-    s0 = s.copy()
-    if kind == PLANT_PAPER:
-        s0[12:16] = w_cmd
-    X = s0[0:12]
-    wrench = disturbance_wrench(t, table)
-    D = wrench_to_accel(wrench, pp)
-    kt_m = pp[P_KT] / pp[P_M]
+
+def external_input(cfg: PlantConfig, t: float, wind: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The disturbance wrench at t and the generalised acceleration D it gives, wind force
+    k_t wind included (what the paper plant feels of the wind; the rigid body feels it as drag)."""
+    wrench = disturbance_wrench(t, cfg.table)
+    D = wrench_to_accel(wrench, cfg.pp)
+    kt_m = cfg.pp[P_KT] / cfg.pp[P_M]
     for i in range(3):
         D[i] += kt_m * wind[i]
-    U = unmix(s0[12:16], X, pp)
-    if kind == PLANT_PAPER:
-        s1 = np.empty(16)
-        s1[0:12] = rk4_step(X, U, pp, D, dt)
-        s1[12:16] = w_cmd
-    else:
-        s1 = rigid_body_rk4_step(s0, w_cmd, pp, wrench[0:3], wrench[3:6], wind, dt)
+    return wrench, D
+
+
+def paper_plant_step(cfg: PlantConfig, s: np.ndarray, w_cmd: np.ndarray, t: float,
+                     wind: np.ndarray, dt: float
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One RK4 step of eq. 14 with the rotors at their command. Returns (s as flown, new s,
+    the inputs U the rotors give at the start, the external generalised acceleration D)."""
+    s0 = s.copy()
+    s0[12:16] = w_cmd
+    _, D = external_input(cfg, t, wind)
+    U = unmix(w_cmd, s0[0:12], cfg.pp)
+    s1 = np.empty(16)
+    s1[0:12] = rk4_step(s0[0:12], U, cfg.pp, D, dt)
+    s1[12:16] = w_cmd
     return s0, s1, U, D
+
+
+def rigid_plant_step(cfg: PlantConfig, s: np.ndarray, w_cmd: np.ndarray, t: float,
+                     wind: np.ndarray, dt: float
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One RK4 step of the rigid body (rigid_body.py), rotors lagging their command; returns as
+    `paper_plant_step` (U: what the rotors give at the start of the step)."""
+    s0 = s.copy()
+    wrench, D = external_input(cfg, t, wind)
+    U = unmix(s0[12:16], s0[0:12], cfg.pp)
+    s1 = rigid_body_rk4_step(s0, w_cmd, cfg.pp, wrench[0:3], wrench[3:6], wind, dt)
+    return s0, s1, U, D
+
+
+class PaperPlant:
+    """The paper's model, eq. 14 (Castillo), integrated by RK4; rotors follow commands at once."""
+
+    init = staticmethod(plant_init)
+    step = staticmethod(paper_plant_step)
+
+
+class RigidBodyPlant:
+    """Newton-Euler rigid body with the ZYX rotation, motor lag, drag (rigid_body.py)."""
+
+    init = staticmethod(plant_init)
+    step = staticmethod(rigid_plant_step)
+
+
+PLANTS = {"paper": PaperPlant, "rigid_body": RigidBodyPlant}

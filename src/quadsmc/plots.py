@@ -101,7 +101,9 @@ def make_figures(result: Result, folder: str | Path) -> list[Path]:
         ax.grid(alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
-    fig.suptitle(f"Sliding surfaces S (eq. 25), switching = {result.scenario.controller.switching}")
+    ctrl = result.scenario.controller
+    what = f"switching = {ctrl.switching}" if hasattr(ctrl, "switching") else f"controller {ctrl.kind}"
+    fig.suptitle(f"Sliding surfaces S (eq. 25), {what}")
     fig.tight_layout()
     ps = out / "sliding_surfaces.png"
     fig.savefig(ps, dpi=110)

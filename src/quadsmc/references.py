@@ -13,7 +13,7 @@ Fig. 6) and lemniscate (Gerono figure-eight). Yaw kinds: constant, ramp, sinusoi
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Annotated, Literal, NamedTuple
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -49,6 +49,26 @@ def _harmonic(A: float, w: float, ph: float, t: float, out: np.ndarray) -> None:
     out[2] += -A * w**2 * c
     out[3] += A * w**3 * s
     out[4] += A * w**4 * c
+
+
+class ReferenceConfig(NamedTuple):
+    """The reference component's record: the encoded position and yaw generators."""
+
+    pos_kind: int
+    pos_prm: np.ndarray
+    yaw_kind: int
+    yaw_prm: np.ndarray
+
+
+def reference_step(cfg: ReferenceConfig, t: float) -> np.ndarray:
+    """The reference component's step: `reference` at t."""
+    return reference(t, cfg.pos_kind, cfg.pos_prm, cfg.yaw_kind, cfg.yaw_prm)
+
+
+class Trajectory:
+    """The packaged reference generators as a component."""
+
+    step = staticmethod(reference_step)
 
 
 def reference(t: float, pos_kind: int, pp: np.ndarray, yaw_kind: int, yp: np.ndarray) -> np.ndarray:

@@ -11,13 +11,23 @@ from __future__ import annotations
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    SerializeAsAny,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
+from quadsmc.components import ComponentError, ComponentSpec, spec_model
+from quadsmc.control.smc import SMCSpec
 from quadsmc.disturbances import Disturbance, Gust
-from quadsmc.estimation.quadrotor import EstimatorSpec
+from quadsmc.estimation.quadrotor import EstimatorBase, EstimatorSpec
 from quadsmc.params import QuadParams
 from quadsmc.plant import PlantSpec
 from quadsmc.references import Helix, PositionReference, YawRamp, YawReference
@@ -25,7 +35,6 @@ from quadsmc.sensors import Sensors
 from quadsmc.wind import Wind
 
 Vec3 = tuple[float, float, float]
-Gains = tuple[float, float, float, float, float, float]
 PACKAGED = "quadsmc.scenarios"
 
 
@@ -63,37 +72,20 @@ class Initial(_Section):
         return self
 
 
-class Controller(_Section):
-    switching: Literal["sign", "sat", "tanh"] = Field(
-        "sat", description="switching function sw(S): the paper's sign, sat or tanh")
-    boundary_layer: float = Field(0.05, gt=0.0, le=100.0,
-                                  description="width of sat / tanh [units of S]")
-    k: Gains = Field((0.5, 0.5, 0.5, 1.0, 1.0, 1.0),
-                     description="switching gains k_1..k_6 (x, y, z, psi, theta, phi) [m/s^2, rad/s^2]")
-    q: Gains = Field((6.0, 6.0, 6.0, 20.0, 20.0, 20.0),
-                     description="proportional reaching gains q_1..q_6 [1/s]")
-    lambda_: Gains = Field((3.0, 3.0, 3.0, 20.0, 20.0, 20.0), alias="lambda",
-                           description="sliding-surface slopes lambda_1..lambda_6 [1/s]")
-    max_tilt: float = Field(0.6, gt=0.0, lt=1.5, description="bound on theta_d, phi_d [rad]")
-    az_min: float = Field(1.0, gt=0.0, le=100.0,
-                          description="floor on a_z + g in eq. 32, 33 and the thrust law [m/s^2]")
-    cos_min: float = Field(0.5, gt=0.0, le=1.0,
-                           description="floor on cos(theta) cos(phi) in the thrust law [-]")
-    filter_wn: float = Field(20.0, gt=0.0, le=1e4,
-                             description="command-filter natural frequency [rad/s]")
-    filter_zeta: float = Field(1.0, gt=0.0, le=10.0, description="command-filter damping [-]")
-    yaw_compensation: bool = Field(
-        False, description="rotate u_x, u_y into the yaw frame before eq. 32, 33 (for a plant whose "
-        "thrust direction depends on yaw, e.g. the rigid body)")
-
-    @model_validator(mode="after")
-    def _gains(self) -> Controller:
-        for name in ("k", "q", "lambda_"):
-            if any(v < 0.0 for v in getattr(self, name)):
-                raise ValueError(f"{name.rstrip('_')}: gains must be >= 0")
-        if any(v <= 0.0 for v in self.lambda_):
-            raise ValueError("lambda: sliding-surface slopes must be > 0")
-        return self
+def _component_section(group: str, value: Any, default_kind: str, base: type) -> Any:
+    """Validate a [controller] / [estimator] section by the Config of the kind it names."""
+    if isinstance(value, base):
+        return value
+    if not isinstance(value, dict):
+        raise ValueError("must be a table")
+    kind = value.get("kind", default_kind)
+    if not isinstance(kind, str):
+        raise ValueError(f"{group}.kind: must be a string (got {kind!r})")
+    try:
+        model = spec_model(group, kind, base)
+    except ComponentError as exc:
+        raise ValueError(str(exc)) from None  # names the field itself: "<group>.kind: ..."
+    return model.model_validate({**value, "kind": kind})
 
 
 class Reference(_Section):
@@ -125,19 +117,31 @@ class Scenario(_Section):
                                 description="physical parameters (defaults: the paper preset)")
     initial: Initial = Field(default_factory=Initial, description="initial state (eq. 12)")
     reference: Reference = Field(default_factory=Reference, description="x, y, z and yaw references")
-    controller: Controller = Field(default_factory=Controller, description="sliding-mode controller")
+    controller: SerializeAsAny[ComponentSpec] = Field(
+        default_factory=SMCSpec, description="the controller (kind = smc by default, the paper's)")
     disturbances: list[Disturbance] = Field(
         default_factory=lambda: [Gust(force=(0.3, -0.2, 0.1))],
         description="additive external forces and torques, summed")
     sensors: Sensors = Field(default_factory=Sensors, description="what is measured, how noisily, how often")
-    estimator: EstimatorSpec = Field(default_factory=EstimatorSpec,
-                                     description="where the controller's X_hat comes from")
+    estimator: SerializeAsAny[EstimatorBase] = Field(
+        default_factory=EstimatorSpec,
+        description="where the controller's X_hat comes from (kind = ekf by default, the paper's)")
     plant_noise: PlantNoise = Field(default_factory=PlantNoise,
                                     description="process noise injected into the true plant")
     plant: PlantSpec = Field(default_factory=PlantSpec,
                              description="the true plant and its parameter errors")
     wind: Wind = Field(default_factory=Wind, description="mean wind, gusts and Dryden turbulence")
     metrics: Metrics = Field(default_factory=Metrics, description="how metrics are computed")
+
+    @field_validator("controller", mode="before")
+    @classmethod
+    def _controller(cls, v: Any) -> Any:
+        return _component_section("controller", v, "smc", ComponentSpec)
+
+    @field_validator("estimator", mode="before")
+    @classmethod
+    def _estimator(cls, v: Any) -> Any:
+        return _component_section("estimator", v, "ekf", EstimatorBase)
 
     @model_validator(mode="after")
     def _consistency(self) -> Scenario:
@@ -197,6 +201,8 @@ def _format_error(err: ValidationError) -> str:
     if e["type"] == "missing" and e["loc"] and isinstance(e["loc"][-1], int):
         loc = loc.rsplit(".", 1)[0]
         msg, extra = f"too few values (value {e['loc'][-1]} is missing)", ""
+    if loc and msg.startswith(f"{loc}."):  # the message names its field already
+        return msg
     return f"{loc}: {msg}{extra}" if loc else f"{msg}{extra}"
 
 

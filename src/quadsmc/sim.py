@@ -13,7 +13,6 @@ Row n of every recorded array is the situation at t = n dt, before that step's i
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -22,47 +21,65 @@ from typing import Any
 
 import numpy as np
 
-from quadsmc.control.smc import SMCController
+from quadsmc.components import (
+    GROUPS,
+    BuildContext,
+    Built,
+    ComponentError,
+    build_component,
+    check_controller,
+    check_estimator,
+    plain,
+)
 from quadsmc.disturbances import encode_table
-from quadsmc.envelope import FAIL_NONE, envelope_violation, failure_message
-from quadsmc.estimation.quadrotor import FiniteDifference, QuadrotorEKF, TrueState, nees
+from quadsmc.envelope import FAIL_NONE, failure_message
+from quadsmc.loop import Inputs, Records, Timing, bind
 from quadsmc.metrics import flight_metrics
-from quadsmc.mixer import mix, unmix
 from quadsmc.model import N_STATE
-from quadsmc.plant import PLANT_CODES, plant_step
-from quadsmc.references import reference
+from quadsmc.plant import PLANTS, PlantConfig
+from quadsmc.references import ReferenceConfig, Trajectory
 from quadsmc.results import Result
 from quadsmc.scenario import Scenario
-from quadsmc.sensors import measure, measurement_errors
+from quadsmc.sensors import measurement_errors
 from quadsmc.wind import filter_series, wind_series
 
 ProgressFn = Callable[[int, int], None]
 
 
 @dataclass(frozen=True)
-class Components:
-    """Everything the loop needs, built once from a validated scenario (random draws included)."""
+class Flight:
+    """Everything one flight needs, built once from a validated scenario (random draws included):
+    the four components (functions and records), the nominal vehicle, the time base, the inputs."""
 
+    controller: Built
+    estimator: Built
+    plant: Built
+    reference: Built
     p: np.ndarray
-    pos_kind: int
-    pos_prm: np.ndarray
-    yaw_kind: int
-    yaw_prm: np.ndarray
-    dist_table: np.ndarray
-    controller: SMCController
-    estimator: Any
-    X0: np.ndarray
-    x0_hat: np.ndarray
-    dt: float
-    control_every: int
-    sample_every: int
-    n_steps: int
-    sensor_idx: np.ndarray
-    sensor_noise: np.ndarray  # (samples, ny), pre-drawn: noise, bias, outliers, NaN = missing
-    plant_noise: np.ndarray | None  # (n_steps, 12) or None
-    plant_kind: int
-    pp: np.ndarray  # the true plant's parameters (model error: may differ from p)
-    wind: np.ndarray  # (n_steps, 3) world-frame wind velocity, or (0, 3) without wind
+    timing: Timing
+    inputs: Inputs
+
+    @property
+    def n_steps(self) -> int:
+        return self.timing.n_steps
+
+    @property
+    def dt(self) -> float:
+        return self.timing.dt
+
+    def functions(self) -> dict[str, Callable]:
+        """The component functions by the loop's role names (loop.py ROLES)."""
+        c, e, pl, r = self.controller, self.estimator, self.plant, self.reference
+        return {"ctrl_init": c.init, "ctrl_step": c.step, "est_init": e.init,
+                "est_predict": e.predict, "est_update": e.update, "est_output": e.output,
+                "plant_init": pl.init, "plant_step": pl.step, "ref_step": r.step}
+
+    def check(self, wrap: Callable[[Callable], Callable] = plain) -> None:
+        """Run the controller and the estimator once and check their outputs' shapes (`wrap`:
+        how to call each function; the engine compiles the user's here, to name a failure)."""
+        X0 = self.inputs.X0
+        check_estimator(self.estimator, X0, np.zeros(4), self.inputs.sensor_idx.size, wrap)
+        check_controller(self.controller, X0, plain(self.reference.step)(self.reference.cfg, 0.0), wrap)
 
 
 def _pair_noise(rng: np.random.Generator, density: np.ndarray, h: float, n: int) -> np.ndarray:
@@ -78,34 +95,62 @@ def _pair_noise(rng: np.random.Generator, density: np.ndarray, h: float, n: int)
     return w
 
 
-def make_estimator(scenario: Scenario, p: np.ndarray, x0_hat: np.ndarray) -> Any:
-    """The estimator the scenario asks for."""
-    spec, sens, sim = scenario.estimator, scenario.sensors, scenario.simulation
-    if spec.kind == "ekf":
-        return QuadrotorEKF(spec, sens.indices, p, sim.dt * sim.control_every, x0_hat)
-    if spec.kind == "true_state":
-        return TrueState(x0_hat)
-    return FiniteDifference(sens.indices, sim.dt * sens.sample_every, x0_hat)
+def context(scenario: Scenario, x0_hat: np.ndarray) -> BuildContext:
+    """What components' records may read besides their own section."""
+    sim, sens = scenario.simulation, scenario.sensors
+    return BuildContext(scenario.vehicle.vector(), sim.dt, sim.dt * sim.control_every,
+                        sim.dt * sens.sample_every, sens.indices, x0_hat, scenario)
 
 
-def build(scenario: Scenario, filter_run: Callable | None = None) -> Components:
-    """Encode a scenario into flat arrays and configured components, and make its random draws.
+def initial_state(scenario: Scenario) -> np.ndarray:
+    """X(0) in the eq. 12 order from the scenario's [initial] section."""
+    ini = scenario.initial
+    X0 = np.zeros(N_STATE)
+    X0[0:6:2], X0[1:6:2] = ini.position, ini.velocity
+    X0[6:12:2], X0[7:12:2] = ini.attitude, ini.rates
+    return X0
+
+
+def build_controller(scenario: Scenario, x0_hat: np.ndarray | None = None) -> Built:
+    """The scenario's controller, ready to fly: `c.init(c.cfg, X_hat)`, `c.step(c.cfg, ...)`."""
+    x0 = initial_state(scenario) if x0_hat is None else x0_hat
+    return build_component("controller", scenario.controller, context(scenario, x0))
+
+
+def build_estimator(scenario: Scenario, x0_hat: np.ndarray | None = None) -> Built:
+    """The scenario's estimator, ready to fly (x0_hat: its first estimate; by default X(0) +
+    estimator.initial_offset, without the sampled initial error)."""
+    x0 = initial_state(scenario) + np.array(scenario.estimator.initial_offset) \
+        if x0_hat is None else x0_hat
+    return build_component("estimator", scenario.estimator, context(scenario, x0))
+
+
+def build_plant(scenario: Scenario) -> Built:
+    """The scenario's true plant: `s = pl.init(pl.cfg, X, w)`, `pl.step(pl.cfg, s, w, t, wind, dt)`."""
+    cfg = PlantConfig(scenario.plant.vector(scenario.vehicle), encode_table(scenario.disturbances))
+    kind = scenario.plant.kind
+    return Built(kind, {"init": PLANTS[kind].init, "step": PLANTS[kind].step}, cfg)
+
+
+def build_reference(scenario: Scenario) -> Built:
+    """The scenario's reference: `r.step(r.cfg, t)` -> (4, 5)."""
+    pk, pp = scenario.reference.position.encode()
+    yk, yp = scenario.reference.yaw.encode()
+    return Built("trajectory", {"step": Trajectory.step}, ReferenceConfig(pk, pp, yk, yp))
+
+
+def build(scenario: Scenario, filter_run: Callable | None = None, controller: Any = None,
+          estimator: Any = None) -> Flight:
+    """Build a flight from a scenario: components, inputs and every random draw.
 
     Five independent streams are spawned from simulation.seed: sensor noise, plant noise, the
     initial estimation error, turbulence and sensor faults, so changing one setting does not
     reshuffle the others. `filter_run` is the turbulence filter recursion (the engine passes
-    its compiled twin; the numbers are the same).
+    its compiled twin; the numbers are the same). `controller` / `estimator` replace the
+    scenario's with your own component classes (or Built components).
     """
-    sim, c, ini = scenario.simulation, scenario.controller, scenario.initial
-    p = scenario.vehicle.vector()
-    pk, pp = scenario.reference.position.encode()
-    yk, yp = scenario.reference.yaw.encode()
-    ctrl = SMCController(c.k, c.q, c.lambda_, c.switching, c.boundary_layer, c.max_tilt, c.az_min,
-                         c.cos_min, scenario.vehicle.max_thrust, c.filter_wn, c.filter_zeta,
-                         sim.dt * sim.control_every, c.yaw_compensation)
-    X0 = np.zeros(N_STATE)
-    X0[0:6:2], X0[1:6:2] = ini.position, ini.velocity
-    X0[6:12:2], X0[7:12:2] = ini.attitude, ini.rates
+    sim = scenario.simulation
+    X0 = initial_state(scenario)
     n_steps = scenario.n_steps
     rng_sensor, rng_plant, rng_init, rng_wind, rng_fault = (
         np.random.default_rng(s) for s in np.random.SeedSequence(sim.seed).spawn(5))
@@ -115,16 +160,36 @@ def build(scenario: Scenario, filter_run: Callable | None = None) -> Components:
     wind = (wind_series(scenario.wind, n_steps, sim.dt, rng_wind, filter_run or filter_series)
             if scenario.wind.active else np.zeros((0, 3)))
     density = np.array(scenario.plant_noise.accel_noise_density)
-    plant_noise = _pair_noise(rng_plant, density, sim.dt, n_steps) if density.any() else None
+    plant_noise = _pair_noise(rng_plant, density, sim.dt, n_steps) if density.any() \
+        else np.zeros((0, N_STATE))
     est = scenario.estimator
     x0_hat = X0 + np.array(est.initial_offset)
     if est.sample_initial_error:
         x0_hat = x0_hat + rng_init.standard_normal(N_STATE) * np.array(est.p0_std)
-    estimator = make_estimator(scenario, p, x0_hat)
-    return Components(p, pk, pp, yk, yp, encode_table(scenario.disturbances), ctrl, estimator, X0,
-                      x0_hat, sim.dt, sim.control_every, sens.sample_every, n_steps, sens.indices,
-                      sensor_noise, plant_noise, PLANT_CODES[scenario.plant.kind],
-                      scenario.plant.vector(scenario.vehicle), wind)
+    ctx = context(scenario, x0_hat)
+    ctrl = _user_component("controller", controller, scenario.controller, ctx) \
+        or build_component("controller", scenario.controller, ctx)
+    estm = _user_component("estimator", estimator, scenario.estimator, ctx) \
+        or build_component("estimator", scenario.estimator, ctx)
+    timing = Timing(sim.dt, sim.control_every, sens.sample_every, n_steps, sim.envelope_tilt,
+                    sim.envelope_error)
+    inputs = Inputs(X0, sens.indices, sensor_noise, plant_noise, wind)
+    return Flight(ctrl, estm, build_plant(scenario), build_reference(scenario), ctx.p, timing, inputs)
+
+
+def _user_component(group: str, given: Any, spec: Any, ctx: BuildContext) -> Built | None:
+    """A component passed in code: a Built one as it is, or a class / module with the
+    group's functions (its record made from the scenario's section when it has `record`)."""
+    if given is None or isinstance(given, Built):
+        return given
+    roles = GROUPS[group][2]
+    missing = [r for r in roles if not callable(getattr(given, r, None))]
+    if missing:
+        raise ComponentError(f"{group} {given!r} does not define {', '.join(missing)}")
+    record = getattr(given, "record", None)
+    cfg = record(spec, ctx) if record is not None else ()
+    kind = getattr(given, "__name__", type(given).__name__)
+    return Built(kind, {r: getattr(given, r) for r in roles}, cfg)
 
 
 def new_records(N: int, ny: int, dt: float) -> dict[str, np.ndarray]:
@@ -151,105 +216,62 @@ def new_records(N: int, ny: int, dt: float) -> dict[str, np.ndarray]:
     }
 
 
-def simulate(scenario: Scenario, progress: ProgressFn | None = None, controller: Any = None,
-             estimator: Any = None) -> Result:
-    """Fly the scenario on the plain-Python path and return its Result (arrays and metrics).
-
-    `controller` and `estimator` replace the built-in ones with your own objects:
-      controller: init(X_hat) -> z;  step(z, X_hat, ref (4 x 5), p) -> (U[4], S[6], att (3 x 3), z', limited)
-      estimator:  oracle (bool); init() -> s; predict(s, u) -> s; update(s, y) -> (s, info or None);
-                  estimate(s) -> X_hat[12]; covariance(s) -> P (12 x 12) or None;
-                  optionally disturbance(s) -> d_hat[6], which the built-in controller cancels
-    (info, when not None, has .innovation, .nis, .accepted, .present as UpdateInfo).
-    """
-    cp = build(scenario)
-    if controller is not None or estimator is not None:
-        cp = dataclasses.replace(cp, controller=controller or cp.controller,
-                                 estimator=estimator or cp.estimator)
-    N, dt, every, p = cp.n_steps, cp.dt, cp.control_every, cp.p
-    rec = new_records(N, cp.sensor_idx.size, dt)
-    ctrl, est = cp.controller, cp.estimator
-    X = cp.X0.copy()
-    s_plant = np.zeros(16)
-    s_plant[0:12] = X
-    no_wind = np.zeros(3)
-    est_state = est.init()
-    X_hat = X.copy() if est.oracle else est.estimate(est_state)
-    z = ctrl.init(X_hat)
-    ref_row = np.empty(N_STATE)
-    U_cmd = np.zeros(4)
-    U_est = np.zeros(4)
-    S = np.zeros(6)
-    w = np.zeros(4)
-    sat = lim = False
-    P = None
-    d_hat = np.zeros(6)
-    estimates_d = hasattr(est, "disturbance") and getattr(est, "n_dist", 6) > 0
-    builtin_ctrl = isinstance(ctrl, SMCController)
-    last_report = time.perf_counter()
-    failure: tuple[str, float] | None = None
-    env_tilt, env_err = scenario.simulation.envelope_tilt, scenario.simulation.envelope_error
-    n = -1
+def run(flight: Flight, loop: Callable, tick: Callable[[int], None] | None = None
+        ) -> tuple[dict[str, np.ndarray], tuple[str, float] | None]:
+    """Fly `flight` on a bound loop (loop.py); returns the records of the rows flown and
+    the failure (reason, time) or None."""
+    tm = flight.timing
+    rec = new_records(tm.n_steps, flight.inputs.sensor_idx.size, tm.dt)
+    status = np.zeros(2, dtype=np.int64)
+    error = None
     try:
-        for n in range(N):
-            code = envelope_violation(X, ref_row, env_tilt, env_err) if n else FAIL_NONE
-            if code != FAIL_NONE:
-                failure = (failure_message(code, env_tilt, env_err), n * dt)
-                break
-            t = n * dt
-            if n % every == 0:
-                if n > 0:
-                    est_state = est.predict(est_state, U_est)
-                if n % cp.sample_every == 0:
-                    y = measure(X, cp.sensor_idx, cp.sensor_noise[n // cp.sample_every])
-                    est_state, info = est.update(est_state, y)
-                    rec["y"][n] = y
-                    if info is not None:
-                        rec["innovation"][n], rec["nis"][n] = info.innovation, info.nis
-                        rec["rejected"][n] = not info.accepted and bool(info.present.any())
-                X_hat = X.copy() if est.oracle else est.estimate(est_state)
-                P = est.covariance(est_state)
-                if P is not None:
-                    rec["nees"][n] = nees(X, X_hat, P)
-                if estimates_d:
-                    d_hat = est.disturbance(est_state)
-                R = reference(t, cp.pos_kind, cp.pos_prm, cp.yaw_kind, cp.yaw_prm)
-                if builtin_ctrl:
-                    U_cmd, S, att, z, lim = ctrl.step(z, X_hat, R, p, d_hat)
-                else:
-                    U_cmd, S, att, z, lim = ctrl.step(z, X_hat, R, p)
-                w, sat = mix(U_cmd, X_hat, p)
-                U_est = unmix(w, X_hat, p)  # what the rotors give, as far as the vehicle knows
-                ref_row[0:6:2], ref_row[1:6:2] = R[0:3, 0], R[0:3, 1]
-                ref_row[6:12:2], ref_row[7:12:2] = att[:, 0], att[:, 1]
-            if n == 0:
-                s_plant[12:16] = w  # rotors start at their first command
-            s_now, s_plant, U, D = plant_step(cp.plant_kind, s_plant, w, cp.pp, t, cp.dist_table,
-                                              cp.wind[n] if cp.wind.shape[0] else no_wind, dt)
-            rec["X"][n], rec["X_hat"][n], rec["reference"][n] = X, X_hat, ref_row
-            rec["U_cmd"][n], rec["U"][n], rec["rotor_speeds"][n] = U_cmd, U, s_now[12:16]
-            rec["S"][n], rec["disturbance"][n] = S, D
-            rec["saturated"][n], rec["limited"][n] = sat, lim
-            if P is not None:
-                rec["P_diag"][n] = np.diag(P)
-            if estimates_d:
-                rec["d_hat"][n] = d_hat
-            if cp.plant_noise is not None:
-                s_plant[0:12] += cp.plant_noise[n]
-            X = s_plant[0:12].copy()
-            if progress is not None and (n + 1) % 500 == 0:
-                now = time.perf_counter()
-                if now - last_report > 0.1:
-                    progress(n + 1, N)
-                    last_report = now
+        loop(flight.controller.cfg, flight.estimator.cfg, flight.plant.cfg, flight.reference.cfg,
+             flight.p, tm, flight.inputs, Records(**rec), status, tick)
     except (np.linalg.LinAlgError, FloatingPointError, ValueError, ZeroDivisionError) as exc:
-        failure = (f"{type(exc).__name__}: {exc}", n * dt)
-    if progress is not None:
-        progress(N, N)
-    if failure is not None:  # keep the rows flown: row n was not reached
-        rec = {k: v[:max(n, 1)] for k, v in rec.items()}
-    metrics = flight_metrics(rec, scenario.metrics.settle_time, dt * every)
+        error = f"{type(exc).__name__}: {exc}"
+    rows, code = int(status[0]), int(status[1])
+    failure = None
+    if error is not None:
+        failure = (error, rows * tm.dt)
+    elif code != FAIL_NONE:
+        failure = (failure_message(code, tm.envelope_tilt, tm.envelope_error), rows * tm.dt)
+    if failure is not None:  # keep the rows flown: row `rows` was not reached
+        rec = {k: v[:max(rows, 1)] for k, v in rec.items()}
+    return rec, failure
+
+
+def finish(scenario: Scenario, flight: Flight, rec: dict[str, np.ndarray],
+           failure: tuple[str, float] | None) -> Result:
+    """The Result of a flight: its records and metrics."""
+    tm = flight.timing
+    metrics = flight_metrics(rec, scenario.metrics.settle_time, tm.dt * tm.control_every)
     metrics["failed"] = failure is not None
     metrics["failure_reason"] = failure[0] if failure else None
     metrics["failure_time_s"] = failure[1] if failure else None
     return Result(scenario=scenario, arrays=rec, metrics=metrics)
+
+
+def simulate(scenario: Scenario, progress: ProgressFn | None = None, controller: Any = None,
+             estimator: Any = None) -> Result:
+    """Fly the scenario on the plain-Python path and return its Result (arrays and metrics).
+
+    The loop is loop.py's `run_flight` with the components' plain functions: the
+    readable reference the compiled engine is tested against. `controller` / `estimator`
+    replace the scenario's with your own components (see quadsmc.components for the contract).
+    """
+    flight = build(scenario, controller=controller, estimator=estimator)
+    flight.check()
+    loop = bind({k: plain(v) for k, v in flight.functions().items()})
+    N = flight.n_steps
+    last = [time.perf_counter()]
+
+    def tick(n: int) -> None:
+        now = time.perf_counter()
+        if now - last[0] > 0.1:
+            progress(n, N)  # type: ignore[misc]
+            last[0] = now
+
+    rec, failure = run(flight, loop, tick if progress is not None else None)
+    if progress is not None:
+        progress(N, N)
+    return finish(scenario, flight, rec, failure)

@@ -8,19 +8,24 @@ from quadsmc.control.command_filter import (
     command_filter_step,
 )
 from quadsmc.control.smc import (
+    SMC,
     SW_SAT,
     SW_SIGN,
     SW_TANH,
     SWITCHING_CODES,
-    SMCController,
+    SMCConfig,
+    SMCSpec,
     attitude_law,
     position_law,
     smc_channel,
+    smc_config,
     switch,
 )
 
 __all__ = [
-    "SMCController",
+    "SMC",
+    "SMCConfig",
+    "SMCSpec",
     "SWITCHING_CODES",
     "SW_SAT",
     "SW_SIGN",
@@ -32,5 +37,6 @@ __all__ = [
     "command_filter_step",
     "position_law",
     "smc_channel",
+    "smc_config",
     "switch",
 ]

@@ -24,21 +24,25 @@ assumes it does not). Singularities are bounded by `limits` = [max_tilt, az_min,
 from __future__ import annotations
 
 import math
+from typing import Literal, NamedTuple
 
 import numpy as np
+from pydantic import Field, model_validator
 
+from quadsmc.components import BuildContext, ComponentSpec
+from quadsmc.control.cascade import attitude_reference, invert_acceleration
 from quadsmc.control.command_filter import (
     command_filter_init,
     command_filter_matrices,
-    command_filter_output,
     command_filter_step,
 )
-from quadsmc.params import P_G, P_M
+from quadsmc.params import P_B, P_WMAX
+
+Gains = tuple[float, float, float, float, float, float]
 
 SW_SIGN, SW_SAT, SW_TANH = 0, 1, 2
 SWITCHING_CODES = {"sign": SW_SIGN, "sat": SW_SAT, "tanh": SW_TANH}
 
-LIM_MAX_TILT, LIM_AZ_MIN, LIM_COS_MIN, LIM_U_MAX, LIM_YAW_COMP = range(5)
 
 
 def switch(S: float, kind: int, width: float) -> float:
@@ -76,41 +80,13 @@ def position_law(X: np.ndarray, ref: np.ndarray, k: np.ndarray, q: np.ndarray, l
     d_hat[0:3] is an estimated additive acceleration (disturbance estimation, not in the paper;
     zeros for the paper's law): the model is asked for a - d_hat, so that with it a results.
     """
-    m, g = p[P_M], p[P_G]
     S = np.empty(3)
     a = np.empty(3)
     for i in range(3):
         a[i], S[i] = smc_channel(X[2 * i], X[2 * i + 1], ref[i, 0], ref[i, 1], ref[i, 2],
                                  k[i], q[i], lam[i], kind, width)
         a[i] -= d_hat[i]
-    limited = False
-    azg = a[2] + g
-    if azg < limits[LIM_AZ_MIN]:
-        azg = limits[LIM_AZ_MIN]
-        limited = True
-    phi = X[10]
-    theta = X[8]
-    max_tilt = limits[LIM_MAX_TILT]
-    ax, ay = a[0], a[1]
-    if limits.size > LIM_YAW_COMP and limits[LIM_YAW_COMP] > 0.0:
-        cs, sn = math.cos(X[6]), math.sin(X[6])
-        ax, ay = cs * ax + sn * ay, -sn * ax + cs * ay
-    theta_d = math.atan(-(ax / azg) * math.cos(phi))
-    phi_d = math.atan(ay / azg)
-    if abs(theta_d) > max_tilt:
-        theta_d = math.copysign(max_tilt, theta_d)
-        limited = True
-    if abs(phi_d) > max_tilt:
-        phi_d = math.copysign(max_tilt, phi_d)
-        limited = True
-    c = math.cos(theta) * math.cos(phi)
-    if c < limits[LIM_COS_MIN]:
-        c = limits[LIM_COS_MIN]
-        limited = True
-    u = m * azg / c
-    if u > limits[LIM_U_MAX]:
-        u = limits[LIM_U_MAX]
-        limited = True
+    u, theta_d, phi_d, limited = invert_acceleration(a, X, limits, p)
     return u, theta_d, phi_d, S, a, limited
 
 
@@ -143,9 +119,7 @@ def controller_step(z: np.ndarray, X: np.ndarray, ref: np.ndarray, k: np.ndarray
     """
     u, theta_d, phi_d, S_pos, _, limited = position_law(X, ref, k, q, lam, kind, width, limits, p,
                                                         d_hat)
-    att = np.empty((3, 3))
-    att[0, :] = ref[3, 0:3]
-    att[1:3, :] = command_filter_output(z, theta_d, phi_d, wn, zeta)
+    att = attitude_reference(z, ref, theta_d, phi_d, wn, zeta)
     tau, S_att = attitude_law(X, att, k, q, lam, kind, width, d_hat)
     U = np.empty(4)
     U[0] = u
@@ -156,33 +130,100 @@ def controller_step(z: np.ndarray, X: np.ndarray, ref: np.ndarray, k: np.ndarray
     return U, S, att, command_filter_step(z, theta_d, phi_d, Ad, Bd), limited
 
 
-class SMCController:
-    """The paper's controller with explicit state: `init(X_hat) -> z`, `step(z, ...) -> (..., z')`.
+class SMCSpec(ComponentSpec):
+    """The scenario's [controller] section for the paper's SMC (kind = "smc", the default)."""
 
-    Holds only immutable configuration; the command-filter state z is threaded by the caller.
+    kind: Literal["smc"] = Field("smc", description="the paper's sliding-mode controller")
+    switching: Literal["sign", "sat", "tanh"] = Field(
+        "sat", description="switching function sw(S): the paper's sign, sat or tanh")
+    boundary_layer: float = Field(0.05, gt=0.0, le=100.0,
+                                  description="width of sat / tanh [units of S]")
+    k: Gains = Field((0.5, 0.5, 0.5, 1.0, 1.0, 1.0),
+                     description="switching gains k_1..k_6 (x, y, z, psi, theta, phi) [m/s^2, rad/s^2]")
+    q: Gains = Field((6.0, 6.0, 6.0, 20.0, 20.0, 20.0),
+                     description="proportional reaching gains q_1..q_6 [1/s]")
+    lambda_: Gains = Field((3.0, 3.0, 3.0, 20.0, 20.0, 20.0), alias="lambda",
+                           description="sliding-surface slopes lambda_1..lambda_6 [1/s]")
+    max_tilt: float = Field(0.6, gt=0.0, lt=1.5, description="bound on theta_d, phi_d [rad]")
+    az_min: float = Field(1.0, gt=0.0, le=100.0,
+                          description="floor on a_z + g in eq. 32, 33 and the thrust law [m/s^2]")
+    cos_min: float = Field(0.5, gt=0.0, le=1.0,
+                           description="floor on cos(theta) cos(phi) in the thrust law [-]")
+    filter_wn: float = Field(20.0, gt=0.0, le=1e4,
+                             description="command-filter natural frequency [rad/s]")
+    filter_zeta: float = Field(1.0, gt=0.0, le=10.0, description="command-filter damping [-]")
+    yaw_compensation: bool = Field(
+        False, description="rotate u_x, u_y into the yaw frame before eq. 32, 33 (for a plant whose "
+        "thrust direction depends on yaw, e.g. the rigid body)")
+
+    @model_validator(mode="after")
+    def _gains(self) -> SMCSpec:
+        for name in ("k", "q", "lambda_"):
+            if any(v < 0.0 for v in getattr(self, name)):
+                raise ValueError(f"{name.rstrip('_')}: gains must be >= 0")
+        if any(v <= 0.0 for v in self.lambda_):
+            raise ValueError("lambda: sliding-surface slopes must be > 0")
+        return self
+
+
+class SMCConfig(NamedTuple):
+    """The SMC's configuration record (what `controller_step` reads besides its state)."""
+
+    k: np.ndarray
+    q: np.ndarray
+    lam: np.ndarray
+    kind: int          # SW_SIGN, SW_SAT or SW_TANH
+    width: float
+    limits: np.ndarray  # [max_tilt, az_min, cos_min, u_max, yaw compensation 0/1]
+    wn: float
+    zeta: float
+    Ad: np.ndarray
+    Bd: np.ndarray
+    p: np.ndarray       # the nominal vehicle
+
+
+def smc_config(k: np.ndarray, q: np.ndarray, lam: np.ndarray, p: np.ndarray, dt: float,
+               switching: str = "sat", width: float = 0.05, max_tilt: float = 0.6,
+               az_min: float = 1.0, cos_min: float = 0.5, u_max: float = math.inf,
+               filter_wn: float = 20.0, filter_zeta: float = 1.0,
+               yaw_compensation: bool = False) -> SMCConfig:
+    """The record from readable settings (dt: the control period, for the command filter)."""
+    if switching not in SWITCHING_CODES:
+        raise ValueError(f"switching: must be one of {sorted(SWITCHING_CODES)}, got {switching!r}")
+    Ad, Bd = command_filter_matrices(float(filter_wn), float(filter_zeta), dt)
+    gains = tuple(np.array(v, dtype=float).reshape(6) for v in (k, q, lam))
+    return SMCConfig(*gains, SWITCHING_CODES[switching], float(width),
+                     np.array([max_tilt, az_min, cos_min, u_max, float(yaw_compensation)]),
+                     float(filter_wn), float(filter_zeta), Ad, Bd, np.asarray(p, dtype=float))
+
+
+def smc_init(cfg: SMCConfig, X_hat: np.ndarray) -> np.ndarray:
+    """Command filter at rest on the estimated pitch and roll."""
+    return command_filter_init(X_hat[8], X_hat[10])
+
+
+def smc_step(cfg: SMCConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
+             d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    """One control step of the chained SMC (`controller_step`)."""
+    return controller_step(z, X_hat, ref, cfg.k, cfg.q, cfg.lam, cfg.kind, cfg.width, cfg.limits,
+                           cfg.wn, cfg.zeta, cfg.Ad, cfg.Bd, cfg.p, d_hat)
+
+
+class SMC:
+    """The paper's sliding-mode controller as a component (see components.py).
+
+    Laws: eq. 23, 25, 32, 33 as corrected in this module's docstring, chained through the
+    command filter (control/command_filter.py). State z: the command filter's [theta_c,
+    thetad_c, phi_c, phid_c].
     """
 
-    def __init__(self, k: np.ndarray, q: np.ndarray, lam: np.ndarray, switching: str = "sat",
-                 width: float = 0.05, max_tilt: float = 0.6, az_min: float = 1.0,
-                 cos_min: float = 0.5, u_max: float = math.inf, filter_wn: float = 40.0,
-                 filter_zeta: float = 1.0, dt: float = 1e-3, yaw_compensation: bool = False) -> None:
-        self.k, self.q, self.lam = (np.array(v, dtype=float).reshape(6) for v in (k, q, lam))
-        if switching not in SWITCHING_CODES:
-            raise ValueError(f"switching: must be one of {sorted(SWITCHING_CODES)}, got {switching!r}")
-        self.kind = SWITCHING_CODES[switching]
-        self.width = float(width)
-        self.limits = np.array([max_tilt, az_min, cos_min, u_max, float(yaw_compensation)])
-        self.wn, self.zeta = float(filter_wn), float(filter_zeta)
-        self.Ad, self.Bd = command_filter_matrices(self.wn, self.zeta, dt)
+    Config = SMCSpec
+    init = staticmethod(smc_init)
+    step = staticmethod(smc_step)
 
-    def init(self, X_hat: np.ndarray) -> np.ndarray:
-        """Command filter at rest on the estimated pitch and roll."""
-        return command_filter_init(float(X_hat[8]), float(X_hat[10]))
-
-    def step(self, z: np.ndarray, X_hat: np.ndarray, ref: np.ndarray, p: np.ndarray,
-             d_hat: np.ndarray | None = None
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
-        """One control step; see `controller_step` (d_hat: estimated disturbance, or none)."""
-        return controller_step(z, X_hat, ref, self.k, self.q, self.lam, self.kind, self.width,
-                               self.limits, self.wn, self.zeta, self.Ad, self.Bd, p,
-                               np.zeros(6) if d_hat is None else d_hat)
+    @staticmethod
+    def record(spec: SMCSpec, ctx: BuildContext) -> SMCConfig:
+        u_max = 4.0 * ctx.p[P_B] * ctx.p[P_WMAX] ** 2
+        return smc_config(spec.k, spec.q, spec.lambda_, ctx.p, ctx.control_dt, spec.switching,
+                          spec.boundary_layer, spec.max_tilt, spec.az_min, spec.cos_min, u_max,
+                          spec.filter_wn, spec.filter_zeta, spec.yaw_compensation)

@@ -9,6 +9,7 @@ metrics rows, not with flights x steps. Decimated time series are kept only when
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -16,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from quadsmc.engine.single import run_components
+from quadsmc.engine.single import engine_wrap
 from quadsmc.scenario import Scenario, apply_overrides, validate_scenario
-from quadsmc.sim import build
+from quadsmc.sim import build, finish, run
 
 
 @dataclass(frozen=True)
@@ -28,6 +29,7 @@ class BatchResult:
     rows: list[dict[str, Any]]
     series: list[dict[str, np.ndarray]] | None = None
     overrides: list[list[str]] = field(default_factory=list)
+    seconds: list[float] = field(default_factory=list)  # wall time of each flight's loop
 
     @property
     def failures(self) -> int:
@@ -45,15 +47,20 @@ def flight_seeds(base_seed: int, n: int) -> list[int]:
 
 
 def _fly(scenario: Scenario, record_every: int, keys: Sequence[str] | None
-         ) -> tuple[dict[str, Any], dict[str, np.ndarray] | None]:
-    from quadsmc.engine.jit import compiled
+         ) -> tuple[dict[str, Any], dict[str, np.ndarray] | None, float]:
+    from quadsmc.engine.jit import compiled, compiled_loop
 
-    result = run_components(build(scenario, compiled().filter_series), scenario)
+    flight = build(scenario, compiled().filter_series)
+    loop = compiled_loop(flight.functions())
+    t0 = time.perf_counter()
+    rec, failure = run(flight, loop)
+    seconds = time.perf_counter() - t0  # the loop alone: the compute time a flight step costs
+    result = finish(scenario, flight, rec, failure)
     series = None
     if record_every > 0:
         series = {k: v[::record_every].copy() for k, v in result.arrays.items()
                   if keys is None or k in keys}
-    return result.metrics, series
+    return result.metrics, series, seconds
 
 
 def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_every: int = 0,
@@ -71,20 +78,22 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
 
     data = base.to_dict()
     scenarios = [validate_scenario(apply_overrides(data, list(ov))) for ov in overrides]
-    compiled()  # make the dispatchers before the threads start
+    for kinds in {(sc.controller.kind, sc.estimator.kind): sc for sc in scenarios}.values():
+        build(kinds, compiled().filter_series).check(engine_wrap)  # each set of components, up front
     n = len(scenarios)
     workers = workers or min(os.cpu_count() or 1, max(n, 1))
     rows: list[dict[str, Any] | None] = [None] * n
     series: list[dict[str, np.ndarray] | None] = [None] * n
+    seconds = [0.0] * n
     done = 0
     with ThreadPoolExecutor(max_workers=workers) as pool:
         futures = {pool.submit(_fly, sc, record_every, series_keys): i
                    for i, sc in enumerate(scenarios)}
         for fut in as_completed(futures):
             i = futures[fut]
-            rows[i], series[i] = fut.result()
+            rows[i], series[i], seconds[i] = fut.result()
             done += 1
             if progress is not None:
                 progress(done, n)
     return BatchResult(rows=rows, series=series if record_every > 0 else None,  # type: ignore[arg-type]
-                       overrides=[list(o) for o in overrides])
+                       overrides=[list(o) for o in overrides], seconds=seconds)

@@ -12,11 +12,14 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
 import threading
 import types
+from collections.abc import Callable
 from functools import cache
 from importlib import import_module
 from pathlib import Path
+from typing import Any
 
 # (module, kernel names), callees before callers is not required: globals are resolved when a
 # kernel is first compiled, after every dispatcher exists.
@@ -27,20 +30,30 @@ KERNELS: dict[str, tuple[str, ...]] = {
                       "inertia_matrix", "coriolis_vector"),
     "quadsmc.mixer": ("generalized_torques", "normalized_inputs", "rotor_forces", "forces_to_wrench",
                       "mix", "unmix"),
-    "quadsmc.control.command_filter": ("command_filter_output", "command_filter_step"),
+    "quadsmc.control.command_filter": ("command_filter_init", "command_filter_output", "command_filter_step"),
     "quadsmc.control.smc": ("switch", "smc_channel", "position_law", "attitude_law",
-                            "controller_step"),
-    "quadsmc.references": ("reference", "_quintic", "_harmonic"),
+                            "controller_step", "smc_init", "smc_step"),
+    "quadsmc.control.cascade": ("invert_acceleration", "attitude_reference", "surfaces"),
+    "quadsmc.control.fl": ("fl_init", "fl_step"),
+    "quadsmc.control.backstepping": ("backstepping_channel", "bs_init", "bs_step"),
+    "quadsmc.control.pid": ("pid_channel", "pid_init", "pid_step"),
+    "quadsmc.control.sta": ("sign", "sta_channel", "sta_init", "sta_step"),
+    "quadsmc.control.lqr": ("lqr_init", "lqr_step"),
+    "quadsmc.references": ("reference", "_quintic", "_harmonic", "reference_step"),
     "quadsmc.disturbances": ("disturbance", "disturbance_wrench", "wrench_to_accel"),
-    "quadsmc.plant": ("plant_step",),
+    "quadsmc.plant": ("plant_init", "external_input", "paper_plant_step", "rigid_plant_step"),
     "quadsmc.sensors": ("measure",),
     "quadsmc.envelope": ("envelope_violation",),
     "quadsmc.wind": ("filter_series",),
     "quadsmc.rigid_body": ("rotation_matrix", "rigid_body_derivative", "rigid_body_rk4_step"),
     "quadsmc.estimation.ekf": ("symmetrize", "covariance_predict", "joseph_update", "ekf_update"),
     "quadsmc.estimation.quadrotor": ("nees", "finite_difference_update", "ekf_process",
-                                     "ekf_process_jacobian"),
-    "quadsmc.engine.loop": ("run_flight",),
+                                     "ekf_process_jacobian", "ekf_init", "ekf_predict",
+                                     "ekf_correct", "ekf_output", "no_innovation", "oracle_init",
+                                     "hold_predict", "oracle_update", "oracle_output", "fd_init",
+                                     "fd_update", "fd_output"),
+    "quadsmc.estimation.ukf": ("sigma_points", "ukf_init", "ukf_predict", "ukf_correct", "ukf_output"),
+    "quadsmc.estimation.luenberger": ("lu_init", "lu_predict", "lu_correct", "lu_output"),
 }
 
 
@@ -51,7 +64,7 @@ def _kernel_digest() -> str:
     import numba
 
     digest = hashlib.sha256(numba.__version__.encode())
-    for mod_name in [*KERNELS, "quadsmc.linalg", "quadsmc.engine.jit"]:
+    for mod_name in [*KERNELS, "quadsmc.linalg", "quadsmc.engine.jit", "quadsmc.loop"]:
         digest.update(Path(import_module(mod_name).__file__).read_bytes())
     return digest.hexdigest()[:16]
 
@@ -108,12 +121,95 @@ def _compile_all(numba: types.ModuleType) -> types.SimpleNamespace:
     jitted = {}
     for name, (mod, fn) in originals.items():
         g = overlays.setdefault(mod.__name__, dict(vars(mod)))
-        clone = types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__)
-        clone.__qualname__ = fn.__qualname__
-        clone.__module__ = fn.__module__
-        clone.__doc__ = fn.__doc__
-        nogil = name == "run_flight"
-        jitted[name] = numba.njit(cache=True, nogil=nogil)(clone)
+        jitted[name] = numba.njit(cache=True)(_clone(fn, g))
     for g in overlays.values():
         g.update(jitted)
     return types.SimpleNamespace(**jitted)
+
+
+_user_overlays: dict[str, dict] = {}
+
+
+def _with_cache_dir(make: Callable[[], Any]) -> Any:
+    import numba
+
+    saved = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = str(cache_dir())
+    try:
+        return make()
+    finally:
+        numba.config.CACHE_DIR = saved
+
+
+def jit_function(fn: Callable) -> Callable:
+    """The compiled twin of a component function.
+
+    quadsmc's kernels come from `compiled()`; a numba dispatcher is used as it is; a user's
+    plain function is compiled in a copy of its module's globals in which every other plain
+    function of that module is compiled too (so the helpers it calls compile with it).
+    """
+    import numba
+    from numba.core.registry import CPUDispatcher
+
+    if isinstance(fn, CPUDispatcher):
+        return fn
+    K = compiled()
+    name = getattr(fn, "__name__", "")
+    mod_name = getattr(fn, "__module__", "") or ""
+    if mod_name in KERNELS and name in KERNELS[mod_name]:
+        return getattr(K, name)
+    if not isinstance(fn, types.FunctionType):
+        raise TypeError(f"{name or fn!r} is not a function")
+    with _lock:
+        g = _user_overlays.get(mod_name)
+        if g is None:
+            mod = sys.modules.get(mod_name) or import_module(mod_name)
+            g = dict(vars(mod))
+            plain = {k: v for k, v in vars(mod).items()
+                     if isinstance(v, types.FunctionType) and v.__module__ == mod_name}
+            # quadsmc's kernels it calls (mix, position_law, ...) run as their compiled twins
+            g.update({k: getattr(K, v.__name__) for k, v in vars(mod).items()
+                      if isinstance(v, types.FunctionType) and v.__module__ in KERNELS
+                      and v.__name__ in KERNELS[v.__module__]})
+
+            def make() -> dict:
+                return {k: numba.njit(cache=True)(_clone(v, g)) for k, v in plain.items()}
+
+            g.update(_with_cache_dir(make))
+            _user_overlays[mod_name] = g
+    twin = g.get(name)
+    if twin is None or getattr(twin, "py_func", None) is None or twin.py_func.__code__ is not fn.__code__:
+        twin = _with_cache_dir(lambda: numba.njit(cache=True)(_clone(fn, g)))
+    return twin
+
+
+def _clone(fn: types.FunctionType, g: dict) -> types.FunctionType:
+    clone = types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__)
+    clone.__qualname__ = fn.__qualname__
+    clone.__module__ = fn.__module__
+    clone.__doc__ = fn.__doc__
+    return clone
+
+
+_loops: dict[str, Callable] = {}
+
+
+def compiled_loop(functions: dict[str, Callable]) -> Callable:
+    """loop.run_flight bound to the compiled twins of `functions` (by role), compiled
+    with numba (nogil, cached on disk under a name digested from the components' code)."""
+    import numba
+
+    from quadsmc import loop
+    from quadsmc.components import source_digest_parts
+
+    tag = loop.tag_of([(role, *source_digest_parts(functions[role])) for role in loop.ROLES])
+    with _lock:
+        fn = _loops.get(tag)
+    if fn is not None:
+        return fn
+    twins = {role: jit_function(functions[role]) for role in loop.ROLES}
+    kernels = vars(compiled())
+    bound = loop.bind(twins, kernels, tag)
+    fn = _with_cache_dir(lambda: numba.njit(cache=True, nogil=True)(bound))
+    with _lock:
+        return _loops.setdefault(tag, fn)

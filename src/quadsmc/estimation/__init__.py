@@ -9,6 +9,8 @@ from quadsmc.estimation.ekf import (
     joseph_update,
 )
 from quadsmc.estimation.quadrotor import (
+    EKF,
+    EstimatorBase,
     EstimatorSpec,
     FiniteDifference,
     QuadrotorEKF,
@@ -18,6 +20,8 @@ from quadsmc.estimation.quadrotor import (
 
 __all__ = [
     "EKFState",
+    "EKF",
+    "EstimatorBase",
     "EstimatorSpec",
     "ExtendedKalmanFilter",
     "FiniteDifference",

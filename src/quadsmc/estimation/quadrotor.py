@@ -1,8 +1,9 @@
 """State estimators for the quadrotor loop: the paper's EKF, the oracle, and naive differencing.
 
-Each estimator threads an explicit state: `init() -> state`, `predict(state, u) -> state`
-(between control steps), `update(state, y) -> (state, info)` when a measurement arrives
-(entries may be NaN: missing), `estimate(state) -> X_hat` and `covariance(state) -> P | None`.
+Each is a component (components.py): `init(cfg) -> s`, `predict(cfg, s, U) -> s` once per
+control step, `update(cfg, s, y) -> (s, innovation, nis, accepted, present)` when a measurement
+arrives (entries may be NaN: missing), `output(cfg, s, X) -> (X_hat, d_hat, P)`.
+`QuadrotorEKF` is the same EKF on the generic, model-agnostic filter of estimation/ekf.py.
 
 EKF (the paper, eq. 15-21): the process model is eq. 14 discretised by one classical RK4 step
 of the control period (the same integrator as the plant), with its exact Jacobian
@@ -13,13 +14,21 @@ Q is the discrete white-acceleration covariance (`model.white_accel_covariance`)
 from __future__ import annotations
 
 import math
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
-from quadsmc.estimation.ekf import EKFState, ExtendedKalmanFilter, UpdateInfo
-from quadsmc.linalg import cholesky, solve_lower
+from quadsmc.components import BuildContext, ComponentSpec
+from quadsmc.estimation.ekf import (
+    EKFState,
+    ExtendedKalmanFilter,
+    UpdateInfo,
+    covariance_predict,
+    ekf_update,
+    gate_thresholds,
+)
+from quadsmc.linalg import cholesky, matmul, solve_lower
 from quadsmc.model import rk4_step, rk4_step_jacobian, rk4_step_jacobian_D, white_accel_covariance
 from quadsmc.sensors import NoiseStd, selection_matrix
 
@@ -27,8 +36,24 @@ Vec6 = tuple[float, float, float, float, float, float]
 Vec12 = tuple[float, float, float, float, float, float, float, float, float, float, float, float]
 
 
-class EstimatorSpec(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+class EstimatorBase(ComponentSpec):
+    """What every estimator section has: its kind and the initial estimate."""
+
+    initial_offset: Vec12 = Field((0.0,) * 12, description="x0 - X(0), eq. 12 order [SI]")
+    p0_std: Vec12 = Field((0.05, 0.1, 0.05, 0.1, 0.05, 0.1, 0.02, 0.05, 0.02, 0.05, 0.02, 0.05),
+                          description="sqrt of P0's diagonal, eq. 12 order [SI]")
+    sample_initial_error: bool = Field(
+        False, description="draw x0 - X(0) from N(initial_offset, P0) with the scenario seed")
+
+    @model_validator(mode="after")
+    def _p0(self) -> EstimatorBase:
+        if any(v <= 0.0 for v in self.p0_std):
+            raise ValueError("p0_std: must be > 0 (P0 positive-definite)")
+        return self
+
+
+class EstimatorSpec(EstimatorBase):
+    """The [estimator] section of the built-in estimators (they share the EKF's settings)."""
 
     kind: Literal["ekf", "true_state", "finite_difference"] = Field(
         "ekf", description="ekf (the paper), true_state (oracle) or finite_difference (naive)")
@@ -38,11 +63,6 @@ class EstimatorSpec(BaseModel):
         (0.1, 0.1, 0.1, 0.1, 0.1, 0.1),
         description="Q: white-acceleration density per axis x, y, z, psi, theta, phi "
         "[m/s^2/sqrt(Hz), rad/s^2/sqrt(Hz)]")
-    initial_offset: Vec12 = Field((0.0,) * 12, description="x0 - X(0), eq. 12 order [SI]")
-    p0_std: Vec12 = Field((0.05, 0.1, 0.05, 0.1, 0.05, 0.1, 0.02, 0.05, 0.02, 0.05, 0.02, 0.05),
-                          description="sqrt of P0's diagonal, eq. 12 order [SI]")
-    sample_initial_error: bool = Field(
-        False, description="draw x0 - X(0) from N(initial_offset, P0) with the scenario seed")
     gate_probability: float | None = Field(
         None, gt=0.0, le=1.0,
         description="chi-square gate on the NIS: reject a sample beyond this quantile (1 or unset: none)")
@@ -61,8 +81,6 @@ class EstimatorSpec(BaseModel):
 
     @model_validator(mode="after")
     def _check(self) -> EstimatorSpec:
-        if any(v <= 0.0 for v in self.p0_std):
-            raise ValueError("p0_std: must be > 0 (P0 positive-definite)")
         if any(v < 0.0 for v in self.accel_noise_density):
             raise ValueError("accel_noise_density: must be >= 0")
         if self.kind == "ekf" and self.measurement_std.state_std().min() <= 0.0:
@@ -91,8 +109,6 @@ class EstimatorSpec(BaseModel):
 class QuadrotorEKF:
     """The paper's EKF on eq. 14 (or its rotated-thrust variant) with the generic filter of
     estimation/ekf.py."""
-
-    oracle = False
 
     def __init__(self, spec: EstimatorSpec, indices: np.ndarray, p: np.ndarray, dt: float,
                  x0: np.ndarray) -> None:
@@ -135,61 +151,153 @@ class QuadrotorEKF:
         return state.x[12:18].copy() if self.n_dist else np.zeros(6)
 
 
+class EKFConfig(NamedTuple):
+    """The EKF component's record: the process model's settings and the filter's matrices."""
+
+    p: np.ndarray
+    dt: float          # control period: one RK4 step of the process model
+    n_dist: int        # 0, or 6 disturbance states appended to eq. 12's
+    rotated: bool      # process_model = "rotated_thrust"
+    C: np.ndarray      # y = C x (a selection of x)
+    R: np.ndarray
+    Q: np.ndarray
+    gates: np.ndarray  # NIS thresholds by entries present (ekf.gate_thresholds)
+    x0: np.ndarray
+    P0: np.ndarray
+
+
+def ekf_config(spec: EstimatorSpec, indices: np.ndarray, p: np.ndarray, dt: float,
+               x0: np.ndarray) -> EKFConfig:
+    """The record of the quadrotor EKF for the scenario's settings."""
+    nd = spec.n_dist
+    C = np.zeros((indices.size, 12 + nd))
+    C[:, :12] = selection_matrix(indices)
+    r = spec.measurement_std.state_std()[indices]
+    return EKFConfig(np.asarray(p, dtype=float), float(dt), nd, spec.process_model == "rotated_thrust",
+                     C, np.diag(r * r), spec.Q(dt), gate_thresholds(indices.size, spec.gate_probability),
+                     np.concatenate([x0, np.zeros(nd)]), spec.P0())
+
+
+def ekf_init(cfg: EKFConfig) -> tuple[np.ndarray, np.ndarray]:
+    return cfg.x0.copy(), cfg.P0.copy()
+
+
+def ekf_predict(cfg: EKFConfig, s: tuple[np.ndarray, np.ndarray], U: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """eq. 16, 18: x- = f(x+, U), P- = F P+ F^T + Q, F the exact Jacobian at the posterior."""
+    x, P = s
+    Fm = ekf_process_jacobian(x, U, cfg.p, cfg.dt, cfg.n_dist, cfg.rotated)
+    return ekf_process(x, U, cfg.p, cfg.dt, cfg.n_dist, cfg.rotated), covariance_predict(Fm, P, cfg.Q)
+
+
+def ekf_correct(cfg: EKFConfig, s: tuple[np.ndarray, np.ndarray], y: np.ndarray
+                ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, float, bool, int]:
+    """eq. 17, 19-21 with missing entries and gating (ekf.ekf_update)."""
+    x, P = s
+    xn, Pn, nu, _, nis, ok, present = ekf_update(x, P, y, matmul(cfg.C, x), cfg.C, cfg.R, cfg.gates)
+    return (xn, Pn), nu, nis, ok, present
+
+
+def ekf_output(cfg: EKFConfig, s: tuple[np.ndarray, np.ndarray], X: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    x, P = s
+    d_hat = x[12:18].copy() if cfg.n_dist > 0 else np.zeros(0)
+    return x[0:12].copy(), d_hat, P[0:12, 0:12]
+
+
+class EKF:
+    """The paper's EKF (eq. 15-22) as a component: the process model is eq. 14 (or its
+    rotated-thrust variant) discretised by one RK4 step of the control period, with the exact
+    Jacobian of that discrete map (eq. 18 corrected); y = C x; Joseph-form update with a
+    Cholesky gain, missing entries and optional chi-square gating (estimation/ekf.py).
+    State: (x, P), x of 12 (+ 6 disturbance) entries."""
+
+    Config = EstimatorSpec
+    init = staticmethod(ekf_init)
+    predict = staticmethod(ekf_predict)
+    update = staticmethod(ekf_correct)
+    output = staticmethod(ekf_output)
+
+    @staticmethod
+    def record(spec: EstimatorSpec, ctx: BuildContext) -> EKFConfig:
+        return ekf_config(spec, ctx.sensor_idx, ctx.p, ctx.control_dt, ctx.x0_hat)
+
+
+class InitialEstimate(NamedTuple):
+    """The record of estimators that need only their first estimate (and the sensor layout)."""
+
+    x0: np.ndarray
+    indices: np.ndarray
+    sensor_dt: float
+
+
+def initial_estimate(spec: EstimatorBase, ctx: BuildContext) -> InitialEstimate:
+    return InitialEstimate(np.asarray(ctx.x0_hat, dtype=float).copy(), ctx.sensor_idx, ctx.sensor_dt)
+
+
+def no_innovation(m: int) -> tuple[np.ndarray, float, bool, int]:
+    """What `update` reports for an estimator that forms no innovation."""
+    return np.full(m, math.nan), math.nan, True, 0
+
+
+def oracle_init(cfg: InitialEstimate) -> np.ndarray:
+    return cfg.x0.copy()
+
+
+def hold_predict(cfg: InitialEstimate, s: Any, U: np.ndarray) -> Any:
+    return s  # nothing to propagate: the estimate holds between samples
+
+
+def oracle_update(cfg: InitialEstimate, s: np.ndarray, y: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, float, bool, int]:
+    nu, nis, ok, present = no_innovation(y.size)
+    return s, nu, nis, ok, present
+
+
+def oracle_output(cfg: InitialEstimate, s: np.ndarray, X: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return X.copy(), np.zeros(0), np.zeros((0, 0))
+
+
 class TrueState:
-    """The oracle: the controller sees the true state (the loop hands it over)."""
+    """The oracle: the controller sees the true state (the loop hands it to `output`)."""
 
-    oracle = True
+    Config = EstimatorSpec
+    record = staticmethod(initial_estimate)
+    init = staticmethod(oracle_init)
+    predict = staticmethod(hold_predict)
+    update = staticmethod(oracle_update)
+    output = staticmethod(oracle_output)
 
-    def __init__(self, x0: np.ndarray) -> None:
-        self.x0 = np.asarray(x0, dtype=float).copy()
 
-    def init(self) -> np.ndarray:
-        return self.x0.copy()
+def fd_init(cfg: InitialEstimate) -> tuple[np.ndarray, np.ndarray]:
+    return cfg.x0.copy(), np.full(cfg.indices.size, math.nan)
 
-    def predict(self, state: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return state
 
-    def update(self, state: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, None]:
-        return state, None
+def fd_update(cfg: InitialEstimate, s: tuple[np.ndarray, np.ndarray], y: np.ndarray
+              ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, float, bool, int]:
+    X, last = finite_difference_update(s[0], s[1], y, cfg.indices, cfg.sensor_dt,
+                                       cfg.indices.size == 12)
+    nu, nis, ok, present = no_innovation(y.size)
+    return (X, last), nu, nis, ok, present
 
-    @staticmethod
-    def estimate(state: np.ndarray) -> np.ndarray:
-        return state
 
-    @staticmethod
-    def covariance(state: Any) -> None:
-        return None
+def fd_output(cfg: InitialEstimate, s: tuple[np.ndarray, np.ndarray], X: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return s[0].copy(), np.zeros(0), np.zeros((0, 0))
 
 
 class FiniteDifference:
     """The naive alternative: measured values as they come, rates by differencing consecutive
-    measurements over the sensor period. Needs every value it differences to be measured."""
+    measurements over the sensor period (`finite_difference_update`). Needs every value it
+    differences to be measured. State: (X_hat, the last measurement)."""
 
-    oracle = False
-
-    def __init__(self, indices: np.ndarray, sensor_dt: float, x0: np.ndarray) -> None:
-        self.indices = np.asarray(indices)
-        self.sensor_dt = float(sensor_dt)
-        self.x0 = np.asarray(x0, dtype=float).copy()
-        self.full = self.indices.size == 12
-
-    def init(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.x0.copy(), np.full(self.indices.size, np.nan)
-
-    def predict(self, state: tuple, u: np.ndarray) -> tuple:
-        return state  # holds between samples
-
-    def update(self, state: tuple, y: np.ndarray) -> tuple[tuple, None]:
-        return finite_difference_update(state[0], state[1], y, self.indices, self.sensor_dt,
-                                        self.full), None
-
-    @staticmethod
-    def estimate(state: tuple) -> np.ndarray:
-        return state[0]
-
-    @staticmethod
-    def covariance(state: Any) -> None:
-        return None
+    Config = EstimatorSpec
+    record = staticmethod(initial_estimate)
+    init = staticmethod(fd_init)
+    predict = staticmethod(hold_predict)
+    update = staticmethod(fd_update)
+    output = staticmethod(fd_output)
 
 
 def ekf_process(x: np.ndarray, U: np.ndarray, p: np.ndarray, dt: float, n_dist: int,

@@ -1,0 +1,332 @@
+"""The component protocol: controllers, estimators, plants and references as init/step functions.
+
+A component is a small class (or a module) that names pure functions and the record of
+configuration they read. Every function takes that record first, threads its own state
+explicitly and returns new values; none keeps hidden state or does I/O. The engine composes
+any set of components into one compiled loop (loop.py, specialised by numba on the
+functions it is given); the Python path (sim.py) runs the same loop and the same functions
+uncompiled. What each kind of component must provide, with shapes (float64, 1-D unless said):
+
+Controller (the reference, the estimate -> the inputs U of eq. 9-11)
+    init(cfg, X_hat[12]) -> z                      state: a 1-D float array (or a tuple of them)
+    step(cfg, z, t, X_hat[12], ref (4, 5), d_hat[6]) -> (U[4], S[6], att (3, 3), z', limited)
+        ref: rows x, y, z, psi; columns value and derivatives 1..4 (references.py).
+        U = [u, tau_psi, tau_theta, tau_phi]: thrust [N] and normalised angular accelerations.
+        S: the six surfaces (or errors) the controller reports, channel order x, y, z, psi,
+        theta, phi; att: its attitude reference, rows psi, theta, phi, columns value, rate,
+        acceleration (recorded); limited: a bound was active. d_hat: the estimator's additive
+        disturbance estimate (zeros when it has none).
+
+Estimator (the measurements -> X_hat)
+    init(cfg) -> s
+    predict(cfg, s, U[4]) -> s                       once per control step, with the held input
+    update(cfg, s, y[m]) -> (s, innovation[m], nis, accepted, present)
+        y entries may be NaN (missing). An estimator without innovations returns NaNs, NaN,
+        True and 0.
+    output(cfg, s, X[12]) -> (X_hat[12], d_hat[6 or 0], P (12, 12) or (0, 0))
+        X is the true state: only the oracle reads it. P, when given, is used for the NEES.
+
+Plant (the true vehicle; state s[16] = X in eq. 12 order, then four rotor speeds)
+    init(cfg, X[12], w[4]) -> s
+    step(cfg, s, w_cmd[4], t, wind[3], dt) -> (s as flown, s', U[4], D[6])
+
+Reference
+    step(cfg, t) -> ref (4, 5)
+
+A component class also has `Config` (a pydantic model: its section of the scenario, beside
+`kind`; optional) and `record(config, ctx) -> cfg` (a NamedTuple of floats, ints, bools and
+arrays, made once per flight from the validated section and the `BuildContext`). Scenarios
+select components by `kind`: a built-in name, an import path `"package.module:Name"`, or the
+name of an entry point in the groups `quadsmc.controllers` / `quadsmc.estimators`.
+
+The functions must be numba-compilable (nopython mode) to run on the engine: plain Python
+functions are compiled together with the other functions of their module (so module-level
+helpers they call are compiled too); `numba.njit` functions are used as they are.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import inspect
+import math
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib.metadata import entry_points
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+CONTROLLER_FUNCTIONS = ("init", "step")
+ESTIMATOR_FUNCTIONS = ("init", "predict", "update", "output")
+PLANT_FUNCTIONS = ("init", "step")
+REFERENCE_FUNCTIONS = ("step",)
+
+# Built-in kinds by import path, so that naming a kind imports only its own module.
+BUILTIN_CONTROLLERS: dict[str, str] = {
+    "smc": "quadsmc.control.smc:SMC",
+    "pid": "quadsmc.control.pid:PID",
+    "lqr": "quadsmc.control.lqr:LQR",
+    "backstepping": "quadsmc.control.backstepping:Backstepping",
+    "fl": "quadsmc.control.fl:FL",
+    "sta": "quadsmc.control.sta:STA",
+}
+BUILTIN_ESTIMATORS: dict[str, str] = {
+    "ekf": "quadsmc.estimation.quadrotor:EKF",
+    "true_state": "quadsmc.estimation.quadrotor:TrueState",
+    "finite_difference": "quadsmc.estimation.quadrotor:FiniteDifference",
+    "ukf": "quadsmc.estimation.ukf:UKF",
+    "luenberger": "quadsmc.estimation.luenberger:Luenberger",
+}
+GROUPS = {"controller": ("quadsmc.controllers", BUILTIN_CONTROLLERS, CONTROLLER_FUNCTIONS),
+          "estimator": ("quadsmc.estimators", BUILTIN_ESTIMATORS, ESTIMATOR_FUNCTIONS)}
+
+
+class ComponentError(ValueError):
+    """A component could not be found, imported, configured or run; one line naming it."""
+
+
+class ComponentSpec(BaseModel):
+    """A scenario section that selects a component by `kind` (the fields beside it are the
+    component's own Config)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False,
+                              populate_by_name=True)
+
+    kind: str = Field(..., description="which component: a built-in name or 'package.module:Name'")
+
+
+@dataclass(frozen=True)
+class BuildContext:
+    """What a component's `record` may read besides its own section: the vehicle as the
+    controller and estimator know it, the loop's periods, the sensor layout, the first estimate."""
+
+    p: np.ndarray            # the nominal vehicle, params.QuadParams.vector()
+    dt: float                # plant step [s]
+    control_dt: float        # controller and estimator period [s]
+    sensor_dt: float         # sensor period [s]
+    sensor_idx: np.ndarray   # measured entries of X (eq. 12 indices)
+    x0_hat: np.ndarray       # the estimator's initial estimate (12)
+    scenario: Any            # the whole validated Scenario, read-only
+
+
+@dataclass(frozen=True)
+class Built:
+    """A component ready to fly: its kind, its functions by role, and its configuration record."""
+
+    kind: str
+    functions: dict[str, Callable]
+    cfg: tuple
+
+    def __getattr__(self, name: str) -> Callable:
+        try:
+            return self.functions[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+
+def _load_file(path: str) -> Any:
+    """Import a Python file as a module named by its stem (once per file)."""
+    file = Path(path).resolve()
+    if not file.is_file():
+        raise FileNotFoundError(f"no file {path}")
+    name = file.stem
+    mod = sys.modules.get(name)
+    if mod is not None and Path(getattr(mod, "__file__", "") or "").resolve() == file:
+        return mod
+    spec = importlib.util.spec_from_file_location(name, file)
+    if spec is None or spec.loader is None:
+        raise ImportError(f"cannot load {path}")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    try:
+        spec.loader.exec_module(mod)
+    except BaseException:
+        del sys.modules[name]
+        raise
+    return mod
+
+
+def _import_path(path: str, group: str) -> Any:
+    mod_name, _, attr = path.rpartition(":") if path.count(":") else (path, "", "")
+    try:
+        if mod_name.endswith(".py"):
+            mod = _load_file(mod_name)
+        else:
+            mod = importlib.import_module(mod_name)
+    except Exception as exc:  # noqa: BLE001 - any import failure is the user's component's
+        raise ComponentError(f"{group}.kind: cannot import {mod_name!r} ({first_line(exc)})") from None
+    if not attr:
+        return mod
+    try:
+        obj = mod
+        for part in attr.split("."):
+            obj = getattr(obj, part)
+    except AttributeError:
+        raise ComponentError(f"{group}.kind: {mod_name!r} has no {attr!r}") from None
+    return obj
+
+
+def plain(fn: Callable) -> Callable:
+    """The plain-Python function behind a numba dispatcher (the function itself otherwise)."""
+    return getattr(fn, "py_func", fn)
+
+
+def first_line(exc: BaseException) -> str:
+    """The exception's type and the first line of its message that says something (numba's
+    typing errors open with pipeline boilerplate)."""
+    skip = ("Failed in ", "During:", "- Resolution failure", "No implementation of function")
+    lines = [ln.strip() for ln in str(exc).splitlines()]
+    useful = [ln for ln in lines if ln and not ln.startswith(skip)]
+    text = useful[0] if useful else (lines[0] if lines else "")
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def is_user_function(fn: Callable) -> bool:
+    """Whether a component function comes from outside quadsmc."""
+    return not (getattr(plain(fn), "__module__", "") or "").startswith("quadsmc.")
+
+
+def available(group: str) -> list[str]:
+    """The kinds a scenario can name in `group` ('controller' or 'estimator') without a path."""
+    ep_group, builtins, _ = GROUPS[group]
+    return sorted({*builtins, *(ep.name for ep in entry_points(group=ep_group))})
+
+
+def resolve(group: str, kind: str) -> Any:
+    """The component class (or module) a kind names: built-in, entry point, or import path.
+
+    Checks that it names the functions of its group; raises a one-line ComponentError.
+    """
+    ep_group, builtins, roles = GROUPS[group]
+    if kind in builtins:
+        obj = _import_path(builtins[kind], group)
+    elif ":" in kind:
+        obj = _import_path(kind, group)
+    else:
+        eps = [ep for ep in entry_points(group=ep_group) if ep.name == kind]
+        if not eps:
+            raise ComponentError(f"{group}.kind: unknown kind {kind!r} (kinds: "
+                                 f"{', '.join(available(group))}; or 'package.module:Name')")
+        try:
+            obj = eps[0].load()
+        except Exception as exc:  # noqa: BLE001
+            raise ComponentError(f"{group}.kind: cannot load entry point {kind!r} "
+                                 f"({first_line(exc)})") from None
+    missing = [r for r in roles if not callable(getattr(obj, r, None))]
+    if missing:
+        raise ComponentError(f"{group}.kind: {kind!r} does not define {', '.join(missing)} "
+                             f"(a {group} needs {', '.join(roles)})")
+    return obj
+
+
+def spec_model(group: str, kind: str, base: type[ComponentSpec]) -> type[ComponentSpec]:
+    """The pydantic model of the scenario section for `kind`: the component's Config, with the
+    group's common fields (`base`) and `kind` added when it does not derive from them."""
+    obj = resolve(group, kind)
+    config = getattr(obj, "Config", None)
+    if config is None:
+        return base
+    if not (isinstance(config, type) and issubclass(config, BaseModel)):
+        raise ComponentError(f"{group}.kind: {kind!r}.Config must be a pydantic model")
+    if issubclass(config, base):
+        return config
+    return type(f"{config.__name__}Section", (config, base), {"model_config": base.model_config})
+
+
+def build_component(group: str, spec: ComponentSpec, ctx: BuildContext) -> Built:
+    """Resolve the spec's kind and make the component's configuration record."""
+    obj = resolve(group, spec.kind)
+    roles = GROUPS[group][2]
+    fns = {r: getattr(obj, r) for r in roles}
+    record = getattr(obj, "record", None)
+    try:
+        cfg = record(spec, ctx) if record is not None else ()
+    except ComponentError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a user's record() failing is a bad component
+        raise ComponentError(f"{group} {spec.kind!r}: record() failed ({first_line(exc)})") from None
+    if not isinstance(cfg, tuple):
+        raise ComponentError(f"{group} {spec.kind!r}: record() must return a NamedTuple, "
+                             f"got {type(cfg).__name__}")
+    return Built(spec.kind, fns, cfg)
+
+
+def _shape_error(who: str, what: str, got: Any, expected: str) -> ComponentError:
+    shape = getattr(got, "shape", None)
+    desc = f"shape {shape}" if shape is not None else type(got).__name__
+    return ComponentError(f"{who}: {what} returned {desc}, expected {expected}")
+
+
+def _vec(who: str, what: str, v: Any, n: int | tuple[int, ...]) -> None:
+    ns = (n,) if isinstance(n, int) else n
+    a = np.asarray(v) if isinstance(v, np.ndarray) else None
+    if a is None or a.ndim != 1 or a.shape[0] not in ns or a.dtype != np.float64:
+        raise _shape_error(who, what, v, " or ".join(f"a float array of {k}" for k in ns))
+
+
+def _mat(who: str, what: str, v: Any, shapes: tuple[tuple[int, int], ...]) -> None:
+    if not isinstance(v, np.ndarray) or v.shape not in shapes or v.dtype != np.float64:
+        raise _shape_error(who, what, v, " or ".join(f"a float array {s}" for s in shapes))
+
+
+def check_controller(c: Built, X_hat: np.ndarray, ref: np.ndarray,
+                     wrap: Callable[[Callable], Callable] = plain) -> None:
+    """Run init and one step and check every output's type and shape. `wrap` gives the
+    function to call (the plain one; the engine passes its compiler, so a component that does
+    not compile is named here)."""
+    who = f"controller {c.kind!r}"
+    try:
+        z = wrap(c.init)(c.cfg, X_hat)
+        out = wrap(c.step)(c.cfg, z, 0.0, X_hat, ref, np.zeros(6))
+    except Exception as exc:  # noqa: BLE001
+        raise ComponentError(f"{who}: {first_line(exc)}") from None
+    if not isinstance(out, tuple) or len(out) != 5:
+        raise ComponentError(f"{who}: step must return (U, S, att, z, limited)")
+    _vec(who, "step's U", out[0], 4)
+    _vec(who, "step's S", out[1], 6)
+    _mat(who, "step's att", out[2], ((3, 3),))
+    if not isinstance(out[4], bool | np.bool_):
+        raise _shape_error(who, "step's limited", out[4], "a bool")
+
+
+def check_estimator(e: Built, X: np.ndarray, U: np.ndarray, m: int,
+                    wrap: Callable[[Callable], Callable] = plain) -> None:
+    """Run init, predict, update (with a measurement of m NaNs) and output once, and check."""
+    who = f"estimator {e.kind!r}"
+    try:
+        s = wrap(e.init)(e.cfg)
+        s = wrap(e.predict)(e.cfg, s, U)
+        out = wrap(e.update)(e.cfg, s, np.full(m, math.nan))
+        if not isinstance(out, tuple) or len(out) != 5:
+            raise ComponentError(f"{who}: update must return (s, innovation, nis, accepted, present)")
+        res = wrap(e.output)(e.cfg, out[0], X)
+    except ComponentError:
+        raise
+    except Exception as exc:  # noqa: BLE001
+        raise ComponentError(f"{who}: {first_line(exc)}") from None
+    _vec(who, "update's innovation", out[1], m)
+    if not isinstance(res, tuple) or len(res) != 3:
+        raise ComponentError(f"{who}: output must return (X_hat, d_hat, P)")
+    _vec(who, "output's X_hat", res[0], 12)
+    _vec(who, "output's d_hat", res[1], (6, 0))
+    _mat(who, "output's P", res[2], ((12, 12), (0, 0)))
+
+
+def source_digest_parts(fn: Callable) -> tuple[str, ...]:
+    """What identifies a component function's code: its module, name and, for code outside
+    quadsmc (whose kernels are digested as a whole), its module's source file."""
+    f = plain(fn)
+    mod = inspect.getmodule(f)
+    name = getattr(mod, "__name__", "?")
+    parts: tuple[str, ...] = (name, f.__qualname__)
+    if not name.startswith("quadsmc."):
+        try:
+            parts += (inspect.getsource(mod) if mod is not None else f.__code__.co_code.hex(),)
+        except (OSError, TypeError):
+            parts += (f.__code__.co_code.hex(),)
+    return parts
+

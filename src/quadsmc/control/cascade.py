@@ -1,0 +1,106 @@
+"""The cascade the position-loop controllers share: acceleration -> thrust and tilt -> attitude.
+
+eq. 14's translational part is inverted exactly (feedback linearisation): for a commanded
+acceleration a = (a_x, a_y, a_z) and the estimated attitude,
+
+    theta_d = atan(-(a_x / (a_z + g)) cos(phi)),  phi_d = atan(a_y / (a_z + g))     (eq. 32, 33)
+    u = m (a_z + g) / (cos(theta) cos(phi))                                           (eq. 23, u)
+
+(eq. 32 corrected: the actual roll, see control/smc.py). Singularities are bounded by
+`limits` = [max_tilt, az_min, cos_min, u_max, yaw compensation]: a_z + g >= az_min,
+cos(theta) cos(phi) >= cos_min, |theta_d|, |phi_d| <= max_tilt, u <= u_max. With yaw
+compensation, (a_x, a_y) is first rotated into the yaw frame.
+
+theta_d and phi_d then pass through the second-order command filter (command_filter.py),
+whose state and acceleration are the attitude reference the attitude law tracks.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from quadsmc.control.command_filter import command_filter_matrices, command_filter_output
+from quadsmc.params import P_B, P_G, P_M, P_WMAX
+
+LIM_MAX_TILT, LIM_AZ_MIN, LIM_COS_MIN, LIM_U_MAX, LIM_YAW_COMP = range(5)
+
+
+def invert_acceleration(a: np.ndarray, X: np.ndarray, limits: np.ndarray, p: np.ndarray
+                        ) -> tuple[float, float, float, bool]:
+    """(u, theta_d, phi_d, limited) that give the acceleration a on eq. 14 (see module docstring)."""
+    m, g = p[P_M], p[P_G]
+    limited = False
+    azg = a[2] + g
+    if azg < limits[LIM_AZ_MIN]:
+        azg = limits[LIM_AZ_MIN]
+        limited = True
+    phi = X[10]
+    theta = X[8]
+    max_tilt = limits[LIM_MAX_TILT]
+    ax, ay = a[0], a[1]
+    if limits.size > LIM_YAW_COMP and limits[LIM_YAW_COMP] > 0.0:
+        cs, sn = math.cos(X[6]), math.sin(X[6])
+        ax, ay = cs * ax + sn * ay, -sn * ax + cs * ay
+    theta_d = math.atan(-(ax / azg) * math.cos(phi))
+    phi_d = math.atan(ay / azg)
+    if abs(theta_d) > max_tilt:
+        theta_d = math.copysign(max_tilt, theta_d)
+        limited = True
+    if abs(phi_d) > max_tilt:
+        phi_d = math.copysign(max_tilt, phi_d)
+        limited = True
+    c = math.cos(theta) * math.cos(phi)
+    if c < limits[LIM_COS_MIN]:
+        c = limits[LIM_COS_MIN]
+        limited = True
+    u = m * azg / c
+    if u > limits[LIM_U_MAX]:
+        u = limits[LIM_U_MAX]
+        limited = True
+    return u, theta_d, phi_d, limited
+
+
+def attitude_reference(z: np.ndarray, ref: np.ndarray, theta_d: float, phi_d: float, wn: float,
+                       zeta: float) -> np.ndarray:
+    """(3, 3): rows psi (from the reference), theta, phi (the command filter's state and
+    acceleration for the inputs theta_d, phi_d); columns value, rate, acceleration."""
+    att = np.empty((3, 3))
+    att[0, :] = ref[3, 0:3]
+    att[1:3, :] = command_filter_output(z, theta_d, phi_d, wn, zeta)
+    return att
+
+
+class CascadeConfig(NamedTuple):
+    """What the shared cascade reads: the bounds, the command filter, the nominal vehicle."""
+
+    limits: np.ndarray
+    wn: float
+    zeta: float
+    Ad: np.ndarray
+    Bd: np.ndarray
+    p: np.ndarray
+
+
+def cascade_config(p: np.ndarray, dt: float, max_tilt: float = 0.6, az_min: float = 1.0,
+                   cos_min: float = 0.5, filter_wn: float = 20.0, filter_zeta: float = 1.0,
+                   yaw_compensation: bool = False) -> CascadeConfig:
+    """The record for the nominal vehicle p and the control period dt (u_max = 4 b w_max^2)."""
+    p = np.asarray(p, dtype=float)
+    Ad, Bd = command_filter_matrices(float(filter_wn), float(filter_zeta), dt)
+    u_max = 4.0 * p[P_B] * p[P_WMAX] ** 2
+    return CascadeConfig(np.array([max_tilt, az_min, cos_min, u_max, float(yaw_compensation)]),
+                         float(filter_wn), float(filter_zeta), Ad, Bd, p)
+
+
+def surfaces(X: np.ndarray, ref: np.ndarray, att: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """The SMC's surfaces S_i = ed_i + lambda_i e_i (eq. 25) of the state against the position
+    reference and the attitude reference: what a baseline reports as S, so that its S is
+    comparable with the SMC's it is matched to."""
+    S = np.empty(6)
+    for i in range(3):
+        S[i] = (X[2 * i + 1] - ref[i, 1]) + lam[i] * (X[2 * i] - ref[i, 0])
+        S[3 + i] = (X[7 + 2 * i] - att[i, 1]) + lam[3 + i] * (X[6 + 2 * i] - att[i, 0])
+    return S

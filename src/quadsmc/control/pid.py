@@ -1,0 +1,113 @@
+"""Cascaded PID as PX4's multicopter controllers run it: position P -> velocity PI(D) ->
+acceleration, inverted to thrust and tilt; angle P -> rate PI(D) -> angular acceleration.
+
+Source: PX4 Autopilot, mc_pos_control (PositionControl: P on position, PID on velocity) and
+mc_att_control / mc_rate_control (P on attitude, PID on body rates), with anti-windup by
+clamping the integrators and freezing the translational ones while a bound is active. Here on
+eq. 14's channels, the derivative terms of the rate and velocity loops set to zero (no
+acceleration estimate; PX4's defaults make them small). Law, per channel (e = x - r):
+
+    v_sp = rd - kp e,   ev = v_sp - xd,   I += ev dt (clamped to |ki I| <= i_limit),
+    a_i = rdd + kv ev + ki I - d_hat_i
+
+for x, y, z (then cascade.invert_acceleration) and the same for psi, theta, phi against the
+command-filtered attitude reference. On the nominal model each channel's error obeys
+s^3 + kv s^2 + (kv kp + ki) s + ki kp = 0. Default gains: the fair rule (fair.pid_gains), the
+SMC's poles -lambda, -c plus an integrator pole. State: [command filter (4), integrals (6),
+whether a bound was active at the last step].
+"""
+
+from __future__ import annotations
+
+from typing import Literal, NamedTuple
+
+import numpy as np
+from pydantic import Field
+
+from quadsmc.components import BuildContext
+from quadsmc.control.cascade import (
+    CascadeConfig,
+    attitude_reference,
+    invert_acceleration,
+    surfaces,
+)
+from quadsmc.control.command_filter import command_filter_init, command_filter_step
+from quadsmc.control.fair import BaselineSpec, Gains, gains_or, pid_gains, smc_poles
+
+
+class PIDSpec(BaselineSpec):
+    kind: Literal["pid"] = Field("pid", description="cascaded PID (PX4's structure)")
+    kp: Gains | None = Field(None, description="outer P gains per channel [1/s] (default: fair rule)")
+    kv: Gains | None = Field(None, description="inner P gains on the rate error [1/s] (default: fair rule)")
+    ki: Gains | None = Field(None, description="inner I gains [1/s^2] (default: fair rule)")
+    i_limit: Gains = Field((2.0, 2.0, 3.0, 10.0, 10.0, 10.0),
+                           description="bound on |ki I| per channel [m/s^2, rad/s^2] (anti-windup)")
+
+
+class PIDConfig(NamedTuple):
+    kp: np.ndarray
+    kv: np.ndarray
+    ki: np.ndarray
+    i_limit: np.ndarray
+    dt: float
+    lam: np.ndarray
+    cas: CascadeConfig
+
+
+def pid_channel(x: float, xd: float, r: float, rd: float, rdd: float, kp: float, kv: float,
+                ki: float, integral: float, dt: float, i_limit: float, freeze: bool
+                ) -> tuple[float, float]:
+    """One channel: (commanded second derivative, new integral)."""
+    ev = rd - kp * (x - r) - xd
+    if not freeze:
+        integral += ev * dt
+    if ki > 0.0:
+        bound = i_limit / ki
+        integral = max(-bound, min(bound, integral))
+    return rdd + kv * ev + ki * integral, integral
+
+
+def pid_init(cfg: PIDConfig, X_hat: np.ndarray) -> np.ndarray:
+    z = np.zeros(11)
+    z[0:4] = command_filter_init(X_hat[8], X_hat[10])
+    return z
+
+
+def pid_step(cfg: PIDConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
+             d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    zn = np.empty(11)
+    a = np.empty(3)
+    freeze = z[10] > 0.0  # a bound was active at the previous step: hold the translational integrals
+    for i in range(3):
+        a[i], zn[4 + i] = pid_channel(X_hat[2 * i], X_hat[2 * i + 1], ref[i, 0], ref[i, 1],
+                                      ref[i, 2], cfg.kp[i], cfg.kv[i], cfg.ki[i], z[4 + i], cfg.dt,
+                                      cfg.i_limit[i], freeze)
+        a[i] -= d_hat[i]
+    cas = cfg.cas
+    u, theta_d, phi_d, limited = invert_acceleration(a, X_hat, cas.limits, cas.p)
+    att = attitude_reference(z, ref, theta_d, phi_d, cas.wn, cas.zeta)
+    U = np.empty(4)
+    U[0] = u
+    for j in range(3):
+        U[1 + j], zn[7 + j] = pid_channel(X_hat[6 + 2 * j], X_hat[7 + 2 * j], att[j, 0], att[j, 1],
+                                          att[j, 2], cfg.kp[3 + j], cfg.kv[3 + j], cfg.ki[3 + j],
+                                          z[7 + j], cfg.dt, cfg.i_limit[3 + j], False)
+        U[1 + j] -= d_hat[3 + j]
+    zn[0:4] = command_filter_step(z, theta_d, phi_d, cas.Ad, cas.Bd)
+    zn[10] = 1.0 if limited else 0.0
+    return U, surfaces(X_hat, ref, att, cfg.lam), att, zn, limited
+
+
+class PID:
+    """Cascaded PID (see the module docstring)."""
+
+    Config = PIDSpec
+    init = staticmethod(pid_init)
+    step = staticmethod(pid_step)
+
+    @staticmethod
+    def record(spec: PIDSpec, ctx: BuildContext) -> PIDConfig:
+        kp, kv, ki = pid_gains(smc_poles(spec.match))
+        return PIDConfig(gains_or(spec.kp, kp), gains_or(spec.kv, kv), gains_or(spec.ki, ki),
+                         np.array(spec.i_limit, dtype=float), ctx.control_dt,
+                         np.array(spec.match.lambda_, dtype=float), spec.cascade(ctx))

@@ -1,0 +1,103 @@
+"""Super-twisting sliding mode (Levant's second-order SMC), the chattering-free SMC.
+
+Sources: A. Levant, "Sliding order and sliding accuracy in sliding mode control", Int. J.
+Control 58(6), 1993 (the super-twisting algorithm); J. A. Moreno and M. Osorio, "Strict
+Lyapunov functions for the super-twisting algorithm", IEEE TAC 57(4), 2012 (the gain
+condition, and the linear term of the generalised algorithm). Per channel, on the paper's
+surface S = ed + lambda e (eq. 25) and its cascade (control/cascade.py):
+
+    a_i = rdd - lambda ed - alpha |S|^(1/2) sign(S) - q S + v - d_hat_i,   vdot = -beta sign(S)
+
+The control is continuous in S (the discontinuity is integrated), so S and Sdot reach zero
+in finite time without the chattering of sign(S). v is integrated at the control period
+(explicit Euler). Default gains: the fair rule (fair.sta_gains): alpha sqrt(width) = k,
+beta = 1.1 (alpha / 1.5)^2, q and lambda the matched SMC's. State: [command filter (4), v (6)].
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal, NamedTuple
+
+import numpy as np
+from pydantic import Field
+
+from quadsmc.components import BuildContext
+from quadsmc.control.cascade import CascadeConfig, attitude_reference, invert_acceleration
+from quadsmc.control.command_filter import command_filter_init, command_filter_step
+from quadsmc.control.fair import BaselineSpec, Gains, gains_or, sta_gains
+
+
+class STASpec(BaselineSpec):
+    kind: Literal["sta"] = Field("sta", description="super-twisting (Levant) second-order SMC")
+    alpha: Gains | None = Field(None, description="square-root gains [m^0.5/s^1.5, ...] (default: fair rule)")
+    beta: Gains | None = Field(None, description="integral gains [m/s^3, rad/s^3] (default: fair rule)")
+    q: Gains | None = Field(None, description="linear gains [1/s] (default: the matched SMC's q; "
+                            "0 for Levant's original algorithm)")
+
+
+class STAConfig(NamedTuple):
+    alpha: np.ndarray
+    beta: np.ndarray
+    q: np.ndarray
+    lam: np.ndarray
+    dt: float
+    cas: CascadeConfig
+
+
+def sign(v: float) -> float:
+    return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+
+
+def sta_channel(x: float, xd: float, r: float, rd: float, rdd: float, lam: float, alpha: float,
+                beta: float, q: float, v: float, dt: float) -> tuple[float, float, float]:
+    """One channel: (commanded second derivative, S, new v)."""
+    e, ed = x - r, xd - rd
+    S = ed + lam * e
+    a = rdd - lam * ed - alpha * math.sqrt(abs(S)) * sign(S) - q * S + v
+    return a, S, v - beta * sign(S) * dt
+
+
+def sta_init(cfg: STAConfig, X_hat: np.ndarray) -> np.ndarray:
+    z = np.zeros(10)
+    z[0:4] = command_filter_init(X_hat[8], X_hat[10])
+    return z
+
+
+def sta_step(cfg: STAConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
+             d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    zn = np.empty(10)
+    a = np.empty(3)
+    S = np.empty(6)
+    for i in range(3):
+        a[i], S[i], zn[4 + i] = sta_channel(X_hat[2 * i], X_hat[2 * i + 1], ref[i, 0], ref[i, 1],
+                                            ref[i, 2], cfg.lam[i], cfg.alpha[i], cfg.beta[i],
+                                            cfg.q[i], z[4 + i], cfg.dt)
+        a[i] -= d_hat[i]
+    cas = cfg.cas
+    u, theta_d, phi_d, limited = invert_acceleration(a, X_hat, cas.limits, cas.p)
+    att = attitude_reference(z, ref, theta_d, phi_d, cas.wn, cas.zeta)
+    U = np.empty(4)
+    U[0] = u
+    for j in range(3):
+        i = 3 + j
+        U[1 + j], S[i], zn[4 + i] = sta_channel(X_hat[6 + 2 * j], X_hat[7 + 2 * j], att[j, 0],
+                                                att[j, 1], att[j, 2], cfg.lam[i], cfg.alpha[i],
+                                                cfg.beta[i], cfg.q[i], z[4 + i], cfg.dt)
+        U[1 + j] -= d_hat[i]
+    zn[0:4] = command_filter_step(z, theta_d, phi_d, cas.Ad, cas.Bd)
+    return U, S, att, zn, limited
+
+
+class STA:
+    """Super-twisting SMC (see the module docstring)."""
+
+    Config = STASpec
+    init = staticmethod(sta_init)
+    step = staticmethod(sta_step)
+
+    @staticmethod
+    def record(spec: STASpec, ctx: BuildContext) -> STAConfig:
+        alpha, beta, q = sta_gains(spec.match)
+        return STAConfig(gains_or(spec.alpha, alpha), gains_or(spec.beta, beta), gains_or(spec.q, q),
+                         np.array(spec.match.lambda_, dtype=float), ctx.control_dt, spec.cascade(ctx))

@@ -1,0 +1,103 @@
+"""A fixed-gain (Luenberger) observer on the pose: the baseline observer with no covariance.
+
+Source: D. G. Luenberger, "Observing the state of a linear system", IEEE Trans. Military
+Electronics 8(2), 1964; here in predictor-corrector form on eq. 14 (a model-based observer
+with linear output injection, the discrete counterpart of a high-gain observer whose model
+term is kept). Each control step the estimate is propagated by the EKF's process model (one
+RK4 step of eq. 14 with the held input U); at a sample, each measured value and its rate are
+corrected with the innovation e = y - x_hat of that value:
+
+    x_hat += l1 e,   xd_hat += l2 e,   l1 = 1 - r^2,  l2 = (1 - r)^2 / h,   r = exp(-omega h)
+
+which places both eigenvalues of the error dynamics of the double integrator sampled at h (the
+sensor period) at r: a critically damped observer of bandwidth omega [rad/s]. With a full-state
+sensor every entry is corrected by l1 alone. No covariance is kept (no NEES).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal, NamedTuple
+
+import numpy as np
+from pydantic import Field
+
+from quadsmc.components import BuildContext
+from quadsmc.estimation.quadrotor import EstimatorBase, ekf_process, no_innovation
+
+
+class LuenbergerSpec(EstimatorBase):
+    kind: Literal["luenberger"] = Field("luenberger", description="fixed-gain observer on the pose")
+    bandwidth: tuple[float, float, float, float, float, float] = Field(
+        (20.0, 20.0, 20.0, 40.0, 40.0, 40.0),
+        description="observer bandwidth omega per axis x, y, z, psi, theta, phi [rad/s]")
+    process_model: Literal["paper", "rotated_thrust"] = Field(
+        "paper", description="the model the estimate is propagated with (as the EKF's)")
+
+
+class LuenbergerConfig(NamedTuple):
+    p: np.ndarray
+    dt: float
+    rotated: bool
+    idx: np.ndarray
+    l1: np.ndarray  # per measured entry
+    l2: np.ndarray  # per measured entry (0 for a rate or a full-state sensor)
+    x0: np.ndarray
+
+
+def observer_gains(omega: float, h: float) -> tuple[float, float]:
+    """(l1, l2) placing both error eigenvalues of the sampled double integrator at exp(-omega h)."""
+    r = math.exp(-omega * h)
+    return 1.0 - r * r, (1.0 - r) ** 2 / h
+
+
+def lu_init(cfg: LuenbergerConfig) -> np.ndarray:
+    return cfg.x0.copy()
+
+
+def lu_predict(cfg: LuenbergerConfig, s: np.ndarray, U: np.ndarray) -> np.ndarray:
+    return ekf_process(s, U, cfg.p, cfg.dt, 0, cfg.rotated)
+
+
+def lu_correct(cfg: LuenbergerConfig, s: np.ndarray, y: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, float, bool, int]:
+    x = s.copy()
+    for j in range(y.size):
+        if math.isnan(y[j]):
+            continue
+        i = cfg.idx[j]
+        e = y[j] - s[i]
+        x[i] += cfg.l1[j] * e
+        if cfg.l2[j] != 0.0:
+            x[i + 1] += cfg.l2[j] * e
+    nu, nis, ok, present = no_innovation(y.size)
+    return x, nu, nis, ok, present
+
+
+def lu_output(cfg: LuenbergerConfig, s: np.ndarray, X: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return s.copy(), np.zeros(0), np.zeros((0, 0))
+
+
+class Luenberger:
+    """The fixed-gain observer (see the module docstring)."""
+
+    Config = LuenbergerSpec
+    init = staticmethod(lu_init)
+    predict = staticmethod(lu_predict)
+    update = staticmethod(lu_correct)
+    output = staticmethod(lu_output)
+
+    @staticmethod
+    def record(spec: LuenbergerSpec, ctx: BuildContext) -> LuenbergerConfig:
+        idx = np.asarray(ctx.sensor_idx, dtype=np.int64)
+        full = idx.size == 12
+        l1, l2 = np.empty(idx.size), np.zeros(idx.size)
+        for j, i in enumerate(idx):
+            a, b = observer_gains(spec.bandwidth[i // 2], ctx.sensor_dt)
+            l1[j] = a
+            if not full and i % 2 == 0:
+                l2[j] = b
+        return LuenbergerConfig(np.asarray(ctx.p, dtype=float), float(ctx.control_dt),
+                                spec.process_model == "rotated_thrust", idx, l1, l2,
+                                np.asarray(ctx.x0_hat, dtype=float).copy())

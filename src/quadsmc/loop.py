@@ -1,0 +1,195 @@
+"""The closed loop of Fig. 2, over any components: one source for the Python path and the engine.
+
+    reference -> controller -> mixer -> plant -> sensors -> estimator -> controller
+
+`run_flight` calls its components by the names `ctrl_init`, `ctrl_step`, `est_init`,
+`est_predict`, `est_update`, `est_output`, `plant_init`, `plant_step` and `ref_step`, which are
+not defined here: `bind` makes a copy of the function whose globals name the functions of one
+set of components, plain (the Python path, sim.py) or compiled by numba (the engine), so that
+the loop is specialised on them and has no per-kind switch. Configuration travels as records
+(NamedTuples): one per component, `Timing`, `Inputs` and the `Records` it fills.
+
+Order of operations, at t = n dt: the envelope is checked (after the first step); at a control
+step, the estimator predicts with the input the rotors gave as it believed, then takes the
+measurement if a sample is due, then the controller runs on its output, the mixer turns U into
+rotor speeds and back into the input the estimator will predict with; every plant step, the
+plant integrates with the held rotor commands, and the injected process noise is added.
+Row n of every record is the situation at t = n dt, before that step's integration.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import types
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+
+from quadsmc.envelope import FAIL_NONE, envelope_violation
+from quadsmc.estimation.quadrotor import nees
+from quadsmc.mixer import mix, unmix
+from quadsmc.sensors import measure
+
+ROLES = ("ctrl_init", "ctrl_step", "est_init", "est_predict", "est_update", "est_output",
+         "plant_init", "plant_step", "ref_step")
+
+
+class Timing(NamedTuple):
+    """The loop's time base and envelope."""
+
+    dt: float
+    control_every: int
+    sample_every: int
+    n_steps: int
+    envelope_tilt: float
+    envelope_error: float
+
+
+class Inputs(NamedTuple):
+    """A flight's initial state and pre-drawn random inputs."""
+
+    X0: np.ndarray            # (12,)
+    sensor_idx: np.ndarray    # measured entries of X
+    sensor_noise: np.ndarray  # (samples, m): noise, bias, outliers, NaN = missing
+    plant_noise: np.ndarray   # (n_steps, 12), or (0, 12) for none
+    wind: np.ndarray          # (n_steps, 3) world-frame wind velocity, or (0, 3) for none
+
+
+class Records(NamedTuple):
+    """The recorded arrays, one row per plant step (sim.new_records makes them)."""
+
+    t: np.ndarray
+    X: np.ndarray
+    X_hat: np.ndarray
+    reference: np.ndarray
+    U_cmd: np.ndarray
+    U: np.ndarray
+    rotor_speeds: np.ndarray
+    S: np.ndarray
+    disturbance: np.ndarray
+    saturated: np.ndarray
+    limited: np.ndarray
+    y: np.ndarray
+    innovation: np.ndarray
+    nis: np.ndarray
+    rejected: np.ndarray
+    P_diag: np.ndarray
+    nees: np.ndarray
+    d_hat: np.ndarray
+
+
+def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba types it
+    """Fly tm.n_steps; fill `out`; status = [rows written, envelope failure code].
+
+    cc, ec, pc, rc: the controller's, estimator's, plant's and reference's records; p: the
+    nominal vehicle (the mixer's); tick(n) is called every 500 steps when not None.
+    """
+    dt = tm.dt
+    X = inp.X0.copy()
+    es = est_init(ec)  # noqa: F821 - bound by `bind`
+    X_hat, d_out, P = est_output(ec, es, X)  # noqa: F821
+    zero6 = np.zeros(6)
+    d_hat = d_out if d_out.size == 6 else zero6
+    z = ctrl_init(cc, X_hat)  # noqa: F821
+    ref_row = np.zeros(12)
+    U_cmd = np.zeros(4)
+    U_est = np.zeros(4)
+    S = np.zeros(6)
+    w = np.zeros(4)
+    sat = False
+    lim = False
+    s_plant = plant_init(pc, X, w)  # noqa: F821
+    no_wind = np.zeros(3)
+    has_wind = inp.wind.shape[0] > 0
+    has_noise = inp.plant_noise.shape[0] > 0
+    status[0] = 0
+    status[1] = FAIL_NONE
+    for n in range(tm.n_steps):
+        if n > 0:
+            code = envelope_violation(X, ref_row, tm.envelope_tilt, tm.envelope_error)
+            if code != FAIL_NONE:
+                status[1] = code
+                return
+        t = n * dt
+        if n % tm.control_every == 0:
+            if n > 0:
+                es = est_predict(ec, es, U_est)  # noqa: F821
+            if n % tm.sample_every == 0:
+                y = measure(X, inp.sensor_idx, inp.sensor_noise[n // tm.sample_every])
+                es, nu, nis, ok, present = est_update(ec, es, y)  # noqa: F821
+                out.y[n] = y
+                out.innovation[n] = nu
+                out.nis[n] = nis
+                out.rejected[n] = (not ok) and present > 0
+            X_hat, d_out, P = est_output(ec, es, X)  # noqa: F821
+            if d_out.size == 6:
+                d_hat = d_out
+            if P.shape[0] > 0:
+                out.nees[n] = nees(X, X_hat, P)
+            R = ref_step(rc, t)  # noqa: F821
+            U_cmd, S, att, z, lim = ctrl_step(cc, z, t, X_hat, R, d_hat)  # noqa: F821
+            w, sat = mix(U_cmd, X_hat, p)
+            U_est = unmix(w, X_hat, p)  # what the rotors give, as far as the vehicle knows
+            for i in range(3):
+                ref_row[2 * i] = R[i, 0]
+                ref_row[2 * i + 1] = R[i, 1]
+                ref_row[6 + 2 * i] = att[i, 0]
+                ref_row[7 + 2 * i] = att[i, 1]
+        if n == 0:
+            s_plant = plant_init(pc, X, w)  # noqa: F821 - the rotors start at their first command
+        s_now, s_plant, U, D = plant_step(pc, s_plant, w, t, inp.wind[n] if has_wind else no_wind,  # noqa: F821
+                                          dt)
+        out.X[n] = X
+        out.X_hat[n] = X_hat
+        out.reference[n] = ref_row
+        out.U_cmd[n] = U_cmd
+        out.U[n] = U
+        out.rotor_speeds[n] = s_now[12:16]
+        out.S[n] = S
+        out.disturbance[n] = D
+        out.saturated[n] = sat
+        out.limited[n] = lim
+        if P.shape[0] > 0:
+            for i in range(12):
+                out.P_diag[n, i] = P[i, i]
+        if d_out.size == 6:
+            out.d_hat[n] = d_hat
+        if has_noise:
+            for i in range(12):
+                s_plant[i] += inp.plant_noise[n, i]
+        X = s_plant[0:12].copy()
+        status[0] = n + 1
+        if tick is not None:
+            if (n + 1) % 500 == 0:
+                tick(n + 1)
+
+
+def bind(functions: dict[str, Callable], kernels: dict[str, Callable] | None = None,
+         tag: str = "") -> types.FunctionType:
+    """`run_flight` with its component names (ROLES) bound to `functions`.
+
+    `kernels` replaces the loop's own callees (mix, measure, ...) by name: the engine passes
+    their compiled twins. `tag` makes the copy's qualified name unique (numba keys its on-disk
+    cache by it, so each set of components gets its own cached loop).
+    """
+    g = dict(globals())
+    if kernels:
+        g.update({k: v for k, v in kernels.items() if k in g})
+    g.update(functions)
+    fn = types.FunctionType(run_flight.__code__, g, run_flight.__name__, run_flight.__defaults__,
+                            run_flight.__closure__)
+    fn.__qualname__ = f"run_flight_{tag}" if tag else run_flight.__qualname__
+    fn.__module__ = run_flight.__module__
+    fn.__doc__ = run_flight.__doc__
+    return fn
+
+
+def tag_of(parts: list[tuple[str, ...]]) -> str:
+    """A short digest naming one set of component functions."""
+    h = hashlib.sha256()
+    for part in parts:
+        for s in part:
+            h.update(s.encode())
+            h.update(b"\0")
+    return h.hexdigest()[:16]

@@ -1,0 +1,143 @@
+"""The baseline controllers: equilibrium, linearised poles against their design rule, tracking.
+
+The poles are read off the components' own step functions by finite differences (not from
+the gain formulas), and compared with the poles the fair rule asks for (fair.smc_poles).
+"""
+
+import numpy as np
+import pytest
+from conftest import central_jacobian
+
+import quadsmc
+from quadsmc.components import BuildContext, build_component
+from quadsmc.control.fair import INTEGRATOR_RATIO, smc_poles
+from quadsmc.control.lqr import CHAINS, hover_linearisation, matched_weights
+from quadsmc.control.smc import SMCSpec
+from quadsmc.engine import simulate_fast
+from quadsmc.scenario import load_scenario
+
+KINDS = ["pid", "lqr", "backstepping", "fl", "sta", "smc"]
+HOVER_REF = np.zeros((4, 5))
+
+
+def built(kind: str, p: np.ndarray, dt: float = 1e-3, **settings):
+    sc = load_scenario("paper", [f"controller={{kind='{kind}'}}"])
+    spec = type(sc.controller).model_validate({"kind": kind, **settings})
+    ctx = BuildContext(p, dt, dt, dt, np.array([0, 2, 4, 6, 8, 10]), np.zeros(12), sc)
+    return build_component("controller", spec, ctx)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_hover_is_an_equilibrium(kind, p):
+    c = built(kind, p)
+    X = np.zeros(12)
+    z = c.init(c.cfg, X)
+    U, S, att, z1, limited = c.step(c.cfg, z, 0.0, X, HOVER_REF, np.zeros(6))
+    np.testing.assert_allclose(U, [p[0] * p[2], 0.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(S, 0.0, atol=1e-12)
+    np.testing.assert_allclose(z1, z, atol=1e-12)  # and the controller's state stays put
+    assert not limited
+
+
+def _channel_matrix(c, X_index: int, U_index: int, gain: float) -> np.ndarray:
+    """d(second derivative)/d(value, rate) of one channel at hover, from the step function."""
+
+    def u_of(v):
+        X = np.zeros(12)
+        X[X_index], X[X_index + 1] = v
+        z = c.init(c.cfg, np.zeros(12))
+        return c.step(c.cfg, z, 0.0, X, HOVER_REF, np.zeros(6))[0][U_index:U_index + 1]
+
+    J = central_jacobian(u_of, np.zeros(2)) / gain
+    return np.array([[0.0, 1.0], J[0]])
+
+
+@pytest.mark.parametrize("kind", ["fl", "backstepping"])
+def test_second_order_laws_place_the_smc_poles(kind, p):
+    c = built(kind, p)
+    poles = smc_poles(SMCSpec())
+    # z channel through the thrust (u = m (a_z + g) at hover), theta channel through tau_theta
+    for X_index, U_index, gain, ch in ((4, 0, p[0], 2), (8, 2, 1.0, 4)):
+        ev = np.sort(np.linalg.eigvals(_channel_matrix(c, X_index, U_index, gain)).real)
+        np.testing.assert_allclose(ev, np.sort(-poles[ch]), rtol=1e-6)
+
+
+def test_pid_places_the_smc_poles_and_an_integrator_pole(p):
+    dt = 1e-3
+    c = built("pid", p, dt)
+    poles = smc_poles(SMCSpec())
+    for X_index, U_index, gain, ch, zi in ((4, 0, p[0], 2, 6), (8, 2, 1.0, 4, 8)):
+        def out(v, X_index=X_index, U_index=U_index, gain=gain, zi=zi):
+            X = np.zeros(12)
+            X[X_index], X[X_index + 1] = v[0], v[1]
+            z = c.init(c.cfg, np.zeros(12))
+            z[zi] = v[2]
+            U, _, _, z1, _ = c.step(c.cfg, z, 0.0, X, HOVER_REF, np.zeros(6))
+            return np.array([U[U_index] / gain, (z1[zi] - z[zi]) / dt])
+
+        J = central_jacobian(out, np.zeros(3))
+        M = np.array([[0.0, 1.0, 0.0], J[0], J[1]])  # (e, ed, I): edd = a, Idot = ev
+        ev = np.sort(np.linalg.eigvals(M).real)
+        want = np.sort([-poles[ch, 0], -poles[ch, 1], -INTEGRATOR_RATIO * poles[ch].min()])
+        np.testing.assert_allclose(ev, want, rtol=1e-5)
+
+
+def test_lqr_poles_are_the_riccati_eigenvalues_and_match_the_smc(p):
+    c = built("lqr", p)
+    A, B = hover_linearisation(p)
+    K = -central_jacobian(lambda X: c.step(c.cfg, np.zeros(1), 0.0, X, HOVER_REF, np.zeros(6))[0],
+                          np.zeros(12))
+    np.testing.assert_allclose(K, c.cfg.K, atol=1e-6)
+    closed = np.sort_complex(np.linalg.eigvals(A - B @ K))
+    R = np.diag(matched_weights(p, smc_poles(SMCSpec())))
+    Ham = np.block([[A, -B @ np.linalg.solve(R, B.T)], [-np.eye(12), -A.T]])
+    hev = np.linalg.eigvals(Ham)
+    stable = np.sort_complex(hev[hev.real < 0])
+    np.testing.assert_allclose(closed, stable, atol=1e-6)
+    poles = smc_poles(SMCSpec())
+    for states, _, channel in CHAINS:
+        idx = np.array(states)
+        slowest = -np.max(np.linalg.eigvals((A - B @ K)[np.ix_(idx, idx)]).real)
+        assert slowest == pytest.approx(poles[channel].min(), rel=1e-6)
+
+
+@pytest.mark.parametrize("kind", ["pid", "lqr", "backstepping", "fl", "sta"])
+def test_baseline_tracks_the_helix_with_the_true_state(kind):
+    sc = load_scenario("paper", [f"controller={{kind='{kind}'}}", "estimator.kind='true_state'"])
+    m = simulate_fast(sc).metrics
+    assert not m["failed"]
+    assert m["position_rmse_m"] < 0.02, m["position_rmse_m"]
+
+
+def test_super_twisting_reaches_the_surface_in_finite_time_without_chattering():
+    base = ["estimator.kind='true_state'", "disturbances=[]", "simulation.duration=6",
+            "metrics.settle_time=1"]
+    sta = simulate_fast(load_scenario("paper", [*base, "controller={kind='sta'}"]))
+    sat = simulate_fast(load_scenario("paper", base))
+    S = np.abs(sta.S)
+    t = sta.t
+    # S of every channel falls below 1e-3 and stays there: finite-time reaching, not asymptotic
+    for ch in range(6):
+        above = np.nonzero(S[:, ch] > 1e-3)[0]
+        t_reach = t[above[-1] + 1] if above.size else 0.0
+        assert t_reach < 3.0, (ch, t_reach)
+    dS = np.abs(np.diff(sta.S[t > 3.0], axis=0)) / 1e-3  # Sdot by differences
+    assert np.max(dS) < 0.1
+    assert sta.metrics["thrust_total_variation_N_per_s"] < sat.metrics["thrust_total_variation_N_per_s"]
+
+
+def test_explicit_gains_override_the_rule(p):
+    c = built("fl", p, kp=(1.0,) * 6, kd=(2.0,) * 6)
+    np.testing.assert_array_equal(c.cfg.kp, np.ones(6))
+    M = _channel_matrix(c, 4, 0, p[0])
+    np.testing.assert_allclose(np.sort(np.linalg.eigvals(M).real), [-1.0, -1.0], atol=1e-4)
+
+
+def test_unknown_controller_kind_lists_the_kinds():
+    with pytest.raises(quadsmc.ScenarioError) as e:
+        load_scenario("paper", ["controller={kind='bang'}"])
+    msg = str(e.value)
+    assert msg.startswith("controller.kind: unknown kind")
+    for kind in KINDS:
+        assert kind in msg
+    assert "\n" not in msg
