@@ -4,8 +4,10 @@ Source: the linear-quadratic regulator (Kalman 1960; e.g. Anderson and Moore, "O
 Control: Linear Quadratic Methods", 1990) on the Jacobians of eq. 14 at hover (X = 0,
 U = [m g, 0, 0, 0]: model.dfdX, model.dfdU). K = R^-1 B^T P with P from scipy's
 `solve_continuous_are`. At hover eq. 14 splits into four chains, (x, xd, theta, thetad) with
-xdd = -g theta, (y, yd, phi, phid) with ydd = g phi, (z, zd) and (psi, psid); Q = I and one
-input weight r per chain (R = diag(r_z, r_psi, r_theta, r_phi), in the input order).
+xdd = -g theta, (y, yd, phi, phid) with ydd = g phi, (z, zd) and (psi, psid). Q weights the
+chains' outputs x, y, z, psi (1 each, 0 on the other states: then no transmission zero
+bounds how fast the poles can be made) and R has one input weight per chain
+(R = diag(r_z, r_psi, r_theta, r_phi), in the input order).
 
 Law, with the reference's derivatives (references.py gives them to the fourth):
 
@@ -35,6 +37,13 @@ from quadsmc.params import P_B, P_G, P_M, P_WMAX
 
 # chains of the hover linearisation: (states in eq. 12 order, input index, SMC channel)
 CHAINS = (((0, 1, 8, 9), 2, 0), ((2, 3, 10, 11), 3, 1), ((4, 5), 0, 2), ((6, 7), 1, 3))
+OUTPUTS = (0, 2, 4, 6)  # x, y, z, psi: the weighted states
+
+
+def output_weights(n: int = 12, states: tuple[int, ...] | None = None) -> np.ndarray:
+    """Q: 1 on the chain outputs x, y, z, psi, 0 elsewhere (of the 12 states, or of a chain's)."""
+    states = tuple(range(n)) if states is None else states
+    return np.diag([1.0 if i in OUTPUTS else 0.0 for i in states])
 
 
 class LQRSpec(BaselineSpec):
@@ -67,8 +76,8 @@ def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.n
     return np.linalg.solve(R, B.T @ P)
 
 
-def _chain_slowest(A: np.ndarray, B: np.ndarray, r: float) -> float:
-    K = lqr_gain(A, B, np.eye(A.shape[0]), np.array([[r]]))
+def _chain_slowest(A: np.ndarray, B: np.ndarray, Q: np.ndarray, r: float) -> float:
+    K = lqr_gain(A, B, Q, np.array([[r]]))
     return float(-np.max(np.linalg.eigvals(A - B @ K).real))
 
 
@@ -80,13 +89,14 @@ def matched_weights(p: np.ndarray, poles: np.ndarray) -> np.ndarray:
     for states, inp, channel in CHAINS:
         idx = np.array(states)
         Ac, Bc = A[np.ix_(idx, idx)], B[np.ix_(idx, [inp])]
+        Qc = output_weights(states=states)
         target = float(min(poles[channel]))
-        lo, hi = -14.0, 8.0  # log10 r: fast poles at lo, slow at hi
-        if not _chain_slowest(Ac, Bc, 10**lo) >= target >= _chain_slowest(Ac, Bc, 10**hi):
+        lo, hi = -12.0, 8.0  # log10 r: fast poles at lo, slow at hi
+        if not _chain_slowest(Ac, Bc, Qc, 10**lo) >= target >= _chain_slowest(Ac, Bc, Qc, 10**hi):
             raise ValueError(f"lqr: no input weight gives chain {channel} a slowest pole of {target}")
-        for _ in range(80):
+        for _ in range(60):
             mid = 0.5 * (lo + hi)
-            if _chain_slowest(Ac, Bc, 10**mid) > target:
+            if _chain_slowest(Ac, Bc, Qc, 10**mid) > target:
                 lo = mid
             else:
                 hi = mid
@@ -151,7 +161,7 @@ class LQR:
         weights = np.array(spec.input_weights, dtype=float) if spec.input_weights is not None \
             else matched_weights(p, smc_poles(spec.match))
         A, B = hover_linearisation(p)
-        K = lqr_gain(A, B, np.eye(12), np.diag(weights))
+        K = lqr_gain(A, B, output_weights(), np.diag(weights))
         m = spec.match
         limits = np.array([m.max_tilt, m.az_min, m.cos_min, 4.0 * p[P_B] * p[P_WMAX] ** 2,
                            float(m.yaw_compensation)])

@@ -7,8 +7,8 @@ clamping the integrators and freezing the translational ones while a bound is ac
 eq. 14's channels, the derivative terms of the rate and velocity loops set to zero (no
 acceleration estimate; PX4's defaults make them small). Law, per channel (e = x - r):
 
-    v_sp = rd - kp e,   ev = v_sp - xd,   I += ev dt (clamped to |ki I| <= i_limit),
-    a_i = rdd + kv ev + ki I - d_hat_i
+    v_sp = rd - kp e,   ev = v_sp - xd,   a_i = rdd + kv ev + ki I - d_hat_i,
+    then I += ev dt (clamped to |ki I| <= i_limit)
 
 for x, y, z (then cascade.invert_acceleration) and the same for psi, theta, phi against the
 command-filtered attitude reference. On the nominal model each channel's error obeys
@@ -57,14 +57,16 @@ class PIDConfig(NamedTuple):
 def pid_channel(x: float, xd: float, r: float, rd: float, rdd: float, kp: float, kv: float,
                 ki: float, integral: float, dt: float, i_limit: float, freeze: bool
                 ) -> tuple[float, float]:
-    """One channel: (commanded second derivative, new integral)."""
+    """One channel: (commanded second derivative, the integral for the next step). The output
+    uses the integral so far and the integral is advanced after it, as PX4's loops do."""
     ev = rd - kp * (x - r) - xd
+    out = rdd + kv * ev + ki * integral
     if not freeze:
         integral += ev * dt
     if ki > 0.0:
         bound = i_limit / ki
         integral = max(-bound, min(bound, integral))
-    return rdd + kv * ev + ki * integral, integral
+    return out, integral
 
 
 def pid_init(cfg: PIDConfig, X_hat: np.ndarray) -> np.ndarray:
