@@ -10,11 +10,12 @@ Sigma points of (x, P), n states, lambda = alpha^2 (n + kappa) - n:
     chi_0 = x,  chi_k = x + L_k,  chi_{n+k} = x - L_k,  L L^T = (n + lambda) P (Cholesky),
     Wm_0 = lambda / (n + lambda),  Wc_0 = Wm_0 + 1 - alpha^2 + beta,  W_k = 1 / (2 (n + lambda)).
 Predict: chi_f = f(chi, U); x- = sum Wm chi_f; P- = sum Wc (chi_f - x-)(chi_f - x-)^T + Q.
-Update (the propagated points, as FilterPy does; entries present only):
-    Y = C chi_f; y_hat = sum Wm Y; S = sum Wc (Y - y_hat)(Y - y_hat)^T + R;
-    Pxy = sum Wc (chi_f - x-)(Y - y_hat)^T; K = Pxy S^-1 (Cholesky solve);
+Update (on sigma points chi- redrawn from the prior (x-, P-), so that they carry Q, as
+FilterPy does; entries present only):
+    Y = C chi-; y_hat = sum Wm Y; S = sum Wc (Y - y_hat)(Y - y_hat)^T + R;
+    Pxy = sum Wc (chi- - x-)(Y - y_hat)^T; K = Pxy S^-1 (Cholesky solve);
     x+ = x- + K (y - y_hat); P+ = P- - K S K^T (symmetrised).
-State: (x, P, chi_f) where chi_f are the points the next update uses.
+State: (x, P).
 """
 
 from __future__ import annotations
@@ -86,13 +87,13 @@ def sigma_points(x: np.ndarray, P: np.ndarray, scale: float) -> np.ndarray:
     return chi
 
 
-def ukf_init(cfg: UKFConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    return cfg.x0.copy(), cfg.P0.copy(), sigma_points(cfg.x0, cfg.P0, cfg.scale)
+def ukf_init(cfg: UKFConfig) -> tuple[np.ndarray, np.ndarray]:
+    return cfg.x0.copy(), cfg.P0.copy()
 
 
-def ukf_predict(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray, np.ndarray], U: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    x, P, _ = s
+def ukf_predict(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray], U: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    x, P = s
     chi = sigma_points(x, P, cfg.scale)
     m, n = chi.shape
     chi_f = np.empty((m, n))
@@ -105,14 +106,13 @@ def ukf_predict(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray, np.ndarray], U:
     for j in range(m):
         d = chi_f[j] - xm
         Pm += cfg.Wc[j] * np.outer(d, d)
-    return xm, symmetrize(Pm), chi_f
+    return xm, symmetrize(Pm)
 
 
-def ukf_correct(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray, np.ndarray], y: np.ndarray
-                ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray, float, bool, int]:
-    x, P, chi_f = s
+def ukf_correct(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray], y: np.ndarray
+                ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, float, bool, int]:
+    x, P = s
     my = y.size
-    m, n = chi_f.shape
     nu_full = np.full(my, math.nan)
     rows = np.empty(my, dtype=np.int64)
     k = 0
@@ -123,10 +123,12 @@ def ukf_correct(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray, np.ndarray], y:
     if k == 0:
         return s, nu_full, math.nan, False, 0
     rows = rows[:k]
+    chi = sigma_points(x, P, cfg.scale)
+    m, n = chi.shape
     Y = np.empty((m, k))
     for j in range(m):
         for r in range(k):
-            Y[j, r] = chi_f[j, cfg.idx[rows[r]]]
+            Y[j, r] = chi[j, cfg.idx[rows[r]]]
     yh = np.zeros(k)
     for j in range(m):
         yh += cfg.Wm[j] * Y[j]
@@ -138,7 +140,7 @@ def ukf_correct(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray, np.ndarray], y:
     for j in range(m):
         dy = Y[j] - yh
         S += cfg.Wc[j] * np.outer(dy, dy)
-        Pxy += cfg.Wc[j] * np.outer(chi_f[j] - x, dy)
+        Pxy += cfg.Wc[j] * np.outer(chi[j] - x, dy)
     S = symmetrize(S)
     nu = np.empty(k)
     for r in range(k):
@@ -152,12 +154,12 @@ def ukf_correct(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray, np.ndarray], y:
     K = cho_solve(L, Pxy.T.copy()).T.copy()  # S K^T = Pxy^T
     x_new = x + K @ nu
     P_new = symmetrize(P - K @ S @ K.T)
-    return (x_new, P_new, chi_f), nu_full, nis, True, k
+    return (x_new, P_new), nu_full, nis, True, k
 
 
-def ukf_output(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray, np.ndarray], X: np.ndarray
+def ukf_output(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray], X: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    x, P, _ = s
+    x, P = s
     d_hat = x[12:18].copy() if cfg.n_dist > 0 else np.zeros(0)
     return x[0:12].copy(), d_hat, P[0:12, 0:12]
 
