@@ -66,7 +66,7 @@ BAD = {
     "p0.toml": ("[estimator]\np0_std = [0.0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]\n", "estimator"),
     "sample_rate.toml": ("[simulation]\ncontrol_every = 2\n[sensors]\nsample_every = 3\n",
                          "sensors.sample_every"),
-    "estimator_kind.toml": ('[estimator]\nkind = "ukf"\n', "estimator.kind"),
+    "estimator_kind.toml": ('[estimator]\nkind = "kalman"\n', "estimator.kind"),
     "process_model.toml": ('[estimator]\nprocess_model = "euler"\n', "estimator.process_model"),
 }
 

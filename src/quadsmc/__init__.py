@@ -12,7 +12,7 @@ The public API:
 from quadsmc.params import QuadParams
 from quadsmc.results import Result, write_results
 from quadsmc.scenario import Scenario, ScenarioError, load_scenario, packaged_scenarios
-from quadsmc.sim import simulate
+from quadsmc.sim import build_controller, build_estimator, build_plant, build_reference, simulate
 
 
 def plot(result: Result, folder: str) -> list[str]:
@@ -27,6 +27,10 @@ __all__ = [
     "Result",
     "Scenario",
     "ScenarioError",
+    "build_controller",
+    "build_estimator",
+    "build_plant",
+    "build_reference",
     "load_scenario",
     "packaged_scenarios",
     "plot",

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from quadsmc.engine.single import engine_wrap
+from quadsmc.engine.single import compile_loop, engine_wrap
 from quadsmc.scenario import Scenario, apply_overrides, validate_scenario
 from quadsmc.sim import build, finish, run
 
@@ -78,8 +78,10 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
 
     data = base.to_dict()
     scenarios = [validate_scenario(apply_overrides(data, list(ov))) for ov in overrides]
-    for kinds in {(sc.controller.kind, sc.estimator.kind): sc for sc in scenarios}.values():
-        build(kinds, compiled().filter_series).check(engine_wrap)  # each set of components, up front
+    for sc in {(sc.controller.kind, sc.estimator.kind): sc for sc in scenarios}.values():
+        flight = build(sc, compiled().filter_series)
+        flight.check(engine_wrap)  # each set of components, up front
+        compile_loop(flight)  # before the threads, and outside the flights' timing
     n = len(scenarios)
     workers = workers or min(os.cpu_count() or 1, max(n, 1))
     rows: list[dict[str, Any] | None] = [None] * n

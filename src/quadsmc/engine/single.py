@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 from quadsmc.components import is_user_function, plain
@@ -14,6 +15,12 @@ from quadsmc.sim import Flight, build, finish, run
 def engine_wrap(fn):  # noqa: ANN001, ANN201
     """How the engine checks a component function: compiled if it is a user's."""
     return jit_function(fn) if is_user_function(fn) else plain(fn)
+
+
+def compile_loop(flight: Flight) -> None:
+    """Compile (or load) the loop for the flight's components: a flight of no steps."""
+    empty = replace(flight, timing=flight.timing._replace(n_steps=0))
+    run(empty, compiled_loop(flight.functions()))
 
 
 def fly_compiled(flight: Flight, scenario: Scenario) -> Result:
