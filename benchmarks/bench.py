@@ -79,14 +79,14 @@ def ekf_step() -> dict:
 
     import quadsmc
     from quadsmc.engine.jit import compiled
+    from quadsmc.estimation import QuadrotorEKF
     from quadsmc.model import rk4_step, rk4_step_jacobian
-    from quadsmc.sim import build
 
-    cp = build(quadsmc.load_scenario("paper"))
-    est = cp.estimator
+    sc = quadsmc.load_scenario("paper")
+    p = sc.vehicle.vector()
+    dt = sc.simulation.dt
+    est = QuadrotorEKF(sc.estimator, sc.sensors.indices, p, dt, np.zeros(12))
     flt = est.filter
-    p = cp.p
-    dt = cp.dt
     zero = np.zeros(6)
     U = np.array([p[0] * p[2], 0.0, 0.0, 0.0])
     rng = np.random.default_rng(0)

@@ -17,18 +17,19 @@ from quadsmc.sim import build
 
 def main() -> None:
     K = compiled()
-    cp = build(quadsmc.load_scenario("paper"))
-    p = cp.p
+    fl = build(quadsmc.load_scenario("paper"))
+    p = fl.p
     X = np.zeros(12)
     X[8], X[10] = 0.01, 0.02
     U = np.array([5.1, 0.1, 0.1, 0.1])
     D = np.zeros(6)
-    flt = cp.estimator.filter
-    P, Q, R, gates, C = flt.P0.copy(), flt.Q, flt.R, flt.gates, cp.estimator.C
+    e = fl.estimator.cfg
+    P, Q, R, gates, C = e.P0.copy(), e.Q, e.R, e.gates, e.C
     y = np.full(6, 0.001)
-    c = cp.controller
+    c = fl.controller.cfg
     z = np.zeros(4)
-    ref = K.reference(1.0, cp.pos_kind, cp.pos_prm, cp.yaw_kind, cp.yaw_prm)
+    r = fl.reference.cfg
+    ref = K.reference(1.0, r.pos_kind, r.pos_prm, r.yaw_kind, r.yaw_prm)
     w = np.full(4, 200.0)
     calls = {
         "rk4_step": (K.rk4_step, (X, U, p, D, 0.001)),
@@ -40,8 +41,8 @@ def main() -> None:
                                                 c.wn, c.zeta, c.Ad, c.Bd, p, np.zeros(6))),
         "mix": (K.mix, (U, X, p)),
         "unmix": (K.unmix, (w, X, p)),
-        "reference": (K.reference, (1.0, cp.pos_kind, cp.pos_prm, cp.yaw_kind, cp.yaw_prm)),
-        "disturbance": (K.disturbance, (1.0, cp.dist_table, p)),
+        "reference": (K.reference, (1.0, r.pos_kind, r.pos_prm, r.yaw_kind, r.yaw_prm)),
+        "disturbance": (K.disturbance, (1.0, fl.plant.cfg.table, p)),
     }
     for name, (fn, args) in calls.items():
         @numba.njit

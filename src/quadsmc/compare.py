@@ -194,14 +194,22 @@ def write_figures(folder: Path, base: Scenario, result: dict[str, Any]) -> list[
 
     paths = []
     ser = result["series"]
+    styles = ("-", "--", "-.", ":")
+    duration = base.simulation.duration
     fig, ax = plt.subplots(figsize=(10, 4.5))
+    for d in base.disturbances:  # shade when each disturbance acts
+        start = getattr(d, "start", 0.0)
+        end = min(start + getattr(d, "duration", math.inf), duration)
+        if start < duration:
+            ax.axvspan(start, end, color="0.85", zorder=0)
     for i, (c, s) in enumerate(ser.items()):
         err = np.linalg.norm(s["X"][:, 0:6:2] - s["reference"][:, 0:6:2], axis=1) * 100.0
-        ax.semilogy(s["t"], np.maximum(err, 1e-4), color=f"C{i}", lw=1.0, label=c)
+        ax.semilogy(s["t"], np.maximum(err, 1e-4), color=f"C{i}", ls=styles[i % 4], lw=1.0, label=c)
     ax.set_xlabel(r"$t$ [s]")
     ax.set_ylabel(r"$\|p - p_{ref}\|$ [cm]")
     est = result["combinations"][0][1]
-    ax.set_title(f"{base.name}: position error, seed {result['seeds'][0]}, estimator {est}")
+    ax.set_title(f"{base.name}: position error of flight 0, estimator {est} "
+                 "(grey: disturbances acting)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(ncol=min(len(ser), 7), fontsize=8)
     fig.tight_layout()
@@ -228,12 +236,15 @@ def write_figures(folder: Path, base: Scenario, result: dict[str, Any]) -> list[
     plt.close(fig)
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    t0 = 0.5 * duration
+    t1 = min(t0 + 0.25, duration)
     for i, (c, s) in enumerate(ser.items()):
-        keep = (s["t"] >= 5.0) & (s["t"] <= 5.5)
-        axes[0].plot(s["t"][keep], s["U_cmd"][keep, 0], color=f"C{i}", lw=0.9, label=c)
+        keep = (s["t"] >= t0) & (s["t"] <= t1)
+        axes[0].plot(s["t"][keep], s["U_cmd"][keep, 0], color=f"C{i}", ls=styles[i % 4], lw=0.9,
+                     label=c)
     axes[0].set_xlabel(r"$t$ [s]")
     axes[0].set_ylabel(r"commanded thrust $u$ [N]")
-    axes[0].set_title("commanded thrust, 0.5 s window")
+    axes[0].set_title(f"commanded thrust, flight 0, {t1 - t0:.2g} s mid-flight")
     axes[0].grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     tv = []

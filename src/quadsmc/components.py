@@ -53,6 +53,7 @@ import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cache
 from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
@@ -62,8 +63,6 @@ from pydantic import BaseModel, ConfigDict, Field
 
 CONTROLLER_FUNCTIONS = ("init", "step")
 ESTIMATOR_FUNCTIONS = ("init", "predict", "update", "output")
-PLANT_FUNCTIONS = ("init", "step")
-REFERENCE_FUNCTIONS = ("step",)
 
 # Built-in kinds by import path, so that naming a kind imports only its own module.
 BUILTIN_CONTROLLERS: dict[str, str] = {
@@ -122,8 +121,9 @@ class Built:
     cfg: tuple
 
     def __getattr__(self, name: str) -> Callable:
+        functions = self.__dict__.get("functions", {})  # not yet set while unpickling
         try:
-            return self.functions[name]
+            return functions[name]
         except KeyError:
             raise AttributeError(name) from None
 
@@ -223,6 +223,7 @@ def resolve(group: str, kind: str) -> Any:
     return obj
 
 
+@cache
 def spec_model(group: str, kind: str, base: type[ComponentSpec]) -> type[ComponentSpec]:
     """The pydantic model of the scenario section for `kind`: the component's Config, with the
     group's common fields (`base`) and `kind` added when it does not derive from them."""

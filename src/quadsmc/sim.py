@@ -1,14 +1,13 @@
-"""The closed loop of Fig. 2, threading every component's state explicitly.
+"""Flights from scenarios: components built, random inputs drawn, the loop run, metrics made.
 
-    reference -> position SMC -> command filter -> attitude SMC -> mixer -> plant (RK4)
-        ^                                                                      |
-        +---------------------------- estimate <-------------------------------+
+    reference -> controller -> mixer -> plant (RK4) -> sensors -> estimator -> controller
 
-The plant is integrated by RK4 at the plant step dt; the controller runs every
-`control_every` plant steps and its rotor speeds are held in between (zero-order hold).
-Within each plant step the held rotor speeds are turned into the inputs they give at the
-state at the start of that step (eq. 9 depends on the attitude and its rates).
-Row n of every recorded array is the situation at t = n dt, before that step's integration.
+`build` turns a validated scenario into a `Flight`: the four components (quadsmc.components)
+with their records, the time base and the pre-drawn inputs. `simulate` flies it on the plain
+Python path: loop.py's `run_flight` bound to the components' plain functions (the engine binds
+the same loop to their compiled twins). The plant is integrated by RK4 at the plant step dt;
+the controller runs every `control_every` plant steps and its rotor speeds are held in between
+(zero-order hold). Row n of every recorded array is the situation at t = n dt.
 """
 
 from __future__ import annotations

@@ -22,11 +22,10 @@ from pydantic import Field
 from quadsmc.components import BuildContext
 from quadsmc.control.cascade import (
     CascadeConfig,
-    attitude_reference,
-    invert_acceleration,
+    filter_at_rest,
     surfaces,
+    thrust_and_attitude_reference,
 )
-from quadsmc.control.command_filter import command_filter_init, command_filter_step
 from quadsmc.control.fair import BaselineSpec, Gains, backstepping_gains, gains_or, smc_poles
 
 
@@ -52,7 +51,7 @@ def backstepping_channel(x: float, xd: float, r: float, rd: float, rdd: float, a
 
 
 def bs_init(cfg: BacksteppingConfig, X_hat: np.ndarray) -> np.ndarray:
-    return command_filter_init(X_hat[8], X_hat[10])
+    return filter_at_rest(X_hat, 4)
 
 
 def bs_step(cfg: BacksteppingConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
@@ -61,16 +60,11 @@ def bs_step(cfg: BacksteppingConfig, z: np.ndarray, t: float, X_hat: np.ndarray,
     for i in range(3):
         a[i] = backstepping_channel(X_hat[2 * i], X_hat[2 * i + 1], ref[i, 0], ref[i, 1], ref[i, 2],
                                     cfg.a1[i], cfg.a2[i]) - d_hat[i]
-    cas = cfg.cas
-    u, theta_d, phi_d, limited = invert_acceleration(a, X_hat, cas.limits, cas.p)
-    att = attitude_reference(z, ref, theta_d, phi_d, cas.wn, cas.zeta)
-    U = np.empty(4)
-    U[0] = u
+    U, att, zn, limited = thrust_and_attitude_reference(a, z, X_hat, ref, cfg.cas)
     for j in range(3):
         U[1 + j] = backstepping_channel(X_hat[6 + 2 * j], X_hat[7 + 2 * j], att[j, 0], att[j, 1],
                                         att[j, 2], cfg.a1[3 + j], cfg.a2[3 + j]) - d_hat[3 + j]
-    return (U, surfaces(X_hat, ref, att, cfg.lam), att,
-            command_filter_step(z, theta_d, phi_d, cas.Ad, cas.Bd), limited)
+    return U, surfaces(X_hat, ref, att, cfg.lam), att, zn, limited
 
 
 class Backstepping:

@@ -22,7 +22,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from quadsmc.control.command_filter import command_filter_matrices, command_filter_output
+from quadsmc.control.command_filter import (
+    command_filter_init,
+    command_filter_matrices,
+    command_filter_output,
+    command_filter_step,
+)
 from quadsmc.params import P_B, P_G, P_M, P_WMAX
 
 LIM_MAX_TILT, LIM_AZ_MIN, LIM_COS_MIN, LIM_U_MAX, LIM_YAW_COMP = range(5)
@@ -104,3 +109,25 @@ def surfaces(X: np.ndarray, ref: np.ndarray, att: np.ndarray, lam: np.ndarray) -
         S[i] = (X[2 * i + 1] - ref[i, 1]) + lam[i] * (X[2 * i] - ref[i, 0])
         S[3 + i] = (X[7 + 2 * i] - att[i, 1]) + lam[3 + i] * (X[6 + 2 * i] - att[i, 0])
     return S
+
+
+def thrust_and_attitude_reference(a: np.ndarray, z: np.ndarray, X: np.ndarray, ref: np.ndarray,
+                                  cas: CascadeConfig
+                                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """The cascade for a commanded acceleration a: (U with the thrust set and the torques left
+    to the attitude law, the attitude reference (3, 3), the command filter's next state,
+    limited). z[0:4] is the command filter's state."""
+    u, theta_d, phi_d, limited = invert_acceleration(a, X, cas.limits, cas.p)
+    zf = z[0:4]
+    att = attitude_reference(zf, ref, theta_d, phi_d, cas.wn, cas.zeta)
+    U = np.zeros(4)
+    U[0] = u
+    return U, att, command_filter_step(zf, theta_d, phi_d, cas.Ad, cas.Bd), limited
+
+
+def filter_at_rest(X_hat: np.ndarray, size: int) -> np.ndarray:
+    """A controller state of `size` entries: the command filter at rest on the estimated pitch
+    and roll, then zeros (a baseline's own memory)."""
+    z = np.zeros(size)
+    z[0:4] = command_filter_init(X_hat[8], X_hat[10])
+    return z

@@ -24,11 +24,10 @@ from pydantic import Field
 from quadsmc.components import BuildContext
 from quadsmc.control.cascade import (
     CascadeConfig,
-    attitude_reference,
-    invert_acceleration,
+    filter_at_rest,
     surfaces,
+    thrust_and_attitude_reference,
 )
-from quadsmc.control.command_filter import command_filter_init, command_filter_step
 from quadsmc.control.fair import BaselineSpec, Gains, gains_or, pd_gains, smc_poles
 
 
@@ -48,7 +47,7 @@ class FLConfig(NamedTuple):
 
 
 def fl_init(cfg: FLConfig, X_hat: np.ndarray) -> np.ndarray:
-    return command_filter_init(X_hat[8], X_hat[10])
+    return filter_at_rest(X_hat, 4)
 
 
 def fl_step(cfg: FLConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
@@ -57,16 +56,11 @@ def fl_step(cfg: FLConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.n
     for i in range(3):
         e, ed = X_hat[2 * i] - ref[i, 0], X_hat[2 * i + 1] - ref[i, 1]
         a[i] = ref[i, 2] - cfg.kd[i] * ed - cfg.kp[i] * e - d_hat[i]
-    cas = cfg.cas
-    u, theta_d, phi_d, limited = invert_acceleration(a, X_hat, cas.limits, cas.p)
-    att = attitude_reference(z, ref, theta_d, phi_d, cas.wn, cas.zeta)
-    U = np.empty(4)
-    U[0] = u
+    U, att, zn, limited = thrust_and_attitude_reference(a, z, X_hat, ref, cfg.cas)
     for j in range(3):
         e, ed = X_hat[6 + 2 * j] - att[j, 0], X_hat[7 + 2 * j] - att[j, 1]
         U[1 + j] = att[j, 2] - cfg.kd[3 + j] * ed - cfg.kp[3 + j] * e - d_hat[3 + j]
-    return (U, surfaces(X_hat, ref, att, cfg.lam), att,
-            command_filter_step(z, theta_d, phi_d, cas.Ad, cas.Bd), limited)
+    return U, surfaces(X_hat, ref, att, cfg.lam), att, zn, limited
 
 
 class FL:

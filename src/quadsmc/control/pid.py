@@ -27,11 +27,10 @@ from pydantic import Field
 from quadsmc.components import BuildContext
 from quadsmc.control.cascade import (
     CascadeConfig,
-    attitude_reference,
-    invert_acceleration,
+    filter_at_rest,
     surfaces,
+    thrust_and_attitude_reference,
 )
-from quadsmc.control.command_filter import command_filter_init, command_filter_step
 from quadsmc.control.fair import BaselineSpec, Gains, gains_or, pid_gains, smc_poles
 
 
@@ -70,9 +69,7 @@ def pid_channel(x: float, xd: float, r: float, rd: float, rdd: float, kp: float,
 
 
 def pid_init(cfg: PIDConfig, X_hat: np.ndarray) -> np.ndarray:
-    z = np.zeros(11)
-    z[0:4] = command_filter_init(X_hat[8], X_hat[10])
-    return z
+    return filter_at_rest(X_hat, 11)
 
 
 def pid_step(cfg: PIDConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
@@ -85,17 +82,13 @@ def pid_step(cfg: PIDConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np
                                       ref[i, 2], cfg.kp[i], cfg.kv[i], cfg.ki[i], z[4 + i], cfg.dt,
                                       cfg.i_limit[i], freeze)
         a[i] -= d_hat[i]
-    cas = cfg.cas
-    u, theta_d, phi_d, limited = invert_acceleration(a, X_hat, cas.limits, cas.p)
-    att = attitude_reference(z, ref, theta_d, phi_d, cas.wn, cas.zeta)
-    U = np.empty(4)
-    U[0] = u
+    U, att, zf, limited = thrust_and_attitude_reference(a, z, X_hat, ref, cfg.cas)
+    zn[0:4] = zf
     for j in range(3):
         U[1 + j], zn[7 + j] = pid_channel(X_hat[6 + 2 * j], X_hat[7 + 2 * j], att[j, 0], att[j, 1],
                                           att[j, 2], cfg.kp[3 + j], cfg.kv[3 + j], cfg.ki[3 + j],
                                           z[7 + j], cfg.dt, cfg.i_limit[3 + j], False)
         U[1 + j] -= d_hat[3 + j]
-    zn[0:4] = command_filter_step(z, theta_d, phi_d, cas.Ad, cas.Bd)
     zn[10] = 1.0 if limited else 0.0
     return U, surfaces(X_hat, ref, att, cfg.lam), att, zn, limited
 

@@ -23,8 +23,7 @@ import numpy as np
 from pydantic import Field
 
 from quadsmc.components import BuildContext
-from quadsmc.control.cascade import CascadeConfig, attitude_reference, invert_acceleration
-from quadsmc.control.command_filter import command_filter_init, command_filter_step
+from quadsmc.control.cascade import CascadeConfig, filter_at_rest, thrust_and_attitude_reference
 from quadsmc.control.fair import BaselineSpec, Gains, gains_or, sta_gains
 
 
@@ -59,9 +58,7 @@ def sta_channel(x: float, xd: float, r: float, rd: float, rdd: float, lam: float
 
 
 def sta_init(cfg: STAConfig, X_hat: np.ndarray) -> np.ndarray:
-    z = np.zeros(10)
-    z[0:4] = command_filter_init(X_hat[8], X_hat[10])
-    return z
+    return filter_at_rest(X_hat, 10)
 
 
 def sta_step(cfg: STAConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
@@ -74,18 +71,14 @@ def sta_step(cfg: STAConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np
                                             ref[i, 2], cfg.lam[i], cfg.alpha[i], cfg.beta[i],
                                             cfg.q[i], z[4 + i], cfg.dt)
         a[i] -= d_hat[i]
-    cas = cfg.cas
-    u, theta_d, phi_d, limited = invert_acceleration(a, X_hat, cas.limits, cas.p)
-    att = attitude_reference(z, ref, theta_d, phi_d, cas.wn, cas.zeta)
-    U = np.empty(4)
-    U[0] = u
+    U, att, zf, limited = thrust_and_attitude_reference(a, z, X_hat, ref, cfg.cas)
+    zn[0:4] = zf
     for j in range(3):
         i = 3 + j
         U[1 + j], S[i], zn[4 + i] = sta_channel(X_hat[6 + 2 * j], X_hat[7 + 2 * j], att[j, 0],
                                                 att[j, 1], att[j, 2], cfg.lam[i], cfg.alpha[i],
                                                 cfg.beta[i], cfg.q[i], z[4 + i], cfg.dt)
         U[1 + j] -= d_hat[i]
-    zn[0:4] = command_filter_step(z, theta_d, phi_d, cas.Ad, cas.Bd)
     return U, S, att, zn, limited
 
 
