@@ -130,6 +130,15 @@ def test_super_twisting_reaches_the_surface_in_finite_time():
     assert np.median(dS) < 1e-2
 
 
+def test_super_twisting_chatters_less_than_the_sat_smc_with_the_ekf():
+    # the paper scenario on its nominal plant, EKF in the loop: thrust total variation below sat's
+    sta = simulate_fast(load_scenario("paper", ["controller={kind='sta'}"])).metrics
+    sat = simulate_fast(load_scenario("paper")).metrics
+    assert not sta["failed"]
+    assert sta["thrust_total_variation_N_per_s"] < sat["thrust_total_variation_N_per_s"]
+    assert sta["position_rmse_m"] < 1.2 * sat["position_rmse_m"]
+
+
 def test_explicit_gains_override_the_rule(p):
     c = built("fl", p, kp=(1.0,) * 6, kd=(2.0,) * 6)
     np.testing.assert_array_equal(c.cfg.kp, np.ones(6))

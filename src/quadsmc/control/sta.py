@@ -6,11 +6,15 @@ Lyapunov functions for the super-twisting algorithm", IEEE TAC 57(4), 2012 (the 
 condition, and the linear term of the generalised algorithm). Per channel, on the paper's
 surface S = ed + lambda e (eq. 25) and its cascade (control/cascade.py):
 
-    a_i = rdd - lambda ed - alpha |S|^(1/2) sign(S) - q S + v - d_hat_i,   vdot = -beta sign(S)
+    a_i = rdd - lambda ed - alpha |S|^(1/2) sw(S) - q S + v - d_hat_i,   vdot = -beta sw(S)
 
-The control is continuous in S (the discontinuity is integrated), so S and Sdot reach zero
-in finite time without the chattering of sign(S). v is integrated at the control period
-(explicit Euler). Default gains: the fair rule (fair.sta_gains): alpha sqrt(width) = k,
+with sw = sign, Levant's algorithm: the control is continuous in S (the discontinuity is
+integrated), so S and Sdot reach zero in finite time without the chattering of a first-order
+sign(S). Sampled at the control period (v by explicit Euler), the |S|^(1/2) sign(S) term still
+switches at the sampling rate, with an amplitude of order alpha sqrt(beta) dt; so sw is the
+switching function of the SMC it is matched to (`match.switching`): sign gives Levant's
+algorithm, sat or tanh the same boundary layer as the SMC (finite-time reaching of the layer,
+then a continuous law inside it). Default gains: the fair rule (fair.sta_gains): alpha sqrt(width) = k,
 beta = 1.1 (alpha / 1.5)^2, q and lambda the matched SMC's. State: [command filter (4), v (6)].
 """
 
@@ -25,6 +29,7 @@ from pydantic import Field
 from quadsmc.components import BuildContext
 from quadsmc.control.cascade import CascadeConfig, filter_at_rest, thrust_and_attitude_reference
 from quadsmc.control.fair import BaselineSpec, Gains, gains_or, sta_gains
+from quadsmc.control.smc import SWITCHING_CODES, switch
 
 
 class STASpec(BaselineSpec):
@@ -41,20 +46,20 @@ class STAConfig(NamedTuple):
     q: np.ndarray
     lam: np.ndarray
     dt: float
+    kind: int    # the matched SMC's switching function (SW_SIGN: Levant's algorithm)
+    width: float
     cas: CascadeConfig
 
 
-def sign(v: float) -> float:
-    return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
-
-
 def sta_channel(x: float, xd: float, r: float, rd: float, rdd: float, lam: float, alpha: float,
-                beta: float, q: float, v: float, dt: float) -> tuple[float, float, float]:
-    """One channel: (commanded second derivative, S, new v)."""
+                beta: float, q: float, v: float, dt: float, kind: int, width: float
+                ) -> tuple[float, float, float]:
+    """One channel: (commanded second derivative, S, new v); sw = switch(S, kind, width)."""
     e, ed = x - r, xd - rd
     S = ed + lam * e
-    a = rdd - lam * ed - alpha * math.sqrt(abs(S)) * sign(S) - q * S + v
-    return a, S, v - beta * sign(S) * dt
+    sw = switch(S, kind, width)
+    a = rdd - lam * ed - alpha * math.sqrt(abs(S)) * sw - q * S + v
+    return a, S, v - beta * sw * dt
 
 
 def sta_init(cfg: STAConfig, X_hat: np.ndarray) -> np.ndarray:
@@ -69,7 +74,7 @@ def sta_step(cfg: STAConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np
     for i in range(3):
         a[i], S[i], zn[4 + i] = sta_channel(X_hat[2 * i], X_hat[2 * i + 1], ref[i, 0], ref[i, 1],
                                             ref[i, 2], cfg.lam[i], cfg.alpha[i], cfg.beta[i],
-                                            cfg.q[i], z[4 + i], cfg.dt)
+                                            cfg.q[i], z[4 + i], cfg.dt, cfg.kind, cfg.width)
         a[i] -= d_hat[i]
     U, att, zf, limited = thrust_and_attitude_reference(a, z, X_hat, ref, cfg.cas)
     zn[0:4] = zf
@@ -77,7 +82,8 @@ def sta_step(cfg: STAConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np
         i = 3 + j
         U[1 + j], S[i], zn[4 + i] = sta_channel(X_hat[6 + 2 * j], X_hat[7 + 2 * j], att[j, 0],
                                                 att[j, 1], att[j, 2], cfg.lam[i], cfg.alpha[i],
-                                                cfg.beta[i], cfg.q[i], z[4 + i], cfg.dt)
+                                                cfg.beta[i], cfg.q[i], z[4 + i], cfg.dt, cfg.kind,
+                                                cfg.width)
         U[1 + j] -= d_hat[i]
     return U, S, att, zn, limited
 
@@ -92,5 +98,7 @@ class STA:
     @staticmethod
     def record(spec: STASpec, ctx: BuildContext) -> STAConfig:
         alpha, beta, q = sta_gains(spec.match)
+        m = spec.match
         return STAConfig(gains_or(spec.alpha, alpha), gains_or(spec.beta, beta), gains_or(spec.q, q),
-                         np.array(spec.match.lambda_, dtype=float), ctx.control_dt, spec.cascade(ctx))
+                         np.array(m.lambda_, dtype=float), ctx.control_dt, SWITCHING_CODES[m.switching],
+                         float(m.boundary_layer), spec.cascade(ctx))

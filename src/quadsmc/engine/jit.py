@@ -38,7 +38,7 @@ KERNELS: dict[str, tuple[str, ...]] = {
     "quadsmc.control.fl": ("fl_init", "fl_step"),
     "quadsmc.control.backstepping": ("backstepping_channel", "bs_init", "bs_step"),
     "quadsmc.control.pid": ("pid_channel", "pid_init", "pid_step"),
-    "quadsmc.control.sta": ("sign", "sta_channel", "sta_init", "sta_step"),
+    "quadsmc.control.sta": ("sta_channel", "sta_init", "sta_step"),
     "quadsmc.control.lqr": ("lqr_init", "lqr_step"),
     "quadsmc.references": ("reference", "_quintic", "_harmonic", "reference_step"),
     "quadsmc.disturbances": ("disturbance", "disturbance_wrench", "wrench_to_accel"),
@@ -53,7 +53,7 @@ KERNELS: dict[str, tuple[str, ...]] = {
                                      "ekf_correct", "ekf_output", "no_innovation", "oracle_init",
                                      "hold_predict", "oracle_update", "oracle_output", "fd_init",
                                      "fd_update", "fd_output"),
-    "quadsmc.estimation.ukf": ("sigma_points", "ukf_init", "ukf_predict", "ukf_correct", "ukf_output"),
+    "quadsmc.estimation.ukf": ("sigma_points", "ukf_predict", "ukf_correct"),
     "quadsmc.estimation.luenberger": ("lu_init", "lu_predict", "lu_correct", "lu_output"),
 }
 

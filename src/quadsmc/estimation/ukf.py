@@ -28,7 +28,7 @@ from pydantic import Field, model_validator
 
 from quadsmc.components import BuildContext
 from quadsmc.estimation.ekf import gate_thresholds, symmetrize
-from quadsmc.estimation.quadrotor import EstimatorSpec, ekf_process
+from quadsmc.estimation.quadrotor import EstimatorSpec, ekf_init, ekf_output, ekf_process
 from quadsmc.linalg import cho_solve, cholesky, solve_lower
 
 
@@ -85,10 +85,6 @@ def sigma_points(x: np.ndarray, P: np.ndarray, scale: float) -> np.ndarray:
             chi[1 + k, i] = x[i] + L[i, k]
             chi[1 + n + k, i] = x[i] - L[i, k]
     return chi
-
-
-def ukf_init(cfg: UKFConfig) -> tuple[np.ndarray, np.ndarray]:
-    return cfg.x0.copy(), cfg.P0.copy()
 
 
 def ukf_predict(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray], U: np.ndarray
@@ -157,21 +153,14 @@ def ukf_correct(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray], y: np.ndarray
     return (x_new, P_new), nu_full, nis, True, k
 
 
-def ukf_output(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray], X: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    x, P = s
-    d_hat = x[12:18].copy() if cfg.n_dist > 0 else np.zeros(0)
-    return x[0:12].copy(), d_hat, P[0:12, 0:12]
-
-
 class UKF:
     """The unscented Kalman filter (see the module docstring)."""
 
     Config = UKFSpec
-    init = staticmethod(ukf_init)
+    init = staticmethod(ekf_init)  # the same state (x, P) as the EKF's, read the same way
     predict = staticmethod(ukf_predict)
     update = staticmethod(ukf_correct)
-    output = staticmethod(ukf_output)
+    output = staticmethod(ekf_output)
 
     @staticmethod
     def record(spec: UKFSpec, ctx: BuildContext) -> UKFConfig:
