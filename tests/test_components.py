@@ -157,3 +157,10 @@ def test_montecarlo_flies_the_user_controller(tmp_path):
     assert r.returncode == 0, r.stderr
     rows = list(csv.DictReader(open(tmp_path / "mc" / "runs.csv")))
     assert len(rows) == 4 and all(row["failed"] == "False" for row in rows)
+
+
+def test_changing_kind_with_the_old_kinds_fields_says_how():
+    with pytest.raises(quadsmc.ScenarioError) as e:
+        load_scenario("paper", ["controller.kind='pid'"])  # paper.toml sets the SMC's switching
+    assert str(e.value).startswith("controller.switching: unknown field of kind 'pid'")
+    assert "--set \"controller={kind='pid'}\"" in str(e.value)

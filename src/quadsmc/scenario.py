@@ -85,6 +85,14 @@ def _component_section(group: str, value: Any, default_kind: str, base: type) ->
         model = spec_model(group, kind, base)
     except ComponentError as exc:
         raise ValueError(str(exc)) from None  # names the field itself: "<group>.kind: ..."
+    shown = sorted(f.alias or name for name, f in model.model_fields.items() if name != "kind")
+    names = {n for name, f in model.model_fields.items() for n in (name, f.alias) if n}
+    unknown = [k for k in value if k not in names]
+    if unknown:
+        hint = (f"; to change the kind, set the whole section, e.g. --set \"{group}={{kind='{kind}'}}\""
+                if kind != default_kind else "")
+        raise ValueError(f"{group}.{unknown[0]}: unknown field of kind {kind!r} (its fields: "
+                         f"{', '.join(shown)}{hint})")
     return model.model_validate({**value, "kind": kind})
 
 
