@@ -62,7 +62,7 @@ def parse_kinds(text: str, group: str) -> list[str]:
         raise ScenarioError(f"--{group}s: a kind is listed twice")
     known = available(group)
     for k in kinds:
-        if k not in known and ":" not in k:
+        if k not in known and ":" not in k and not k.endswith(".py"):
             raise ScenarioError(f"--{group}s: unknown kind {k!r} (kinds: {', '.join(known)}; "
                                 "or 'package.module:Name')")
     return kinds

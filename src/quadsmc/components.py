@@ -204,13 +204,14 @@ def resolve(group: str, kind: str) -> Any:
     ep_group, builtins, roles = GROUPS[group]
     if kind in builtins:
         obj = _import_path(builtins[kind], group)
-    elif ":" in kind:
+    elif ":" in kind or kind.endswith(".py"):
         obj = _import_path(kind, group)
     else:
         eps = [ep for ep in entry_points(group=ep_group) if ep.name == kind]
         if not eps:
             raise ComponentError(f"{group}.kind: unknown kind {kind!r} (kinds: "
-                                 f"{', '.join(available(group))}; or 'package.module:Name')")
+                                 f"{', '.join(available(group))}; or 'package.module:Name', "
+                                 "'path/to/file.py:Name')")
         try:
             obj = eps[0].load()
         except Exception as exc:  # noqa: BLE001
