@@ -127,3 +127,12 @@ def test_a_flight_that_raises_fails_the_same_way_on_both_paths():
         assert m["failed"] and m["failure_reason"].startswith("LinAlgError")
         assert m["failure_time_s"] == 0.0
     assert fast["failure_reason"] == slow["failure_reason"]
+
+
+@pytest.mark.parametrize("controller,estimator", [
+    ("pid", "true_state"), ("lqr", "true_state"), ("backstepping", "true_state"), ("fl", "true_state"),
+    ("sta", "true_state"), ("smc", "ukf"), ("smc", "luenberger")])
+def test_fast_engine_matches_python_path_for_the_baselines(controller, estimator):
+    sc = load_scenario("paper", ["simulation.duration=1.5", "metrics.settle_time=0.5",
+                                 f"controller={{kind='{controller}'}}", f"estimator.kind='{estimator}'"])
+    assert_same(simulate_fast(sc), quadsmc.simulate(sc))
