@@ -186,6 +186,14 @@ def write_flights_csv(path: Path, rows: list[dict[str, Any]]) -> None:
             w.writerow(["" if r.get(k) is None else r.get(k) for k in keys])
 
 
+def _mark_empty(ax: Any, data: list[np.ndarray]) -> None:
+    """Say why a box plot's column is empty: none of its flights succeeded."""
+    for i, a in enumerate(data):
+        if not np.isfinite(a).any():
+            ax.text(i + 1, 0.5, "no flight\nsucceeded", transform=ax.get_xaxis_transform(),
+                    ha="center", va="center", fontsize=7, color="C3", rotation=90)
+
+
 def write_figures(folder: Path, base: Scenario, result: dict[str, Any]) -> list[Path]:
     import matplotlib
 
@@ -227,6 +235,7 @@ def write_figures(folder: Path, base: Scenario, result: dict[str, Any]) -> list[
     ax.boxplot(data, whis=(5, 95), showfliers=True, flierprops={"markersize": 2})
     ax.set_xticks(range(1, len(labels) + 1), labels, rotation=45, ha="right", fontsize=8)
     ax.set_yscale("log")
+    _mark_empty(ax, data)
     ax.set_ylabel("position RMSE [cm] (whiskers: p5, p95)")
     ax.set_title(f"{base.name}: {result['runs']} flights per combination")
     ax.grid(alpha=0.3, axis="y", which="both")
@@ -253,6 +262,7 @@ def write_figures(folder: Path, base: Scenario, result: dict[str, Any]) -> list[
                       if r["controller"] == c and r["estimator"] == e and not r["failed"]])
         tv.append(a if a.size else np.array([np.nan]))
     axes[1].boxplot(tv, whis=(5, 95), showfliers=False)
+    _mark_empty(axes[1], tv)
     axes[1].set_xticks(range(1, len(labels) + 1), labels, rotation=45, ha="right", fontsize=8)
     axes[1].set_yscale("log")
     axes[1].set_ylabel(r"thrust total variation [N/s]")
