@@ -78,7 +78,7 @@ def combinations(base: Scenario, controllers: list[str], estimators: list[str]) 
     for c in controllers:
         if c == "smc":
             ctrl = smc_data
-        elif c in available("controller") and c != "smc":
+        elif c in available("controller"):
             ctrl = {"kind": c, "match": smc_data}
         else:
             ctrl = {"kind": c}
@@ -287,6 +287,3 @@ def write_outputs(folder: Path, base: Scenario, result: dict[str, Any]) -> None:
     (folder / "figures").mkdir()
     write_figures(folder / "figures", base, result)
 
-
-def success_rate(summary: dict[str, Any]) -> float:
-    return (summary["runs"] - summary["failures"]) / summary["runs"] if summary["runs"] else math.nan

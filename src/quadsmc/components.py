@@ -318,6 +318,7 @@ def check_estimator(e: Built, X: np.ndarray, U: np.ndarray, m: int,
     _mat(who, "output's P", res[2], ((12, 12), (0, 0)))
 
 
+@cache  # read once per function: a batch asks for every flight
 def source_digest_parts(fn: Callable) -> tuple[str, ...]:
     """What identifies a component function's code: its module, name and, for code outside
     quadsmc (whose kernels are digested as a whole), its module's source file."""

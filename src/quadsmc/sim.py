@@ -62,10 +62,6 @@ class Flight:
     def n_steps(self) -> int:
         return self.timing.n_steps
 
-    @property
-    def dt(self) -> float:
-        return self.timing.dt
-
     def functions(self) -> dict[str, Callable]:
         """The component functions by the loop's role names (loop.py ROLES)."""
         c, e, pl, r = self.controller, self.estimator, self.plant, self.reference
