@@ -16,7 +16,7 @@ from quadsmc.control.smc import SMCSpec
 from quadsmc.engine import simulate_fast
 from quadsmc.scenario import load_scenario
 
-KINDS = ["pid", "lqr", "backstepping", "fl", "sta", "smc"]
+KINDS = ["pid", "lqr", "backstepping", "fl", "sta", "se3", "smc"]
 HOVER_REF = np.zeros((4, 5))
 
 
@@ -52,7 +52,7 @@ def _channel_matrix(c, X_index: int, U_index: int, gain: float) -> np.ndarray:
     return np.array([[0.0, 1.0], J[0]])
 
 
-@pytest.mark.parametrize("kind", ["fl", "backstepping"])
+@pytest.mark.parametrize("kind", ["fl", "backstepping", "se3"])
 def test_second_order_laws_place_the_smc_poles(kind, p):
     c = built(kind, p)
     poles = smc_poles(SMCSpec())
@@ -104,7 +104,7 @@ def test_lqr_poles_are_the_riccati_eigenvalues_and_match_the_smc(p):
         assert slowest == pytest.approx(poles[channel].min(), rel=1e-6)
 
 
-@pytest.mark.parametrize("kind", ["pid", "lqr", "backstepping", "fl", "sta"])
+@pytest.mark.parametrize("kind", ["pid", "lqr", "backstepping", "fl", "sta", "se3"])
 def test_baseline_tracks_the_helix_with_the_true_state(kind):
     sc = load_scenario("paper", [f"controller={{kind='{kind}'}}", "estimator.kind='true_state'"])
     m = simulate_fast(sc).metrics
@@ -154,3 +154,49 @@ def test_unknown_controller_kind_lists_the_kinds():
     for kind in KINDS:
         assert kind in msg
     assert "\n" not in msg
+
+
+def test_se3_attitude_error_is_lees_on_large_rotations():
+    # e_R = vee(Rd^T R - R^T Rd) / 2 against scipy's rotations: |e_R| = sin(angle) along the axis
+    from scipy.spatial.transform import Rotation
+
+    from quadsmc.control.se3 import attitude_error, desired_rotation
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        Rd = Rotation.random(random_state=rng)
+        rel = Rotation.from_rotvec(rng.uniform(-1.2, 1.2, 3))
+        eR = attitude_error(Rd.as_matrix(), (Rd * rel).as_matrix())
+        v = rel.as_rotvec()
+        np.testing.assert_allclose(eR, np.sin(np.linalg.norm(v)) * v / np.linalg.norm(v), atol=1e-12)
+    # R_d's third column is the thrust direction, its first the heading's projection
+    F = np.array([0.3, -0.4, 5.0])
+    Rd = desired_rotation(F, 0.7)
+    np.testing.assert_allclose(Rd @ Rd.T, np.eye(3), atol=1e-14)
+    np.testing.assert_allclose(Rd[:, 2], F / np.linalg.norm(F), atol=1e-14)
+    b1c = np.array([np.cos(0.7), np.sin(0.7), 0.0])
+    proj = b1c - (b1c @ Rd[:, 2]) * Rd[:, 2]
+    np.testing.assert_allclose(Rd[:, 0], proj / np.linalg.norm(proj), atol=1e-14)
+    assert np.linalg.det(Rd) == pytest.approx(1.0, abs=1e-14)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 1.0, 2.5])
+def test_se3_gets_the_commanded_horizontal_acceleration_on_either_thrust_model(yaw, p):
+    # at a yaw psi, the tilt the law commands must push the plant the way the position loop
+    # asks: on the yaw-blind paper plant as on the rigid body (model.thrust_axis)
+    from quadsmc.model import thrust_axis
+
+    for rotated in (False, True):
+        c = built("se3", p, match={"yaw_compensation": rotated})
+        X = np.zeros(12)
+        X[0] = -0.01  # 1 cm behind in x: the law asks for +x acceleration
+        ref = np.zeros((4, 5))
+        ref[3, 0] = yaw
+        X[6] = yaw
+        U, _, att, _, _ = c.step(c.cfg, c.init(c.cfg, X), 0.0, X, ref, np.zeros(6))
+        Xd = X.copy()
+        Xd[6], Xd[8], Xd[10] = att[0, 0], att[1, 0], att[2, 0]
+        # at the attitude it asks for, the thrust it asks for gives the acceleration wanted
+        U = c.step(c.cfg, c.init(c.cfg, Xd), 0.0, Xd, ref, np.zeros(6))[0]
+        a = np.array(thrust_axis(Xd, rotated)) * U[0] / p[0] - [0.0, 0.0, p[2]]
+        np.testing.assert_allclose(a, [c.cfg.kx[0] * 0.01, 0.0, 0.0], atol=1e-9)

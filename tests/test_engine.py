@@ -131,7 +131,7 @@ def test_a_flight_that_raises_fails_the_same_way_on_both_paths():
 
 @pytest.mark.parametrize("controller,estimator", [
     ("pid", "true_state"), ("lqr", "true_state"), ("backstepping", "true_state"), ("fl", "true_state"),
-    ("sta", "true_state"), ("smc", "ukf"), ("smc", "luenberger")])
+    ("sta", "true_state"), ("se3", "true_state"), ("smc", "ukf"), ("smc", "luenberger")])
 def test_fast_engine_matches_python_path_for_the_baselines(controller, estimator):
     sc = load_scenario("paper", ["simulation.duration=1.5", "metrics.settle_time=0.5",
                                  f"controller={{kind='{controller}'}}", f"estimator.kind='{estimator}'"])

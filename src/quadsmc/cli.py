@@ -230,8 +230,8 @@ def compare(
         "every baseline is matched to.")] = "paper",
     controllers: Annotated[str, typer.Option(
         "--controllers", "-c", metavar="K,K,...",
-        help="Controller kinds (built-in: smc, pid, lqr, backstepping, fl, sta; or 'pkg.mod:Name').",
-    )] = "smc,pid,lqr,backstepping,fl,sta",
+        help="Controller kinds (built-in: smc, pid, lqr, se3, backstepping, fl, sta; or 'pkg.mod:Name').",
+    )] = "smc,pid,lqr,se3,backstepping,fl,sta",
     estimators: Annotated[str, typer.Option(
         "--estimators", "-e", metavar="K,K,...",
         help="Estimator kinds (built-in: ekf, ukf, luenberger, true_state, finite_difference).",

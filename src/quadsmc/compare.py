@@ -32,7 +32,7 @@ from quadsmc.control.smc import SMCSpec
 from quadsmc.montecarlo import Variation, plan, summarize
 from quadsmc.scenario import Scenario, ScenarioError, apply_overrides, validate_scenario
 
-DEFAULT_CONTROLLERS = ("smc", "pid", "lqr", "backstepping", "fl", "sta")
+DEFAULT_CONTROLLERS = ("smc", "pid", "lqr", "se3", "backstepping", "fl", "sta")
 DEFAULT_ESTIMATORS = ("ekf", "ukf", "true_state")
 TABLE_METRICS = (("position_rmse_m", "RMSE p50 / p95 [cm]", 100.0),
                  ("yaw_rmse_rad", "yaw RMSE p50 [mrad]", 1000.0),

@@ -72,6 +72,7 @@ BUILTIN_CONTROLLERS: dict[str, str] = {
     "backstepping": "quadsmc.control.backstepping:Backstepping",
     "fl": "quadsmc.control.fl:FL",
     "sta": "quadsmc.control.sta:STA",
+    "se3": "quadsmc.control.se3:SE3",
 }
 BUILTIN_ESTIMATORS: dict[str, str] = {
     "ekf": "quadsmc.estimation.quadrotor:EKF",

@@ -40,6 +40,7 @@ KERNELS: dict[str, tuple[str, ...]] = {
     "quadsmc.control.pid": ("pid_channel", "pid_init", "pid_step"),
     "quadsmc.control.sta": ("sta_channel", "sta_init", "sta_step"),
     "quadsmc.control.lqr": ("lqr_init", "lqr_step"),
+    "quadsmc.control.se3": ("se3_init", "desired_rotation", "attitude_error", "se3_step"),
     "quadsmc.references": ("reference", "_quintic", "_harmonic", "reference_step"),
     "quadsmc.disturbances": ("disturbance", "disturbance_wrench", "wrench_to_accel"),
     "quadsmc.plant": ("plant_init", "external_input", "paper_plant_step", "rigid_plant_step"),
