@@ -30,8 +30,8 @@ Lee's as printed.
 Bounds (the matched SMC's, as for every baseline): F_d,z >= m az_min; the tilt of F_d at most
 max_tilt; 0 <= f <= u_max. Default gains, the fair rule (fair.py): per position axis
 k_x = lambda c, k_v = lambda + c of the x, y, z channels; per body axis (x, y, z) k_R and k_W
-from the phi, theta, psi channels (fields kx, kv, kr, kw), so the linearised poles at hover are the SMC's. State: none
-(one unused entry).
+from the phi, theta, psi channels (fields kx, kv, kr, kw), so the linearised poles at hover
+are the SMC's. State: none (one unused entry).
 """
 
 from __future__ import annotations
