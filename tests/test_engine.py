@@ -95,6 +95,11 @@ def test_montecarlo_cli_writes_and_reproduces(tmp_path):
     vals = [float(r["position_rmse_m"]) for r in rows]
     assert pr["mean"] == pytest.approx(np.mean(vals)) and pr["p50"] == pytest.approx(np.median(vals))
     assert (tmp_path / "a" / "figures" / "histograms.png").is_file()
+    # the compute cost per step is reported, and is a flight's loop time (a 2-s flight of
+    # 2000 steps at 1 to 1000 us/step), not the wall time of the whole command
+    us = summary["compute_us_per_step_median"]
+    assert 1.0 < us < 1000.0
+    assert f"{us:.2f} us/step" in r1.stdout
 
 
 @pytest.mark.parametrize("vary,msg", [

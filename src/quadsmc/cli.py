@@ -164,13 +164,15 @@ def montecarlo(
     target = out_dir if out_dir is not None else Path("results") / f"{base.name}-montecarlo"
     try:
         write_folder_atomically(target, lambda d: mc.write_outputs(d, base, seeds, values, variations,
-                                                                   batch.rows))
+                                                                   batch.rows, batch.seconds))
     except OSError as exc:
         fail(f"--out {target}: cannot write results: {exc.strerror or exc}", code=1)
     summary = mc.summarize(batch.rows)
     steps = runs * base.n_steps
     out.print(f"{runs} flights, {summary['failures']} failed, {elapsed:.2f} s "
-              f"({steps / elapsed:,.0f} vehicle-steps/s)", markup=False, highlight=False)
+              f"({steps / elapsed:,.0f} vehicle-steps/s); a flight's loop "
+              f"{mc.compute_us_per_step(batch.seconds, base.n_steps):.2f} us/step (median)",
+              markup=False, highlight=False)
     for key in ("position_rmse_m", "velocity_estimate_rmse_mps", "max_tilt_rad"):
         s = summary["metrics"].get(key)
         if s:

@@ -29,7 +29,7 @@ import numpy as np
 
 from quadsmc.components import available
 from quadsmc.control.smc import SMCSpec
-from quadsmc.montecarlo import Variation, plan, summarize
+from quadsmc.montecarlo import Variation, compute_us_per_step, plan, summarize
 from quadsmc.scenario import Scenario, ScenarioError, apply_overrides, validate_scenario
 
 DEFAULT_CONTROLLERS = ("smc", "pid", "lqr", "se3", "backstepping", "fl", "sta")
@@ -133,7 +133,7 @@ def run_compare(base: Scenario, controllers: list[str], estimators: list[str], r
                          "seed": seeds[i], **{v.field: float(values[i, j]) for j, v in enumerate(variations)},
                          **r, "compute_us_per_step": batch.seconds[i] / cb.scenario.n_steps * 1e6})
         s = summarize(batch.rows)
-        s["compute_us_per_step_median"] = float(np.median(batch.seconds)) / cb.scenario.n_steps * 1e6
+        s["compute_us_per_step_median"] = compute_us_per_step(batch.seconds, cb.scenario.n_steps)
         summaries[cb.label] = s
         if cb.estimator == estimators[0]:  # one seed of every controller, for the figures
             first = validate_scenario(apply_overrides(cb.scenario.to_dict(), overrides[0]))

@@ -187,13 +187,22 @@ def write_histograms(path: Path, rows: list[dict[str, Any]]) -> None:
     plt.close(fig)
 
 
+def compute_us_per_step(seconds: list[float], n_steps: int) -> float:
+    """The median over flights of a flight's loop time per step [us] (the compute cost of a
+    step, compilation and I/O excluded)."""
+    return float(np.median(seconds)) / n_steps * 1e6 if seconds else float("nan")
+
+
 def write_outputs(folder: Path, base: Scenario, seeds: list[int], values: np.ndarray,
-                  variations: list[Variation], rows: list[dict[str, Any]]) -> None:
+                  variations: list[Variation], rows: list[dict[str, Any]],
+                  seconds: list[float] | None = None) -> None:
     """runs.csv, summary.json, scenario.toml (the base) and figures/histograms.png in folder."""
     from quadsmc.results import json_safe
 
     write_runs_csv(folder / "runs.csv", seeds, values, variations, rows)
     summary = summarize(rows)
+    if seconds:
+        summary["compute_us_per_step_median"] = compute_us_per_step(seconds, base.n_steps)
     summary["variations"] = [{"field": v.field, "distribution": v.kind, "args": list(v.args)}
                              for v in variations]
     summary["base_seed"] = base.simulation.seed
