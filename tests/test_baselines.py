@@ -28,6 +28,7 @@ def built(kind: str, p: np.ndarray, dt: float = 1e-3, **settings):
 
 
 @pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.slow
 def test_hover_is_an_equilibrium(kind, p):
     c = built(kind, p)
     X = np.zeros(12)
@@ -82,6 +83,7 @@ def test_pid_places_the_smc_poles_and_an_integrator_pole(p):
         np.testing.assert_allclose(ev, want, rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_lqr_poles_are_the_riccati_eigenvalues_and_match_the_smc(p):
     c = built("lqr", p)
     A, B = hover_linearisation(p)
@@ -105,6 +107,7 @@ def test_lqr_poles_are_the_riccati_eigenvalues_and_match_the_smc(p):
 
 
 @pytest.mark.parametrize("kind", ["pid", "lqr", "backstepping", "fl", "sta", "se3"])
+@pytest.mark.slow
 def test_baseline_tracks_the_helix_with_the_true_state(kind):
     sc = load_scenario("paper", [f"controller={{kind='{kind}'}}", "estimator.kind='true_state'"])
     m = simulate_fast(sc).metrics
@@ -112,6 +115,7 @@ def test_baseline_tracks_the_helix_with_the_true_state(kind):
     assert m["position_rmse_m"] < 0.02, m["position_rmse_m"]
 
 
+@pytest.mark.slow
 def test_super_twisting_reaches_the_surface_in_finite_time():
     # nominal model, true state, no disturbance: on the directly actuated channels (z, psi,
     # theta, phi) S reaches a band of the discretisation's size (dt = 1 ms) and stays there
@@ -130,6 +134,7 @@ def test_super_twisting_reaches_the_surface_in_finite_time():
     assert np.median(dS) < 1e-2
 
 
+@pytest.mark.slow
 def test_super_twisting_chatters_less_than_the_sat_smc_with_the_ekf():
     # the paper scenario on its nominal plant, EKF in the loop: thrust total variation below sat's
     sta = simulate_fast(load_scenario("paper", ["controller={kind='sta'}"])).metrics

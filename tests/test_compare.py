@@ -5,9 +5,13 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from quadsmc.compare import combinations
 from quadsmc.control.smc import SMCSpec
 from quadsmc.scenario import load_scenario
+
+pytestmark = pytest.mark.slow  # compiles component sets and flies on the engine
 
 
 def cli(*args, cwd):

@@ -24,6 +24,7 @@ PD = f"{ROOT / 'examples' / 'pd_controller.py'}:PD"
 SHORT = ["simulation.duration=3.0", "metrics.settle_time=1.0"]
 
 
+@pytest.mark.slow
 def test_user_controller_flies_the_same_on_both_paths_and_in_a_batch():
     sc = load_scenario("paper", [*SHORT, f"controller={{kind='{PD}', kp=[3,3,3,90,90,90]}}"])
     assert sc.controller.kp[0] == 3.0  # its own typed section
@@ -41,6 +42,7 @@ def _write(tmp_path: Path, name: str, body: str) -> str:
     return str(tmp_path / name)
 
 
+@pytest.mark.slow
 def test_user_estimator_from_a_file_runs_on_the_engine(tmp_path):
     path = _write(tmp_path, "dead_reckoning.py", """
         import math
@@ -86,6 +88,7 @@ def cli(*args, cwd):
                           text=True, timeout=600)
 
 
+@pytest.mark.slow
 def test_a_component_that_does_not_compile_or_import_gives_one_line(tmp_path):
     path = _write(tmp_path, "dicty.py", """
         import numpy as np
@@ -112,6 +115,7 @@ def test_a_component_that_does_not_compile_or_import_gives_one_line(tmp_path):
         assert "Traceback" not in r.stderr and not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_entry_points_name_installed_components(monkeypatch):
     class EP:
         name, group = "mypd", "quadsmc.controllers"
@@ -150,6 +154,7 @@ def test_builders_fly_quadsmc_controller_in_a_loop_of_ones_own():
     np.testing.assert_allclose(np.array(xs), quadsmc.simulate(sc).X, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_montecarlo_flies_the_user_controller(tmp_path):
     r = cli("montecarlo", "paper", "--runs", "4", "--set", f"controller={{kind='{PD}'}}",
             "--set", "simulation.duration=2.0", "--set", "metrics.settle_time=1.0", "--out", "mc",

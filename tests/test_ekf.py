@@ -199,6 +199,7 @@ def _hover_problem(steps: int):
     return p, spec, U, ys
 
 
+@pytest.mark.slow
 def test_covariance_stays_symmetric_positive_definite_on_the_python_filter():
     # The public class, 1e4 steps at 1 kHz; the 1e5-step run below uses the compiled kernels.
     p, spec, U, ys = _hover_problem(10_000)
@@ -215,6 +216,7 @@ def test_covariance_stays_symmetric_positive_definite_on_the_python_filter():
     assert min_eig > 0.0
 
 
+@pytest.mark.slow
 def test_covariance_stays_symmetric_positive_definite_for_1e5_compiled_steps():
     # The engine's kernels (the same source, compiled), called one step at a time so that every
     # posterior P is checked: exactly symmetric, and positive-definite every 1000 steps.
@@ -248,6 +250,7 @@ NEES_OVERRIDES = ["disturbances=[]", "metrics.settle_time=0.0",
                   "estimator.sample_initial_error=true"]
 
 
+@pytest.mark.slow
 def test_nees_is_consistent_over_50_monte_carlo_runs():
     # The default scenario (20 s at 1 kHz), its disturbances replaced by process noise that
     # matches the filter's Q, flown 50 times on the compiled engine (equal to the Python path).
@@ -269,6 +272,7 @@ def test_nees_is_consistent_over_50_monte_carlo_runs():
     assert bad.rows[0]["nees_mean"] > 2 * hi
 
 
+@pytest.mark.slow
 def test_default_scenario_with_ekf_meets_the_targets():
     r = quadsmc.simulate(load_scenario("paper"))
     m = r.metrics

@@ -14,6 +14,8 @@ from quadsmc.engine import flight_seeds, simulate_batch, simulate_fast
 from quadsmc.loop import bind
 from quadsmc.scenario import load_scenario
 
+pytestmark = pytest.mark.slow  # compiles component sets and flies on the engine
+
 
 def assert_same(a, b, tol=1e-9):
     assert a.arrays.keys() == b.arrays.keys()

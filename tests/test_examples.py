@@ -15,6 +15,7 @@ def load(name: str):
     return mod
 
 
+@pytest.mark.slow
 def test_tune_gains_flies_every_point_with_its_gains(capsys):
     rows = load("tune_gains").main(["paper", "--runs", "2", "--duration", "1.5",
                                     "--a", "controller.lambda.0,controller.lambda.2=1,3",

@@ -67,6 +67,7 @@ def test_luenberger_gains_place_both_error_eigenvalues():
 
 
 @pytest.mark.parametrize("kind", ["ukf", "luenberger"])
+@pytest.mark.slow
 def test_observer_flies_the_paper_scenario(kind):
     sc = load_scenario("paper", [f"estimator.kind='{kind}'"])
     m = simulate_fast(sc).metrics

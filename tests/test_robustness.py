@@ -13,6 +13,7 @@ def headline():
     return simulate_fast(load_scenario("robust_rigid"))
 
 
+@pytest.mark.slow
 def test_headline_flight_completes_within_5_cm(headline):
     sc = headline.scenario
     assert sc.plant.kind == "rigid_body" and sc.plant.mass_scale == 1.2
@@ -26,6 +27,7 @@ def test_headline_flight_completes_within_5_cm(headline):
 
 
 @pytest.mark.parametrize("plant", ["paper", "rigid_body"])
+@pytest.mark.slow
 def test_estimated_disturbance_matches_the_mass_error_in_closed_form(plant):
     # Hover with a 20% heavier plant. The EKF (nominal m) sees z'' = u c / m - g + d, the plant
     # gives u c / (1.2 m) - g, and the controller asks for u = m (g - d) / c: so d = -g / 5.
@@ -37,6 +39,7 @@ def test_estimated_disturbance_matches_the_mass_error_in_closed_form(plant):
     assert abs(np.mean(r.X[5000:, 4] - 1.0)) < 0.002  # and the height error is cancelled
 
 
+@pytest.mark.slow
 def test_without_gating_the_outliers_win(headline):
     r = simulate_fast(load_scenario("robust_rigid", ["estimator.gate_probability=1.0"]))
     m, h = r.metrics, headline.metrics
@@ -45,11 +48,13 @@ def test_without_gating_the_outliers_win(headline):
                            and m["rotor_saturation_fraction"] > 10 * h["rotor_saturation_fraction"])
 
 
+@pytest.mark.slow
 def test_disturbance_estimation_buys_accuracy_under_mass_error_and_wind(headline):
     r = simulate_fast(load_scenario("robust_rigid", ["estimator.estimate_disturbances=false"]))
     assert r.metrics["position_rmse_m"] > 3 * headline.metrics["position_rmse_m"]
 
 
+@pytest.mark.slow
 def test_yaw_compensation_on_the_rigid_body():
     base = ["plant.kind='rigid_body'", "estimator.kind='true_state'", "disturbances=[]",
             "reference.yaw={kind='ramp', rate=0.3}"]
@@ -59,6 +64,7 @@ def test_yaw_compensation_on_the_rigid_body():
     assert off["failed"] or off["position_rmse_m"] > 10 * on["position_rmse_m"]
 
 
+@pytest.mark.slow
 def test_dropouts_bias_and_lower_rates_do_not_break_the_loop():
     r = simulate_fast(load_scenario("paper", ["sensors.faults.dropout_fraction=0.3",
                                               "sensors.faults.position_every=10",
@@ -86,6 +92,7 @@ def test_model_error_fields_are_validated():
         load_scenario("paper", ["sensors.faults.outlier_fraction=1.5"])
 
 
+@pytest.mark.slow
 def test_the_rotated_thrust_ekf_flies_the_rigid_body_where_the_papers_crashes():
     # Rigid body, yaw ramp, instantaneous motors, no disturbance estimation: the paper's process
     # model (eq. 14) keeps the thrust's horizontal part fixed while the body turns, its velocity

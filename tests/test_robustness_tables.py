@@ -11,6 +11,8 @@ import pytest
 from quadsmc import robustness as rb
 from quadsmc.engine import flight_seeds, simulate_fast
 
+pytestmark = pytest.mark.slow  # compiles component sets and flies on the engine
+
 
 @pytest.fixture(scope="module")
 def flown(tmp_path_factory):

@@ -72,6 +72,7 @@ BAD = {
 
 
 @pytest.mark.parametrize("name", sorted(BAD))
+@pytest.mark.slow
 def test_malformed_scenarios_give_one_line_and_exit_2(tmp_path, name):
     text, field = BAD[name]
     (tmp_path / name).write_text(text)
@@ -99,6 +100,7 @@ def test_bad_command_lines(tmp_path, args, field):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_run_writes_results_and_scenario_reproduces(tmp_path):
     r = cli("run", "paper", "--set", "simulation.duration=3.0", "--out", "a", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
@@ -132,6 +134,7 @@ def test_run_writes_results_and_scenario_reproduces(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b", "c"]  # no temporary leftovers
 
 
+@pytest.mark.slow
 def test_help_explains_options(tmp_path):
     r = cli("run", "--help", cwd=tmp_path)
     assert r.returncode == 0

@@ -12,6 +12,7 @@ def paper_result():
     return quadsmc.simulate(load_scenario("paper"))
 
 
+@pytest.mark.slow
 def test_default_scenario_tracks_within_a_centimetre(paper_result):
     m = paper_result.metrics
     assert m["finite"] and np.all(np.isfinite(paper_result.X))
@@ -23,6 +24,7 @@ def test_default_scenario_tracks_within_a_centimetre(paper_result):
     assert calm.metrics["position_rmse_m"] < 0.5 * m["position_rmse_m"]
 
 
+@pytest.mark.slow
 def test_recorded_surfaces_match_eq25(paper_result):
     r = paper_result
     lam = np.array(r.scenario.controller.lambda_)
@@ -32,6 +34,7 @@ def test_recorded_surfaces_match_eq25(paper_result):
 
 
 @pytest.mark.parametrize("estimator,ratio", [("true_state", 1000.0), ("ekf", 2.0)])
+@pytest.mark.slow
 def test_sign_chatters_sat_does_not(estimator, ratio):
     # On the true state the switching alone decides; with the EKF, sensor noise adds to both.
     short = ["simulation.duration=5.0", f"estimator.kind='{estimator}'"]
@@ -42,6 +45,7 @@ def test_sign_chatters_sat_does_not(estimator, ratio):
     assert tv_sign > ratio * tv_sat
 
 
+@pytest.mark.slow
 def test_hover_steady_state_error_matches_boundary_layer_theory():
     # Constant force F on x, sat switching: inside the layer Sdot = -(q + k / w) S - ... so the
     # closed-loop steady state is S = (F / m) / (q + k / w) and e = S / lambda.
@@ -64,6 +68,7 @@ def test_hover_without_disturbance_stays_put():
     np.testing.assert_allclose(r.X, np.tile(r.X[0], (r.X.shape[0], 1)), atol=1e-12)
 
 
+@pytest.mark.slow
 def test_same_seed_same_numbers_and_slower_controller():
     a = quadsmc.simulate(load_scenario("paper", ["simulation.duration=3.0"]))
     b = quadsmc.simulate(load_scenario("paper", ["simulation.duration=3.0"]))
@@ -78,6 +83,7 @@ def test_same_seed_same_numbers_and_slower_controller():
 
 
 @pytest.mark.parametrize("name", sorted(quadsmc.packaged_scenarios()))
+@pytest.mark.slow
 def test_every_packaged_scenario_flies(name):
     r = quadsmc.simulate(load_scenario(name, ["simulation.duration=4.0", "metrics.settle_time=2.0"]))
     assert r.metrics["finite"]

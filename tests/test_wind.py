@@ -40,6 +40,7 @@ def test_van_loan_matches_the_integral():
 
 
 @pytest.mark.parametrize("h", [0.001, 0.02])
+@pytest.mark.slow
 def test_dryden_variance_and_spectrum_match_the_model(fast_filter, h):
     spec = Dryden(enabled=True, sigma=(1.5, 1.0, 0.5), length=(5.0, 5.0, 2.5))
     V = 5.0
