@@ -58,3 +58,16 @@ def test_baselines_take_the_smc_they_are_compared_with():
     assert isinstance(pid.match, SMCSpec) and pid.match.k[0] == 1.0 and pid.match.max_tilt == 0.4
     assert combos[3].scenario.estimator.kind == "luenberger"
     assert combos[1].scenario.estimator.p0_std == base.estimator.p0_std  # shared fields carried
+
+
+def test_every_baselines_gains_are_listed():
+    # each built-in controller lists the gains its record holds; SE(3)'s are per axis (3)
+    from quadsmc.compare import DEFAULT_CONTROLLERS, fair_gains
+
+    base = load_scenario("paper")
+    gains = fair_gains(combinations(base, list(DEFAULT_CONTROLLERS), ["ekf"]))
+    assert set(gains) == set(DEFAULT_CONTROLLERS)
+    assert all(gains[c] for c in DEFAULT_CONTROLLERS), gains
+    lam, c = 3.0, 6.0 + 0.5 / 0.05
+    assert gains["se3"]["kx"] == [lam * c] * 3 and gains["se3"]["kv"] == [lam + c] * 3
+    assert gains["se3"]["kr"] == [20.0 * (20.0 + 1.0 / 0.05)] * 3

@@ -172,7 +172,7 @@ def montecarlo(
     out.print(f"{runs} flights, {summary['failures']} failed, {elapsed:.2f} s "
               f"({steps / elapsed:,.0f} vehicle-steps/s); a flight's loop "
               f"{mc.compute_us_per_step(batch.seconds, base.n_steps):.2f} us/step (median)",
-              markup=False, highlight=False)
+              markup=False, highlight=False, soft_wrap=True)
     for key in ("position_rmse_m", "velocity_estimate_rmse_mps", "max_tilt_rad"):
         s = summary["metrics"].get(key)
         if s:

@@ -91,7 +91,8 @@ def combinations(base: Scenario, controllers: list[str], estimators: list[str]) 
 
 
 def fair_gains(combos: list[Combination]) -> dict[str, dict[str, list[float]]]:
-    """Each controller's gains as its record holds them (the fair rule's, unless given)."""
+    """Each controller's gains as its record holds them (the fair rule's, unless given): its
+    vectors of one entry per channel (6) or per axis (3, SE(3)'s)."""
     from quadsmc.sim import build_controller
 
     out: dict[str, dict[str, list[float]]] = {}
@@ -100,7 +101,7 @@ def fair_gains(combos: list[Combination]) -> dict[str, dict[str, list[float]]]:
             continue
         cfg = build_controller(cb.scenario).cfg
         out[cb.controller] = {k: np.asarray(v).round(6).tolist() for k, v in cfg._asdict().items()
-                              if isinstance(v, np.ndarray) and v.ndim == 1 and v.size == 6
+                              if isinstance(v, np.ndarray) and v.ndim == 1 and v.size in (3, 6)
                               and k not in ("lam",)}
         if cb.controller == "lqr":
             out[cb.controller]["K_row_tau_theta"] = np.asarray(cfg.K[2]).round(4).tolist()
@@ -166,7 +167,8 @@ def summary_markdown(base: Scenario, result: dict[str, Any]) -> str:
         lines.append(f"| {label} | {ok:.1f}% | " + " | ".join(cells)
                      + f" | {s['compute_us_per_step_median']:.1f} |")
     lines += ["", "Percentiles are over the flights that succeeded. Gains (the fair rule of "
-              "control/fair.py unless the scenario gives them; channels x, y, z, psi, theta, phi):", ""]
+              "control/fair.py unless the scenario gives them; channels x, y, z, psi, theta, phi; "
+              "SE(3)'s kx, kv per world axis x, y, z and kr, kw per body axis x, y, z):", ""]
     for c, g in result["gains"].items():
         lines.append(f"- {c}: " + "; ".join(f"{k} = {v}" for k, v in g.items()))
     return "\n".join(lines) + "\n"
