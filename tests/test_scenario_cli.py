@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 
+import quadsmc
 from quadsmc.scenario import Scenario, ScenarioError, load_scenario, packaged_scenarios
 
 
@@ -142,3 +143,19 @@ def test_help_explains_options(tmp_path):
         assert opt in r.stdout
     r = cli("scenarios", cwd=tmp_path)
     assert r.returncode == 0 and "paper" in r.stdout
+
+
+def test_help_and_import_do_not_load_the_heavy_modules():
+    # `quadsmc --help` and `import quadsmc` stay light: scipy, numba, matplotlib and the
+    # scenario models load when something asks for them (the names still resolve)
+    code = ("import sys, quadsmc, quadsmc.cli; "
+            "heavy = [m for m in ('scipy', 'numba', 'matplotlib', 'pydantic', 'quadsmc.scenario') "
+            "if m in sys.modules]; "
+            "assert not heavy, heavy; "
+            "assert quadsmc.load_scenario('paper').name == 'paper'; "
+            "assert 'numba' not in sys.modules and 'scipy.stats' not in sys.modules")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "load_scenario" in dir(quadsmc)
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        quadsmc.nope  # noqa: B018

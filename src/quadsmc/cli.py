@@ -5,13 +5,10 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
-from quadsmc.scenario import ScenarioError, load_scenario, packaged_scenarios
 
 app = typer.Typer(
     add_completion=False,
@@ -37,13 +34,15 @@ class _LazyProgress:
     def __init__(self, label: str, delay: float = 1.0) -> None:
         self.label, self.delay = label, delay
         self.start = time.perf_counter()
-        self.bar: Progress | None = None
+        self.bar: Any = None
         self.task = None
 
     def __call__(self, done: int, total: int) -> None:
         if self.bar is None:
             if time.perf_counter() - self.start < self.delay or done >= total:
                 return
+            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
             self.bar = Progress(TextColumn("{task.description}"), BarColumn(),
                                 TextColumn("{task.percentage:>3.0f}%"), TimeRemainingColumn(),
                                 console=err, transient=True)
@@ -79,6 +78,8 @@ def run(
         "~30x faster) or on the plain Python path.")] = False,
 ) -> None:
     """Fly a scenario and write metrics.json, timeseries.csv/.npz, scenario.toml and figures/."""
+    from quadsmc.scenario import ScenarioError, load_scenario
+
     try:
         sc = load_scenario(scenario, set_ or [], seed)
     except ScenarioError as exc:
@@ -141,6 +142,7 @@ def montecarlo(
 ) -> None:
     """Fly N variations on the compiled engine; write runs.csv, summary.json and histograms."""
     from quadsmc import montecarlo as mc
+    from quadsmc.scenario import ScenarioError, load_scenario
 
     try:
         base = load_scenario(scenario, set_ or [], seed)
@@ -257,6 +259,7 @@ def compare(
     from quadsmc import compare as cmp
     from quadsmc import montecarlo as mc
     from quadsmc.components import ComponentError
+    from quadsmc.scenario import ScenarioError, load_scenario
 
     try:
         base = load_scenario(scenario, set_ or [], seed)
@@ -292,6 +295,8 @@ def compare(
 @app.command("scenarios")
 def scenarios_cmd() -> None:
     """List the scenarios shipped with quadsmc (usable by name in `quadsmc run NAME`)."""
+    from quadsmc.scenario import packaged_scenarios
+
     for name, desc in packaged_scenarios().items():
         out.print(f"{name:16s} {desc}", markup=False, highlight=False, soft_wrap=True)
 

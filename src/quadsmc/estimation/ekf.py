@@ -25,7 +25,6 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
-from scipy.stats import chi2
 
 from quadsmc.linalg import cho_solve, cholesky, matmul, matmul_nt, solve_lower
 
@@ -129,6 +128,8 @@ def gate_thresholds(m: int, probability: float | None) -> np.ndarray:
     if probability is not None and probability != 1.0:
         if not 0.0 < probability < 1.0:
             raise ValueError(f"gate_probability: must lie in (0, 1], got {probability}")
+        from scipy.stats import chi2  # a second of import time, only when gating
+
         out[1:] = chi2.ppf(probability, np.arange(1, m + 1))
     return out
 
