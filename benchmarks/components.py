@@ -79,7 +79,7 @@ def main() -> None:
     warm_up()
     print(f"machine: {os.cpu_count()} cores, Python {sys.version.split()[0]}")
     print("one flight, default scenario (20 s at 1 kHz), us/step on the engine:")
-    controllers = ["smc", "pid", "lqr", "backstepping", "fl", "sta", PD]
+    controllers = ["smc", "pid", "lqr", "se3", "backstepping", "fl", "sta", PD]
     estimators = ["ekf", "ukf", "luenberger", "true_state"]
     table = {}
     for c in controllers:
