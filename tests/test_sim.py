@@ -88,3 +88,18 @@ def test_every_packaged_scenario_flies(name):
     r = quadsmc.simulate(load_scenario(name, ["simulation.duration=4.0", "metrics.settle_time=2.0"]))
     assert r.metrics["finite"]
     assert r.metrics["position_rmse_m"] < 0.05
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("every", [10, 4])
+def test_a_fast_command_filter_at_low_control_rates_flies(every):
+    # 100 and 250 Hz control and sampling with a 50 rad/s command filter and the EKF: with the
+    # attitude reference one period behind the command (the order before 2026-12-13) both
+    # left the envelope; with it they track within 1.5 cm
+    from quadsmc.engine import simulate_fast
+
+    sc = load_scenario("paper", [f"simulation.control_every={every}", f"sensors.sample_every={every}",
+                                 "controller.filter_wn=50.0"])
+    m = simulate_fast(sc).metrics
+    assert not m["failed"], m["failure_reason"]
+    assert m["position_rmse_m"] < 0.015

@@ -212,3 +212,40 @@ def test_estimated_disturbance_is_cancelled_exactly(p, rng):
             Sdot = (Xd[7 + 2 * j] - att[j, 2]) + lam[i] * (X[7 + 2 * j] - att[j, 1])
             assert Sdot == pytest.approx(-k[i] * math.tanh(Sa[j] / 0.3) - q[i] * Sa[j], abs=1e-9)
     assert checked >= 20
+
+
+@pytest.mark.parametrize("h", [1e-2, 1e-3])
+def test_attitude_reference_has_seen_the_current_command(h):
+    # a unit pitch command (and -0.5 roll) from rest, held: the reference the attitude loop
+    # gets at t_k = k h is the continuous filter's response at the end of that period, t_k + h
+    from quadsmc.control.cascade import attitude_reference
+
+    wn = 50.0
+    Ad, Bd = command_filter_matrices(wn, 1.0, h)
+    z = command_filter_init(0.0, 0.0)
+    ref = np.zeros((4, 5))
+    for k in range(int(0.3 / h)):
+        att, z = attitude_reference(z, ref, 1.0, -0.5, wn, 1.0, Ad, Bd)
+        t = (k + 1) * h
+        e = math.exp(-wn * t)
+        c, cd, cdd = 1 - (1 + wn * t) * e, wn * wn * t * e, wn * wn * (1 - wn * t) * e
+        np.testing.assert_allclose(att[1], [c, cd, cdd], atol=1e-9)
+        np.testing.assert_allclose(att[2], [-0.5 * c, -0.5 * cd, -0.5 * cdd], atol=1e-9)
+
+
+def test_the_smc_hands_its_attitude_law_that_reference(p):
+    cfg = smc_config(np.ones(6), np.ones(6), np.ones(6), p, 1e-2, "sat")
+    X = np.zeros(12)
+    ref = np.zeros((4, 5))
+    ref[0, 0] = 1.0  # 1 m to go in x: a pitch command
+    z0 = SMC.init(cfg, X)
+    _, _, att, z1, _ = SMC.step(cfg, z0, 0.0, X, ref, np.zeros(6))
+    theta_d = position_law(X, ref, cfg.k, cfg.q, cfg.lam, cfg.kind, cfg.width, cfg.limits, p,
+                           np.zeros(6))[1]
+    assert theta_d != 0.0
+    from quadsmc.control.cascade import attitude_reference
+
+    want, zn = attitude_reference(z0, ref, theta_d, 0.0, cfg.wn, cfg.zeta, cfg.Ad, cfg.Bd)
+    np.testing.assert_array_equal(att, want)
+    np.testing.assert_array_equal(z1, zn)
+    assert att[1, 0] != 0.0  # the command is in the reference already

@@ -69,13 +69,23 @@ def invert_acceleration(a: np.ndarray, X: np.ndarray, limits: np.ndarray, p: np.
 
 
 def attitude_reference(z: np.ndarray, ref: np.ndarray, theta_d: float, phi_d: float, wn: float,
-                       zeta: float) -> np.ndarray:
-    """(3, 3): rows psi (from the reference), theta, phi (the command filter's state and
-    acceleration for the inputs theta_d, phi_d); columns value, rate, acceleration."""
+                       zeta: float, Ad: np.ndarray, Bd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(attitude reference (3, 3), the command filter's next state) for the commands theta_d,
+    phi_d held over this control period.
+
+    Rows psi (from the reference), theta, phi; columns value, rate, acceleration. The filter is
+    advanced over the period first and its state and acceleration at the end of the period are
+    the reference: the command issued now reaches the attitude loop in this step. Reading the
+    state before advancing (the order before 2026-12-13) hands the attitude loop a reference
+    that has not seen the current command, one control period behind; at 1 kHz that costs
+    nothing measurable, at 100-250 Hz with a 50 rad/s filter it made the paper's scenario
+    diverge (tests/test_smc.py, docs/robustness.md).
+    """
+    zn = command_filter_step(z, theta_d, phi_d, Ad, Bd)
     att = np.empty((3, 3))
     att[0, :] = ref[3, 0:3]
-    att[1:3, :] = command_filter_output(z, theta_d, phi_d, wn, zeta)
-    return att
+    att[1:3, :] = command_filter_output(zn, theta_d, phi_d, wn, zeta)
+    return att, zn
 
 
 class CascadeConfig(NamedTuple):
@@ -118,11 +128,10 @@ def thrust_and_attitude_reference(a: np.ndarray, z: np.ndarray, X: np.ndarray, r
     to the attitude law, the attitude reference (3, 3), the command filter's next state,
     limited). z[0:4] is the command filter's state."""
     u, theta_d, phi_d, limited = invert_acceleration(a, X, cas.limits, cas.p)
-    zf = z[0:4]
-    att = attitude_reference(zf, ref, theta_d, phi_d, cas.wn, cas.zeta)
+    att, zn = attitude_reference(z[0:4], ref, theta_d, phi_d, cas.wn, cas.zeta, cas.Ad, cas.Bd)
     U = np.zeros(4)
     U[0] = u
-    return U, att, command_filter_step(zf, theta_d, phi_d, cas.Ad, cas.Bd), limited
+    return U, att, zn, limited
 
 
 def filter_at_rest(X_hat: np.ndarray, size: int) -> np.ndarray:

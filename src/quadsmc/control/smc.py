@@ -34,7 +34,6 @@ from quadsmc.control.cascade import attitude_reference, invert_acceleration
 from quadsmc.control.command_filter import (
     command_filter_init,
     command_filter_matrices,
-    command_filter_step,
 )
 from quadsmc.params import P_B, P_WMAX
 
@@ -119,7 +118,7 @@ def controller_step(z: np.ndarray, X: np.ndarray, ref: np.ndarray, k: np.ndarray
     """
     u, theta_d, phi_d, S_pos, _, limited = position_law(X, ref, k, q, lam, kind, width, limits, p,
                                                         d_hat)
-    att = attitude_reference(z, ref, theta_d, phi_d, wn, zeta)
+    att, zn = attitude_reference(z, ref, theta_d, phi_d, wn, zeta, Ad, Bd)
     tau, S_att = attitude_law(X, att, k, q, lam, kind, width, d_hat)
     U = np.empty(4)
     U[0] = u
@@ -127,7 +126,7 @@ def controller_step(z: np.ndarray, X: np.ndarray, ref: np.ndarray, k: np.ndarray
     S = np.empty(6)
     S[0:3] = S_pos
     S[3:6] = S_att
-    return U, S, att, command_filter_step(z, theta_d, phi_d, Ad, Bd), limited
+    return U, S, att, zn, limited
 
 
 class SMCSpec(ComponentSpec):
