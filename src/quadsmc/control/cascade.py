@@ -79,7 +79,7 @@ def attitude_reference(z: np.ndarray, ref: np.ndarray, theta_d: float, phi_d: fl
     state before advancing (the order before 2026-12-13) hands the attitude loop a reference
     that has not seen the current command, one control period behind; at 1 kHz that costs
     nothing measurable, at 100-250 Hz with a 50 rad/s filter it made the paper's scenario
-    diverge (tests/test_smc.py, docs/robustness.md).
+    diverge (tests/test_smc.py, tests/test_sim.py).
     """
     zn = command_filter_step(z, theta_d, phi_d, Ad, Bd)
     att = np.empty((3, 3))
