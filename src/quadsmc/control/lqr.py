@@ -33,7 +33,7 @@ from quadsmc.components import BuildContext
 from quadsmc.control.cascade import LIM_U_MAX, LIM_YAW_COMP, surfaces
 from quadsmc.control.fair import BaselineSpec, smc_poles
 from quadsmc.model import dfdU, dfdX
-from quadsmc.params import P_B, P_G, P_M, P_WMAX
+from quadsmc.params import P_G, P_M
 
 # chains of the hover linearisation: (states in eq. 12 order, input index, SMC channel)
 CHAINS = (((0, 1, 8, 9), 2, 0), ((2, 3, 10, 11), 3, 1), ((4, 5), 0, 2), ((6, 7), 1, 3))
@@ -162,7 +162,5 @@ class LQR:
             else matched_weights(p, smc_poles(spec.match))
         A, B = hover_linearisation(p)
         K = lqr_gain(A, B, output_weights(), np.diag(weights))
-        m = spec.match
-        limits = np.array([m.max_tilt, m.az_min, m.cos_min, 4.0 * p[P_B] * p[P_WMAX] ** 2,
-                           float(m.yaw_compensation)])
-        return LQRConfig(K, np.array(m.lambda_, dtype=float), limits, float(p[P_M]), float(p[P_G]))
+        return LQRConfig(K, np.array(spec.match.lambda_, dtype=float), spec.cascade(ctx).limits,
+                         float(p[P_M]), float(p[P_G]))

@@ -53,7 +53,7 @@ from quadsmc.control.cascade import (
 from quadsmc.control.fair import BaselineSpec, gains_or, pd_gains, smc_poles
 from quadsmc.linalg import solve3
 from quadsmc.model import euler_rate_matrix, euler_rate_terms, thrust_axis
-from quadsmc.params import P_B, P_G, P_M, P_WMAX
+from quadsmc.params import P_G, P_M
 from quadsmc.rigid_body import rotation_matrix
 
 Vec3 = tuple[float, float, float]
@@ -209,10 +209,7 @@ class SE3:
         p = ctx.p
         kp, kd = pd_gains(smc_poles(spec.match))
         body = list(BODY_CHANNELS)
-
-        m = spec.match
-        limits = np.array([m.max_tilt, m.az_min, m.cos_min, 4.0 * p[P_B] * p[P_WMAX] ** 2,
-                           float(m.yaw_compensation)])
-        return SE3Config(gains_or(spec.kx, kp[0:3]), gains_or(spec.kv, kd[0:3]), gains_or(spec.kr, kp[body]),
-                         gains_or(spec.kw, kd[body]), np.array(m.lambda_, dtype=float), limits,
+        return SE3Config(gains_or(spec.kx, kp[0:3]), gains_or(spec.kv, kd[0:3]),
+                         gains_or(spec.kr, kp[body]), gains_or(spec.kw, kd[body]),
+                         np.array(spec.match.lambda_, dtype=float), spec.cascade(ctx).limits,
                          float(p[P_M]), float(p[P_G]))
