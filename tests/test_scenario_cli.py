@@ -1,8 +1,10 @@
 """Scenario validation and the CLI: one-line errors with exit 2, atomic results, round trips."""
 
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -159,3 +161,49 @@ def test_help_and_import_do_not_load_the_heavy_modules():
     assert "load_scenario" in dir(quadsmc)
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         quadsmc.nope  # noqa: B018
+
+
+def test_out_never_replaces_what_quadsmc_did_not_write(tmp_path, monkeypatch):
+    from quadsmc.results import OutError, check_out, is_results_folder, write_folder_atomically
+
+    monkeypatch.chdir(tmp_path)
+    foreign = tmp_path / "thesis"
+    foreign.mkdir()
+    (foreign / "chapter1.tex").write_text("months of work")
+    a_file = tmp_path / "notes.txt"
+    a_file.write_text("keep me")
+    for path, msg in ((foreign, "did not write"), (a_file, "is a file"), (Path("."), "current folder"),
+                      (tmp_path.parent, "current folder"), (a_file / "sub", "cannot write in")):
+        with pytest.raises(OutError, match=msg):
+            check_out(path)
+    check_out(foreign, force=True)  # --force: the user says so
+    check_out(tmp_path / "new" / "deeper")  # not there yet: fine
+    (tmp_path / "empty").mkdir()
+    check_out(tmp_path / "empty")
+    # what quadsmc wrote carries the marker and may be replaced; stale temporaries of a
+    # killed writer (a pid that is not running) are removed, a live writer's are not
+    stale = tmp_path / ".res.999999999.abc.tmp"
+    stale.mkdir()
+    live = tmp_path / f".res.{os.getpid()}.abc.tmp"
+    live.mkdir()
+    write_folder_atomically(tmp_path / "res", lambda d: (d / "metrics.json").write_text("{}"))
+    assert is_results_folder(tmp_path / "res") and check_out(tmp_path / "res")
+    assert not stale.exists() and live.exists()
+    assert (foreign / "chapter1.tex").read_text() == "months of work"
+
+
+def test_out_is_checked_before_flying(tmp_path):
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "data.csv").write_text("1,2,3\n")
+    (tmp_path / "f.txt").write_text("x")
+    cases = [(["run", "paper"], out, msg) for out, msg in
+             (("mine", "did not write"), ("f.txt", "is a file"), (".", "current folder"))]
+    cases += [(["montecarlo", "paper", "--runs", "2"], "mine", "did not write"),
+              (["compare", "paper", "--runs", "1"], "f.txt", "is a file")]
+    for cmd, out, msg in cases:
+        r = cli(*cmd, "--out", out, cwd=tmp_path)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and len(lines) == 1 and msg in lines[0], (cmd, out, r.stderr)
+    assert (tmp_path / "mine" / "data.csv").read_text() == "1,2,3\n"
+    assert (tmp_path / "f.txt").read_text() == "x"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.txt", "mine"]

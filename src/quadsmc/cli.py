@@ -22,6 +22,22 @@ err = Console(stderr=True)
 out = Console()
 
 
+FORCE_HELP = ("Replace --out even if it is a non-empty folder quadsmc did not write (a results "
+              "folder quadsmc wrote is replaced without it).")
+
+
+def checked_out(target: Path, force: bool) -> Path:
+    """The --out folder, refused (exit 2) before anything is flown if quadsmc must not replace
+    it or cannot write it (results.check_out)."""
+    from quadsmc.results import OutError, check_out
+
+    try:
+        check_out(target, force)
+    except OutError as exc:
+        fail(str(exc))
+    return target
+
+
 def fail(message: str, code: int = 2) -> None:
     """One line on stderr and a non-zero exit, no traceback."""
     err.print(f"error: {message}", markup=False, highlight=False, soft_wrap=True)
@@ -63,7 +79,8 @@ def run(
     )] = "paper",
     out_dir: Annotated[Path | None, typer.Option(
         "--out", "-o", metavar="DIR",
-        help="Results folder (default: results/<scenario name>). Replaced atomically.",
+        help="Results folder (default: results/<scenario name>). A folder quadsmc wrote is "
+        "replaced atomically once the new one is complete; anything else is refused (--force).",
     )] = None,
     set_: Annotated[list[str] | None, typer.Option(
         "--set", "-s", metavar="KEY=VALUE", help="Override a field, e.g. --set controller.switching=sign "
@@ -76,6 +93,7 @@ def run(
         "--compiled/--python",
         help="Fly on the compiled engine (same numbers; ~18 s to compile the first time, then "
         "~30x faster) or on the plain Python path.")] = False,
+    force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
 ) -> None:
     """Fly a scenario and write metrics.json, timeseries.csv/.npz, scenario.toml and figures/."""
     from quadsmc.scenario import ScenarioError, load_scenario
@@ -84,6 +102,7 @@ def run(
         sc = load_scenario(scenario, set_ or [], seed)
     except ScenarioError as exc:
         fail(str(exc))
+    target = checked_out(out_dir if out_dir is not None else Path("results") / sc.name, force)
     from quadsmc.components import ComponentError
     from quadsmc.results import write_results
     from quadsmc.sim import simulate
@@ -101,7 +120,6 @@ def run(
                 bar.close()
     except ComponentError as exc:
         fail(str(exc))
-    target = out_dir if out_dir is not None else Path("results") / sc.name
 
     def _figs(folder: Path) -> None:
         if figures:
@@ -139,6 +157,7 @@ def montecarlo(
     )] = None,
     workers: Annotated[int | None, typer.Option(
         metavar="K", min=1, help="Parallel threads (default: all cores).")] = None,
+    force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
 ) -> None:
     """Fly N variations on the compiled engine; write runs.csv, summary.json and histograms."""
     from quadsmc import montecarlo as mc
@@ -150,6 +169,8 @@ def montecarlo(
         seeds, values, overrides = mc.plan(base, runs, variations)
     except ScenarioError as exc:
         fail(str(exc))
+    target = checked_out(out_dir if out_dir is not None
+                         else Path("results") / f"{base.name}-montecarlo", force)
     from quadsmc.components import ComponentError
     from quadsmc.engine import simulate_batch
     from quadsmc.results import write_folder_atomically
@@ -163,7 +184,6 @@ def montecarlo(
     finally:
         bar.close()
     elapsed = time.perf_counter() - t0
-    target = out_dir if out_dir is not None else Path("results") / f"{base.name}-montecarlo"
     try:
         write_folder_atomically(target, lambda d: mc.write_outputs(d, base, seeds, values, variations,
                                                                    batch.rows, batch.seconds))
@@ -253,6 +273,7 @@ def compare(
     )] = None,
     workers: Annotated[int | None, typer.Option(
         metavar="K", min=1, help="Parallel threads (default: all cores).")] = None,
+    force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
 ) -> None:
     """Fly every controller x estimator combination on identical seeds; write flights.csv,
     summary.json, summary.md and figures."""
@@ -270,6 +291,8 @@ def compare(
         cmp.combinations(base, ctrl, est)
     except (ScenarioError, ComponentError) as exc:
         fail(str(exc))
+    target = checked_out(out_dir if out_dir is not None
+                         else Path("results") / f"{base.name}-compare", force)
     from quadsmc.results import write_folder_atomically
 
     n = len(ctrl) * len(est)
@@ -282,7 +305,6 @@ def compare(
     finally:
         bar.close()
     elapsed = time.perf_counter() - t0
-    target = out_dir if out_dir is not None else Path("results") / f"{base.name}-compare"
     try:
         write_folder_atomically(target, lambda d: cmp.write_outputs(d, base, result))
     except OSError as exc:

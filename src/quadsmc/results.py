@@ -7,6 +7,7 @@ plots, writers and metrics read it, none of them sits inside the loop.
 from __future__ import annotations
 
 import csv
+import glob
 import json
 import math
 import os
@@ -100,19 +101,92 @@ def json_safe(v: Any) -> Any:
     return v
 
 
+MARKER = ".quadsmc"  # written into every results folder: what quadsmc may replace
+
+
+class OutError(ValueError):
+    """An --out path quadsmc will not write to; one line naming it and what to do."""
+
+
+def is_results_folder(path: Path) -> bool:
+    """Whether `path` is a folder quadsmc wrote: it holds the marker, or (folders written before
+    the marker existed) a scenario.toml beside a metrics.json or summary.json."""
+    path = Path(path)
+    if (path / MARKER).is_file():
+        return True
+    return (path / "scenario.toml").is_file() and any(
+        (path / f).is_file() for f in ("metrics.json", "summary.json"))
+
+
+def check_out(out: Path, force: bool = False) -> Path:
+    """Refuse, before anything is flown, an --out that quadsmc must not replace or cannot write.
+
+    A file is refused; so is the current folder or one of its ancestors, and a non-empty folder
+    quadsmc did not write unless `force`. The nearest existing ancestor must be writable.
+    Returns the absolute path.
+    """
+    out = Path(out)
+    try:
+        target = out.resolve()
+        cwd = Path.cwd().resolve()
+    except (OSError, RuntimeError) as exc:
+        raise OutError(f"--out {out}: not a usable path ({exc})") from None
+    if len(target.name) > 200:
+        raise OutError(f"--out {out}: a folder name of at most 200 characters, please")
+    if target == cwd or target in cwd.parents or target == Path(target.anchor):
+        raise OutError(f"--out {out}: this is the current folder or one that holds it; "
+                       "name a folder for the results, e.g. results/NAME")
+    if target.exists() or target.is_symlink():
+        if not target.is_dir():
+            raise OutError(f"--out {out}: is a file, not a results folder; choose another path")
+        if not force and any(target.iterdir()) and not is_results_folder(target):
+            raise OutError(f"--out {out}: a non-empty folder that quadsmc did not write; choose "
+                           "another path, or pass --force to replace it")
+    base = target.parent
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir() or not os.access(base, os.W_OK | os.X_OK):
+        raise OutError(f"--out {out}: cannot write in {base}")
+    if target.exists() and not os.access(target.parent, os.W_OK | os.X_OK):
+        raise OutError(f"--out {out}: cannot replace it: {target.parent} is not writable")
+    return target
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _remove_stale(parent: Path, name: str) -> None:
+    """Temporary folders of this name whose writer is gone (killed mid-write)."""
+    for tmp in parent.glob(f".{glob.escape(name)}.*.tmp"):
+        parts = tmp.name[len(name) + 2:].split(".")
+        if parts and parts[0].isdigit() and not _pid_alive(int(parts[0])) and tmp.is_dir():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
 def write_folder_atomically(out: Path, fill: Callable[[Path], None]) -> Path:
     """Let `fill` write into a temporary folder beside `out`, then rename it into place.
 
     A reader never sees a half-written folder, and a failure (or Ctrl-C) leaves none behind;
-    an existing `out` is replaced only once the new one is complete.
+    an existing `out` is replaced only once the new one is complete. The folder gets the
+    marker that lets a later run replace it (`check_out`); temporary folders left by a killed
+    writer are removed.
     """
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    _remove_stale(out.parent, out.name)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.{os.getpid()}.", suffix=".tmp", dir=out.parent))
     try:
+        (tmp / MARKER).write_text("a quadsmc results folder: quadsmc may replace it\n")
         fill(tmp)
         if out.exists():
-            old = out.with_name(f".{out.name}.old")
+            old = out.with_name(f".{out.name}.{os.getpid()}.old")
             if old.exists():
                 shutil.rmtree(old)
             os.replace(out, old)
