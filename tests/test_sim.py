@@ -19,8 +19,11 @@ def test_default_scenario_tracks_within_a_centimetre(paper_result):
     assert m["position_rmse_m"] < 0.01
     assert m["rotor_saturation_fraction"] == 0.0
     assert paper_result.X.shape == (20000, 12)
-    # the disturbance really acts (a run without it tracks better)
-    calm = quadsmc.simulate(load_scenario("paper", ["disturbances=[]"]))
+    # the disturbance really acts (a run without it tracks better; flown on the engine, which
+    # matches this path to 1e-9, tests/test_engine.py)
+    from quadsmc.engine import simulate_fast
+
+    calm = simulate_fast(load_scenario("paper", ["disturbances=[]"]))
     assert calm.metrics["position_rmse_m"] < 0.5 * m["position_rmse_m"]
 
 
