@@ -174,6 +174,10 @@ def test_gating_rejects_outliers_and_keeps_the_prior():
     ("x0 column", {"x0": np.zeros((2, 1))}, "x0: expected a 1-D array"),
     ("gate", {"gate_probability": 1.5}, "gate_probability"),
     ("gate0", {"gate_probability": 0.0}, "gate_probability"),
+    ("x0 NaN", {"x0": np.array([0.0, np.nan])}, "x0: entries must be finite"),
+    ("Q inf", {"Q": np.diag([1.0, np.inf])}, "Q: entries must be finite"),
+    ("R NaN", {"R": np.diag([np.nan, 1.0])}, "R: entries must be finite"),
+    ("P0 inf", {"P0": np.diag([np.inf, 1.0])}, "P0: entries must be finite"),
 ])
 def test_bad_construction_is_named(what, kwargs, match):
     base = dict(f=lambda x, u: x, F=lambda x, u: np.eye(2), h=lambda x: x, H=lambda x: np.eye(2),
@@ -189,6 +193,34 @@ def test_wrong_measurement_length_is_named():
         kf.update(kf.init(), np.zeros(3))
     with pytest.raises(ValueError, match=r"y: expected shape \(2,\)"):
         kf.update(kf.init(), np.zeros((2, 1)))  # FilterPy's column vector is refused, not broadcast
+
+
+def test_a_model_that_misbehaves_is_named():
+    # a NaN from f or F, a wrong-length or non-finite h or H, an inf in y: each named, where
+    # before a NaN passed silently and the rest gave numpy messages that named nothing
+    def make(**over):
+        fns = dict(f=lambda x, u: x, F=lambda x, u: np.eye(2), h=lambda x: x, H=lambda x: np.eye(2))
+        fns.update(over)
+        return ExtendedKalmanFilter(**fns, Q=np.eye(2), R=np.eye(2), x0=np.zeros(2), P0=np.eye(2))
+
+    for over, match in (({"f": lambda x, u: x * np.nan}, r"f: returned a non-finite value at index \(0,\)"),
+                        ({"F": lambda x, u: np.eye(3)}, r"F: returned shape \(3, 3\)"),
+                        ({"F": lambda x, u: np.full((2, 2), np.inf)}, "F: returned a non-finite")):
+        kf = make(**over)
+        with pytest.raises(ValueError, match=match):
+            kf.predict(kf.init(), np.zeros(0))
+    for over, match in (({"h": lambda x: np.zeros(3)}, r"h: returned shape \(3,\), expected \(2,\)"),
+                        ({"h": lambda x: np.array([0.0, np.nan])},
+                         r"h: returned a non-finite value at index \(1,\)"),
+                        ({"H": lambda x: np.eye(2)[:1]}, r"H: returned shape \(1, 2\)")):
+        kf = make(**over)
+        with pytest.raises(ValueError, match=match):
+            kf.update(kf.init(), np.zeros(2))
+    kf = make()
+    with pytest.raises(ValueError, match="y: entry 1 is infinite"):
+        kf.update(kf.init(), np.array([0.0, -np.inf]))
+    st, info = kf.update(kf.init(), np.array([np.nan, 0.5]))  # NaN stays "missing"
+    assert info.present.tolist() == [False, True] and np.all(np.isfinite(st.x))
 
 
 def _hover_problem(steps: int):

@@ -121,6 +121,17 @@ def _check_matrix(name: str, M: np.ndarray, n: int, definite: bool) -> np.ndarra
     return M
 
 
+def _checked_output(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
+    """What a user's f, F, h or H returned, as a float array of the expected shape, all finite."""
+    a = np.asarray(value, dtype=float)
+    if a.shape != shape:
+        raise ValueError(f"{name}: returned shape {a.shape}, expected {shape}")
+    if not np.all(np.isfinite(a)):
+        bad = np.argwhere(~np.isfinite(a))[0]
+        raise ValueError(f"{name}: returned a non-finite value at index {tuple(int(i) for i in bad)}")
+    return a
+
+
 def gate_thresholds(m: int, probability: float | None) -> np.ndarray:
     """NIS thresholds for 0..m entries present: chi-square quantiles, or inf without gating
     (probability None or 1)."""
@@ -148,6 +159,8 @@ class ExtendedKalmanFilter:
         x0 = np.asarray(x0, dtype=float)
         if x0.ndim != 1:
             raise ValueError(f"x0: expected a 1-D array, got shape {x0.shape}")
+        if not np.all(np.isfinite(x0)):
+            raise ValueError("x0: entries must be finite")
         n = x0.size
         self.n = n
         self.Q = _check_matrix("Q", Q, n, definite=False)
@@ -166,12 +179,8 @@ class ExtendedKalmanFilter:
 
     def predict(self, state: EKFState, u: np.ndarray) -> EKFState:
         """x- = f(x+, u), P- = F P+ F^T + Q with F evaluated at the posterior."""
-        Fm = np.asarray(self.F(state.x, u), dtype=float)
-        if Fm.shape != (self.n, self.n):
-            raise ValueError(f"F: returned shape {Fm.shape}, expected ({self.n}, {self.n})")
-        x = np.asarray(self.f(state.x, u), dtype=float)
-        if x.shape != (self.n,):
-            raise ValueError(f"f: returned shape {x.shape}, expected ({self.n},)")
+        Fm = _checked_output("F", self.F(state.x, u), (self.n, self.n))
+        x = _checked_output("f", self.f(state.x, u), (self.n,))
         return EKFState(x, covariance_predict(Fm, state.P, self.Q))
 
     def update(self, state: EKFState, y: np.ndarray | None) -> tuple[EKFState, UpdateInfo]:
@@ -181,12 +190,13 @@ class ExtendedKalmanFilter:
         y = np.asarray(y, dtype=float)
         if y.shape != (self.m,):
             raise ValueError(f"y: expected shape ({self.m},), got {y.shape}")
+        if np.any(np.isinf(y)):
+            raise ValueError(f"y: entry {int(np.argmax(np.isinf(y)))} is infinite (a missing "
+                             "measurement is NaN)")
         present = ~np.isnan(y)
         if not present.any():
             return state, UpdateInfo(np.full(self.m, np.nan), np.zeros((0, 0)), math.nan, False, present)
-        Hm = np.asarray(self.H(state.x), dtype=float)
-        if Hm.shape != (self.m, self.n):
-            raise ValueError(f"H: returned shape {Hm.shape}, expected ({self.m}, {self.n})")
-        y_pred = np.asarray(self.h(state.x), dtype=float)
+        Hm = _checked_output("H", self.H(state.x), (self.m, self.n))
+        y_pred = _checked_output("h", self.h(state.x), (self.m,))
         x, P, nu, S, nis, ok, _ = ekf_update(state.x, state.P, y, y_pred, Hm, self.R, self.gates)
         return EKFState(x, P), UpdateInfo(nu, S, nis, ok, present)
