@@ -145,10 +145,8 @@ def check_out(out: Path, force: bool = False) -> Path:
     base = target.parent
     while not base.exists():
         base = base.parent
-    if not base.is_dir() or not os.access(base, os.W_OK | os.X_OK):
+    if not base.is_dir() or not os.access(base, os.W_OK | os.X_OK):  # also where a replace happens
         raise OutError(f"--out {out}: cannot write in {base}")
-    if target.exists() and not os.access(target.parent, os.W_OK | os.X_OK):
-        raise OutError(f"--out {out}: cannot replace it: {target.parent} is not writable")
     return target
 
 
