@@ -18,6 +18,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from quadsmc.ops import select
 from quadsmc.params import P_IXX, P_IYY, P_IZZ, P_M
 
 D_CONSTANT, D_STEP, D_SINUSOID, D_GUST = range(4)
@@ -52,11 +53,12 @@ def disturbance_wrench(t: float, table: np.ndarray) -> np.ndarray:
         if kind == D_CONSTANT:
             s = 1.0
         elif kind == D_STEP:
-            s = 1.0 if (t >= t0 and t < t0 + T) else 0.0
+            s = select((t >= t0) & (t < t0 + T), 1.0, 0.0)
         elif kind == D_SINUSOID:
             s = math.sin(2.0 * math.pi * table[r, COL_FREQ] * t + table[r, COL_PHASE])
         else:
-            s = 0.5 * (1.0 - math.cos(2.0 * math.pi * (t - t0) / T)) if t0 <= t <= t0 + T else 0.0
+            s = select((t0 <= t) & (t <= t0 + T),
+                       0.5 * (1.0 - math.cos(2.0 * math.pi * (t - t0) / T)), 0.0)
         wrench += s * table[r, COL_FORCE:COL_FORCE + 6]
     return wrench
 

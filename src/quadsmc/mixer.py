@@ -72,16 +72,10 @@ def mix(U: np.ndarray, X: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, bool]:
     w = np.empty(4)
     saturated = False
     wmax = p[P_WMAX]
-    for i in range(4):
-        if fr[i] < 0.0:
-            w[i] = 0.0
-            saturated = True
-        else:
-            wi = math.sqrt(fr[i] / p[P_B])
-            if wi > wmax:
-                wi = wmax
-                saturated = True
-            w[i] = wi
+    for i in range(4):  # min / max, not branches: the same numbers, and traceable
+        wi = math.sqrt(max(fr[i], 0.0) / p[P_B])
+        saturated = saturated | (fr[i] < 0.0) | (wi > wmax)
+        w[i] = min(wi, wmax)
     return w, saturated
 
 

@@ -37,11 +37,9 @@ def invert_acceleration(a: np.ndarray, X: np.ndarray, limits: np.ndarray, p: np.
                         ) -> tuple[float, float, float, bool]:
     """(u, theta_d, phi_d, limited) that give the acceleration a on eq. 14 (see module docstring)."""
     m, g = p[P_M], p[P_G]
-    limited = False
     azg = a[2] + g
-    if azg < limits[LIM_AZ_MIN]:
-        azg = limits[LIM_AZ_MIN]
-        limited = True
+    limited = azg < limits[LIM_AZ_MIN]
+    azg = max(azg, limits[LIM_AZ_MIN])
     phi = X[10]
     theta = X[8]
     max_tilt = limits[LIM_MAX_TILT]
@@ -51,20 +49,16 @@ def invert_acceleration(a: np.ndarray, X: np.ndarray, limits: np.ndarray, p: np.
         ax, ay = cs * ax + sn * ay, -sn * ax + cs * ay
     theta_d = math.atan(-(ax / azg) * math.cos(phi))
     phi_d = math.atan(ay / azg)
-    if abs(theta_d) > max_tilt:
-        theta_d = math.copysign(max_tilt, theta_d)
-        limited = True
-    if abs(phi_d) > max_tilt:
-        phi_d = math.copysign(max_tilt, phi_d)
-        limited = True
+    # bounds as min / max, not branches: the same numbers, and traceable (engine/trace.py)
+    limited = limited | (abs(theta_d) > max_tilt) | (abs(phi_d) > max_tilt)
+    theta_d = min(max(theta_d, -max_tilt), max_tilt)
+    phi_d = min(max(phi_d, -max_tilt), max_tilt)
     c = math.cos(theta) * math.cos(phi)
-    if c < limits[LIM_COS_MIN]:
-        c = limits[LIM_COS_MIN]
-        limited = True
+    limited = limited | (c < limits[LIM_COS_MIN])
+    c = max(c, limits[LIM_COS_MIN])
     u = m * azg / c
-    if u > limits[LIM_U_MAX]:
-        u = limits[LIM_U_MAX]
-        limited = True
+    limited = limited | (u > limits[LIM_U_MAX])
+    u = min(u, limits[LIM_U_MAX])
     return u, theta_d, phi_d, limited
 
 

@@ -35,6 +35,7 @@ from quadsmc.control.command_filter import (
     command_filter_init,
     command_filter_matrices,
 )
+from quadsmc.ops import select
 from quadsmc.params import P_B, P_WMAX
 
 Gains = tuple[float, float, float, float, float, float]
@@ -47,14 +48,9 @@ SWITCHING_CODES = {"sign": SW_SIGN, "sat": SW_SAT, "tanh": SW_TANH}
 def switch(S: float, kind: int, width: float) -> float:
     """Switching function sw(S): sign (the paper's), sat(S / width) or tanh(S / width)."""
     if kind == SW_SIGN:
-        if S > 0.0:
-            return 1.0
-        if S < 0.0:
-            return -1.0
-        return 0.0
+        return select(S > 0.0, 1.0, select(S < 0.0, -1.0, 0.0))
     if kind == SW_SAT:
-        v = S / width
-        return 1.0 if v > 1.0 else (-1.0 if v < -1.0 else v)
+        return min(max(S / width, -1.0), 1.0)
     return math.tanh(S / width)
 
 

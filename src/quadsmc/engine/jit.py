@@ -25,6 +25,7 @@ from typing import Any
 # kernel is first compiled, after every dispatcher exists.
 KERNELS: dict[str, tuple[str, ...]] = {
     "quadsmc.linalg": ("matmul3", "solve3"),
+    "quadsmc.ops": ("select",),
     "quadsmc.model": ("thrust_axis", "thrust_axis_partials", "f", "dfdX", "dfdX_matmul", "rk4_step",
                       "rk4_step_jacobian", "rk4_step_jacobian_D", "euler_rate_matrix", "euler_rate_terms",
                       "inertia_matrix", "coriolis_vector"),

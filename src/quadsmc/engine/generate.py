@@ -1,0 +1,561 @@
+"""The generated tier: one flight's closed loop as straight-line numba code.
+
+`generated_loop(flight)` traces the flight's components (engine/trace.py: the pure kernels run
+on tracer values, the EKF's linear algebra lowered to its structured forms, engine/lower.py)
+and writes one numba function: loop.py's `run_flight`, the same order of operations, with
+every component call replaced by its traced body as named scalar locals. Structural zeros are
+gone, common subexpressions computed once, P stored once per (i, j) pair, and everything that
+depends only on the configuration computed before the time loop. The configuration itself is
+one vector of parameters, so flights that differ only in values (not in structure) share the
+compiled code.
+
+The source is cached by its digest (a file in the engine's cache folder, compiled by numba with
+its on-disk cache), so a second flight of the same structure compiles nothing.
+
+What it flies: the built-in components that trace (the SMC and the baselines written without
+branches on the state, the EKF, the oracle, both plants, the packaged references). A flight it
+cannot trace (a user's component, missing measurements, a branch on the state) raises
+`TraceError` and flies on the generic compiled loop (engine/single.py decides). Its results
+agree with the generic loop to 1e-12 (tests/test_generated.py), not bitwise: the covariance
+and the update are evaluated in another (equivalent) order.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import math
+import sys
+import threading
+from collections.abc import Callable
+from functools import cache
+from importlib import import_module
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from quadsmc.engine.trace import PARAM, SHIMS, Graph, Node, TraceError, Tracing
+
+FAIL_LINALG = -1  # status code: a Cholesky factor failed (the compiled kernels raise LinAlgError)
+
+# (module, name) of the component functions the generated tier can trace
+_ROLE_ORDER = ("ctrl_init", "ctrl_step", "est_init", "est_predict", "est_update", "est_output",
+               "plant_init", "plant_step", "ref_step")
+
+
+@cache
+def traced_kernels() -> dict[str, Callable]:
+    """Every kernel of engine/jit.py's KERNELS re-bound to the tracer's globals."""
+    from quadsmc.engine.jit import KERNELS, _clone
+    from quadsmc.engine.lower import LOWERED
+
+    originals = {}
+    for mod_name, names in KERNELS.items():
+        mod = import_module(mod_name)
+        for name in names:
+            originals[name] = (mod, getattr(mod, name))
+    overlays: dict[str, dict] = {}
+    clones = {}
+    for name, (mod, fn) in originals.items():
+        g = overlays.setdefault(mod.__name__, dict(vars(mod)))
+        clones[name] = _clone(fn, g)
+    for g in overlays.values():
+        g.update(clones)
+        g.update(SHIMS)
+        g.update(LOWERED)
+    clones.update(LOWERED)
+    return clones
+
+
+def _traced(fn: Callable) -> Callable:
+    from quadsmc.engine.jit import KERNELS
+
+    name = getattr(fn, "__name__", "")
+    if name in KERNELS.get(getattr(fn, "__module__", ""), ()):
+        return traced_kernels()[name]
+    raise TraceError(f"{getattr(fn, '__module__', '?')}.{name} is not a built-in kernel")
+
+
+# -- values <-> leaves ----------------------------------------------------------------------------
+
+def as_params(g: Graph, value: Any) -> Any:
+    """A configuration record with its floats as parameter nodes (structure kept)."""
+    if isinstance(value, tuple) and hasattr(value, "_fields"):
+        return type(value)(*(as_params(g, v) for v in value))
+    if isinstance(value, tuple):
+        return tuple(as_params(g, v) for v in value)
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind != "f":
+            return value
+        out = np.empty(value.shape, dtype=object)
+        flat, src = out.reshape(-1), value.reshape(-1)
+        for i in range(src.size):
+            flat[i] = g.param(src[i])
+        return out
+    if isinstance(value, (bool, np.bool_, int, np.integer)):
+        return value
+    if isinstance(value, (float, np.floating)):
+        return g.param(float(value))
+    raise TraceError(f"a configuration value of type {type(value).__name__}")
+
+
+class Var(NamedTuple):
+    """A value of the generated loop: its structure and one local name per leaf."""
+
+    template: Any        # nested ('arr', shape) / ('tuple', items) / ('float',) / ('bool',) / ('int', v)
+    names: list[str]     # per leaf, in flatten order (a symmetric matrix repeats names)
+    booleans: list[bool]
+
+
+def _template(value: Any) -> Any:
+    if isinstance(value, tuple):
+        return ("tuple", [_template(v) for v in value])
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind == "b":
+            return ("barr", value.shape)
+        if value.dtype.kind in "iu":
+            raise TraceError("an integer array in a component's state")
+        return ("arr", value.shape)
+    if isinstance(value, (bool, np.bool_)):
+        return ("bool",)
+    if isinstance(value, (int, np.integer)):
+        raise TraceError("an integer in a component's state")
+    return ("float",)
+
+
+def flatten(value: Any) -> list[Any]:
+    if isinstance(value, tuple):
+        return [leaf for v in value for leaf in flatten(v)]
+    if isinstance(value, np.ndarray):
+        return list(value.reshape(-1))
+    return [value]
+
+
+def _leaf_names(template: Any, prefix: str, symmetric: bool) -> tuple[list[str], list[bool]]:
+    kind = template[0]
+    if kind == "tuple":
+        names: list[str] = []
+        bools: list[bool] = []
+        for i, t in enumerate(template[1]):
+            n, b = _leaf_names(t, f"{prefix}_{i}", symmetric)
+            names += n
+            bools += b
+        return names, bools
+    if kind in ("arr", "barr"):
+        shape = template[1]
+        if len(shape) == 2 and shape[0] == shape[1] and symmetric and kind == "arr":
+            return ([f"{prefix}_{min(i, j)}_{max(i, j)}" for i in range(shape[0]) for j in range(shape[1])],
+                    [False] * (shape[0] * shape[1]))
+        count = int(np.prod(shape))
+        return [f"{prefix}_{i}" for i in range(count)], [kind == "barr"] * count
+    return [prefix], [kind == "bool"]
+
+
+def make_var(value: Any, prefix: str) -> Var:
+    """The loop variable for a (plain) value: square float matrices that are symmetric now are
+    stored once per pair (a later value that is not symmetric is refused when assigned)."""
+    template = _template(value)
+    symmetric = _all_symmetric(value)
+    names, bools = _leaf_names(template, prefix, symmetric)
+    return Var(template, names, bools)
+
+
+def _all_symmetric(value: Any) -> bool:
+    if isinstance(value, tuple):
+        return all(_all_symmetric(v) for v in value)
+    if isinstance(value, np.ndarray) and value.ndim == 2 and value.shape[0] == value.shape[1] \
+            and value.dtype.kind == "f":
+        return bool(np.array_equal(value, value.T))
+    return True
+
+
+def _rebuild(template: Any, leaves: list[Any], pos: list[int]) -> Any:
+    kind = template[0]
+    if kind == "tuple":
+        return tuple(_rebuild(t, leaves, pos) for t in template[1])
+    if kind in ("arr", "barr"):
+        count = int(np.prod(template[1]))
+        a = np.empty(count, dtype=object)
+        for i in range(count):
+            a[i] = leaves[pos[0] + i]
+        pos[0] += count
+        return a.reshape(template[1])
+    v = leaves[pos[0]]
+    pos[0] += 1
+    return v
+
+
+def symbolic(g: Graph, var: Var, values: Any) -> Any:
+    """The variable as the current segment's symbols (values: its plain value now)."""
+    plain = flatten(values)
+    syms = {}
+    leaves = []
+    for name, b, v in zip(var.names, var.booleans, plain, strict=True):
+        if name not in syms:
+            syms[name] = g.sym(name, v, b)
+        leaves.append(syms[name])
+    return _rebuild(var.template, leaves, [0])
+
+
+# -- code emission --------------------------------------------------------------------------------
+
+def _lit(v: Any) -> str:
+    if isinstance(v, bool):
+        return "True" if v else "False"
+    if isinstance(v, int):
+        return repr(v)
+    if math.isnan(v):
+        return "math.nan"
+    if math.isinf(v):
+        return "math.inf" if v > 0 else "-math.inf"
+    return repr(float(v))
+
+
+_INFIX = {"add": "+", "sub": "-", "mul": "*", "div": "/", "pow": "**", "lt": "<", "le": "<=",
+          "and": "&", "or": "|", "eq": "=="}
+_CALLS = {"sin": "math.sin", "cos": "math.cos", "tan": "math.tan", "atan": "math.atan",
+          "tanh": "math.tanh", "exp": "math.exp", "log": "math.log", "sqrt": "math.sqrt",
+          "asin": "math.asin", "acos": "math.acos", "isfinite": "math.isfinite",
+          "isnan": "math.isnan", "abs": "abs", "copysign": "math.copysign", "atan2": "math.atan2"}
+
+
+class Emitter:
+    """Generated source: a prologue (configuration-only values) and the loop body."""
+
+    def __init__(self, g: Graph) -> None:
+        self.g = g
+        self.prologue: list[str] = []
+        self.body: list[str] = []
+        self._global_done: set[int] = set()
+        self._done: set[int] = set()  # emitted in the current segment
+        self._segment = -1
+        self.n_ops = 0
+
+    def ref(self, node: Node) -> str:
+        if node.op == "const":
+            return _lit(node.val)
+        if node.op == "sym":
+            return node.args[0]
+        return f"v{node.id}"
+
+    def _expr(self, node: Node) -> str:
+        op, a = node.op, node.args
+        if op == "param":
+            return f"params[{a[0]}]"
+        if op in _INFIX:
+            return f"{self.ref(a[0])} {_INFIX[op]} {self.ref(a[1])}"
+        if op == "neg":
+            return f"-{self.ref(a[0])}"
+        if op == "not":
+            return f"not {self.ref(a[0])}"
+        if op == "select":
+            return f"{self.ref(a[1])} if {self.ref(a[0])} else {self.ref(a[2])}"
+        return f"{_CALLS[op]}({', '.join(self.ref(x) for x in a)})"
+
+    def compute(self, roots: list[Node], indent: str) -> None:
+        """Emit every node the roots need (configuration-only ones into the prologue, once)."""
+        if self._segment != self.g.segment:
+            self._segment, self._done = self.g.segment, set()
+        need: dict[int, Node] = {}
+        stack = [r for r in roots if isinstance(r, Node)]
+        while stack:
+            node = stack.pop()
+            if node.id in need or node.op in ("const", "sym") or node.id in self._global_done \
+                    or node.id in self._done:
+                continue
+            need[node.id] = node
+            stack.extend(node.args if node.op != "param" else ())
+        for nid in sorted(need):
+            node = need[nid]
+            line = f"v{nid} = {self._expr(node)}"
+            if node.dep == PARAM:
+                self.prologue.append("    " + line)
+                self._global_done.add(nid)
+            else:
+                self.body.append(indent + line)
+                self._done.add(nid)
+                self.n_ops += 1
+
+    def assign(self, var: Var, value: Any, indent: str) -> None:
+        self.assign_many([(var, value)], indent)
+
+    def assign_many(self, pairs: list[tuple[Var, Any]], indent: str) -> None:
+        """Compute every value first, then write the variables (a segment may update the
+        variables it reads)."""
+        seen: dict[str, Node] = {}
+        for var, value in pairs:
+            leaves = [self.g.wrap(v) for v in flatten(value)]
+            if len(leaves) != len(var.names):
+                raise TraceError(f"a value of {len(leaves)} entries for a variable of {len(var.names)}")
+            for name, leaf in zip(var.names, leaves, strict=True):
+                if name in seen:
+                    if seen[name] is not leaf:
+                        raise TraceError(f"{name}: a matrix stored symmetric is not symmetric")
+                    continue
+                seen[name] = leaf
+        self.compute(list(seen.values()), indent)
+        items = [(n, self.ref(leaf)) for n, leaf in seen.items() if self.ref(leaf) != n]
+        for i in range(0, len(items), 32):  # one tuple assignment per 32: reads before writes
+            chunk = items[i:i + 32]
+            self.body.append(indent + ", ".join(n for n, _ in chunk) + " = "
+                             + ", ".join(r for _, r in chunk) + ("," if len(chunk) == 1 else ""))
+
+    def line(self, text: str, indent: str) -> None:
+        self.body.append(indent + text)
+
+
+# -- the loop ---------------------------------------------------------------------------------------
+
+class Generated(NamedTuple):
+    source: str
+    params: np.ndarray
+    init: np.ndarray          # initial values of the loop variables, in `init_names` order
+    init_names: list[str]
+    digest: str
+    n_ops: int                # statements in the loop body
+
+
+def _plain(fn: Callable) -> Callable:
+    from quadsmc.components import plain
+
+    return plain(fn)
+
+
+def generate(flight: Any, nees_in_loop: bool = True) -> Generated:
+    """Trace `flight` (a sim.Flight) into the source of its generated loop."""
+    from quadsmc.mixer import mix
+
+    inp, tm = flight.inputs, flight.timing
+    if inp.sensor_noise.size and np.isnan(inp.sensor_noise).any():
+        raise TraceError("missing measurements (NaN samples): the generic tier fuses them")
+    fns = flight.functions()
+    T = {role: _traced(fns[role]) for role in _ROLE_ORDER}
+    P = {role: _plain(fns[role]) for role in _ROLE_ORDER}
+    TK = traced_kernels()
+    c, e, pl, r = flight.controller, flight.estimator, flight.plant, flight.reference
+
+    # plain initial values: they give every loop variable its structure and its first value
+    X0 = inp.X0.copy()
+    es0 = P["est_init"](e.cfg)
+    xh0, d0, Pm0 = P["est_output"](e.cfg, es0, X0)
+    z0 = P["ctrl_init"](c.cfg, xh0)
+    zero4 = np.zeros(4)
+    sp0 = P["plant_init"](pl.cfg, X0, zero4)
+    R0 = P["ref_step"](r.cfg, 0.0)
+    U0, S0, att0, z1, lim0 = P["ctrl_step"](c.cfg, z0, 0.0, xh0, R0, d0 if d0.size == 6 else np.zeros(6))
+    w0, sat0 = mix(U0, xh0, flight.p)
+    est_dist = d0.size == 6
+    has_P = Pm0.shape[0] > 0
+
+    V = {
+        "X": make_var(X0, "X"), "es": make_var(es0, "es"), "xh": make_var(xh0, "xh"),
+        "Pm": make_var(np.asarray(Pm0, dtype=float), "Pm"), "z": make_var(z0, "z"),
+        "rr": make_var(np.zeros(12), "rr"), "ucmd": make_var(U0, "ucmd"),
+        "uest": make_var(zero4, "uest"), "S": make_var(S0, "S"), "w": make_var(w0, "w"),
+        "sat": make_var(bool(sat0), "sat"), "lim": make_var(bool(lim0), "lim"),
+        "sp": make_var(sp0, "sp"), "dh": make_var(np.zeros(6), "dh"),
+    }
+    init_values = {"X": X0, "es": es0, "xh": xh0, "Pm": np.asarray(Pm0, dtype=float), "z": z0,
+                   "rr": np.zeros(12), "ucmd": np.zeros(4), "uest": zero4, "S": np.zeros(6),
+                   "w": zero4, "sat": False, "lim": False, "sp": sp0, "dh": np.zeros(6)}
+    g = Graph()
+    em = Emitter(g)
+    ec, cc, pc, rc = (as_params(g, b.cfg) for b in (e, c, pl, r))
+    pv = as_params(g, flight.p)
+    tilt, err_max = g.param(tm.envelope_tilt), g.param(tm.envelope_error)
+    dt_n = g.param(tm.dt)
+
+    def seg(*names: str) -> list[Any]:
+        g.segment += 1
+        return [symbolic(g, V[n], init_values[n]) for n in names]
+
+    def check_failures(indent: str) -> None:
+        if g.failures:
+            conds = list(g.failures)
+            g.failures.clear()
+            em.compute(conds, indent)
+            em.line("if " + " or ".join(em.ref(cnd) for cnd in conds) + ":", indent)
+            em.line(f"    status[1] = {FAIL_LINALG}", indent)
+            em.line("    return", indent)
+
+    I1, I2, I3 = " " * 8, " " * 12, " " * 16
+    ce, se = tm.control_every, tm.sample_every
+    with Tracing(g):
+        # envelope (n > 0)
+        X, rr = seg("X", "rr")
+        code = g.wrap(TK["envelope_violation"](X, rr, tilt, err_max))
+        em.line("if n > 0:", I1)
+        em.compute([code], I2)
+        em.line(f"if {em.ref(code)} != 0:", I2)
+        em.line(f"    status[1] = {em.ref(code)}", I2)
+        em.line("    return", I2)
+        em.line("t = n * dt", I1)
+        em.line(f"if n % {ce} == 0:", I1)
+        # predict (n > 0)
+        es, uest = seg("es", "uest")
+        em.line("if n > 0:", I2)
+        em.assign(V["es"], T["est_predict"](ec, es, uest), I3)
+        check_failures(I3)
+        # measure and update
+        em.line(f"if n % {se} == 0:", I2)
+        em.line(f"k = n // {se}", I3)
+        g.segment += 1
+        X, es = seg("X", "es")
+        noise = np.array([g.sym(f"noise[k, {j}]", inp.sensor_noise[0, j] if inp.sensor_noise.size else 0.0)
+                          for j in range(inp.sensor_idx.size)], dtype=object)
+        y = TK["measure"](X, inp.sensor_idx, noise)
+        es_new, nu, nis, ok, present = T["est_update"](ec, es, y)
+        outs = [g.wrap(v) for v in [*flatten(y), *flatten(nu), nis, ok, present]]
+        em.compute(outs, I3)
+        m = inp.sensor_idx.size
+        for j in range(m):
+            em.line(f"out.y[n, {j}] = {em.ref(outs[j])}", I3)
+            em.line(f"out.innovation[n, {j}] = {em.ref(outs[m + j])}", I3)
+        em.line(f"out.nis[n] = {em.ref(outs[2 * m])}", I3)
+        em.line(f"out.rejected[n] = (not {em.ref(outs[2 * m + 1])}) and {em.ref(outs[2 * m + 2])} > 0",
+                I3)
+        em.assign(V["es"], es_new, I3)
+        check_failures(I3)
+        # output
+        es, X = seg("es", "X")
+        xh, d_out, Pm = T["est_output"](ec, es, X)
+        em.assign(V["xh"], xh, I2)
+        if est_dist:
+            em.assign(V["dh"], d_out, I2)
+        if has_P:
+            em.assign(V["Pm"], Pm, I2)
+            if nees_in_loop:
+                X, xh, Pm = seg("X", "xh", "Pm")
+                v = g.wrap(TK["nees"](X, xh, Pm))
+                em.compute([v], I2)
+                check_failures(I2)
+                em.line(f"out.nees[n] = {em.ref(v)}", I2)
+        # reference, controller, mixer
+        xh, z, dh = seg("xh", "z", "dh")
+        t = g.sym("t", 0.0)
+        Rm = T["ref_step"](rc, t)
+        Ucmd, S, att, zn, lim = T["ctrl_step"](cc, z, t, xh, Rm, dh)
+        w, sat = TK["mix"](Ucmd, xh, pv)
+        ue = TK["unmix"](w, xh, pv)
+        rrow = np.empty(12, dtype=object)
+        for i in range(3):
+            rrow[2 * i], rrow[2 * i + 1] = Rm[i, 0], Rm[i, 1]
+            rrow[6 + 2 * i], rrow[7 + 2 * i] = att[i, 0], att[i, 1]
+        em.assign_many([(V[name], val) for name, val in (
+            ("ucmd", Ucmd), ("S", S), ("z", zn), ("lim", lim), ("w", w), ("sat", sat),
+            ("uest", ue), ("rr", rrow))], I2)
+        # plant
+        X, w = seg("X", "w")
+        em.line("if n == 0:", I1)
+        em.assign(V["sp"], T["plant_init"](pc, X, w), I2)
+        sp, w = seg("sp", "w")
+        has_wind = inp.wind.shape[0] > 0
+        wind = np.array([g.sym(f"wind[n, {i}]", 0.0) if has_wind else g.const(0.0) for i in range(3)],
+                        dtype=object)
+        s_now, sp_new, U, D = T["plant_step"](pc, sp, w, t, wind, dt_n)
+        rec = {"rotor_speeds": list(s_now[12:16]), "U": list(U), "disturbance": list(D)}
+        leaves = [g.wrap(v) for vals in rec.values() for v in vals]
+        em.compute(leaves, I1)
+        for key, vals in rec.items():
+            for i, v in enumerate(vals):
+                em.line(f"out.{key}[n, {i}] = {em.ref(g.wrap(v))}", I1)
+        for key, var in (("X", "X"), ("X_hat", "xh"), ("reference", "rr"), ("U_cmd", "ucmd"),
+                         ("S", "S")):
+            for i, nm in enumerate(V[var].names):
+                em.line(f"out.{key}[n, {i}] = {nm}", I1)
+        em.line("out.saturated[n] = sat", I1)
+        em.line("out.limited[n] = lim", I1)
+        if has_P:
+            for i in range(12):
+                em.line(f"out.P_diag[n, {i}] = {V['Pm'].names[i * 12 + i]}", I1)
+        if est_dist:
+            for i in range(6):
+                em.line(f"out.d_hat[n, {i}] = {V['dh'].names[i]}", I1)
+        em.assign(V["sp"], sp_new, I1)
+        if inp.plant_noise.shape[0] > 0:
+            for i in range(12):
+                nm = V["sp"].names[i]
+                em.line(f"{nm} = {nm} + plant_noise[n, {i}]", I1)
+        em.line(", ".join(V["X"].names) + " = " + ", ".join(V["sp"].names[:12]), I1)
+        em.line("status[0] = n + 1", I1)
+
+    # initial values of every variable, in one vector
+    init_names: list[str] = []
+    init_vals: list[float] = []
+    for key, var in V.items():
+        seen = set()
+        for name, val in zip(var.names, flatten(init_values[key]), strict=True):
+            if name not in seen:
+                seen.add(name)
+                init_names.append(name)
+                init_vals.append(float(val))
+    lines = ["import math", "", "",
+             "def kernel(params, init, noise, wind, plant_noise, dt, n_steps, out, status):"]
+    for i, nm in enumerate(init_names):
+        cast = "bool" if nm in ("sat", "lim") else ""
+        lines.append(f"    {nm} = {cast}(init[{i}])" if cast else f"    {nm} = init[{i}]")
+    lines += em.prologue
+    lines += ["    t = 0.0", "    k = 0", "    status[0] = 0", "    status[1] = 0",
+              "    for n in range(n_steps):"]
+    lines += em.body
+    source = "\n".join(lines) + "\n"
+    digest = hashlib.sha256(source.encode()).hexdigest()[:16]
+    return Generated(source, np.array(g.params, dtype=float), np.array(init_vals, dtype=float),
+                     init_names, digest, em.n_ops)
+
+
+_lock = threading.Lock()
+_kernels: dict[str, Callable] = {}
+
+
+def compile_generated(gen: Generated) -> Callable:
+    """The numba kernel for generated source (written to the cache folder by its digest)."""
+    import numba
+
+    from quadsmc.engine.jit import _with_cache_dir, cache_dir
+
+    with _lock:
+        fn = _kernels.get(gen.digest)
+        if fn is not None:
+            return fn
+        folder = cache_dir() / "generated"
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f"gen_{gen.digest}.py"
+        if not path.exists() or path.read_text() != gen.source:
+            tmp = path.with_suffix(f".{threading.get_ident()}.tmp")
+            tmp.write_text(gen.source)
+            tmp.replace(path)
+        name = f"quadsmc_generated_{gen.digest}"
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)  # type: ignore[union-attr]
+        fn = _with_cache_dir(lambda: numba.njit(cache=True, nogil=True, error_model="numpy")(mod.kernel))
+        _kernels[gen.digest] = fn
+        return fn
+
+
+def run_generated(flight: Any, gen: Generated, kernel: Callable
+                  ) -> tuple[dict[str, np.ndarray], tuple[str, float] | None]:
+    """Fly `flight` on its generated kernel: the records and failure, as sim.run returns them."""
+    from quadsmc.envelope import FAIL_NONE, failure_message
+    from quadsmc.loop import Records
+    from quadsmc.sim import new_records
+
+    tm, inp = flight.timing, flight.inputs
+    rec = new_records(tm.n_steps, inp.sensor_idx.size, tm.dt)
+    status = np.zeros(2, dtype=np.int64)
+    noise = inp.sensor_noise if inp.sensor_noise.size else np.zeros((1, max(inp.sensor_idx.size, 1)))
+    kernel(gen.params, gen.init, noise, inp.wind if inp.wind.shape[0] else np.zeros((1, 3)),
+           inp.plant_noise if inp.plant_noise.shape[0] else np.zeros((1, 12)), tm.dt, tm.n_steps,
+           Records(**rec), status)
+    rows, code = int(status[0]), int(status[1])
+    failure = None
+    if code == FAIL_LINALG:
+        failure = ("LinAlgError: Matrix is not positive definite", rows * tm.dt)
+    elif code != FAIL_NONE:
+        failure = (failure_message(code, tm.envelope_tilt, tm.envelope_error), rows * tm.dt)
+    if failure is not None:
+        rec = {k: v[:max(rows, 1)] for k, v in rec.items()}
+    return rec, failure
+

@@ -1,0 +1,164 @@
+"""Lowered primitives: the generated tier's structured forms of the EKF's linear algebra.
+
+When the kernels are traced (engine/trace.py), these replace, by name, the dense primitives of
+estimation/ekf.py and linalg.py. They compute the same matrices in exact arithmetic, in the
+form the structure allows:
+
+- `covariance_predict`: P- = F P F^T + Q on the lower triangle only, from F P (F's structural
+  zeros, found by the trace, drop out of both products): P- is symmetric by construction, one
+  node per pair (i, j), (j, i), which the generated code stores once (78 of 144 entries).
+- `ekf_update`: the square-root form of the Joseph update. With S = H P H^T + R = L L^T and
+  W = L^-1 H P, the gain is K = W^T L^-1, so x+ = x- + W^T (L^-1 nu), NIS = |L^-1 nu|^2 and
+  P+ = P- - W^T W, which equals the Joseph form (I - K H) P (I - K H)^T + K R K^T for this
+  K in exact arithmetic (it is P - K H P - P H^T K^T + K S K^T with K S K^T = K H P), at about
+  a third of its flops. H is a selection, so H P is a row gather. A rejected sample (NIS above
+  the gate) keeps the prior, by selects. Missing entries (NaN) are not handled here: the
+  generated tier flies only flights without them (engine/generate.py checks).
+- `cholesky` records its failure (a non-positive pivot) as a condition the generated loop
+  tests, where the compiled kernels raise numpy.linalg.LinAlgError.
+- `nees`: e^T P^-1 e by the same Cholesky factor.
+
+The tests check the generated kernels against the pure path to 1e-12 (tests/test_generated.py).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from quadsmc.engine.trace import _g
+
+
+def _sum(terms: list[Any]) -> Any:
+    total: Any = 0.0
+    for v in terms:
+        total = total + v
+    return total
+
+
+def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    if B.ndim == 1:
+        return np.array([_sum([A[i, j] * B[j] for j in range(A.shape[1])]) for i in range(A.shape[0])],
+                        dtype=object)
+    out = np.empty((A.shape[0], B.shape[1]), dtype=object)
+    for i in range(A.shape[0]):
+        for c in range(B.shape[1]):
+            out[i, c] = _sum([A[i, j] * B[j, c] for j in range(A.shape[1])])
+    return out
+
+
+def matmul_nt(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    return matmul(A, B.T)
+
+
+def cholesky(A: np.ndarray) -> np.ndarray:
+    """Lower factor of a symmetric A; a non-positive pivot is recorded as a failure."""
+    g = _g()
+    n = A.shape[0]
+    L = np.empty((n, n), dtype=object)
+    L.fill(g.const(0.0))
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s = s - L[j, k] * L[j, k]
+        g.fail(~(g.wrap(s) > 0.0))
+        d = g.unary("sqrt", s)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s = s - L[i, k] * L[j, k]
+            L[i, j] = s / d
+    return L
+
+
+def solve_lower(L: np.ndarray, b: np.ndarray) -> np.ndarray:
+    n = b.size
+    x = np.empty(n, dtype=object)
+    for i in range(n):
+        s = b[i]
+        for j in range(i):
+            s = s - L[i, j] * x[j]
+        x[i] = s / L[i, i]
+    return x
+
+
+def cho_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    Z = np.empty(B.shape, dtype=object)
+    for c in range(B.shape[1]):
+        z = solve_lower(L, B[:, c])
+        n = z.size
+        for i in range(n - 1, -1, -1):
+            s = z[i]
+            for j in range(i + 1, n):
+                s = s - L[j, i] * z[j]
+            z[i] = s / L[i, i]
+        Z[:, c] = z
+    return Z
+
+
+def symmetrize(P: np.ndarray) -> np.ndarray:
+    return 0.5 * (P + P.T)  # hash-consing makes (i, j) and (j, i) one node
+
+
+def covariance_predict(Fm: np.ndarray, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    n = P.shape[0]
+    FP = matmul(Fm, P)
+    out = np.empty((n, n), dtype=object)
+    for i in range(n):
+        for j in range(i + 1):
+            v = _sum([FP[i, k] * Fm[j, k] for k in range(n)]) + Q[i, j]
+            out[i, j] = out[j, i] = v
+    return out
+
+
+def _update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, R: np.ndarray,
+            gate: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any, Any]:
+    g = _g()
+    m, n = Hm.shape
+    HP = matmul(Hm, P)
+    S = np.empty((m, m), dtype=object)
+    for i in range(m):
+        for j in range(i + 1):
+            S[i, j] = S[j, i] = _sum([HP[i, k] * Hm[j, k] for k in range(n)]) + R[i, j]
+    L = cholesky(S)
+    w = solve_lower(L, nu)
+    nis = _sum([v * v for v in w])
+    W = np.empty((m, n), dtype=object)
+    for c in range(n):
+        W[:, c] = solve_lower(L, HP[:, c])
+    ok = ~g.wrap(nis > gate)
+    x_new = np.empty(n, dtype=object)
+    for i in range(n):
+        x_new[i] = g.select(ok, x[i] + _sum([W[k, i] * w[k] for k in range(m)]), x[i])
+    P_new = np.empty((n, n), dtype=object)
+    for i in range(n):
+        for j in range(i + 1):
+            v = g.select(ok, P[i, j] - _sum([W[k, i] * W[k, j] for k in range(m)]), P[i, j])
+            P_new[i, j] = P_new[j, i] = v
+    return x_new, P_new, S, nis, ok
+
+
+def joseph_update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, R: np.ndarray,
+                  gate: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any, Any]:
+    return _update(x, P, nu, Hm, R, gate)
+
+
+def ekf_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, y_pred: np.ndarray, Hm: np.ndarray,
+               R: np.ndarray, gates: np.ndarray) -> tuple:
+    m = y.size
+    nu = y - y_pred
+    x_new, P_new, S, nis, ok = _update(x, P, nu, Hm, R, gates[m])
+    return x_new, P_new, nu, S, nis, ok, m
+
+
+def nees(X: np.ndarray, X_hat: np.ndarray, P: np.ndarray) -> Any:
+    w = solve_lower(cholesky(P), X - X_hat)
+    return _sum([v * v for v in w])
+
+
+LOWERED = {"matmul": matmul, "matmul_nt": matmul_nt, "cholesky": cholesky,
+           "solve_lower": solve_lower, "cho_solve": cho_solve, "symmetrize": symmetrize,
+           "covariance_predict": covariance_predict, "joseph_update": joseph_update,
+           "ekf_update": ekf_update, "nees": nees}
