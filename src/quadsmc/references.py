@@ -18,6 +18,8 @@ from typing import Annotated, Literal, NamedTuple
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from quadsmc.ops import select
+
 POS_HOVER, POS_STEP, POS_WAYPOINTS, POS_CLIMB, POS_CIRCLE, POS_HELIX, POS_LEMNISCATE = range(7)
 YAW_CONSTANT, YAW_RAMP, YAW_SINUSOID = range(3)
 
@@ -26,18 +28,17 @@ Vec3 = tuple[float, float, float]
 
 def _quintic(t: float, t0: float, T: float) -> np.ndarray:
     """Rest-to-rest blend s(t) in [0, 1] and its four derivatives: s = 10 r^3 - 15 r^4 + 6 r^5."""
-    s = np.zeros(5)
-    r = (t - t0) / T
-    if r <= 0.0:
-        return s
-    if r >= 1.0:
-        s[0] = 1.0
-        return s
+    s = np.empty(5)
+    # r clipped to [0, 1] and the jerk and snap masked outside: the blend's values at rest,
+    # without branches (the same numbers, and traceable: engine/trace.py)
+    r_raw = (t - t0) / T
+    moving = (r_raw > 0.0) & (r_raw < 1.0)
+    r = min(max(r_raw, 0.0), 1.0)
     s[0] = r**3 * (10.0 - 15.0 * r + 6.0 * r * r)
     s[1] = 30.0 * r * r * (1.0 - r) ** 2 / T
     s[2] = 60.0 * r * (1.0 - 3.0 * r + 2.0 * r * r) / T**2
-    s[3] = 60.0 * (1.0 - 6.0 * r + 6.0 * r * r) / T**3
-    s[4] = 360.0 * (2.0 * r - 1.0) / T**4
+    s[3] = select(moving, 60.0 * (1.0 - 6.0 * r + 6.0 * r * r) / T**3, 0.0)
+    s[4] = select(moving, 360.0 * (2.0 * r - 1.0) / T**4, 0.0)
     return s
 
 

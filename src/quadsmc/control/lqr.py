@@ -140,11 +140,8 @@ def lqr_step(cfg: LQRConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np
         for c in range(12):
             acc += cfg.K[r, c] * E[c]
         U[r] -= acc
-    limited = False
-    if U[0] < 0.0:
-        U[0], limited = 0.0, True
-    elif U[0] > cfg.limits[LIM_U_MAX]:
-        U[0], limited = cfg.limits[LIM_U_MAX], True
+    limited = (U[0] < 0.0) | (U[0] > cfg.limits[LIM_U_MAX])
+    U[0] = min(max(U[0], 0.0), cfg.limits[LIM_U_MAX])
     return U, surfaces(X_hat, ref, att, cfg.lam), att, z, limited
 
 

@@ -32,6 +32,7 @@ from quadsmc.control.cascade import (
     thrust_and_attitude_reference,
 )
 from quadsmc.control.fair import BaselineSpec, Gains, gains_or, pid_gains, smc_poles
+from quadsmc.ops import select
 
 
 class PIDSpec(BaselineSpec):
@@ -60,8 +61,7 @@ def pid_channel(x: float, xd: float, r: float, rd: float, rdd: float, kp: float,
     uses the integral so far and the integral is advanced after it, as PX4's loops do."""
     ev = rd - kp * (x - r) - xd
     out = rdd + kv * ev + ki * integral
-    if not freeze:
-        integral += ev * dt
+    integral = select(freeze, integral, integral + ev * dt)
     if ki > 0.0:
         bound = i_limit / ki
         integral = max(-bound, min(bound, integral))
@@ -89,7 +89,7 @@ def pid_step(cfg: PIDConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np
                                           att[j, 2], cfg.kp[3 + j], cfg.kv[3 + j], cfg.ki[3 + j],
                                           z[7 + j], cfg.dt, cfg.i_limit[3 + j], False)
         U[1 + j] -= d_hat[3 + j]
-    zn[10] = 1.0 if limited else 0.0
+    zn[10] = select(limited, 1.0, 0.0)
     return U, surfaces(X_hat, ref, att, cfg.lam), att, zn, limited
 
 

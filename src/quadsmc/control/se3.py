@@ -135,24 +135,20 @@ def se3_step(cfg: SE3Config, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np
         e, ed = X_hat[2 * i] - ref[i, 0], X_hat[2 * i + 1] - ref[i, 1]
         F[i] = m * (ref[i, 2] - cfg.kx[i] * e - cfg.kv[i] * ed - d_hat[i])
     F[2] += m * g
-    if F[2] < m * lim[LIM_AZ_MIN]:
-        F[2] = m * lim[LIM_AZ_MIN]
-        limited = True
+    # bounds as min / max, not branches: the same numbers, and traceable (engine/trace.py)
+    limited = limited | (F[2] < m * lim[LIM_AZ_MIN])
+    F[2] = max(F[2], m * lim[LIM_AZ_MIN])
     h = math.sqrt(F[0] * F[0] + F[1] * F[1])
     h_max = F[2] * math.tan(lim[LIM_MAX_TILT])
-    if h > h_max:
-        F[0] *= h_max / h
-        F[1] *= h_max / h
-        limited = True
+    limited = limited | (h > h_max)
+    scale = h_max / max(h, h_max)  # exactly 1 within the tilt bound
+    F[0] *= scale
+    F[1] *= scale
     rotated = lim[LIM_YAW_COMP] > 0.0
     ax, ay, az = thrust_axis(X_hat, rotated)
     f = F[0] * ax + F[1] * ay + F[2] * az
-    if f < 0.0:
-        f = 0.0
-        limited = True
-    elif f > lim[LIM_U_MAX]:
-        f = lim[LIM_U_MAX]
-        limited = True
+    limited = limited | (f < 0.0) | (f > lim[LIM_U_MAX])
+    f = min(max(f, 0.0), lim[LIM_U_MAX])
     if not rotated:  # the paper's plant: its thrust is Rz(-psi) R e3
         cs, sn = math.cos(X_hat[6]), math.sin(X_hat[6])
         F[0], F[1] = cs * F[0] - sn * F[1], sn * F[0] + cs * F[1]

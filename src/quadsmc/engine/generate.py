@@ -306,6 +306,37 @@ class Emitter:
 
 # -- the loop ---------------------------------------------------------------------------------------
 
+def _unique(names: list[str]) -> list[str]:
+    return list(dict.fromkeys(names))
+
+
+def _nees_after(g: Graph, V: dict[str, Var], init_values: dict[str, Any], every: int) -> list[str]:
+    """Source of `nees_after`: the NEES of every control step from the recorded X, X_hat and
+    packed P, after the flight (its steps are independent, so the CPU overlaps them)."""
+    from quadsmc.engine.lower import nees
+
+    em = Emitter(g)
+    g.segment += 1
+    X, xh, Pm = (symbolic(g, V[k], init_values[k]) for k in ("X", "xh", "Pm"))
+    with Tracing(g):
+        v = g.wrap(nees(X, xh, Pm))
+    I2 = " " * 8
+    em.compute([v], I2)
+    conds = list(g.failures)
+    g.failures.clear()
+    em.compute(conds, I2)
+    lines = ["", "", "def nees_after(ppack, X, X_hat, nees, rows):",
+             f"    for n in range(0, rows, {every}):"]
+    lines += [f"{I2}{nm} = ppack[n, {j}]" for j, nm in enumerate(_unique(V["Pm"].names))]
+    lines += [f"{I2}X_{i} = X[n, {i}]" for i in range(12)]
+    lines += [f"{I2}xh_{i} = X_hat[n, {i}]" for i in range(12)]
+    lines += em.body
+    if conds:
+        lines += [f"{I2}if " + " or ".join(em.ref(c) for c in conds) + ":", f"{I2}    return n"]
+    lines += [f"{I2}nees[n] = {em.ref(v)}", "    return -1"]
+    return lines
+
+
 class Generated(NamedTuple):
     source: str
     params: np.ndarray
@@ -313,6 +344,8 @@ class Generated(NamedTuple):
     init_names: list[str]
     digest: str
     n_ops: int                # statements in the loop body
+    nees_after: bool          # NEES computed after the loop (nees_after) from packed P
+    n_packed: int             # entries of P recorded per step for it
 
 
 def _plain(fn: Callable) -> Callable:
@@ -321,8 +354,12 @@ def _plain(fn: Callable) -> Callable:
     return plain(fn)
 
 
-def generate(flight: Any, nees_in_loop: bool = True) -> Generated:
-    """Trace `flight` (a sim.Flight) into the source of its generated loop."""
+def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
+    """Trace `flight` (a sim.Flight) into the source of its generated loop.
+
+    nees_in_loop False (the default) records P once per pair at each control step and computes
+    the NEES after the loop (`nees_after`): the loop's latency is the filter's and the
+    controller's, not a diagnostic's; True computes it in the loop, as loop.py does."""
     from quadsmc.mixer import mix
 
     inp, tm = flight.inputs, flight.timing
@@ -404,6 +441,7 @@ def generate(flight: Any, nees_in_loop: bool = True) -> Generated:
         noise = np.array([g.sym(f"noise[k, {j}]", inp.sensor_noise[0, j] if inp.sensor_noise.size else 0.0)
                           for j in range(inp.sensor_idx.size)], dtype=object)
         y = TK["measure"](X, inp.sensor_idx, noise)
+        g.present.update(v.id for v in y)  # checked above: no sample is missing
         es_new, nu, nis, ok, present = T["est_update"](ec, es, y)
         outs = [g.wrap(v) for v in [*flatten(y), *flatten(nu), nis, ok, present]]
         em.compute(outs, I3)
@@ -424,7 +462,10 @@ def generate(flight: Any, nees_in_loop: bool = True) -> Generated:
             em.assign(V["dh"], d_out, I2)
         if has_P:
             em.assign(V["Pm"], Pm, I2)
-            if nees_in_loop:
+            if not nees_in_loop:
+                for j, nm in enumerate(_unique(V["Pm"].names)):
+                    em.line(f"ppack[n, {j}] = {nm}", I2)
+            else:
                 X, xh, Pm = seg("X", "xh", "Pm")
                 v = g.wrap(TK["nees"](X, xh, Pm))
                 em.compute([v], I2)
@@ -479,6 +520,9 @@ def generate(flight: Any, nees_in_loop: bool = True) -> Generated:
         em.line(", ".join(V["X"].names) + " = " + ", ".join(V["sp"].names[:12]), I1)
         em.line("status[0] = n + 1", I1)
 
+    after: list[str] = []
+    if has_P and not nees_in_loop:
+        after = _nees_after(g, V, init_values, tm.control_every)
     # initial values of every variable, in one vector
     init_names: list[str] = []
     init_vals: list[float] = []
@@ -490,7 +534,7 @@ def generate(flight: Any, nees_in_loop: bool = True) -> Generated:
                 init_names.append(name)
                 init_vals.append(float(val))
     lines = ["import math", "", "",
-             "def kernel(params, init, noise, wind, plant_noise, dt, n_steps, out, status):"]
+             "def kernel(params, init, noise, wind, plant_noise, dt, n_steps, out, ppack, status):"]
     for i, nm in enumerate(init_names):
         cast = "bool" if nm in ("sat", "lim") else ""
         lines.append(f"    {nm} = {cast}(init[{i}])" if cast else f"    {nm} = init[{i}]")
@@ -498,18 +542,20 @@ def generate(flight: Any, nees_in_loop: bool = True) -> Generated:
     lines += ["    t = 0.0", "    k = 0", "    status[0] = 0", "    status[1] = 0",
               "    for n in range(n_steps):"]
     lines += em.body
+    lines += after
     source = "\n".join(lines) + "\n"
     digest = hashlib.sha256(source.encode()).hexdigest()[:16]
     return Generated(source, np.array(g.params, dtype=float), np.array(init_vals, dtype=float),
-                     init_names, digest, em.n_ops)
+                     init_names, digest, em.n_ops, bool(after), len(_unique(V["Pm"].names)) if after else 0)
 
 
 _lock = threading.Lock()
-_kernels: dict[str, Callable] = {}
+_kernels: dict[str, tuple[Callable, Callable | None]] = {}
 
 
-def compile_generated(gen: Generated) -> Callable:
-    """The numba kernel for generated source (written to the cache folder by its digest)."""
+def compile_generated(gen: Generated) -> tuple[Callable, Callable | None]:
+    """The numba kernels (the loop, and `nees_after` or None) for generated source, written to
+    the cache folder under its digest and compiled with numba's on-disk cache."""
     import numba
 
     from quadsmc.engine.jit import _with_cache_dir, cache_dir
@@ -530,12 +576,16 @@ def compile_generated(gen: Generated) -> Callable:
         mod = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
         sys.modules[name] = mod
         spec.loader.exec_module(mod)  # type: ignore[union-attr]
-        fn = _with_cache_dir(lambda: numba.njit(cache=True, nogil=True, error_model="numpy")(mod.kernel))
+        def make() -> tuple[Callable, Callable | None]:
+            jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+            return jit(mod.kernel), jit(mod.nees_after) if hasattr(mod, "nees_after") else None
+
+        fn = _with_cache_dir(make)
         _kernels[gen.digest] = fn
         return fn
 
 
-def run_generated(flight: Any, gen: Generated, kernel: Callable
+def run_generated(flight: Any, gen: Generated, kernels: tuple[Callable, Callable | None]
                   ) -> tuple[dict[str, np.ndarray], tuple[str, float] | None]:
     """Fly `flight` on its generated kernel: the records and failure, as sim.run returns them."""
     from quadsmc.envelope import FAIL_NONE, failure_message
@@ -546,10 +596,17 @@ def run_generated(flight: Any, gen: Generated, kernel: Callable
     rec = new_records(tm.n_steps, inp.sensor_idx.size, tm.dt)
     status = np.zeros(2, dtype=np.int64)
     noise = inp.sensor_noise if inp.sensor_noise.size else np.zeros((1, max(inp.sensor_idx.size, 1)))
-    kernel(gen.params, gen.init, noise, inp.wind if inp.wind.shape[0] else np.zeros((1, 3)),
-           inp.plant_noise if inp.plant_noise.shape[0] else np.zeros((1, 12)), tm.dt, tm.n_steps,
-           Records(**rec), status)
+    loop, nees_after = kernels
+    ppack = np.empty((tm.n_steps if gen.nees_after else 1, max(gen.n_packed, 1)))
+    loop(gen.params, gen.init, noise, inp.wind if inp.wind.shape[0] else np.zeros((1, 3)),
+         inp.plant_noise if inp.plant_noise.shape[0] else np.zeros((1, 12)), tm.dt, tm.n_steps,
+         Records(**rec), ppack, status)
     rows, code = int(status[0]), int(status[1])
+    if gen.nees_after and nees_after is not None:
+        # the rows flown, and the step that failed (its P was recorded before the failure)
+        bad = nees_after(ppack, rec["X"], rec["X_hat"], rec["nees"], min(rows + 1, tm.n_steps))
+        if bad >= 0 and (code == FAIL_NONE or bad < rows):
+            rows, code = bad, FAIL_LINALG
     failure = None
     if code == FAIL_LINALG:
         failure = ("LinAlgError: Matrix is not positive definite", rows * tm.dt)

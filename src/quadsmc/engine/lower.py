@@ -14,8 +14,9 @@ form the structure allows:
   a third of its flops. H is a selection, so H P is a row gather. A rejected sample (NIS above
   the gate) keeps the prior, by selects. Missing entries (NaN) are not handled here: the
   generated tier flies only flights without them (engine/generate.py checks).
-- `cholesky` records its failure (a non-positive pivot) as a condition the generated loop
-  tests, where the compiled kernels raise numpy.linalg.LinAlgError.
+- `cholesky` divides once per pivot (the solves multiply by the reciprocals) and records
+  its failure (a non-positive pivot) as a condition the generated loop tests, where the
+  compiled kernels raise numpy.linalg.LinAlgError.
 - `nees`: e^T P^-1 e by the same Cholesky factor.
 
 The tests check the generated kernels against the pure path to 1e-12 (tests/test_generated.py).
@@ -52,12 +53,14 @@ def matmul_nt(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     return matmul(A, B.T)
 
 
-def cholesky(A: np.ndarray) -> np.ndarray:
-    """Lower factor of a symmetric A; a non-positive pivot is recorded as a failure."""
+def _cholesky(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lower factor L of a symmetric A and the reciprocals of its diagonal (one division per
+    pivot; the solves multiply by them). A non-positive pivot is recorded as a failure."""
     g = _g()
     n = A.shape[0]
     L = np.empty((n, n), dtype=object)
     L.fill(g.const(0.0))
+    inv = np.empty(n, dtype=object)
     for j in range(n):
         s = A[j, j]
         for k in range(j):
@@ -65,23 +68,32 @@ def cholesky(A: np.ndarray) -> np.ndarray:
         g.fail(~(g.wrap(s) > 0.0))
         d = g.unary("sqrt", s)
         L[j, j] = d
+        inv[j] = 1.0 / d
         for i in range(j + 1, n):
             s = A[i, j]
             for k in range(j):
                 s = s - L[i, k] * L[j, k]
-            L[i, j] = s / d
-    return L
+            L[i, j] = s * inv[j]
+    return L, inv
 
 
-def solve_lower(L: np.ndarray, b: np.ndarray) -> np.ndarray:
+def cholesky(A: np.ndarray) -> np.ndarray:
+    return _cholesky(A)[0]
+
+
+def _solve_lower(L: np.ndarray, inv: np.ndarray, b: np.ndarray) -> np.ndarray:
     n = b.size
     x = np.empty(n, dtype=object)
     for i in range(n):
         s = b[i]
         for j in range(i):
             s = s - L[i, j] * x[j]
-        x[i] = s / L[i, i]
+        x[i] = s * inv[i]
     return x
+
+
+def solve_lower(L: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return _solve_lower(L, np.array([1.0 / L[i, i] for i in range(L.shape[0])], dtype=object), b)
 
 
 def cho_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
@@ -122,12 +134,12 @@ def _update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, R: np.
     for i in range(m):
         for j in range(i + 1):
             S[i, j] = S[j, i] = _sum([HP[i, k] * Hm[j, k] for k in range(n)]) + R[i, j]
-    L = cholesky(S)
-    w = solve_lower(L, nu)
+    L, inv = _cholesky(S)
+    w = _solve_lower(L, inv, nu)
     nis = _sum([v * v for v in w])
     W = np.empty((m, n), dtype=object)
     for c in range(n):
-        W[:, c] = solve_lower(L, HP[:, c])
+        W[:, c] = _solve_lower(L, inv, HP[:, c])
     ok = ~g.wrap(nis > gate)
     x_new = np.empty(n, dtype=object)
     for i in range(n):
@@ -154,7 +166,8 @@ def ekf_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, y_pred: np.ndarray, 
 
 
 def nees(X: np.ndarray, X_hat: np.ndarray, P: np.ndarray) -> Any:
-    w = solve_lower(cholesky(P), X - X_hat)
+    L, inv = _cholesky(P)
+    w = _solve_lower(L, inv, X - X_hat)
     return _sum([v * v for v in w])
 
 

@@ -238,6 +238,7 @@ class Graph:
         self.guards: list[tuple[Node, Any]] = []
         self.segment = 0  # symbols of different segments never merge
         self.failures: list[Node] = []  # conditions under which the compiled kernels raise
+        self.present: set[int] = set()  # measurements known not to be missing (NaN)
 
     # -- leaves -----------------------------------------------------------------------------------
     def const(self, v: Any) -> Node:
@@ -434,7 +435,10 @@ class Tracing:
 def _un(op: str, real: Callable) -> Callable:
     def fn(x: Any) -> Any:
         if isinstance(x, Node):
-            return _g().unary(op, x)
+            g = _g()
+            if op in ("isnan", "isfinite") and x.id in g.present:
+                return g.const(op == "isfinite")  # a measurement the flight has (no NaN)
+            return g.unary(op, x)
         return real(x)
     fn.__name__ = op
     return fn

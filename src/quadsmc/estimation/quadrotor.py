@@ -30,6 +30,7 @@ from quadsmc.estimation.ekf import (
 )
 from quadsmc.linalg import cholesky, matmul, solve_lower
 from quadsmc.model import rk4_step, rk4_step_jacobian, rk4_step_jacobian_D, white_accel_covariance
+from quadsmc.ops import select
 from quadsmc.sensors import NoiseStd, selection_matrix
 
 Vec6 = tuple[float, float, float, float, float, float]
@@ -340,8 +341,8 @@ def finite_difference_update(X: np.ndarray, last: np.ndarray, y: np.ndarray, ind
             continue
         i = indices[j]
         Xn[i] = y[j]
-        if not full and not math.isnan(last[j]):
-            Xn[i + 1] = (y[j] - last[j]) / sensor_dt
+        if not full:  # no rate from a gap: a select, not a branch (traceable, engine/trace.py)
+            Xn[i + 1] = select(math.isnan(last[j]), Xn[i + 1], (y[j] - last[j]) / sensor_dt)
         lastn[j] = y[j]
     return Xn, lastn
 
