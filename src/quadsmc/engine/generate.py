@@ -228,6 +228,8 @@ class Emitter:
         self.body: list[str] = []
         self._global_done: set[int] = set()
         self._done: set[int] = set()  # emitted in the current segment
+        self._loads: dict[str, str] = {}  # state entries loaded in the current segment
+        self._indent = ""
         self._segment = -1
         self.n_ops = 0
 
@@ -235,8 +237,24 @@ class Emitter:
         if node.op == "const":
             return _lit(node.val)
         if node.op == "sym":
-            return node.args[0]
+            return self._load(node.args[0])
         return f"v{node.id}"
+
+    def _sync(self) -> None:
+        if self._segment != self.g.segment:
+            self._segment, self._done, self._loads = self.g.segment, set(), {}
+
+    def _load(self, name: str) -> str:
+        """A state entry (st[i]) read by a segment: loaded once into a local, where first used
+        (LLVM cannot keep it in a register across the stores to the records)."""
+        if not name.startswith("st["):
+            return name
+        self._sync()
+        local = self._loads.get(name)
+        if local is None:
+            local = self._loads[name] = f"s{len(self.body)}_{name[3:-1]}"
+            self.body.append(f"{self._indent}{local} = {name}")
+        return local
 
     def _expr(self, node: Node) -> str:
         op, a = node.op, node.args
@@ -248,14 +266,16 @@ class Emitter:
             return f"-{self.ref(a[0])}"
         if op == "not":
             return f"not {self.ref(a[0])}"
-        if op == "select":
-            return f"{self.ref(a[1])} if {self.ref(a[0])} else {self.ref(a[2])}"
+        if op == "select":  # a call, not a conditional expression: no basic blocks for numba
+            return f"select({self.ref(a[0])}, {self.ref(a[1])}, {self.ref(a[2])})"
+        if op in ("min", "max"):
+            return f"{op}({self.ref(a[0])}, {self.ref(a[1])})"
         return f"{_CALLS[op]}({', '.join(self.ref(x) for x in a)})"
 
     def compute(self, roots: list[Node], indent: str) -> None:
         """Emit every node the roots need (configuration-only ones into the prologue, once)."""
-        if self._segment != self.g.segment:
-            self._segment, self._done = self.g.segment, set()
+        self._sync()
+        self._indent = indent
         need: dict[int, Node] = {}
         stack = [r for r in roots if isinstance(r, Node)]
         while stack:
@@ -294,13 +314,23 @@ class Emitter:
                     continue
                 seen[name] = leaf
         self.compute(list(seen.values()), indent)
+        # an entry this segment reads and is about to overwrite: load it first
+        for name in seen:
+            if name in self.g.seg_syms:
+                self._load(name)
         items = [(n, self.ref(leaf)) for n, leaf in seen.items() if self.ref(leaf) != n]
-        for i in range(0, len(items), 32):  # one tuple assignment per 32: reads before writes
-            chunk = items[i:i + 32]
-            self.body.append(indent + ", ".join(n for n, _ in chunk) + " = "
-                             + ", ".join(r for _, r in chunk) + ("," if len(chunk) == 1 else ""))
+        # reads before writes: a right-hand side that names a variable written here is copied
+        # to a temporary first (plain assignments: numba's SSA pass is quadratic in tuples)
+        targets = {n for n, _ in items}
+        temps = {}
+        for _, r in items:
+            if r in targets and r not in temps:
+                temps[r] = f"tmp{len(self.body)}"  # unique: assigned once
+                self.body.append(f"{indent}{temps[r]} = {r}")
+        self.body += [f"{indent}{n} = {temps.get(r, r)}" for n, r in items]
 
     def line(self, text: str, indent: str) -> None:
+        self._indent = indent
         self.body.append(indent + text)
 
 
@@ -316,7 +346,7 @@ def _nees_after(g: Graph, V: dict[str, Var], init_values: dict[str, Any], every:
     from quadsmc.engine.lower import nees
 
     em = Emitter(g)
-    g.segment += 1
+    g.new_segment()
     X, xh, Pm = (symbolic(g, V[k], init_values[k]) for k in ("X", "xh", "Pm"))
     with Tracing(g):
         v = g.wrap(nees(X, xh, Pm))
@@ -340,8 +370,8 @@ def _nees_after(g: Graph, V: dict[str, Var], init_values: dict[str, Any], every:
 class Generated(NamedTuple):
     source: str
     params: np.ndarray
-    init: np.ndarray          # initial values of the loop variables, in `init_names` order
-    init_names: list[str]
+    init: np.ndarray          # initial values of the loop's state array st
+    init_names: list[str]     # what each entry of st holds
     digest: str
     n_ops: int                # statements in the loop body
     nees_after: bool          # NEES computed after the loop (nees_after) from packed P
@@ -395,6 +425,32 @@ def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
     init_values = {"X": X0, "es": es0, "xh": xh0, "Pm": np.asarray(Pm0, dtype=float), "z": z0,
                    "rr": np.zeros(12), "ucmd": np.zeros(4), "uest": zero4, "S": np.zeros(6),
                    "w": zero4, "sat": False, "lim": False, "sp": sp0, "dh": np.zeros(6)}
+    # The floats the loop carries from step to step live in one array, st: numba's SSA pass
+    # costs (variables assigned more than once) x (statements), and a loop-carried scalar is
+    # assigned twice; in st they are loads and stores that stay in L1.
+    plain_vars = dict(V)
+    # what is written before it is read in every step stays a local (a register), when every
+    # step is a control step
+    local = {"xh", "Pm", "ucmd", "S", "w", "sat", "lim"} | ({"dh"} if est_dist else set()) \
+        if flight.timing.control_every == 1 else set()
+    slots: dict[str, int] = {}
+    init_vals: list[float] = []
+    scalars: list[str] = []
+    for key, var in plain_vars.items():
+        if key in local:
+            continue
+        names = []
+        for name, b, val in zip(var.names, var.booleans, flatten(init_values[key]), strict=True):
+            if b:
+                if name not in scalars:
+                    scalars.append(f"{name} = {bool(val)}")
+                names.append(name)
+                continue
+            if name not in slots:
+                slots[name] = len(slots)
+                init_vals.append(float(val))
+            names.append(f"st[{slots[name]}]")
+        V[key] = Var(var.template, names, var.booleans)
     g = Graph()
     em = Emitter(g)
     ec, cc, pc, rc = (as_params(g, b.cfg) for b in (e, c, pl, r))
@@ -403,7 +459,7 @@ def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
     dt_n = g.param(tm.dt)
 
     def seg(*names: str) -> list[Any]:
-        g.segment += 1
+        g.new_segment()
         return [symbolic(g, V[n], init_values[n]) for n in names]
 
     def check_failures(indent: str) -> None:
@@ -415,8 +471,10 @@ def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
             em.line(f"    status[1] = {FAIL_LINALG}", indent)
             em.line("    return", indent)
 
-    I1, I2, I3 = " " * 8, " " * 12, " " * 16
+    I1, I2 = " " * 8, " " * 12
     ce, se = tm.control_every, tm.sample_every
+    IC = I1 if ce == 1 else I2  # the control step's block (no test when every step is one)
+    IS = IC if se == 1 else IC + "    "  # the sample's
     with Tracing(g):
         # envelope (n > 0)
         X, rr = seg("X", "rr")
@@ -427,16 +485,17 @@ def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
         em.line(f"    status[1] = {em.ref(code)}", I2)
         em.line("    return", I2)
         em.line("t = n * dt", I1)
-        em.line(f"if n % {ce} == 0:", I1)
+        if ce > 1:
+            em.line(f"if n % {ce} == 0:", I1)
         # predict (n > 0)
         es, uest = seg("es", "uest")
-        em.line("if n > 0:", I2)
-        em.assign(V["es"], T["est_predict"](ec, es, uest), I3)
-        check_failures(I3)
+        em.line("if n > 0:", IC)
+        em.assign(V["es"], T["est_predict"](ec, es, uest), IC + "    ")
+        check_failures(IC + "    ")
         # measure and update
-        em.line(f"if n % {se} == 0:", I2)
-        em.line(f"k = n // {se}", I3)
-        g.segment += 1
+        if se > 1:
+            em.line(f"if n % {se} == 0:", IC)
+        em.line(f"k = n // {se}" if se > 1 else "k = n", IS)
         X, es = seg("X", "es")
         noise = np.array([g.sym(f"noise[k, {j}]", inp.sensor_noise[0, j] if inp.sensor_noise.size else 0.0)
                           for j in range(inp.sensor_idx.size)], dtype=object)
@@ -444,33 +503,33 @@ def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
         g.present.update(v.id for v in y)  # checked above: no sample is missing
         es_new, nu, nis, ok, present = T["est_update"](ec, es, y)
         outs = [g.wrap(v) for v in [*flatten(y), *flatten(nu), nis, ok, present]]
-        em.compute(outs, I3)
+        em.compute(outs, IS)
         m = inp.sensor_idx.size
         for j in range(m):
-            em.line(f"out.y[n, {j}] = {em.ref(outs[j])}", I3)
-            em.line(f"out.innovation[n, {j}] = {em.ref(outs[m + j])}", I3)
-        em.line(f"out.nis[n] = {em.ref(outs[2 * m])}", I3)
+            em.line(f"out.y[n, {j}] = {em.ref(outs[j])}", IS)
+            em.line(f"out.innovation[n, {j}] = {em.ref(outs[m + j])}", IS)
+        em.line(f"out.nis[n] = {em.ref(outs[2 * m])}", IS)
         em.line(f"out.rejected[n] = (not {em.ref(outs[2 * m + 1])}) and {em.ref(outs[2 * m + 2])} > 0",
-                I3)
-        em.assign(V["es"], es_new, I3)
-        check_failures(I3)
+                IS)
+        em.assign(V["es"], es_new, IS)
+        check_failures(IS)
         # output
         es, X = seg("es", "X")
         xh, d_out, Pm = T["est_output"](ec, es, X)
-        em.assign(V["xh"], xh, I2)
+        em.assign(V["xh"], xh, IC)
         if est_dist:
-            em.assign(V["dh"], d_out, I2)
+            em.assign(V["dh"], d_out, IC)
         if has_P:
-            em.assign(V["Pm"], Pm, I2)
+            em.assign(V["Pm"], Pm, IC)
             if not nees_in_loop:
                 for j, nm in enumerate(_unique(V["Pm"].names)):
-                    em.line(f"ppack[n, {j}] = {nm}", I2)
+                    em.line(f"ppack[n, {j}] = {nm}", IC)
             else:
                 X, xh, Pm = seg("X", "xh", "Pm")
                 v = g.wrap(TK["nees"](X, xh, Pm))
-                em.compute([v], I2)
-                check_failures(I2)
-                em.line(f"out.nees[n] = {em.ref(v)}", I2)
+                em.compute([v], IC)
+                check_failures(IC)
+                em.line(f"out.nees[n] = {em.ref(v)}", IC)
         # reference, controller, mixer
         xh, z, dh = seg("xh", "z", "dh")
         t = g.sym("t", 0.0)
@@ -484,7 +543,7 @@ def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
             rrow[6 + 2 * i], rrow[7 + 2 * i] = att[i, 0], att[i, 1]
         em.assign_many([(V[name], val) for name, val in (
             ("ucmd", Ucmd), ("S", S), ("z", zn), ("lim", lim), ("w", w), ("sat", sat),
-            ("uest", ue), ("rr", rrow))], I2)
+            ("uest", ue), ("rr", rrow))], IC)
         # plant
         X, w = seg("X", "w")
         em.line("if n == 0:", I1)
@@ -517,27 +576,18 @@ def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
             for i in range(12):
                 nm = V["sp"].names[i]
                 em.line(f"{nm} = {nm} + plant_noise[n, {i}]", I1)
-        em.line(", ".join(V["X"].names) + " = " + ", ".join(V["sp"].names[:12]), I1)
+        for a, b in zip(V["X"].names, V["sp"].names[:12], strict=True):
+            em.line(f"{a} = {b}", I1)
         em.line("status[0] = n + 1", I1)
 
     after: list[str] = []
     if has_P and not nees_in_loop:
-        after = _nees_after(g, V, init_values, tm.control_every)
-    # initial values of every variable, in one vector
-    init_names: list[str] = []
-    init_vals: list[float] = []
-    for key, var in V.items():
-        seen = set()
-        for name, val in zip(var.names, flatten(init_values[key]), strict=True):
-            if name not in seen:
-                seen.add(name)
-                init_names.append(name)
-                init_vals.append(float(val))
-    lines = ["import math", "", "",
-             "def kernel(params, init, noise, wind, plant_noise, dt, n_steps, out, ppack, status):"]
-    for i, nm in enumerate(init_names):
-        cast = "bool" if nm in ("sat", "lim") else ""
-        lines.append(f"    {nm} = {cast}(init[{i}])" if cast else f"    {nm} = init[{i}]")
+        after = _nees_after(g, plain_vars, init_values, tm.control_every)
+    lines = ["import math", "", "from numba import njit", "", "",
+             "@njit(cache=True)", "def select(c, a, b):", "    return a if c else b", "", "",
+             "def kernel(params, init, noise, wind, plant_noise, dt, n_steps, out, ppack, status):",
+             "    st = init.copy()"]
+    lines += ["    " + line for line in scalars]
     lines += em.prologue
     lines += ["    t = 0.0", "    k = 0", "    status[0] = 0", "    status[1] = 0",
               "    for n in range(n_steps):"]
@@ -546,7 +596,7 @@ def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
     source = "\n".join(lines) + "\n"
     digest = hashlib.sha256(source.encode()).hexdigest()[:16]
     return Generated(source, np.array(g.params, dtype=float), np.array(init_vals, dtype=float),
-                     init_names, digest, em.n_ops, bool(after), len(_unique(V["Pm"].names)) if after else 0)
+                     list(slots), digest, em.n_ops, bool(after), len(_unique(V["Pm"].names)) if after else 0)
 
 
 _lock = threading.Lock()

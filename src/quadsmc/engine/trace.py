@@ -210,6 +210,10 @@ def _py(op: str, a: Any, b: Any = None) -> Any:
         return bool(a) or bool(b)
     if op == "eq":
         return a == b
+    if op == "min":
+        return b if b < a else a
+    if op == "max":
+        return b if b > a else a
     if op == "copysign":
         return math.copysign(a, b)
     if op == "atan2":
@@ -237,6 +241,7 @@ class Graph:
         self._param_slots: dict[int, Node] = {}
         self.guards: list[tuple[Node, Any]] = []
         self.segment = 0  # symbols of different segments never merge
+        self.seg_syms: dict[str, None] = {}  # names read by the current segment
         self.failures: list[Node] = []  # conditions under which the compiled kernels raise
         self.present: set[int] = set()  # measurements known not to be missing (NaN)
 
@@ -263,8 +268,15 @@ class Graph:
         self.params.append(v)
         return self._new("param", (i,), v, PARAM, False, None)
 
+    def new_segment(self) -> None:
+        """Start a segment: its symbols are new nodes, never merged with an earlier segment's
+        (the variable they name may have been written in between)."""
+        self.segment += 1
+        self.seg_syms = {}
+
     def sym(self, name: str, v: Any, boolean: bool = False) -> Node:
         """An input of the current segment (a variable of the generated loop)."""
+        self.seg_syms[name] = None
         return self._new("sym", (name, self.segment), bool(v) if boolean else float(v), DYN, boolean,
                          ("sym", name, self.segment))
 
@@ -360,6 +372,14 @@ class Graph:
                 return b
             if cb is False:
                 return a
+        return self.node(op, (a, b))
+
+    def minmax(self, op: str, a: Any, b: Any) -> Node:
+        """min(a, b) / max(a, b) as numba and Python compute them: b if b < a (b > a) else a;
+        not commutative with a nan, so the operands keep their order."""
+        a, b = self.wrap(a), self.wrap(b)
+        if a is b:
+            return a
         return self.node(op, (a, b))
 
     def select(self, c: Any, a: Any, b: Any) -> Node:
@@ -528,15 +548,13 @@ class _NumpyShim:
 
 def _min(a: Any, b: Any) -> Any:
     if isinstance(a, Node) or isinstance(b, Node):
-        g = _g()
-        return g.select(g.binary("lt", b, a), b, a)  # numba's and Python's: b if b < a else a
+        return _g().minmax("min", a, b)
     return min(a, b)
 
 
 def _max(a: Any, b: Any) -> Any:
     if isinstance(a, Node) or isinstance(b, Node):
-        g = _g()
-        return g.select(g.binary("lt", a, b), b, a)  # b if b > a else a
+        return _g().minmax("max", a, b)
     return max(a, b)
 
 
