@@ -51,6 +51,7 @@ class Result:
     scenario: Scenario
     arrays: dict[str, np.ndarray]
     metrics: dict[str, Any] = field(default_factory=dict)
+    engine: str = "python"  # what flew it: python, generated, or generic (the compiled loop.py)
 
     def __getattr__(self, name: str) -> np.ndarray:
         arrays = self.__dict__.get("arrays", {})

@@ -9,17 +9,16 @@ metrics rows, not with flights x steps. Decimated time series are kept only when
 from __future__ import annotations
 
 import os
-import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from quadsmc.engine.single import compile_loop, engine_wrap
+from quadsmc.engine.single import engine_wrap, fly_records
 from quadsmc.scenario import Scenario, apply_overrides, validate_scenario
-from quadsmc.sim import build, finish, run
+from quadsmc.sim import build, finish
 
 
 @dataclass(frozen=True)
@@ -46,15 +45,13 @@ def flight_seeds(base_seed: int, n: int) -> list[int]:
             for s in np.random.SeedSequence(base_seed).spawn(n)]
 
 
-def _fly(scenario: Scenario, record_every: int, keys: Sequence[str] | None
+def _fly(scenario: Scenario, record_every: int, keys: Sequence[str] | None, tier: str
          ) -> tuple[dict[str, Any], dict[str, np.ndarray] | None, float]:
-    from quadsmc.engine.jit import compiled, compiled_loop
+    from quadsmc.engine.jit import compiled
 
     flight = build(scenario, compiled().filter_series)
-    loop = compiled_loop(flight.functions())
-    t0 = time.perf_counter()
-    rec, failure = run(flight, loop)
-    seconds = time.perf_counter() - t0  # the loop alone: the compute time a flight step costs
+    # seconds: the loop alone, the compute time a flight step costs
+    rec, failure, _, seconds = fly_records(flight, tier)
     result = finish(scenario, flight, rec, failure)
     series = None
     if record_every > 0:
@@ -65,14 +62,15 @@ def _fly(scenario: Scenario, record_every: int, keys: Sequence[str] | None
 
 def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_every: int = 0,
                    workers: int | None = None, progress: Callable[[int, int], None] | None = None,
-                   series_keys: Sequence[str] | None = None) -> BatchResult:
+                   series_keys: Sequence[str] | None = None, tier: str = "auto") -> BatchResult:
     """Fly len(overrides) variations of `base` (each a list of 'key=value' overrides).
 
     record_every > 0 keeps every record_every-th row of the time series (of `series_keys`
     only, if given: e.g. ("t", "nees")); 0 keeps metrics only.
 
     Every variation is validated before any flight starts, so a bad one fails the batch at once
-    with a ScenarioError naming the field. Rows come back in the order of `overrides`.
+    with a ScenarioError naming the field. Rows come back in the order of `overrides`. `tier`:
+    engine.single.fly_records (the generated kernel where the components trace).
     """
     from quadsmc.engine.jit import compiled
 
@@ -81,7 +79,9 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     for sc in {(sc.controller.kind, sc.estimator.kind): sc for sc in scenarios}.values():
         flight = build(sc, compiled().filter_series)
         flight.check(engine_wrap)  # each set of components, up front
-        compile_loop(flight)  # before the threads, and outside the flights' timing
+        # compiled before the threads, and outside the flights' timing
+        empty = replace(flight, timing=flight.timing._replace(n_steps=0))
+        fly_records(empty, tier)
     n = len(scenarios)
     workers = workers or min(os.cpu_count() or 1, max(n, 1))
     rows: list[dict[str, Any] | None] = [None] * n
@@ -89,7 +89,7 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     seconds = [0.0] * n
     done = 0
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(_fly, sc, record_every, series_keys): i
+        futures = {pool.submit(_fly, sc, record_every, series_keys, tier): i
                    for i, sc in enumerate(scenarios)}
         for fut in as_completed(futures):
             i = futures[fut]

@@ -34,7 +34,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from quadsmc.engine.trace import PARAM, SHIMS, Graph, Node, TraceError, Tracing
+from quadsmc.engine.trace import PARAM, SHIMS, Graph, Node, TraceError, Tracing, evaluate
 
 FAIL_LINALG = -1  # status code: a Cholesky factor failed (the compiled kernels raise LinAlgError)
 
@@ -79,13 +79,18 @@ def _traced(fn: Callable) -> Callable:
 # -- values <-> leaves ----------------------------------------------------------------------------
 
 def as_params(g: Graph, value: Any) -> Any:
-    """A configuration record with its floats as parameter nodes (structure kept)."""
+    """A configuration record with its floats as parameter nodes (structure kept). What the
+    code will depend on (types, shapes, integers, baked values) goes to g.tokens."""
     if isinstance(value, tuple) and hasattr(value, "_fields"):
+        g.tokens.append(type(value).__qualname__)
         return type(value)(*(as_params(g, v) for v in value))
     if isinstance(value, tuple):
+        g.tokens.append(("tuple", len(value)))
         return tuple(as_params(g, v) for v in value)
     if isinstance(value, np.ndarray):
+        g.tokens.append((value.dtype.str, value.shape))
         if value.dtype.kind != "f":
+            g.tokens.append(value.tolist())
             return value
         out = np.empty(value.shape, dtype=object)
         flat, src = out.reshape(-1), value.reshape(-1)
@@ -93,6 +98,7 @@ def as_params(g: Graph, value: Any) -> Any:
             flat[i] = g.param(src[i])
         return out
     if isinstance(value, (bool, np.bool_, int, np.integer)):
+        g.tokens.append((type(value).__name__, int(value)))
         return value
     if isinstance(value, (float, np.floating)):
         return g.param(float(value))
@@ -376,6 +382,7 @@ class Generated(NamedTuple):
     n_ops: int                # statements in the loop body
     nees_after: bool          # NEES computed after the loop (nees_after) from packed P
     n_packed: int             # entries of P recorded per step for it
+    guards: tuple             # (configuration-only node, the value the trace took)
 
 
 def _plain(fn: Callable) -> Callable:
@@ -384,24 +391,33 @@ def _plain(fn: Callable) -> Callable:
     return plain(fn)
 
 
-def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
-    """Trace `flight` (a sim.Flight) into the source of its generated loop.
-
-    nees_in_loop False (the default) records P once per pair at each control step and computes
-    the NEES after the loop (`nees_after`): the loop's latency is the filter's and the
-    controller's, not a diagnostic's; True computes it in the loop, as loop.py does."""
-    from quadsmc.mixer import mix
-
-    inp, tm = flight.inputs, flight.timing
+def _check_flyable(flight: Any) -> None:
+    inp = flight.inputs
     if inp.sensor_noise.size and np.isnan(inp.sensor_noise).any():
         raise TraceError("missing measurements (NaN samples): the generic tier fuses them")
-    fns = flight.functions()
-    T = {role: _traced(fns[role]) for role in _ROLE_ORDER}
-    P = {role: _plain(fns[role]) for role in _ROLE_ORDER}
-    TK = traced_kernels()
-    c, e, pl, r = flight.controller, flight.estimator, flight.plant, flight.reference
 
-    # plain initial values: they give every loop variable its structure and its first value
+
+class Layout(NamedTuple):
+    """The loop's variables for one flight: their structure, names and first values."""
+
+    V: dict[str, Var]           # as the loop names them (st[i] entries, locals)
+    plain: dict[str, Var]       # with plain names (for nees_after)
+    values: dict[str, Any]      # first values (plain)
+    init: list[float]           # st's first values
+    slots: dict[str, int]       # plain name -> index in st
+    scalars: list[str]          # boolean loop variables' first definitions
+    est_dist: bool
+    has_P: bool  # noqa: N815 - P, the covariance
+
+
+def _layout(flight: Any) -> Layout:
+    """Every loop variable from the components' plain init functions: structure and values."""
+    from quadsmc.mixer import mix
+
+    inp = flight.inputs
+    fns = flight.functions()
+    P = {role: _plain(fns[role]) for role in _ROLE_ORDER}
+    c, e, pl, r = flight.controller, flight.estimator, flight.plant, flight.reference
     X0 = inp.X0.copy()
     es0 = P["est_init"](e.cfg)
     xh0, d0, Pm0 = P["est_output"](e.cfg, es0, X0)
@@ -409,30 +425,23 @@ def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
     zero4 = np.zeros(4)
     sp0 = P["plant_init"](pl.cfg, X0, zero4)
     R0 = P["ref_step"](r.cfg, 0.0)
-    U0, S0, att0, z1, lim0 = P["ctrl_step"](c.cfg, z0, 0.0, xh0, R0, d0 if d0.size == 6 else np.zeros(6))
+    U0, S0, _, _, lim0 = P["ctrl_step"](c.cfg, z0, 0.0, xh0, R0, d0 if d0.size == 6 else np.zeros(6))
     w0, sat0 = mix(U0, xh0, flight.p)
     est_dist = d0.size == 6
     has_P = Pm0.shape[0] > 0
-
-    V = {
-        "X": make_var(X0, "X"), "es": make_var(es0, "es"), "xh": make_var(xh0, "xh"),
-        "Pm": make_var(np.asarray(Pm0, dtype=float), "Pm"), "z": make_var(z0, "z"),
-        "rr": make_var(np.zeros(12), "rr"), "ucmd": make_var(U0, "ucmd"),
-        "uest": make_var(zero4, "uest"), "S": make_var(S0, "S"), "w": make_var(w0, "w"),
-        "sat": make_var(bool(sat0), "sat"), "lim": make_var(bool(lim0), "lim"),
-        "sp": make_var(sp0, "sp"), "dh": make_var(np.zeros(6), "dh"),
-    }
-    init_values = {"X": X0, "es": es0, "xh": xh0, "Pm": np.asarray(Pm0, dtype=float), "z": z0,
-                   "rr": np.zeros(12), "ucmd": np.zeros(4), "uest": zero4, "S": np.zeros(6),
-                   "w": zero4, "sat": False, "lim": False, "sp": sp0, "dh": np.zeros(6)}
+    Pm0 = np.asarray(Pm0, dtype=float)
+    values = {"X": X0, "es": es0, "xh": xh0, "Pm": Pm0, "z": z0, "rr": np.zeros(12),
+              "ucmd": np.zeros(4), "uest": zero4, "S": np.zeros(6), "w": zero4, "sat": False,
+              "lim": False, "sp": sp0, "dh": np.zeros(6)}
+    shapes = {"ucmd": U0, "S": S0, "w": w0, "sat": bool(sat0), "lim": bool(lim0)}
+    plain_vars = {k: make_var(shapes.get(k, v), k) for k, v in values.items()}
     # The floats the loop carries from step to step live in one array, st: numba's SSA pass
     # costs (variables assigned more than once) x (statements), and a loop-carried scalar is
-    # assigned twice; in st they are loads and stores that stay in L1.
-    plain_vars = dict(V)
-    # what is written before it is read in every step stays a local (a register), when every
-    # step is a control step
+    # assigned twice; in st they are loads and stores that stay in L1. What is written before
+    # it is read in every step stays a local (a register), when every step is a control step.
     local = {"xh", "Pm", "ucmd", "S", "w", "sat", "lim"} | ({"dh"} if est_dist else set()) \
         if flight.timing.control_every == 1 else set()
+    V = dict(plain_vars)
     slots: dict[str, int] = {}
     init_vals: list[float] = []
     scalars: list[str] = []
@@ -440,10 +449,9 @@ def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
         if key in local:
             continue
         names = []
-        for name, b, val in zip(var.names, var.booleans, flatten(init_values[key]), strict=True):
+        for name, b, val in zip(var.names, var.booleans, flatten(values[key]), strict=True):
             if b:
-                if name not in scalars:
-                    scalars.append(f"{name} = {bool(val)}")
+                scalars.append(f"{name} = {bool(val)}")
                 names.append(name)
                 continue
             if name not in slots:
@@ -451,12 +459,56 @@ def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
                 init_vals.append(float(val))
             names.append(f"st[{slots[name]}]")
         V[key] = Var(var.template, names, var.booleans)
+    return Layout(V, plain_vars, values, init_vals, slots, scalars, est_dist, has_P)
+
+
+def _configuration(g: Graph, flight: Any) -> tuple[Any, ...]:
+    """The flight's configuration records as parameter nodes, always in the same order (so a
+    flight of the same structure gives its values in the order the kernel reads them)."""
+    tm = flight.timing
+    ec, cc, pc, rc = (as_params(g, b.cfg) for b in
+                      (flight.estimator, flight.controller, flight.plant, flight.reference))
+    pv = as_params(g, flight.p)
+    return ec, cc, pc, rc, pv, g.param(tm.envelope_tilt), g.param(tm.envelope_error), g.param(tm.dt)
+
+
+def structure_key(flight: Any) -> tuple[str, np.ndarray, np.ndarray]:
+    """(a digest of what the generated code depends on, the parameter vector, st's first
+    values): flights with one key fly one kernel, if its guards hold (`program_for`)."""
+    from quadsmc.components import source_digest_parts
+
+    g = Graph()
+    _configuration(g, flight)
+    lay = _layout(flight)
+    inp, tm = flight.inputs, flight.timing
+    h = hashlib.sha256()
+    for part in (*g.tokens, tm.control_every, tm.sample_every, inp.sensor_idx.tolist(),
+                 inp.wind.shape[0] > 0, inp.plant_noise.shape[0] > 0, list(lay.slots),
+                 [v.template for v in lay.V.values()],
+                 [source_digest_parts(fn) for fn in flight.functions().values()]):
+        h.update(repr(part).encode())
+        h.update(b"\0")
+    return h.hexdigest()[:20], np.array(g.params, dtype=float), np.array(lay.init, dtype=float)
+
+
+def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
+    """Trace `flight` (a sim.Flight) into the source of its generated loop.
+
+    nees_in_loop False (the default) records P once per pair at each control step and computes
+    the NEES after the loop (`nees_after`): the loop's latency is the filter's and the
+    controller's, not a diagnostic's; True computes it in the loop, as loop.py does."""
+    inp, tm = flight.inputs, flight.timing
+    _check_flyable(flight)
+    fns = flight.functions()
+    T = {role: _traced(fns[role]) for role in _ROLE_ORDER}
+    TK = traced_kernels()
+    lay = _layout(flight)
+    V, init_values, plain_vars = lay.V, lay.values, lay.plain
+    est_dist, has_P = lay.est_dist, lay.has_P
+    init_vals, slots, scalars = lay.init, lay.slots, lay.scalars
     g = Graph()
     em = Emitter(g)
-    ec, cc, pc, rc = (as_params(g, b.cfg) for b in (e, c, pl, r))
-    pv = as_params(g, flight.p)
-    tilt, err_max = g.param(tm.envelope_tilt), g.param(tm.envelope_error)
-    dt_n = g.param(tm.dt)
+    ec, cc, pc, rc, pv, tilt, err_max, dt_n = _configuration(g, flight)
 
     def seg(*names: str) -> list[Any]:
         g.new_segment()
@@ -596,11 +648,33 @@ def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
     source = "\n".join(lines) + "\n"
     digest = hashlib.sha256(source.encode()).hexdigest()[:16]
     return Generated(source, np.array(g.params, dtype=float), np.array(init_vals, dtype=float),
-                     list(slots), digest, em.n_ops, bool(after), len(_unique(V["Pm"].names)) if after else 0)
+                     list(slots), digest, em.n_ops, bool(after),
+                     len(_unique(V["Pm"].names)) if after else 0, tuple(g.guards))
 
 
 _lock = threading.Lock()
 _kernels: dict[str, tuple[Callable, Callable | None]] = {}
+_programs: dict[str, list[Generated]] = {}
+
+
+def program_for(flight: Any, nees_in_loop: bool = False) -> Generated:
+    """The generated program for a flight: a traced one of the same structure whose guards
+    hold for this flight's values, with its parameters and initial state; else a new trace.
+    Raises TraceError if the flight cannot fly on the generated tier."""
+    _check_flyable(flight)
+    key, params, init = structure_key(flight)
+    key = f"{key}-{int(nees_in_loop)}"
+    with _lock:
+        known = list(_programs.get(key, ()))
+    for gen in known:
+        if all(evaluate(node, params) == value for node, value in gen.guards):
+            return gen._replace(params=params, init=init)
+    gen = generate(flight, nees_in_loop)
+    if not (np.array_equal(gen.params, params) and np.array_equal(gen.init, init)):
+        raise RuntimeError("generated tier: the structure key's values differ from the trace's")
+    with _lock:
+        _programs.setdefault(key, []).append(gen)
+    return gen
 
 
 def compile_generated(gen: Generated) -> tuple[Callable, Callable | None]:

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 from typing import Any
+
+import numpy as np
 
 from quadsmc.components import is_user_function, plain
 from quadsmc.engine.jit import compiled, compiled_loop, jit_function
@@ -23,30 +26,73 @@ def compile_loop(flight: Flight) -> None:
     run(empty, compiled_loop(flight.functions()))
 
 
+TIERS = ("auto", "generated", "generic")
+
+
 def fly_compiled(flight: Flight, scenario: Scenario) -> Result:
-    """Fly a built flight on the loop compiled for its components."""
+    """Fly a built flight on the loop compiled for its components (the generic tier)."""
     return finish(scenario, flight, *run(flight, compiled_loop(flight.functions())))
 
 
-def simulate_fast(scenario: Scenario, controller: Any = None, estimator: Any = None) -> Result:
+def fly_records(flight: Flight, tier: str = "auto"
+                ) -> tuple[dict[str, np.ndarray], tuple[str, float] | None, str, float]:
+    """Fly a built flight on the engine: (records, failure, the tier that flew it, the loop's
+    wall time in seconds).
+
+    tier "auto": the generated straight-line kernel when the flight's components trace
+    (engine/generate.py), else the generic compiled loop; "generated" raises TraceError
+    instead of falling back; "generic": the compiled loop.py.
+    """
+    if tier not in TIERS:
+        raise ValueError(f"tier: must be one of {', '.join(TIERS)}, got {tier!r}")
+    if tier != "generic":
+        from quadsmc.engine.generate import compile_generated, program_for, run_generated
+        from quadsmc.engine.trace import TraceError
+
+        try:
+            gen = program_for(flight)
+            kernels = compile_generated(gen)
+        except TraceError as exc:
+            if tier == "generated":
+                raise
+            reason = f"generic ({exc})"
+        else:
+            t0 = time.perf_counter()
+            rec, failure = run_generated(flight, gen, kernels)
+            return rec, failure, "generated", time.perf_counter() - t0
+    else:
+        reason = "generic"
+    loop = compiled_loop(flight.functions())
+    t0 = time.perf_counter()
+    rec, failure = run(flight, loop)
+    return rec, failure, reason, time.perf_counter() - t0
+
+
+def simulate_fast(scenario: Scenario, controller: Any = None, estimator: Any = None,
+                  tier: str = "auto") -> Result:
     """`quadsmc.simulate` on the compiled engine: the same loop and components, compiled.
 
     `controller` / `estimator` replace the scenario's with your own components, as in
-    `quadsmc.simulate`; they are checked once on the Python path, then compiled.
+    `quadsmc.simulate`; they are checked once on the Python path, then compiled. `tier`: see
+    `fly_records` (by default the generated kernel where the components trace); the Result's
+    `engine` says which flew.
     """
     flight = build(scenario, compiled().filter_series, controller, estimator)
     flight.check(engine_wrap)
-    return fly_compiled(flight, scenario)
+    rec, failure, engine, _ = fly_records(flight, tier)
+    return replace(finish(scenario, flight, rec, failure), engine=engine)
 
 
 def warm_up() -> float:
-    """Compile (or load from numba's cache) the engine; returns the seconds it took."""
+    """Compile (or load from numba's cache) the engine, both tiers, for the default scenario
+    and its built-in estimators; returns the seconds it took."""
     import time
 
     from quadsmc.scenario import load_scenario
 
     t0 = time.perf_counter()
     for kind in ("ekf", "true_state", "finite_difference"):
-        simulate_fast(load_scenario("paper", ["simulation.duration=0.01", "metrics.settle_time=0",
-                                              f"estimator.kind='{kind}'"]))
+        for tier in ("generated", "generic"):
+            simulate_fast(load_scenario("paper", ["simulation.duration=0.01", "metrics.settle_time=0",
+                                                  f"estimator.kind='{kind}'"]), tier=tier)
     return time.perf_counter() - t0

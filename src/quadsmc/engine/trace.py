@@ -238,6 +238,7 @@ class Graph:
         self.nodes: list[Node] = []
         self._memo: dict[tuple, Node] = {}
         self.params: list[float] = []  # param node i reads params[i]
+        self.tokens: list[Any] = []  # the configuration's structure (engine/generate.py keys by it)
         self._param_slots: dict[int, Node] = {}
         self.guards: list[tuple[Node, Any]] = []
         self.segment = 0  # symbols of different segments never merge
@@ -262,8 +263,10 @@ class Graph:
     def param(self, v: float) -> Node:
         """A configuration value: baked if structural (0, 1, +-inf), else read from params."""
         v = float(v)
-        if v in (0.0, 1.0) or math.isinf(v):
+        if v in (0.0, 1.0) or math.isinf(v) or math.isnan(v):
+            self.tokens.append(repr(v))
             return self.const(v)
+        self.tokens.append("p")
         i = len(self.params)
         self.params.append(v)
         return self._new("param", (i,), v, PARAM, False, None)
@@ -425,6 +428,33 @@ class Graph:
             self.guards.append((node, node.val))
             return node.val
         raise TraceError(f"int() or an index from the state at {_where()}")
+
+
+def evaluate(node: Node, params: Sequence[float]) -> Any:
+    """A configuration-only node's value for another parameter vector (a guard, re-checked)."""
+    memo: dict[int, Any] = {}
+
+    def ev(n: Node) -> Any:
+        if n.id in memo:
+            return memo[n.id]
+        if n.op == "const":
+            v = n.val
+        elif n.op == "param":
+            v = float(params[n.args[0]])
+        elif n.op == "sym":
+            raise TraceError("a guard that depends on the state")
+        else:
+            a = [ev(x) for x in n.args]
+            if n.op == "select":
+                v = a[1] if a[0] else a[2]
+            elif len(a) == 1:
+                v = _UNARY[n.op](a[0])
+            else:
+                v = _py(n.op, *a)
+        memo[n.id] = v
+        return v
+
+    return ev(node)
 
 
 _current: list[Graph] = []
