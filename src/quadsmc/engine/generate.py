@@ -36,7 +36,10 @@ import numpy as np
 
 from quadsmc.engine.trace import PARAM, SHIMS, Graph, Node, TraceError, Tracing, evaluate
 
-FAIL_LINALG = -1  # status code: a Cholesky factor failed (the compiled kernels raise LinAlgError)
+FAIL_LINALG = -1
+# numba compiles about 1000 statements a second; past this a flight is faster on the generic
+# loop than compiled (the UKF's 25 sigma points through RK4 make 23,500)
+MAX_OPS = 12000  # status code: a Cholesky factor failed (the compiled kernels raise LinAlgError)
 
 # (module, name) of the component functions the generated tier can trace
 _ROLE_ORDER = ("ctrl_init", "ctrl_step", "est_init", "est_predict", "est_update", "est_output",
@@ -632,6 +635,9 @@ def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
             em.line(f"{a} = {b}", I1)
         em.line("status[0] = n + 1", I1)
 
+    if em.n_ops > MAX_OPS:
+        raise TraceError(f"the traced step has {em.n_ops} statements, more than the {MAX_OPS} the "
+                         "generated tier compiles in reasonable time")
     after: list[str] = []
     if has_P and not nees_in_loop:
         after = _nees_after(g, plain_vars, init_values, tm.control_every)
@@ -670,7 +676,7 @@ def program_for(flight: Any, nees_in_loop: bool = False) -> Generated:
         if all(evaluate(node, params) == value for node, value in gen.guards):
             return gen._replace(params=params, init=init)
     gen = generate(flight, nees_in_loop)
-    if not (np.array_equal(gen.params, params) and np.array_equal(gen.init, init)):
+    if not (np.array_equal(gen.params, params) and np.array_equal(gen.init, init, equal_nan=True)):
         raise RuntimeError("generated tier: the structure key's values differ from the trace's")
     with _lock:
         _programs.setdefault(key, []).append(gen)

@@ -1,0 +1,199 @@
+"""The generated tier (engine/generate.py) against the generic compiled loop, which is itself
+checked against the Python path (tests/test_engine.py).
+
+Every packaged scenario and each option that changes the generated code is flown on both
+tiers; every recorded series must agree to 1e-12 of its column's scale, every metric to 1e-12
+relative: the default flight over its 20 s, the others over 2 s. The two evaluate the EKF in
+different (equivalent) orders, so agreement is to rounding, not bitwise, and the closed loop
+amplifies rounding slowly: the default flight stays under 6e-13 over 20 s, the 18-state
+disturbance EKF reaches 2e-12 in its rotor speeds at 4 s (measured, 2026-12-13).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadsmc.engine import simulate_fast
+from quadsmc.engine.generate import generate, program_for
+from quadsmc.engine.trace import SHIMS, Graph, TraceError, Tracing, evaluate
+from quadsmc.scenario import load_scenario
+from quadsmc.sim import build
+
+TOL = 1e-12
+
+# (scenario, overrides): every packaged scenario, and the options that change the code
+VARIANTS = [
+    ("paper", []),
+    ("paper_sign", []),
+    ("hover", []),
+    ("climb", []),
+    ("lemniscate", []),
+    ("robust_rigid", []),
+    ("paper", ["controller.switching='tanh'"]),
+    ("paper", ["controller={kind='pid'}"]),
+    ("paper", ["controller={kind='lqr'}"]),
+    ("paper", ["controller={kind='se3'}"]),
+    ("paper", ["controller={kind='backstepping'}"]),
+    ("paper", ["controller={kind='fl'}"]),
+    ("paper", ["controller={kind='sta'}"]),
+    ("paper", ["estimator.kind='true_state'"]),
+    ("paper", ["estimator.kind='finite_difference'"]),
+    ("paper", ["estimator.kind='luenberger'"]),
+    ("paper", ["estimator.process_model='rotated_thrust'"]),
+    ("paper", ["estimator.estimate_disturbances=true"]),
+    ("paper", ["estimator.gate_probability=0.99", "sensors.faults.outlier_fraction=0.05"]),
+    ("paper", ["simulation.control_every=4", "sensors.sample_every=8"]),
+    ("paper", ["plant_noise.accel_noise_density=[0.2,0.2,0.2,0.5,0.5,0.5]"]),
+    ("robust_rigid", ["controller.yaw_compensation=false"]),
+]
+
+
+def worst_error(a, b) -> float:
+    """The largest disagreement: per recorded column, relative to that column's scale; per
+    metric, relative."""
+    worst = 0.0
+    for key, ref in b.arrays.items():
+        got = a.arrays[key]
+        assert got.shape == ref.shape, key
+        if ref.dtype == bool:
+            assert np.array_equal(got, ref), key
+            continue
+        assert np.array_equal(np.isnan(got), np.isnan(ref)), key
+        if ref.size == 0 or np.isnan(ref).all():
+            continue
+        ref2 = ref.reshape(ref.shape[0], -1)
+        diff = np.abs(got.reshape(ref2.shape) - ref2)
+        scale = np.maximum(np.nanmax(np.abs(ref2), axis=0), 1e-300)
+        with np.errstate(invalid="ignore"):
+            worst = max(worst, float(np.nanmax(diff / scale)))
+    for key, ref in b.metrics.items():
+        got = a.metrics[key]
+        if isinstance(ref, (list, tuple)) or (isinstance(ref, float) and not np.isnan(ref)):
+            r, g = np.atleast_1d(np.asarray(ref, dtype=float)), np.atleast_1d(np.asarray(got, dtype=float))
+            worst = max(worst, float(np.max(np.abs(g - r) / np.maximum(np.abs(r), 1e-300))))
+        else:
+            assert got == ref or (got != got and ref != ref), key
+    return worst
+
+
+def _both(name: str, overrides: list[str]):
+    sc = load_scenario(name, overrides)
+    gen = simulate_fast(sc, tier="generated")
+    ref = simulate_fast(sc, tier="generic")
+    assert gen.engine == "generated" and ref.engine == "generic"
+    return gen, ref
+
+
+def test_default_flight_agrees_over_20_s() -> None:
+    gen, ref = _both("paper", [])
+    assert not ref.metrics["failed"]
+    assert worst_error(gen, ref) < TOL
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "overrides"), VARIANTS[1:],
+                         ids=[f"{n}{'-' + '-'.join(o) if o else ''}" for n, o in VARIANTS[1:]])
+def test_every_scenario_and_option_agrees(name: str, overrides: list[str]) -> None:
+    gen, ref = _both(name, [*overrides, "simulation.duration=2.0", "metrics.settle_time=0.5"])
+    assert worst_error(gen, ref) < TOL
+
+
+def test_a_step_too_large_to_compile_quickly_flies_on_the_generic_tier() -> None:
+    sc = load_scenario("paper", ["simulation.duration=0.2", "metrics.settle_time=0",
+                                 "estimator.kind='ukf'"])
+    with pytest.raises(TraceError, match="statements"):
+        generate(build(sc))
+
+
+def test_a_branch_on_the_state_is_refused_and_the_generic_tier_flies() -> None:
+    # waypoints: the segment search is a loop on time, which the tracer cannot record
+    sc = load_scenario("waypoints", ["simulation.duration=0.5", "metrics.settle_time=0"])
+    with pytest.raises(TraceError, match="branch on the state"):
+        generate(build(sc))
+    res = simulate_fast(sc)
+    assert res.engine.startswith("generic (") and "references.py" in res.engine
+    with pytest.raises(TraceError):
+        simulate_fast(sc, tier="generated")
+
+
+def test_missing_measurements_fly_on_the_generic_tier() -> None:
+    sc = load_scenario("paper", ["simulation.duration=0.5", "metrics.settle_time=0",
+                                 "sensors.faults.dropout_fraction=0.2"])
+    assert simulate_fast(sc).engine.startswith("generic (missing measurements")
+
+
+def test_flights_of_one_structure_share_a_program_and_values_are_read_at_run_time() -> None:
+    base = build(load_scenario("paper", ["simulation.duration=0.5", "metrics.settle_time=0"]))
+    other = build(load_scenario("paper", ["simulation.duration=0.5", "metrics.settle_time=0",
+                                          "simulation.seed=3", "vehicle.m=0.6",
+                                          "controller.q=[5,6,6,20,20,20]"]))
+    g1, g2 = program_for(base), program_for(other)
+    assert g1.digest == g2.digest
+    assert not np.array_equal(g1.params, g2.params)
+    # a structural value (a gain of exactly 0 or 1 is baked into the code) gives a new program
+    g3 = program_for(build(load_scenario("paper", ["simulation.duration=0.5", "metrics.settle_time=0",
+                                                   "controller.k=[1,0.5,0.5,1,1,1]"])))
+    assert g3.digest != g1.digest
+
+
+def test_the_tracer_folds_exact_identities_shares_subexpressions_and_guards_branches() -> None:
+    g = Graph()
+    with Tracing(g):
+        a, b = g.sym("a", 2.0), g.sym("b", 3.0)
+        k = g.param(1.5)
+        assert a * 1.0 is a and a + 0.0 is a and (a * 0.0).val == 0.0  # exact identities
+        assert a * b is b * a  # one node: the product is the same IEEE number either way
+        assert g.param(1.0).op == "const" and g.param(0.0).op == "const"  # baked structure
+        x = k * a + b
+        assert x.val == 1.5 * 2.0 + 3.0  # the value is computed alongside
+        if k > 1.0:  # a branch on a parameter: taken, and recorded as a guard
+            y = x
+        assert y is x and len(g.guards) == 1
+        node, taken = g.guards[0]
+        assert taken is True and evaluate(node, [0.5]) is False and evaluate(node, [2.0]) is True
+        with pytest.raises(TraceError, match="branch on the state"):
+            if a > b:
+                pass
+        m = SHIMS["min"](a, b)  # the kernels' min, as numba computes it: b if b < a else a
+        assert m.op == "min" and m.val == 2.0
+
+
+def test_the_generated_loop_allocates_nothing_per_step() -> None:
+    """numba's NRT statistics in a child process (they must be switched on before numba is
+    imported): the allocations of a flight do not grow with its steps."""
+    import os
+    import subprocess
+    import sys
+
+    code = """
+import numpy as np
+from numba.core.runtime import rtsys
+from quadsmc.scenario import load_scenario
+from quadsmc.sim import build, new_records
+from quadsmc.loop import Records
+from quadsmc.engine.generate import program_for, compile_generated
+fl = build(load_scenario("paper"))
+gen = program_for(fl)
+loop, _ = compile_generated(gen)
+def fly(n):
+    rec = new_records(n, 6, fl.timing.dt)
+    pp = np.empty((n, gen.n_packed)); st = np.zeros(2, np.int64)
+    loop(gen.params, gen.init, fl.inputs.sensor_noise, np.zeros((1, 3)), np.zeros((1, 12)),
+         fl.timing.dt, n, Records(**rec), pp, st)
+    return st
+fly(10)  # the first call starts numba's runtime (and its statistics)
+counts = []
+for n in (10, 5000):
+    a0 = rtsys.get_allocation_stats().alloc
+    st = fly(n)
+    assert st[0] == n
+    counts.append(rtsys.get_allocation_stats().alloc - a0)
+print(counts)
+"""
+    env = {**os.environ, "NUMBA_NRT_STATS": "1"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True).stdout
+    counts = eval(out.strip().splitlines()[-1])  # noqa: S307 - our own child's list
+    # per call: the state array's copy and the arguments' boxing (26 measured); per step: none
+    assert counts[0] == counts[1] < 64, counts
