@@ -46,6 +46,7 @@ VARIANTS = [
     ("paper", ["simulation.control_every=4", "sensors.sample_every=8"]),
     ("paper", ["plant_noise.accel_noise_density=[0.2,0.2,0.2,0.5,0.5,0.5]"]),
     ("robust_rigid", ["controller.yaw_compensation=false"]),
+    ("paper", ["controller={kind='examples/pd_controller.py:PD'}"]),  # a user's component
 ]
 
 

@@ -27,6 +27,7 @@ import importlib.util
 import math
 import sys
 import threading
+import types
 from collections.abc import Callable
 from functools import cache
 from importlib import import_module
@@ -70,13 +71,37 @@ def traced_kernels() -> dict[str, Callable]:
     return clones
 
 
+_user_overlays: dict[str, dict] = {}
+
+
 def _traced(fn: Callable) -> Callable:
-    from quadsmc.engine.jit import KERNELS
+    """The traced twin of a component function: quadsmc's kernels from `traced_kernels`, a
+    user's plain function re-bound to the tracer's globals with the other functions of its
+    module (as engine/jit.py compiles them) and quadsmc's kernels it calls traced too."""
+    from quadsmc.engine.jit import KERNELS, _clone
 
     name = getattr(fn, "__name__", "")
-    if name in KERNELS.get(getattr(fn, "__module__", ""), ()):
+    mod_name = getattr(fn, "__module__", "") or ""
+    if name in KERNELS.get(mod_name, ()):
         return traced_kernels()[name]
-    raise TraceError(f"{getattr(fn, '__module__', '?')}.{name} is not a built-in kernel")
+    if not isinstance(fn, types.FunctionType) or fn.__closure__:
+        raise TraceError(f"{mod_name}.{name} is not a plain function")
+    with _lock:
+        g = _user_overlays.get(mod_name)
+        if g is None:
+            mod = sys.modules.get(mod_name) or import_module(mod_name)
+            g = dict(vars(mod))
+            tk = traced_kernels()
+            g.update({k: tk[v.__name__] for k, v in vars(mod).items()
+                      if isinstance(v, types.FunctionType) and v.__name__ in KERNELS.get(v.__module__, ())})
+            g.update(SHIMS)
+            g.update({k: _clone(v, g) for k, v in vars(mod).items()
+                      if isinstance(v, types.FunctionType) and v.__module__ == mod_name})
+            _user_overlays[mod_name] = g
+    twin = g.get(name)
+    if twin is None or getattr(twin, "__code__", None) is not fn.__code__:
+        twin = _clone(fn, g)
+    return twin
 
 
 # -- values <-> leaves ----------------------------------------------------------------------------
@@ -495,6 +520,18 @@ def structure_key(flight: Any) -> tuple[str, np.ndarray, np.ndarray]:
 
 
 def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
+    """Trace `flight` (a sim.Flight) into the source of its generated loop (see `_generate`);
+    a kernel the tracer cannot run (a function of `math` imported by name, say) raises
+    TraceError, like a branch on the state."""
+    try:
+        return _generate(flight, nees_in_loop)
+    except TraceError:
+        raise
+    except (TypeError, ValueError, AttributeError, IndexError, KeyError) as exc:
+        raise TraceError(f"could not trace the step: {type(exc).__name__}: {exc}") from exc
+
+
+def _generate(flight: Any, nees_in_loop: bool = False) -> Generated:
     """Trace `flight` (a sim.Flight) into the source of its generated loop.
 
     nees_in_loop False (the default) records P once per pair at each control step and computes
