@@ -51,7 +51,8 @@ def _fly(scenario: Scenario, record_every: int, keys: Sequence[str] | None, tier
 
     flight = build(scenario, compiled().filter_series)
     # seconds: the loop alone, the compute time a flight step costs
-    rec, failure, _, seconds = fly_records(flight, tier)
+    # planned 0: a structure whose kernel the batch did not compile up front flies generic
+    rec, failure, _, seconds = fly_records(flight, tier, planned_steps=0)
     result = finish(scenario, flight, rec, failure)
     series = None
     if record_every > 0:
@@ -76,12 +77,17 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
 
     data = base.to_dict()
     scenarios = [validate_scenario(apply_overrides(data, list(ov))) for ov in overrides]
-    for sc in {(sc.controller.kind, sc.estimator.kind): sc for sc in scenarios}.values():
+    kinds = [(sc.controller.kind, sc.estimator.kind) for sc in scenarios]
+    chosen: dict[tuple[str, str], str] = {}
+    for kind, sc in {k: sc for k, sc in zip(kinds, scenarios, strict=True)}.items():
         flight = build(sc, compiled().filter_series)
         flight.check(engine_wrap)  # each set of components, up front
-        # compiled before the threads, and outside the flights' timing
+        # compiled before the threads and outside the flights' timing: the generated kernel if
+        # the flights of these components pay for it (engine.single.fly_records), else the loop
         empty = replace(flight, timing=flight.timing._replace(n_steps=0))
-        fly_records(empty, tier)
+        planned = sum(s.n_steps for k, s in zip(kinds, scenarios, strict=True) if k == kind)
+        engine = fly_records(empty, tier, planned_steps=planned)[2]
+        chosen[kind] = tier if engine == "generated" else "generic"
     n = len(scenarios)
     workers = workers or min(os.cpu_count() or 1, max(n, 1))
     rows: list[dict[str, Any] | None] = [None] * n
@@ -89,7 +95,7 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     seconds = [0.0] * n
     done = 0
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(_fly, sc, record_every, series_keys, tier): i
+        futures = {pool.submit(_fly, sc, record_every, series_keys, chosen[kinds[i]]): i
                    for i, sc in enumerate(scenarios)}
         for fut in as_completed(futures):
             i = futures[fut]

@@ -122,8 +122,9 @@ def as_params(g: Graph, value: Any) -> Any:
             return value
         out = np.empty(value.shape, dtype=object)
         flat, src = out.reshape(-1), value.reshape(-1)
+        selection = bool(np.isin(src, (0.0, 1.0)).all())  # its ones are structure too
         for i in range(src.size):
-            flat[i] = g.param(src[i])
+            flat[i] = g.param(src[i], selection)
         return out
     if isinstance(value, (bool, np.bool_, int, np.integer)):
         g.tokens.append((type(value).__name__, int(value)))
@@ -697,6 +698,15 @@ def _generate(flight: Any, nees_in_loop: bool = False) -> Generated:
 
 _lock = threading.Lock()
 _kernels: dict[str, tuple[Callable, Callable | None]] = {}
+
+
+def is_compiled(gen: Generated) -> bool:
+    """Whether the program's kernel is compiled in this process or in numba's on-disk cache."""
+    from quadsmc.engine.jit import cache_dir
+
+    if gen.digest in _kernels:
+        return True
+    return any((cache_dir() / "generated" / "__pycache__").glob(f"gen_{gen.digest}.kernel-*.nbc"))
 _programs: dict[str, list[Generated]] = {}
 
 

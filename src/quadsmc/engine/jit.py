@@ -197,15 +197,30 @@ def _clone(fn: types.FunctionType, g: dict) -> types.FunctionType:
 _loops: dict[str, Callable] = {}
 
 
+def _loop_tag(functions: dict[str, Callable]) -> str:
+    from quadsmc import loop
+    from quadsmc.components import source_digest_parts
+
+    return loop.tag_of([(role, *source_digest_parts(functions[role])) for role in loop.ROLES])
+
+
+def loop_is_compiled(functions: dict[str, Callable]) -> bool:
+    """Whether the generic loop for these components is compiled in this process or cached."""
+    tag = _loop_tag(functions)
+    if tag in _loops:
+        return True
+    root = cache_dir()
+    return root.is_dir() and any(root.glob(f"*/loop.run_flight_{tag}-*.nbc"))
+
+
 def compiled_loop(functions: dict[str, Callable]) -> Callable:
     """loop.run_flight bound to the compiled twins of `functions` (by role), compiled
     with numba (nogil, cached on disk under a name digested from the components' code)."""
     import numba
 
     from quadsmc import loop
-    from quadsmc.components import source_digest_parts
 
-    tag = loop.tag_of([(role, *source_digest_parts(functions[role])) for role in loop.ROLES])
+    tag = _loop_tag(functions)
     with _lock:
         fn = _loops.get(tag)
     if fn is not None:

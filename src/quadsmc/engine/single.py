@@ -27,6 +27,10 @@ def compile_loop(flight: Flight) -> None:
 
 
 TIERS = ("auto", "generated", "generic")
+# Compiling a new generated kernel takes 5-20 s and saves about 12 us per step: in "auto" it is
+# compiled when a structure has at least this many steps to fly (or when the generic loop
+# would have to be compiled too); a kernel already compiled is always used.
+COMPILE_AT_STEPS = 1_000_000
 
 
 def fly_compiled(flight: Flight, scenario: Scenario) -> Result:
@@ -34,29 +38,41 @@ def fly_compiled(flight: Flight, scenario: Scenario) -> Result:
     return finish(scenario, flight, *run(flight, compiled_loop(flight.functions())))
 
 
-def fly_records(flight: Flight, tier: str = "auto"
+def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = None
                 ) -> tuple[dict[str, np.ndarray], tuple[str, float] | None, str, float]:
     """Fly a built flight on the engine: (records, failure, the tier that flew it, the loop's
     wall time in seconds).
 
     tier "auto": the generated straight-line kernel when the flight's components trace
-    (engine/generate.py), else the generic compiled loop; "generated" raises TraceError
-    instead of falling back; "generic": the compiled loop.py.
+    (engine/generate.py) and its kernel is compiled, or worth compiling: `planned_steps`, the
+    steps a batch will fly with this structure, reach COMPILE_AT_STEPS (0: never compile here),
+    or, for one flight (None), its steps do or the generic loop is not compiled either. Else
+    the generic compiled loop. "generated"
+    compiles whatever it takes and raises TraceError instead of falling back; "generic": the
+    compiled loop.py.
     """
     if tier not in TIERS:
         raise ValueError(f"tier: must be one of {', '.join(TIERS)}, got {tier!r}")
     if tier != "generic":
-        from quadsmc.engine.generate import compile_generated, program_for, run_generated
+        from quadsmc.engine.generate import compile_generated, is_compiled, program_for, run_generated
+        from quadsmc.engine.jit import loop_is_compiled
         from quadsmc.engine.trace import TraceError
 
+        gen = None
         try:
             gen = program_for(flight)
-            kernels = compile_generated(gen)
         except TraceError as exc:
             if tier == "generated":
                 raise
             reason = f"generic ({exc})"
-        else:
+        if gen is not None and tier == "auto" and not is_compiled(gen):
+            steps = flight.n_steps if planned_steps is None else planned_steps
+            if steps < COMPILE_AT_STEPS and (planned_steps is not None
+                                             or loop_is_compiled(flight.functions())):
+                gen, reason = None, "generic (the generated kernel of this structure is not " \
+                    "compiled, and too few steps are planned to pay for compiling it)"
+        if gen is not None:
+            kernels = compile_generated(gen)
             t0 = time.perf_counter()
             rec, failure = run_generated(flight, gen, kernels)
             return rec, failure, "generated", time.perf_counter() - t0

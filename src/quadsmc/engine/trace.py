@@ -260,10 +260,11 @@ class Graph:
             node = self._new("const", (), v, CONST, isinstance(v, bool), key)
         return node
 
-    def param(self, v: float) -> Node:
-        """A configuration value: baked if structural (0, 1, +-inf), else read from params."""
+    def param(self, v: float, bake_one: bool = False) -> Node:
+        """A configuration value: baked if structural (0, +-inf, and 1 in a 0/1 array such as a
+        selection matrix), else read from params."""
         v = float(v)
-        if v in (0.0, 1.0) or math.isinf(v) or math.isnan(v):
+        if v == 0.0 or (bake_one and v == 1.0) or math.isinf(v) or math.isnan(v):
             self.tokens.append(repr(v))
             return self.const(v)
         self.tokens.append("p")
