@@ -30,21 +30,16 @@ VARIANTS = [
     ("climb", []),
     ("lemniscate", []),
     ("robust_rigid", []),
-    ("paper", ["controller.switching='tanh'"]),
-    ("paper", ["controller={kind='pid'}"]),
-    ("paper", ["controller={kind='lqr'}"]),
-    ("paper", ["controller={kind='se3'}"]),
-    ("paper", ["controller={kind='backstepping'}"]),
-    ("paper", ["controller={kind='fl'}"]),
-    ("paper", ["controller={kind='sta'}"]),
-    ("paper", ["estimator.kind='true_state'"]),
-    ("paper", ["estimator.kind='finite_difference'"]),
-    ("paper", ["estimator.kind='luenberger'"]),
-    ("paper", ["estimator.process_model='rotated_thrust'"]),
-    ("paper", ["estimator.estimate_disturbances=true"]),
-    ("paper", ["estimator.gate_probability=0.99", "sensors.faults.outlier_fraction=0.05"]),
-    ("paper", ["simulation.control_every=4", "sensors.sample_every=8"]),
-    ("paper", ["plant_noise.accel_noise_density=[0.2,0.2,0.2,0.5,0.5,0.5]"]),
+    # each option once, combined so that each combination is one compiled kernel
+    ("paper", ["controller={kind='pid'}", "estimator.kind='true_state'"]),
+    ("paper", ["controller={kind='lqr'}", "estimator.kind='finite_difference'"]),
+    ("paper", ["controller={kind='se3'}", "estimator.kind='luenberger'"]),
+    ("paper", ["controller={kind='backstepping'}", "estimator.process_model='rotated_thrust'"]),
+    ("paper", ["controller={kind='fl'}", "estimator.estimate_disturbances=true"]),
+    ("paper", ["controller={kind='sta'}", "estimator.gate_probability=0.99",
+               "sensors.faults.outlier_fraction=0.05"]),
+    ("paper", ["controller.switching='tanh'", "simulation.control_every=4", "sensors.sample_every=8",
+               "plant_noise.accel_noise_density=[0.2,0.2,0.2,0.5,0.5,0.5]"]),
     ("robust_rigid", ["controller.yaw_compensation=false"]),
     ("paper", ["controller={kind='examples/pd_controller.py:PD'}"]),  # a user's component
 ]
@@ -132,10 +127,14 @@ def test_flights_of_one_structure_share_a_program_and_values_are_read_at_run_tim
     g1, g2 = program_for(base), program_for(other)
     assert g1.digest == g2.digest
     assert not np.array_equal(g1.params, g2.params)
-    # a structural value (a gain of exactly 0 or 1 is baked into the code) gives a new program
+    # a structural value (a gain of exactly 0 is baked into the code) gives a new program
     g3 = program_for(build(load_scenario("paper", ["simulation.duration=0.5", "metrics.settle_time=0",
-                                                   "controller.k=[1,0.5,0.5,1,1,1]"])))
+                                                   "controller.k=[0,0.5,0.5,1,1,1]"])))
     assert g3.digest != g1.digest
+    # a 1 is structure only in a 0/1 array (a selection): a gain of 1 is a value
+    g4 = program_for(build(load_scenario("paper", ["simulation.duration=0.5", "metrics.settle_time=0",
+                                                   "controller.k=[1,0.5,0.5,1,1,1]"])))
+    assert g4.digest == g1.digest
 
 
 def test_the_tracer_folds_exact_identities_shares_subexpressions_and_guards_branches() -> None:
@@ -145,7 +144,8 @@ def test_the_tracer_folds_exact_identities_shares_subexpressions_and_guards_bran
         k = g.param(1.5)
         assert a * 1.0 is a and a + 0.0 is a and (a * 0.0).val == 0.0  # exact identities
         assert a * b is b * a  # one node: the product is the same IEEE number either way
-        assert g.param(1.0).op == "const" and g.param(0.0).op == "const"  # baked structure
+        assert g.param(0.0).op == "const" and g.param(1.0, bake_one=True).op == "const"  # structure
+        assert g.param(1.0).op == "param"  # a 1 outside a 0/1 array is a value
         x = k * a + b
         assert x.val == 1.5 * 2.0 + 3.0  # the value is computed alongside
         if k > 1.0:  # a branch on a parameter: taken, and recorded as a guard

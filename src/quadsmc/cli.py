@@ -91,8 +91,8 @@ def run(
     figures: Annotated[bool, typer.Option(help="Write the PNG figures into <out>/figures.")] = True,
     compiled: Annotated[bool, typer.Option(
         "--compiled/--python",
-        help="Fly on the compiled engine (same numbers; ~18 s to compile the first time, then "
-        "~30x faster) or on the plain Python path.")] = False,
+        help="Fly on the compiled engine (the same numbers to 1e-9; 5-20 s to compile a new "
+        "structure once, then about 1 us per step) or on the plain Python path.")] = False,
     force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
 ) -> None:
     """Fly a scenario and write metrics.json, timeseries.csv/.npz, scenario.toml and figures/."""
@@ -132,6 +132,8 @@ def run(
     except OSError as exc:
         fail(f"--out {target}: cannot write results: {exc.strerror or exc}", code=1)
     out.print(result.summary(), markup=False, highlight=False)
+    if compiled:
+        out.print(f"engine: {result.engine}", markup=False, highlight=False)
     out.print(f"results: {target}", markup=False, highlight=False)
 
 

@@ -28,8 +28,10 @@ def compile_loop(flight: Flight) -> None:
 
 TIERS = ("auto", "generated", "generic")
 # Compiling a new generated kernel takes 5-20 s and saves about 12 us per step: in "auto" it is
-# compiled when a structure has at least this many steps to fly (or when the generic loop
-# would have to be compiled too); a kernel already compiled is always used.
+# compiled when a structure has at least this many steps to fly; a kernel already compiled is
+# always used. (A generated kernel serves one structure, the generic loop every structure of
+# a set of components: compiling one per structure for short flights would cost more than it
+# saves, as in a test suite or a sweep over switching kinds.)
 COMPILE_AT_STEPS = 1_000_000
 
 
@@ -45,9 +47,9 @@ def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = 
 
     tier "auto": the generated straight-line kernel when the flight's components trace
     (engine/generate.py) and its kernel is compiled, or worth compiling: `planned_steps`, the
-    steps a batch will fly with this structure, reach COMPILE_AT_STEPS (0: never compile here),
-    or, for one flight (None), its steps do or the generic loop is not compiled either. Else
-    the generic compiled loop. "generated"
+    steps to be flown with this structure (default: this flight's), reach COMPILE_AT_STEPS.
+    Else the generic compiled loop, which is compiled once per set of components and serves
+    every structure. "generated"
     compiles whatever it takes and raises TraceError instead of falling back; "generic": the
     compiled loop.py.
     """
@@ -55,7 +57,6 @@ def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = 
         raise ValueError(f"tier: must be one of {', '.join(TIERS)}, got {tier!r}")
     if tier != "generic":
         from quadsmc.engine.generate import compile_generated, is_compiled, program_for, run_generated
-        from quadsmc.engine.jit import loop_is_compiled
         from quadsmc.engine.trace import TraceError
 
         gen = None
@@ -67,8 +68,7 @@ def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = 
             reason = f"generic ({exc})"
         if gen is not None and tier == "auto" and not is_compiled(gen):
             steps = flight.n_steps if planned_steps is None else planned_steps
-            if steps < COMPILE_AT_STEPS and (planned_steps is not None
-                                             or loop_is_compiled(flight.functions())):
+            if steps < COMPILE_AT_STEPS:
                 gen, reason = None, "generic (the generated kernel of this structure is not " \
                     "compiled, and too few steps are planned to pay for compiling it)"
         if gen is not None:
