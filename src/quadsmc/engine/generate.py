@@ -501,23 +501,62 @@ def _configuration(g: Graph, flight: Any) -> tuple[Any, ...]:
     return ec, cc, pc, rc, pv, g.param(tm.envelope_tilt), g.param(tm.envelope_error), g.param(tm.dt)
 
 
+def _config_values(value: Any, params: list[float], tokens: list[Any]) -> None:
+    """`as_params` without the graph: the same traversal, the same tokens and parameter order
+    (program_for checks the two agree on every new trace), at a fraction of the cost."""
+    if isinstance(value, tuple) and hasattr(value, "_fields"):
+        tokens.append(type(value).__qualname__)
+        for v in value:
+            _config_values(v, params, tokens)
+    elif isinstance(value, tuple):
+        tokens.append(("tuple", len(value)))
+        for v in value:
+            _config_values(v, params, tokens)
+    elif isinstance(value, np.ndarray):
+        tokens.append((value.dtype.str, value.shape))
+        if value.dtype.kind != "f":
+            tokens.append(value.tolist())
+            return
+        src = value.reshape(-1)
+        baked = (src == 0.0) | ~np.isfinite(src)
+        if np.isin(src, (0.0, 1.0)).all():
+            baked |= src == 1.0
+        tokens += [repr(float(v)) if b else "p" for v, b in zip(src.tolist(), baked.tolist(), strict=True)]
+        params += src[~baked].tolist()
+    elif isinstance(value, (bool, np.bool_, int, np.integer)):
+        tokens.append((type(value).__name__, int(value)))
+    elif isinstance(value, (float, np.floating)):
+        v = float(value)
+        if v == 0.0 or not math.isfinite(v):
+            tokens.append(repr(v))
+        else:
+            tokens.append("p")
+            params.append(v)
+    else:
+        raise TraceError(f"a configuration value of type {type(value).__name__}")
+
+
 def structure_key(flight: Any) -> tuple[str, np.ndarray, np.ndarray]:
     """(a digest of what the generated code depends on, the parameter vector, st's first
     values): flights with one key fly one kernel, if its guards hold (`program_for`)."""
     from quadsmc.components import source_digest_parts
 
-    g = Graph()
-    _configuration(g, flight)
+    params: list[float] = []
+    tokens: list[Any] = []
+    tm = flight.timing
+    for value in (flight.estimator.cfg, flight.controller.cfg, flight.plant.cfg,
+                  flight.reference.cfg, flight.p, tm.envelope_tilt, tm.envelope_error, tm.dt):
+        _config_values(value, params, tokens)
     lay = _layout(flight)
-    inp, tm = flight.inputs, flight.timing
+    inp = flight.inputs
     h = hashlib.sha256()
-    for part in (*g.tokens, tm.control_every, tm.sample_every, inp.sensor_idx.tolist(),
+    for part in (*tokens, tm.control_every, tm.sample_every, inp.sensor_idx.tolist(),
                  inp.wind.shape[0] > 0, inp.plant_noise.shape[0] > 0, list(lay.slots),
                  [v.template for v in lay.V.values()],
                  [source_digest_parts(fn) for fn in flight.functions().values()]):
         h.update(repr(part).encode())
         h.update(b"\0")
-    return h.hexdigest()[:20], np.array(g.params, dtype=float), np.array(lay.init, dtype=float)
+    return h.hexdigest()[:20], np.array(params, dtype=float), np.array(lay.init, dtype=float)
 
 
 def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
@@ -710,6 +749,20 @@ def is_compiled(gen: Generated) -> bool:
 _programs: dict[str, list[Generated]] = {}
 
 
+def _trace_key(flight: Any) -> str:
+    """The structure key from the tracer's own tokens (as_params): structure_key's check."""
+    g = Graph()
+    _configuration(g, flight)
+    fast: list[Any] = []
+    tm = flight.timing
+    for value in (flight.estimator.cfg, flight.controller.cfg, flight.plant.cfg,
+                  flight.reference.cfg, flight.p, tm.envelope_tilt, tm.envelope_error, tm.dt):
+        _config_values(value, [], fast)
+    if fast != g.tokens:
+        raise RuntimeError("generated tier: the configuration's tokens differ from the trace's")
+    return structure_key(flight)[0]
+
+
 def program_for(flight: Any, nees_in_loop: bool = False) -> Generated:
     """The generated program for a flight: a traced one of the same structure whose guards
     hold for this flight's values, with its parameters and initial state; else a new trace.
@@ -723,7 +776,8 @@ def program_for(flight: Any, nees_in_loop: bool = False) -> Generated:
         if all(evaluate(node, params) == value for node, value in gen.guards):
             return gen._replace(params=params, init=init)
     gen = generate(flight, nees_in_loop)
-    if not (np.array_equal(gen.params, params) and np.array_equal(gen.init, init, equal_nan=True)):
+    if structure_key(flight)[0] != _trace_key(flight) or not (
+            np.array_equal(gen.params, params) and np.array_equal(gen.init, init, equal_nan=True)):
         raise RuntimeError("generated tier: the structure key's values differ from the trace's")
     with _lock:
         _programs.setdefault(key, []).append(gen)
