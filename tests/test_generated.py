@@ -198,3 +198,16 @@ print(counts)
     counts = eval(out.strip().splitlines()[-1])  # noqa: S307 - our own child's list
     # per call: the state array's copy and the arguments' boxing (26 measured); per step: none
     assert counts[0] == counts[1] < 64, counts
+
+
+def test_a_failing_flight_fails_at_the_same_step_for_the_same_reason() -> None:
+    # the default structure (a gust's force is a value): a gust 100 times the paper's
+    sc = load_scenario("paper", ["disturbances=[{kind='gust', start=1.0, duration=2.0, force=[30,-20,10]},"
+                                 "{kind='step', start=12.0, torque=[0,0.002,-0.002]}]"])
+    gen = simulate_fast(sc, tier="generated")
+    ref = simulate_fast(sc, tier="generic")
+    assert ref.metrics["failed"] and gen.metrics["failed"]
+    assert gen.metrics["failure_reason"] == ref.metrics["failure_reason"]
+    assert gen.metrics["failure_time_s"] == ref.metrics["failure_time_s"] < 3.0
+    assert gen.arrays["X"].shape == ref.arrays["X"].shape
+    assert worst_error(gen, ref) < TOL
