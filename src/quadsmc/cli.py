@@ -38,6 +38,11 @@ def checked_out(target: Path, force: bool) -> Path:
     return target
 
 
+def _notice(message: str) -> None:
+    """What the engine says before it compiles (it can take a while, once)."""
+    err.print(message + "...", markup=False, highlight=False)
+
+
 def fail(message: str, code: int = 2) -> None:
     """One line on stderr and a non-zero exit, no traceback."""
     err.print(f"error: {message}", markup=False, highlight=False, soft_wrap=True)
@@ -111,7 +116,7 @@ def run(
         if compiled:
             from quadsmc.engine import simulate_fast
 
-            result = simulate_fast(sc)
+            result = simulate_fast(sc, notice=_notice)
         else:
             bar = _LazyProgress(f"flying {sc.name}")
             try:
@@ -180,7 +185,7 @@ def montecarlo(
     bar = _LazyProgress(f"{runs} flights of {base.name}")
     t0 = time.perf_counter()
     try:
-        batch = simulate_batch(base, overrides, workers=workers, progress=bar)
+        batch = simulate_batch(base, overrides, workers=workers, progress=bar, notice=_notice)
     except (ScenarioError, ComponentError) as exc:
         fail(str(exc))
     finally:
@@ -301,7 +306,8 @@ def compare(
     bar = _LazyProgress(f"{n} combinations x {runs} flights of {base.name}")
     t0 = time.perf_counter()
     try:
-        result = cmp.run_compare(base, ctrl, est, runs, variations, workers=workers, progress=bar)
+        result = cmp.run_compare(base, ctrl, est, runs, variations, workers=workers, progress=bar,
+                                    notice=_notice)
     except (ScenarioError, ComponentError) as exc:
         fail(str(exc))
     finally:

@@ -110,9 +110,11 @@ def fair_gains(combos: list[Combination]) -> dict[str, dict[str, list[float]]]:
 
 def run_compare(base: Scenario, controllers: list[str], estimators: list[str], runs: int,
                 variations: list[Variation], workers: int | None = None,
-                progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
-    """Fly every combination on the same plan; returns rows, per-combination summaries, the
-    one-seed time series for the figures, and the gains."""
+                progress: Callable[[int, int], None] | None = None,
+                notice: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Fly every combination on the same plan; returns rows, per-combination summaries (with
+    the engine tier that flew it: its compute time depends on it), the one-seed time series
+    for the figures, and the gains. `notice`: told before the engine compiles."""
     from quadsmc.engine import simulate_batch, simulate_fast
 
     seeds, values, overrides = plan(base, runs, variations)
@@ -127,7 +129,7 @@ def run_compare(base: Scenario, controllers: list[str], estimators: list[str], r
             if progress is not None:
                 progress(offset + d, total)
 
-        batch = simulate_batch(cb.scenario, overrides, workers=workers, progress=tick)
+        batch = simulate_batch(cb.scenario, overrides, workers=workers, progress=tick, notice=notice)
         done += runs
         for i, r in enumerate(batch.rows):
             rows.append({"controller": cb.controller, "estimator": cb.estimator, "run": i,
@@ -135,6 +137,7 @@ def run_compare(base: Scenario, controllers: list[str], estimators: list[str], r
                          **r, "compute_us_per_step": batch.seconds[i] / cb.scenario.n_steps * 1e6})
         s = summarize(batch.rows)
         s["compute_us_per_step_median"] = compute_us_per_step(batch.seconds, cb.scenario.n_steps)
+        s["engine"] = max(set(batch.engines), key=batch.engines.count) if batch.engines else ""
         summaries[cb.label] = s
         if cb.estimator == estimators[0]:  # one seed of every controller, for the figures
             first = validate_scenario(apply_overrides(cb.scenario.to_dict(), overrides[0]))
@@ -159,13 +162,14 @@ def summary_markdown(base: Scenario, result: dict[str, Any]) -> str:
              f"Every combination flew the same {runs} seeds (base seed {base.simulation.seed}); "
              "success = stayed in the flight envelope.", "",
              "| controller + estimator | success | " + " | ".join(t for _, t, _ in TABLE_METRICS)
-             + " | compute [us/step] |",
+             + " | compute [us/step] (engine tier) |",
              "|---" * (3 + len(TABLE_METRICS)) + "|"]
     for label, s in result["summaries"].items():
         ok = 100.0 * (s["runs"] - s["failures"]) / s["runs"]
         cells = [_fmt(s, k, sc, p95=(k == "position_rmse_m")) for k, _, sc in TABLE_METRICS]
+        tier = s.get("engine", "").split(" ")[0]
         lines.append(f"| {label} | {ok:.1f}% | " + " | ".join(cells)
-                     + f" | {s['compute_us_per_step_median']:.1f} |")
+                     + f" | {s['compute_us_per_step_median']:.1f}{' (' + tier + ')' if tier else ''} |")
     lines += ["", "Percentiles are over the flights that succeeded. Gains (the fair rule of "
               "control/fair.py unless the scenario gives them; channels x, y, z, psi, theta, phi; "
               "SE(3)'s kx, kv per world axis x, y, z and kr, kw per body axis x, y, z):", ""]

@@ -29,6 +29,7 @@ class BatchResult:
     series: list[dict[str, np.ndarray]] | None = None
     overrides: list[list[str]] = field(default_factory=list)
     seconds: list[float] = field(default_factory=list)  # wall time of each flight's loop
+    engines: list[str] = field(default_factory=list)  # the tier that flew each (fly_records)
 
     @property
     def failures(self) -> int:
@@ -46,24 +47,25 @@ def flight_seeds(base_seed: int, n: int) -> list[int]:
 
 
 def _fly(scenario: Scenario, record_every: int, keys: Sequence[str] | None, tier: str
-         ) -> tuple[dict[str, Any], dict[str, np.ndarray] | None, float]:
+         ) -> tuple[dict[str, Any], dict[str, np.ndarray] | None, float, str]:
     from quadsmc.engine.jit import compiled
 
     flight = build(scenario, compiled().filter_series)
     # seconds: the loop alone, the compute time a flight step costs
     # planned 0: a structure whose kernel the batch did not compile up front flies generic
-    rec, failure, _, seconds = fly_records(flight, tier, planned_steps=0)
+    rec, failure, engine, seconds = fly_records(flight, tier, planned_steps=0)
     result = finish(scenario, flight, rec, failure)
     series = None
     if record_every > 0:
         series = {k: v[::record_every].copy() for k, v in result.arrays.items()
                   if keys is None or k in keys}
-    return result.metrics, series, seconds
+    return result.metrics, series, seconds, engine
 
 
 def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_every: int = 0,
                    workers: int | None = None, progress: Callable[[int, int], None] | None = None,
-                   series_keys: Sequence[str] | None = None, tier: str = "auto") -> BatchResult:
+                   series_keys: Sequence[str] | None = None, tier: str = "auto",
+                   notice: Callable[[str], None] | None = None) -> BatchResult:
     """Fly len(overrides) variations of `base` (each a list of 'key=value' overrides).
 
     record_every > 0 keeps every record_every-th row of the time series (of `series_keys`
@@ -71,7 +73,8 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
 
     Every variation is validated before any flight starts, so a bad one fails the batch at once
     with a ScenarioError naming the field. Rows come back in the order of `overrides`. `tier`:
-    engine.single.fly_records (the generated kernel where the components trace).
+    engine.single.fly_records (the generated kernel where the components trace and the batch
+    pays for compiling it); `notice(message)` is told before anything is compiled.
     """
     from quadsmc.engine.jit import compiled
 
@@ -86,22 +89,23 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
         # the flights of these components pay for it (engine.single.fly_records), else the loop
         empty = replace(flight, timing=flight.timing._replace(n_steps=0))
         planned = sum(s.n_steps for k, s in zip(kinds, scenarios, strict=True) if k == kind)
-        engine = fly_records(empty, tier, planned_steps=planned)[2]
+        engine = fly_records(empty, tier, planned_steps=planned, notice=notice)[2]
         chosen[kind] = tier if engine == "generated" else "generic"
     n = len(scenarios)
     workers = workers or min(os.cpu_count() or 1, max(n, 1))
     rows: list[dict[str, Any] | None] = [None] * n
     series: list[dict[str, np.ndarray] | None] = [None] * n
     seconds = [0.0] * n
+    engines = [""] * n
     done = 0
     with ThreadPoolExecutor(max_workers=workers) as pool:
         futures = {pool.submit(_fly, sc, record_every, series_keys, chosen[kinds[i]]): i
                    for i, sc in enumerate(scenarios)}
         for fut in as_completed(futures):
             i = futures[fut]
-            rows[i], series[i], seconds[i] = fut.result()
+            rows[i], series[i], seconds[i], engines[i] = fut.result()
             done += 1
             if progress is not None:
                 progress(done, n)
     return BatchResult(rows=rows, series=series if record_every > 0 else None,  # type: ignore[arg-type]
-                       overrides=[list(o) for o in overrides], seconds=seconds)
+                       overrides=[list(o) for o in overrides], seconds=seconds, engines=engines)

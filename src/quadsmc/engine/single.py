@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from quadsmc.components import is_user_function, plain
-from quadsmc.engine.jit import compiled, compiled_loop, jit_function
+from quadsmc.engine.jit import compiled, compiled_loop, jit_function, loop_is_compiled
 from quadsmc.results import Result
 from quadsmc.scenario import Scenario
 from quadsmc.sim import Flight, build, finish, run
@@ -40,7 +41,11 @@ def fly_compiled(flight: Flight, scenario: Scenario) -> Result:
     return finish(scenario, flight, *run(flight, compiled_loop(flight.functions())))
 
 
-def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = None
+Notice = Callable[[str], None]
+
+
+def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = None,
+                notice: Notice | None = None
                 ) -> tuple[dict[str, np.ndarray], tuple[str, float] | None, str, float]:
     """Fly a built flight on the engine: (records, failure, the tier that flew it, the loop's
     wall time in seconds).
@@ -51,7 +56,8 @@ def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = 
     Else the generic compiled loop, which is compiled once per set of components and serves
     every structure. "generated"
     compiles whatever it takes and raises TraceError instead of falling back; "generic": the
-    compiled loop.py.
+    compiled loop.py. `notice(message)` is told before anything is compiled (what, and about
+    how long it takes).
     """
     if tier not in TIERS:
         raise ValueError(f"tier: must be one of {', '.join(TIERS)}, got {tier!r}")
@@ -72,12 +78,18 @@ def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = 
                 gen, reason = None, "generic (the generated kernel of this structure is not " \
                     "compiled, and too few steps are planned to pay for compiling it)"
         if gen is not None:
+            if notice is not None and not is_compiled(gen):
+                notice(f"compiling the flight's generated kernel once ({gen.n_ops} statements, "
+                       f"about {max(5, round(gen.n_ops / 300))} s)")
             kernels = compile_generated(gen)
             t0 = time.perf_counter()
             rec, failure = run_generated(flight, gen, kernels)
             return rec, failure, "generated", time.perf_counter() - t0
     else:
         reason = "generic"
+    if notice is not None and not loop_is_compiled(flight.functions()):
+        notice(f"compiling the engine's loop for {flight.controller.kind} + "
+               f"{flight.estimator.kind} once (about 30 s)")
     loop = compiled_loop(flight.functions())
     t0 = time.perf_counter()
     rec, failure = run(flight, loop)
@@ -85,17 +97,17 @@ def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = 
 
 
 def simulate_fast(scenario: Scenario, controller: Any = None, estimator: Any = None,
-                  tier: str = "auto") -> Result:
+                  tier: str = "auto", notice: Notice | None = None) -> Result:
     """`quadsmc.simulate` on the compiled engine: the same loop and components, compiled.
 
     `controller` / `estimator` replace the scenario's with your own components, as in
     `quadsmc.simulate`; they are checked once on the Python path, then compiled. `tier`: see
     `fly_records` (by default the generated kernel where the components trace); the Result's
-    `engine` says which flew.
+    `engine` says which flew; `notice(message)` is told before anything is compiled.
     """
     flight = build(scenario, compiled().filter_series, controller, estimator)
     flight.check(engine_wrap)
-    rec, failure, engine, _ = fly_records(flight, tier)
+    rec, failure, engine, _ = fly_records(flight, tier, notice=notice)
     return replace(finish(scenario, flight, rec, failure), engine=engine)
 
 
