@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from quadsmc.engine.single import engine_wrap, fly_records
+from quadsmc.engine.single import decide_tier, engine_wrap, fly_records
 from quadsmc.scenario import Scenario, apply_overrides, validate_scenario
 from quadsmc.sim import build, finish
 
@@ -62,6 +62,33 @@ def _fly(scenario: Scenario, record_every: int, keys: Sequence[str] | None, tier
     return result.metrics, series, seconds, engine
 
 
+def choose_tiers(scenarios: Sequence[Scenario], tier: str = "auto", compile_now: bool = False,
+                 notice: Callable[[str], None] | None = None) -> list[str]:
+    """The engine tier of each flight of a batch, decided once per set of components from its
+    first flight (engine.single.decide_tier, with the steps of all its flights planned):
+    "generic", or the tier asked for ("auto": the generated kernel where one is compiled for
+    a flight's structure, compiled here for the first flight's). The user's components are
+    checked here, up front. compile_now: compile what was chosen (before the
+    threads, outside the flights' timing)."""
+    from quadsmc.engine.jit import compiled
+
+    kinds = [(sc.controller.kind, sc.estimator.kind) for sc in scenarios]
+    chosen: dict[tuple[str, str], str] = {}
+    first: dict[tuple[str, str], Scenario] = {}
+    for k, sc in zip(kinds, scenarios, strict=True):
+        first.setdefault(k, sc)
+    for kind, sc in first.items():
+        flight = build(sc, compiled().filter_series)
+        flight.check(engine_wrap)
+        planned = sum(s.n_steps for k, s in zip(kinds, scenarios, strict=True) if k == kind)
+        gen, _ = decide_tier(flight, tier, planned_steps=planned)
+        chosen[kind] = "generic" if gen is None else ("auto" if tier == "auto" else tier)
+        if compile_now:
+            empty = replace(flight, timing=flight.timing._replace(n_steps=0))
+            fly_records(empty, chosen[kind], planned_steps=planned, notice=notice)
+    return [chosen[k] for k in kinds]
+
+
 def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_every: int = 0,
                    workers: int | None = None, progress: Callable[[int, int], None] | None = None,
                    series_keys: Sequence[str] | None = None, tier: str = "auto",
@@ -76,21 +103,9 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     engine.single.fly_records (the generated kernel where the components trace and the batch
     pays for compiling it); `notice(message)` is told before anything is compiled.
     """
-    from quadsmc.engine.jit import compiled
-
     data = base.to_dict()
     scenarios = [validate_scenario(apply_overrides(data, list(ov))) for ov in overrides]
-    kinds = [(sc.controller.kind, sc.estimator.kind) for sc in scenarios]
-    chosen: dict[tuple[str, str], str] = {}
-    for kind, sc in {k: sc for k, sc in zip(kinds, scenarios, strict=True)}.items():
-        flight = build(sc, compiled().filter_series)
-        flight.check(engine_wrap)  # each set of components, up front
-        # compiled before the threads and outside the flights' timing: the generated kernel if
-        # the flights of these components pay for it (engine.single.fly_records), else the loop
-        empty = replace(flight, timing=flight.timing._replace(n_steps=0))
-        planned = sum(s.n_steps for k, s in zip(kinds, scenarios, strict=True) if k == kind)
-        engine = fly_records(empty, tier, planned_steps=planned, notice=notice)[2]
-        chosen[kind] = tier if engine == "generated" else "generic"
+    tiers = choose_tiers(scenarios, tier, compile_now=True, notice=notice)
     n = len(scenarios)
     workers = workers or min(os.cpu_count() or 1, max(n, 1))
     rows: list[dict[str, Any] | None] = [None] * n
@@ -99,7 +114,7 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     engines = [""] * n
     done = 0
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(_fly, sc, record_every, series_keys, chosen[kinds[i]]): i
+        futures = {pool.submit(_fly, sc, record_every, series_keys, tiers[i]): i
                    for i, sc in enumerate(scenarios)}
         for fut in as_completed(futures):
             i = futures[fut]

@@ -27,7 +27,7 @@ def compile_loop(flight: Flight) -> None:
     run(empty, compiled_loop(flight.functions()))
 
 
-TIERS = ("auto", "generated", "generic")
+TIERS = ("auto", "generated", "generic", "prefer")
 # Compiling a new generated kernel takes 5-20 s and saves about 12 us per step: in "auto" it is
 # compiled when a structure has at least this many steps to fly; a kernel already compiled is
 # always used. (A generated kernel serves one structure, the generic loop every structure of
@@ -44,6 +44,33 @@ def fly_compiled(flight: Flight, scenario: Scenario) -> Result:
 Notice = Callable[[str], None]
 
 
+def decide_tier(flight: Flight, tier: str = "auto", planned_steps: int | None = None
+                ) -> tuple[Any, str]:
+    """(the generated program to fly, or None; why not) by `fly_records`'s rule, compiling
+    nothing: what a batch and a cluster's client decide once for all their flights."""
+    if tier not in TIERS:
+        raise ValueError(f"tier: must be one of {', '.join(TIERS)}, got {tier!r}")
+    if tier == "generic":
+        return None, "generic"
+    from quadsmc.engine.generate import is_compiled, program_for
+    from quadsmc.engine.trace import TraceError
+
+    try:
+        gen = program_for(flight)
+    except TraceError as exc:
+        if tier == "generated":
+            raise
+        return None, f"generic ({exc})"
+    if tier == "prefer":
+        return gen, "generated"
+    if tier == "auto" and not is_compiled(gen):
+        steps = flight.n_steps if planned_steps is None else planned_steps
+        if steps < COMPILE_AT_STEPS:
+            return None, ("generic (the generated kernel of this structure is not compiled, "
+                          "and too few steps are planned to pay for compiling it)")
+    return gen, "generated"
+
+
 def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = None,
                 notice: Notice | None = None
                 ) -> tuple[dict[str, np.ndarray], tuple[str, float] | None, str, float]:
@@ -54,29 +81,19 @@ def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = 
     (engine/generate.py) and its kernel is compiled, or worth compiling: `planned_steps`, the
     steps to be flown with this structure (default: this flight's), reach COMPILE_AT_STEPS.
     Else the generic compiled loop, which is compiled once per set of components and serves
-    every structure. "generated"
-    compiles whatever it takes and raises TraceError instead of falling back; "generic": the
-    compiled loop.py. `notice(message)` is told before anything is compiled (what, and about
-    how long it takes).
+    every structure. "generated" compiles whatever it takes and raises TraceError instead of
+    falling back; "generic": the compiled loop.py; "prefer": the generated kernel whenever the
+    flight traces, compiled if need be (what a cluster's workers are told: the same choice on
+    every machine, whatever its cache holds). `notice(message)` is told before anything is
+    compiled (what, and about how long it takes).
     """
     if tier not in TIERS:
         raise ValueError(f"tier: must be one of {', '.join(TIERS)}, got {tier!r}")
+    reason = "generic"
     if tier != "generic":
-        from quadsmc.engine.generate import compile_generated, is_compiled, program_for, run_generated
-        from quadsmc.engine.trace import TraceError
+        from quadsmc.engine.generate import compile_generated, is_compiled, run_generated
 
-        gen = None
-        try:
-            gen = program_for(flight)
-        except TraceError as exc:
-            if tier == "generated":
-                raise
-            reason = f"generic ({exc})"
-        if gen is not None and tier == "auto" and not is_compiled(gen):
-            steps = flight.n_steps if planned_steps is None else planned_steps
-            if steps < COMPILE_AT_STEPS:
-                gen, reason = None, "generic (the generated kernel of this structure is not " \
-                    "compiled, and too few steps are planned to pay for compiling it)"
+        gen, reason = decide_tier(flight, tier, planned_steps)
         if gen is not None:
             if notice is not None and not is_compiled(gen):
                 notice(f"compiling the flight's generated kernel once ({gen.n_ops} statements, "
@@ -85,8 +102,6 @@ def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = 
             t0 = time.perf_counter()
             rec, failure = run_generated(flight, gen, kernels)
             return rec, failure, "generated", time.perf_counter() - t0
-    else:
-        reason = "generic"
     if notice is not None and not loop_is_compiled(flight.functions()):
         notice(f"compiling the engine's loop for {flight.controller.kind} + "
                f"{flight.estimator.kind} once (about 30 s)")

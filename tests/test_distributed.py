@@ -1,0 +1,30 @@
+"""Batches on a real dask.distributed LocalCluster (two worker processes) against one machine."""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("dask.distributed")
+
+from quadsmc.engine import flight_seeds, simulate_batch  # noqa: E402
+from quadsmc.engine.distributed import close_client, connect, simulate_distributed  # noqa: E402
+from quadsmc.scenario import load_scenario  # noqa: E402
+
+
+@pytest.mark.slow
+def test_a_cluster_gives_bitwise_the_rows_of_one_machine() -> None:
+    base = load_scenario("paper", ["simulation.duration=0.5", "metrics.settle_time=0.1"])
+    overrides = [[f"simulation.seed={s}", f"vehicle.m={0.5 + 0.01 * i}"]
+                 for i, s in enumerate(flight_seeds(7, 12))]
+    overrides.append(["simulation.seed=3", "sensors.faults.dropout_fraction=0.3"])  # generic
+    client = connect(workers=2)
+    try:
+        assert len(client.scheduler_info()["workers"]) == 2
+        far = simulate_distributed(base, overrides, client, chunk=3, tier="prefer")
+    finally:
+        close_client(client)
+    near = simulate_batch(base, overrides, workers=2, tier="prefer")
+    assert far.rows == near.rows  # bitwise: the same floats, the same order
+    tiers = [e.split(" ")[0] for e in far.engines]  # the reasons may be worded differently
+    assert tiers == [e.split(" ")[0] for e in near.engines]
+    assert tiers == ["generated"] * 12 + ["generic"]
