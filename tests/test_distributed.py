@@ -28,3 +28,16 @@ def test_a_cluster_gives_bitwise_the_rows_of_one_machine() -> None:
     tiers = [e.split(" ")[0] for e in far.engines]  # the reasons may be worded differently
     assert tiers == [e.split(" ")[0] for e in near.engines]
     assert tiers == ["generated"] * 12 + ["generic"]
+
+
+def test_the_cli_refuses_a_scheduler_and_a_local_cluster_at_once(tmp_path) -> None:
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "quadsmc", "montecarlo", "paper", "--runs", "2",
+                          "--workers", "2", "--scheduler", "tcp://127.0.0.1:1",
+                          "--out", str(tmp_path / "mc")], capture_output=True, text=True)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        "error: --scheduler, --workers: give one (a running scheduler, or a local cluster of N workers)"]
+    assert not (tmp_path / "mc").exists()

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -36,6 +39,46 @@ def checked_out(target: Path, force: bool) -> Path:
     except OutError as exc:
         fail(str(exc))
     return target
+
+
+ThreadsOpt = Annotated[int | None, typer.Option(
+    "--threads", metavar="K", min=1, help="Parallel threads on this machine (default: all cores).")]
+WorkersOpt = Annotated[int | None, typer.Option(
+    "--workers", metavar="N", min=1,
+    help="Fly on a local dask cluster of N worker processes (pip install 'quadsmc[dask]').")]
+SchedulerOpt = Annotated[str | None, typer.Option(
+    "--scheduler", metavar="ADDRESS",
+    help="Fly on a running dask.distributed scheduler, e.g. tcp://HOST:8786 (start one with "
+    "`dask scheduler`, and `dask worker ADDRESS` on each machine; pip install 'quadsmc[dask]').")]
+
+
+@contextlib.contextmanager
+def _batches(threads: int | None, workers: int | None, scheduler: str | None) -> Iterator[Any]:
+    """How to fly a batch: threads here, or a dask cluster (simulate_batch's results either way)."""
+    from quadsmc.engine import simulate_batch
+
+    if scheduler is not None and workers is not None:
+        fail("--scheduler, --workers: give one (a running scheduler, or a local cluster of N workers)")
+    if scheduler is None and workers is None:
+        yield functools.partial(simulate_batch, workers=threads)
+        return
+    from quadsmc.engine.distributed import ClusterError, close_client, connect, simulate_distributed
+
+    try:
+        client = connect(scheduler, workers)
+    except ClusterError as exc:
+        fail(str(exc))
+    n = len(client.scheduler_info().get("workers", {}))
+    err.print(f"flying on {scheduler or 'a local cluster'} ({n} workers)", markup=False,
+              highlight=False)
+
+    def fly(base: Any, overrides: Any, progress: Any = None, notice: Any = None) -> Any:
+        return simulate_distributed(base, overrides, client, progress=progress)
+
+    try:
+        yield fly
+    finally:
+        close_client(client)
 
 
 def _notice(message: str) -> None:
@@ -162,8 +205,9 @@ def montecarlo(
     out_dir: Annotated[Path | None, typer.Option(
         "--out", "-o", metavar="DIR", help="Output folder (default: results/<scenario name>-montecarlo).",
     )] = None,
-    workers: Annotated[int | None, typer.Option(
-        metavar="K", min=1, help="Parallel threads (default: all cores).")] = None,
+    threads: ThreadsOpt = None,
+    workers: WorkersOpt = None,
+    scheduler: SchedulerOpt = None,
     force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
 ) -> None:
     """Fly N variations on the compiled engine; write runs.csv, summary.json and histograms."""
@@ -179,17 +223,17 @@ def montecarlo(
     target = checked_out(out_dir if out_dir is not None
                          else Path("results") / f"{base.name}-montecarlo", force)
     from quadsmc.components import ComponentError
-    from quadsmc.engine import simulate_batch
     from quadsmc.results import write_folder_atomically
 
-    bar = _LazyProgress(f"{runs} flights of {base.name}")
     t0 = time.perf_counter()
-    try:
-        batch = simulate_batch(base, overrides, workers=workers, progress=bar, notice=_notice)
-    except (ScenarioError, ComponentError) as exc:
-        fail(str(exc))
-    finally:
-        bar.close()
+    with _batches(threads, workers, scheduler) as fly_batch:
+        bar = _LazyProgress(f"{runs} flights of {base.name}")
+        try:
+            batch = fly_batch(base, overrides, progress=bar, notice=_notice)
+        except (ScenarioError, ComponentError) as exc:
+            fail(str(exc))
+        finally:
+            bar.close()
     elapsed = time.perf_counter() - t0
     try:
         write_folder_atomically(target, lambda d: mc.write_outputs(d, base, seeds, values, variations,
@@ -278,8 +322,9 @@ def compare(
     out_dir: Annotated[Path | None, typer.Option(
         "--out", "-o", metavar="DIR", help="Output folder (default: results/<scenario name>-compare).",
     )] = None,
-    workers: Annotated[int | None, typer.Option(
-        metavar="K", min=1, help="Parallel threads (default: all cores).")] = None,
+    threads: ThreadsOpt = None,
+    workers: WorkersOpt = None,
+    scheduler: SchedulerOpt = None,
     force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
 ) -> None:
     """Fly every controller x estimator combination on identical seeds; write flights.csv,
@@ -303,15 +348,16 @@ def compare(
     from quadsmc.results import write_folder_atomically
 
     n = len(ctrl) * len(est)
-    bar = _LazyProgress(f"{n} combinations x {runs} flights of {base.name}")
     t0 = time.perf_counter()
-    try:
-        result = cmp.run_compare(base, ctrl, est, runs, variations, workers=workers, progress=bar,
-                                    notice=_notice)
-    except (ScenarioError, ComponentError) as exc:
-        fail(str(exc))
-    finally:
-        bar.close()
+    with _batches(threads, workers, scheduler) as fly_batch:
+        bar = _LazyProgress(f"{n} combinations x {runs} flights of {base.name}")
+        try:
+            result = cmp.run_compare(base, ctrl, est, runs, variations, progress=bar,
+                                     notice=_notice, batch=fly_batch)
+        except (ScenarioError, ComponentError) as exc:
+            fail(str(exc))
+        finally:
+            bar.close()
     elapsed = time.perf_counter() - t0
     try:
         write_folder_atomically(target, lambda d: cmp.write_outputs(d, base, result))

@@ -18,6 +18,7 @@ estimator section gives every estimator its settings (the fields each kind has).
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import math
 from collections.abc import Callable
@@ -111,10 +112,13 @@ def fair_gains(combos: list[Combination]) -> dict[str, dict[str, list[float]]]:
 def run_compare(base: Scenario, controllers: list[str], estimators: list[str], runs: int,
                 variations: list[Variation], workers: int | None = None,
                 progress: Callable[[int, int], None] | None = None,
-                notice: Callable[[str], None] | None = None) -> dict[str, Any]:
+                notice: Callable[[str], None] | None = None,
+                batch: Callable[..., Any] | None = None) -> dict[str, Any]:
     """Fly every combination on the same plan; returns rows, per-combination summaries (with
     the engine tier that flew it: its compute time depends on it), the one-seed time series
-    for the figures, and the gains. `notice`: told before the engine compiles."""
+    for the figures, and the gains. `notice`: told before the engine compiles. `batch`: how to
+    fly a batch (simulate_batch's signature; default simulate_batch with `workers` threads,
+    or engine.distributed.simulate_distributed on a cluster)."""
     from quadsmc.engine import simulate_batch, simulate_fast
 
     seeds, values, overrides = plan(base, runs, variations)
@@ -129,15 +133,16 @@ def run_compare(base: Scenario, controllers: list[str], estimators: list[str], r
             if progress is not None:
                 progress(offset + d, total)
 
-        batch = simulate_batch(cb.scenario, overrides, workers=workers, progress=tick, notice=notice)
+        fly = batch or functools.partial(simulate_batch, workers=workers)
+        flown = fly(cb.scenario, overrides, progress=tick, notice=notice)
         done += runs
-        for i, r in enumerate(batch.rows):
+        for i, r in enumerate(flown.rows):
             rows.append({"controller": cb.controller, "estimator": cb.estimator, "run": i,
                          "seed": seeds[i], **{v.field: float(values[i, j]) for j, v in enumerate(variations)},
-                         **r, "compute_us_per_step": batch.seconds[i] / cb.scenario.n_steps * 1e6})
-        s = summarize(batch.rows)
-        s["compute_us_per_step_median"] = compute_us_per_step(batch.seconds, cb.scenario.n_steps)
-        s["engine"] = max(set(batch.engines), key=batch.engines.count) if batch.engines else ""
+                         **r, "compute_us_per_step": flown.seconds[i] / cb.scenario.n_steps * 1e6})
+        s = summarize(flown.rows)
+        s["compute_us_per_step_median"] = compute_us_per_step(flown.seconds, cb.scenario.n_steps)
+        s["engine"] = max(set(flown.engines), key=flown.engines.count) if flown.engines else ""
         summaries[cb.label] = s
         if cb.estimator == estimators[0]:  # one seed of every controller, for the figures
             first = validate_scenario(apply_overrides(cb.scenario.to_dict(), overrides[0]))
