@@ -78,7 +78,7 @@ def _traced(fn: Callable) -> Callable:
     """The traced twin of a component function: quadsmc's kernels from `traced_kernels`, a
     user's plain function re-bound to the tracer's globals with the other functions of its
     module (as engine/jit.py compiles them) and quadsmc's kernels it calls traced too."""
-    from quadsmc.engine.jit import KERNELS, _clone
+    from quadsmc.engine.jit import KERNELS, _clone, module_overlay
 
     name = getattr(fn, "__name__", "")
     mod_name = getattr(fn, "__module__", "") or ""
@@ -89,15 +89,10 @@ def _traced(fn: Callable) -> Callable:
     with _lock:
         g = _user_overlays.get(mod_name)
         if g is None:
-            mod = sys.modules.get(mod_name) or import_module(mod_name)
-            g = dict(vars(mod))
             tk = traced_kernels()
-            g.update({k: tk[v.__name__] for k, v in vars(mod).items()
-                      if isinstance(v, types.FunctionType) and v.__name__ in KERNELS.get(v.__module__, ())})
-            g.update(SHIMS)
-            g.update({k: _clone(v, g) for k, v in vars(mod).items()
-                      if isinstance(v, types.FunctionType) and v.__module__ == mod_name})
-            _user_overlays[mod_name] = g
+            g = _user_overlays[mod_name] = module_overlay(
+                mod_name, tk.__getitem__, SHIMS,
+                lambda plain, g: {k: _clone(v, g) for k, v in plain.items()})
     twin = g.get(name)
     if twin is None or getattr(twin, "__code__", None) is not fn.__code__:
         twin = _clone(fn, g)

@@ -166,24 +166,32 @@ def jit_function(fn: Callable) -> Callable:
     with _lock:
         g = _user_overlays.get(mod_name)
         if g is None:
-            mod = sys.modules.get(mod_name) or import_module(mod_name)
-            g = dict(vars(mod))
-            plain = {k: v for k, v in vars(mod).items()
-                     if isinstance(v, types.FunctionType) and v.__module__ == mod_name}
-            # quadsmc's kernels it calls (mix, position_law, ...) run as their compiled twins
-            g.update({k: getattr(K, v.__name__) for k, v in vars(mod).items()
-                      if isinstance(v, types.FunctionType) and v.__module__ in KERNELS
-                      and v.__name__ in KERNELS[v.__module__]})
+            def make(plain: dict, g: dict) -> dict:
+                return _with_cache_dir(lambda: {k: numba.njit(cache=True)(_clone(v, g))
+                                                for k, v in plain.items()})
 
-            def make() -> dict:
-                return {k: numba.njit(cache=True)(_clone(v, g)) for k, v in plain.items()}
-
-            g.update(_with_cache_dir(make))
-            _user_overlays[mod_name] = g
+            g = _user_overlays[mod_name] = module_overlay(mod_name, lambda n: getattr(K, n), {}, make)
     twin = g.get(name)
     if twin is None or getattr(twin, "py_func", None) is None or twin.py_func.__code__ is not fn.__code__:
         twin = _with_cache_dir(lambda: numba.njit(cache=True)(_clone(fn, g)))
     return twin
+
+
+def module_overlay(mod_name: str, twin: Callable[[str], Callable], extra: dict,
+                   rebind: Callable[[dict, dict], dict]) -> dict:
+    """A copy of a user module's globals in which the quadsmc kernels it calls (mix,
+    position_law, ...) are their twins (`twin(name)`: compiled, or traced), `extra` is added
+    (the tracer's shims), and its own plain functions are re-bound to the copy by
+    `rebind(plain functions, globals)` (so the helpers a component calls come along)."""
+    mod = sys.modules.get(mod_name) or import_module(mod_name)
+    g = dict(vars(mod))
+    g.update({k: twin(v.__name__) for k, v in vars(mod).items()
+              if isinstance(v, types.FunctionType) and v.__name__ in KERNELS.get(v.__module__, ())})
+    g.update(extra)
+    plain = {k: v for k, v in vars(mod).items()
+             if isinstance(v, types.FunctionType) and v.__module__ == mod_name}
+    g.update(rebind(plain, g))
+    return g
 
 
 def _clone(fn: types.FunctionType, g: dict) -> types.FunctionType:
