@@ -362,19 +362,13 @@ class Graph:
         elif op in ("lt", "le"):
             if op == "lt" and (ca == math.inf or cb == -math.inf):
                 return self.const(False)  # inf < x, x < -inf are false for every x (nan too)
-        elif op == "and":
-            if ca is False or cb is False:
-                return self.const(False)
-            if ca is True:
+        elif op in ("and", "or"):
+            absorbing = op == "or"  # True absorbs an or, False an and; the other is neutral
+            if ca is absorbing or cb is absorbing:
+                return self.const(absorbing)
+            if ca is (not absorbing):
                 return b
-            if cb is True:
-                return a
-        elif op == "or":
-            if ca is True or cb is True:
-                return self.const(True)
-            if ca is False:
-                return b
-            if cb is False:
+            if cb is (not absorbing):
                 return a
         return self.node(op, (a, b))
 
