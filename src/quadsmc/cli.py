@@ -271,6 +271,9 @@ def robustness(
     no_fly: Annotated[bool, typer.Option(
         "--no-fly", help="Fly nothing: render from the cells already in the cells folder, the others "
                          "shown as not flown (to read a long run part-way).")] = False,
+    threads: ThreadsOpt = None,
+    workers: WorkersOpt = None,
+    scheduler: SchedulerOpt = None,
 ) -> None:
     """Monte Carlo robustness tables and figures (wind, mass error, outliers x switching x DE x plant)."""
     from quadsmc import robustness as rb
@@ -284,8 +287,11 @@ def robustness(
     if fresh and no_fly:
         fail("--fresh and --no-fly: choose one (--fresh flies every cell, --no-fly none)")
     folder = rb.cells_folder(out_file)
-    cells = rb.tables(runs, duration, seed, fresh=fresh, progress=say, folder=folder, fly=not no_fly)
-    steps = rb.ablation(runs, duration, seed, fresh=fresh, progress=say, folder=folder, fly=not no_fly)
+    with _batches(threads, workers, scheduler) as fly_batch:
+        cells = rb.tables(runs, duration, seed, fresh=fresh, progress=say, folder=folder,
+                          fly=not no_fly, batch=fly_batch)
+        steps = rb.ablation(runs, duration, seed, fresh=fresh, progress=say, folder=folder,
+                            fly=not no_fly, batch=fly_batch)
     elapsed = time.perf_counter() - t0
     command = f"quadsmc robustness --runs {runs} --duration {duration:g} --seed {seed} --out {out_file}"
     try:

@@ -30,6 +30,7 @@ from collections import Counter
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -109,12 +110,17 @@ def reduce_rows(rows: list[dict], seconds: float = 0.0) -> Cell:
                 failures=dict(sorted(reasons.items())), seconds=seconds)
 
 
-def run_cell(settings: list[str], runs: int, duration: float, seed: int) -> Cell:
-    """Fly one cell: `runs` seeded flights of `cell_scenario(settings, duration)`."""
+BatchFn = Callable[..., Any]  # simulate_batch's signature (or engine.distributed's, on a cluster)
+
+
+def run_cell(settings: list[str], runs: int, duration: float, seed: int,
+             batch: BatchFn | None = None) -> Cell:
+    """Fly one cell: `runs` seeded flights of `cell_scenario(settings, duration)` (`batch`: how
+    to fly them; default simulate_batch on this machine)."""
     t = time.perf_counter()
-    batch = simulate_batch(cell_scenario(settings, duration),
-                           [[f"simulation.seed={s}"] for s in flight_seeds(seed, runs)])
-    return reduce_rows(batch.rows, time.perf_counter() - t)
+    flown = (batch or simulate_batch)(cell_scenario(settings, duration),
+                                      [[f"simulation.seed={s}"] for s in flight_seeds(seed, runs)])
+    return reduce_rows(flown.rows, time.perf_counter() - t)
 
 
 def cells_folder(markdown: Path) -> Path:
@@ -141,7 +147,8 @@ def _cell_digest(settings: list[str], runs: int, duration: float, seed: int) -> 
 
 
 def _cached_cell(settings: list[str], runs: int, duration: float, seed: int, fresh: bool,
-                 folder: Path | None = None, fly: bool = True) -> tuple[Cell | None, bool]:
+                 folder: Path | None = None, fly: bool = True, batch: BatchFn | None = None
+                 ) -> tuple[Cell | None, bool]:
     """The cell from `folder` (default `cache_folder()`) if it is there and `fresh` is off,
     else flown and stored there (or None if `fly` is off)."""
     folder = cache_folder() if folder is None else folder
@@ -153,7 +160,7 @@ def _cached_cell(settings: list[str], runs: int, duration: float, seed: int, fre
             pass  # a torn or foreign file: fly the cell again
     if not fly:
         return None, False
-    cell = run_cell(settings, runs, duration, seed)
+    cell = run_cell(settings, runs, duration, seed, batch)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(json.dumps(asdict(cell), allow_nan=True))
@@ -174,7 +181,8 @@ def table_configs() -> list[tuple[CellKey, list[str]]]:
 
 def tables(runs: int, duration: float, seed: int = 0,
            progress: Callable[[str], None] | None = None, fresh: bool = False,
-           folder: Path | None = None, fly: bool = True) -> dict[CellKey, Cell]:
+           folder: Path | None = None, fly: bool = True, batch: BatchFn | None = None
+           ) -> dict[CellKey, Cell]:
     """All cells of `table_configs`; the nominal point, common to the three sweeps, is flown
     once. Cells stored in `folder` (default `cache_folder()`) are reused unless `fresh`. With
     `fly` off nothing is flown and the cells not stored yet are left out."""
@@ -185,7 +193,7 @@ def tables(runs: int, duration: float, seed: int = 0,
     # the paper's EKF first: the rows the tables exist for are done first if a long run stops
     for key, settings in sorted(configs, key=lambda ks: ks[0][5] != "paper"):
         if tuple(settings) not in done:
-            c, cached = _cached_cell(settings, runs, duration, seed, fresh, folder, fly)
+            c, cached = _cached_cell(settings, runs, duration, seed, fresh, folder, fly, batch)
             done[tuple(settings)] = c
             if progress is not None:
                 factor, level, *row = key
@@ -244,14 +252,14 @@ def ablation_configs() -> list[tuple[str, list[str]]]:
 
 
 def ablation(runs: int, duration: float, seed: int = 0, progress: Callable[[str], None] | None = None,
-             fresh: bool = False, folder: Path | None = None, fly: bool = True
-             ) -> list[tuple[str, Cell | None]]:
+             fresh: bool = False, folder: Path | None = None, fly: bool = True,
+             batch: BatchFn | None = None) -> list[tuple[str, Cell | None]]:
     """The cells of `ablation_configs`, shared with (and stored like) those of `tables`; None
     for a cell not stored yet when `fly` is off."""
     configs = ablation_configs()
     out = []
     for k, (label, settings) in enumerate(configs, 1):
-        cell, cached = _cached_cell(settings, runs, duration, seed, fresh, folder, fly)
+        cell, cached = _cached_cell(settings, runs, duration, seed, fresh, folder, fly, batch)
         if progress is not None:
             head = f"[ablation {k}/{len(configs)}] {label}: "
             progress(head + "not flown" if cell is None else
