@@ -1,6 +1,6 @@
 """The generated tier: one flight's closed loop as straight-line numba code.
 
-`generated_loop(flight)` traces the flight's components (engine/trace.py: the pure kernels run
+`program_for(flight)` traces the flight's components (engine/trace.py: the pure kernels run
 on tracer values, the EKF's linear algebra lowered to its structured forms, engine/lower.py)
 and writes one numba function: loop.py's `run_flight`, the same order of operations, with
 every component call replaced by its traced body as named scalar locals. Structural zeros are
@@ -12,10 +12,11 @@ compiled code.
 The source is cached by its digest (a file in the engine's cache folder, compiled by numba with
 its on-disk cache), so a second flight of the same structure compiles nothing.
 
-What it flies: the built-in components that trace (the SMC and the baselines written without
-branches on the state, the EKF, the oracle, both plants, the packaged references). A flight it
-cannot trace (a user's component, missing measurements, a branch on the state) raises
-`TraceError` and flies on the generic compiled loop (engine/single.py decides). Its results
+What it flies: the components that trace, built-in or a user's (written without branches on
+the state: the SMC and the baselines, the EKF, the oracle, both plants, the packaged references;
+docs/engine.md lists them). A flight it cannot trace (missing measurements, a branch on the
+state, a step too large) raises `TraceError` and flies on the generic compiled loop
+(engine/single.py decides). Its results
 agree with the generic loop to 1e-12 (tests/test_generated.py), not bitwise: the covariance
 and the update are evaluated in another (equivalent) order.
 """
@@ -30,45 +31,29 @@ import threading
 import types
 from collections.abc import Callable
 from functools import cache
-from importlib import import_module
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from quadsmc.engine.trace import PARAM, SHIMS, Graph, Node, TraceError, Tracing, evaluate
 
-FAIL_LINALG = -1
+FAIL_LINALG = -1  # status code: a Cholesky factor failed (the compiled kernels raise LinAlgError)
 # numba compiles about 1000 statements a second; past this a flight is faster on the generic
 # loop than compiled (the UKF's 25 sigma points through RK4 make 23,500)
-MAX_OPS = 12000  # status code: a Cholesky factor failed (the compiled kernels raise LinAlgError)
+MAX_OPS = 12000
 
-# (module, name) of the component functions the generated tier can trace
 _ROLE_ORDER = ("ctrl_init", "ctrl_step", "est_init", "est_predict", "est_update", "est_output",
                "plant_init", "plant_step", "ref_step")
 
 
 @cache
 def traced_kernels() -> dict[str, Callable]:
-    """Every kernel of engine/jit.py's KERNELS re-bound to the tracer's globals."""
-    from quadsmc.engine.jit import KERNELS, _clone
+    """Every kernel of engine/jit.py's KERNELS re-bound to the tracer's globals (the shims and
+    the lowered primitives, which replace their dense namesakes)."""
+    from quadsmc.engine.jit import _clone, rebind_kernels
     from quadsmc.engine.lower import LOWERED
 
-    originals = {}
-    for mod_name, names in KERNELS.items():
-        mod = import_module(mod_name)
-        for name in names:
-            originals[name] = (mod, getattr(mod, name))
-    overlays: dict[str, dict] = {}
-    clones = {}
-    for name, (mod, fn) in originals.items():
-        g = overlays.setdefault(mod.__name__, dict(vars(mod)))
-        clones[name] = _clone(fn, g)
-    for g in overlays.values():
-        g.update(clones)
-        g.update(SHIMS)
-        g.update(LOWERED)
-    clones.update(LOWERED)
-    return clones
+    return {**rebind_kernels(_clone, {**SHIMS, **LOWERED}), **LOWERED}
 
 
 _user_overlays: dict[str, dict] = {}
@@ -132,7 +117,7 @@ def as_params(g: Graph, value: Any) -> Any:
 class Var(NamedTuple):
     """A value of the generated loop: its structure and one local name per leaf."""
 
-    template: Any        # nested ('arr', shape) / ('tuple', items) / ('float',) / ('bool',) / ('int', v)
+    template: Any        # nested ('arr' | 'barr', shape) / ('tuple', items) / ('float',) / ('bool',)
     names: list[str]     # per leaf, in flatten order (a symmetric matrix repeats names)
     booleans: list[bool]
 
@@ -233,12 +218,12 @@ def _lit(v: Any) -> str:
     if isinstance(v, bool):
         return "True" if v else "False"
     if isinstance(v, int):
-        return repr(v)
+        return f"({v})" if v < 0 else repr(v)
     if math.isnan(v):
         return "math.nan"
     if math.isinf(v):
-        return "math.inf" if v > 0 else "-math.inf"
-    return repr(float(v))
+        return "math.inf" if v > 0 else "(-math.inf)"
+    return f"({v!r})" if v < 0 else repr(float(v))  # (-2.0) ** x is not -(2.0 ** x)
 
 
 _INFIX = {"add": "+", "sub": "-", "mul": "*", "div": "/", "pow": "**", "lt": "<", "le": "<=",

@@ -113,6 +113,14 @@ def compiled() -> types.SimpleNamespace:
 
 
 def _compile_all(numba: types.ModuleType) -> types.SimpleNamespace:
+    return types.SimpleNamespace(**rebind_kernels(lambda fn, g: numba.njit(cache=True)(_clone(fn, g))))
+
+
+def rebind_kernels(make: Callable[[types.FunctionType, dict], Callable],
+                   extra: dict | None = None) -> dict[str, Callable]:
+    """Every kernel of KERNELS as `make(fn, globals)`, the globals a copy of its module's in
+    which every other kernel name is its twin (and `extra` added last): numba's compiled
+    kernels here, the tracer's in engine/generate.py."""
     originals = {}
     for mod_name, names in KERNELS.items():
         mod = import_module(mod_name)
@@ -121,13 +129,14 @@ def _compile_all(numba: types.ModuleType) -> types.SimpleNamespace:
                 raise RuntimeError(f"kernel name {name!r} is not unique")
             originals[name] = (mod, getattr(mod, name))
     overlays: dict[str, dict] = {}
-    jitted = {}
+    twins = {}
     for name, (mod, fn) in originals.items():
         g = overlays.setdefault(mod.__name__, dict(vars(mod)))
-        jitted[name] = numba.njit(cache=True)(_clone(fn, g))
+        twins[name] = make(fn, g)
     for g in overlays.values():
-        g.update(jitted)
-    return types.SimpleNamespace(**jitted)
+        g.update(twins)
+        g.update(extra or {})
+    return twins
 
 
 _user_overlays: dict[str, dict] = {}
