@@ -139,7 +139,7 @@ def run(
     figures: Annotated[bool, typer.Option(help="Write the PNG figures into <out>/figures.")] = True,
     compiled: Annotated[bool, typer.Option(
         "--compiled/--python",
-        help="Fly on the compiled engine (the same numbers to 1e-9; 5-20 s to compile a new "
+        help="Fly on the compiled engine (the same numbers to 1e-9; 7-35 s to compile a new "
         "structure once, then about 1 us per step) or on the plain Python path.")] = False,
     force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
 ) -> None:

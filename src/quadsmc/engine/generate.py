@@ -38,8 +38,8 @@ import numpy as np
 from quadsmc.engine.trace import PARAM, SHIMS, Graph, Node, TraceError, Tracing, evaluate
 
 FAIL_LINALG = -1  # status code: a Cholesky factor failed (the compiled kernels raise LinAlgError)
-# numba compiles about 1000 statements a second; past this a flight is faster on the generic
-# loop than compiled (the UKF's 25 sigma points through RK4 make 23,500)
+# numba compiles about 300 statements a second; past this a step takes over 40 s to compile
+# (the UKF's 25 sigma points through RK4 make 23,500: its flights stay on the generic loop)
 MAX_OPS = 12000
 
 _ROLE_ORDER = ("ctrl_init", "ctrl_step", "est_init", "est_predict", "est_update", "est_output",

@@ -28,7 +28,7 @@ def compile_loop(flight: Flight) -> None:
 
 
 TIERS = ("auto", "generated", "generic", "prefer")
-# Compiling a new generated kernel takes 5-20 s and saves about 12 us per step: in "auto" it is
+# Compiling a new generated kernel takes 7-30 s and saves about 12 us per step: in "auto" it is
 # compiled when a structure has at least this many steps to fly; a kernel already compiled is
 # always used. (A generated kernel serves one structure, the generic loop every structure of
 # a set of components: compiling one per structure for short flights would cost more than it
