@@ -110,10 +110,6 @@ def cho_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
     return Z
 
 
-def symmetrize(P: np.ndarray) -> np.ndarray:
-    return 0.5 * (P + P.T)  # hash-consing makes (i, j) and (j, i) one node
-
-
 def covariance_predict(Fm: np.ndarray, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
     n = P.shape[0]
     FP = matmul(Fm, P)
@@ -172,6 +168,6 @@ def nees(X: np.ndarray, X_hat: np.ndarray, P: np.ndarray) -> Any:
 
 
 LOWERED = {"matmul": matmul, "matmul_nt": matmul_nt, "cholesky": cholesky,
-           "solve_lower": solve_lower, "cho_solve": cho_solve, "symmetrize": symmetrize,
+           "solve_lower": solve_lower, "cho_solve": cho_solve,
            "covariance_predict": covariance_predict, "joseph_update": joseph_update,
            "ekf_update": ekf_update, "nees": nees}
