@@ -287,7 +287,8 @@ def robustness(
     if fresh and no_fly:
         fail("--fresh and --no-fly: choose one (--fresh flies every cell, --no-fly none)")
     folder = rb.cells_folder(out_file)
-    with _batches(threads, workers, scheduler) as fly_batch:
+    flying = contextlib.nullcontext(None) if no_fly else _batches(threads, workers, scheduler)
+    with flying as fly_batch:  # no cluster for a run that flies nothing
         cells = rb.tables(runs, duration, seed, fresh=fresh, progress=say, folder=folder,
                           fly=not no_fly, batch=fly_batch)
         steps = rb.ablation(runs, duration, seed, fresh=fresh, progress=say, folder=folder,
