@@ -386,7 +386,6 @@ class Generated(NamedTuple):
     source: str
     params: np.ndarray
     init: np.ndarray          # initial values of the loop's state array st
-    init_names: list[str]     # what each entry of st holds
     digest: str
     n_ops: int                # statements in the loop body
     nees_after: bool          # NEES computed after the loop (nees_after) from packed P
@@ -565,7 +564,7 @@ def _generate(flight: Any, nees_in_loop: bool = False) -> Generated:
     lay = _layout(flight)
     V, init_values, plain_vars = lay.V, lay.values, lay.plain
     est_dist, has_P = lay.est_dist, lay.has_P
-    init_vals, slots, scalars = lay.init, lay.slots, lay.scalars
+    init_vals, scalars = lay.init, lay.scalars
     g = Graph()
     em = Emitter(g)
     ec, cc, pc, rc, pv, tilt, err_max, dt_n = _configuration(g, flight)
@@ -711,7 +710,7 @@ def _generate(flight: Any, nees_in_loop: bool = False) -> Generated:
     source = "\n".join(lines) + "\n"
     digest = hashlib.sha256(source.encode()).hexdigest()[:16]
     return Generated(source, np.array(g.params, dtype=float), np.array(init_vals, dtype=float),
-                     list(slots), digest, em.n_ops, bool(after),
+                     digest, em.n_ops, bool(after),
                      len(_unique(V["Pm"].names)) if after else 0, tuple(g.guards))
 
 

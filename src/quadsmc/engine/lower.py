@@ -29,13 +29,7 @@ from typing import Any
 import numpy as np
 
 from quadsmc.engine.trace import _g
-
-
-def _sum(terms: list[Any]) -> Any:
-    total: Any = 0.0
-    for v in terms:
-        total = total + v
-    return total
+from quadsmc.engine.trace import traced_sum as _sum
 
 
 def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:

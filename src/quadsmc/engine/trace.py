@@ -43,10 +43,10 @@ class TraceError(Exception):
 
 
 class Node:
-    __slots__ = ("op", "args", "val", "id", "dep", "boolean", "__weakref__")
+    __slots__ = ("op", "args", "val", "id", "dep")
 
-    def __init__(self, op: str, args: tuple, val: Any, nid: int, dep: int, boolean: bool) -> None:
-        self.op, self.args, self.val, self.id, self.dep, self.boolean = op, args, val, nid, dep, boolean
+    def __init__(self, op: str, args: tuple, val: Any, nid: int, dep: int) -> None:
+        self.op, self.args, self.val, self.id, self.dep = op, args, val, nid, dep
 
     # -- arithmetic (an array operand: numpy broadcasts, element by element) -----------------
     def __add__(self, o: Any) -> Node:
@@ -228,7 +228,15 @@ _UNARY = {
     "sqrt": lambda a: math.sqrt(a) if a >= 0 else math.nan, "asin": math.asin, "acos": math.acos,
     "isfinite": math.isfinite, "isnan": math.isnan,
 }
-_BOOL_OPS = {"lt", "le", "and", "or", "not", "isfinite", "isnan", "eq"}
+
+
+def _apply(op: str, vals: Sequence[Any]) -> Any:
+    """An operation's value on plain numbers (the trace's, and a guard's re-evaluation)."""
+    if op == "select":
+        return vals[1] if vals[0] else vals[2]
+    if len(vals) == 1:
+        return _UNARY[op](vals[0])
+    return _py(op, *vals)
 
 
 class Graph:
@@ -257,7 +265,7 @@ class Graph:
         key = ("const", type(v), v if v == v else "nan", math.copysign(1.0, v) if isinstance(v, float) else 0)
         node = self._memo.get(key)
         if node is None:
-            node = self._new("const", (), v, CONST, isinstance(v, bool), key)
+            node = self._new("const", (), v, CONST, key)
         return node
 
     def param(self, v: float, bake_one: bool = False) -> Node:
@@ -270,7 +278,7 @@ class Graph:
         self.tokens.append("p")
         i = len(self.params)
         self.params.append(v)
-        return self._new("param", (i,), v, PARAM, False, None)
+        return self._new("param", (i,), v, PARAM, None)
 
     def new_segment(self) -> None:
         """Start a segment: its symbols are new nodes, never merged with an earlier segment's
@@ -281,11 +289,11 @@ class Graph:
     def sym(self, name: str, v: Any, boolean: bool = False) -> Node:
         """An input of the current segment (a variable of the generated loop)."""
         self.seg_syms[name] = None
-        return self._new("sym", (name, self.segment), bool(v) if boolean else float(v), DYN, boolean,
+        return self._new("sym", (name, self.segment), bool(v) if boolean else float(v), DYN,
                          ("sym", name, self.segment))
 
-    def _new(self, op: str, args: tuple, val: Any, dep: int, boolean: bool, key: tuple | None) -> Node:
-        node = Node(op, args, val, len(self.nodes), dep, boolean)
+    def _new(self, op: str, args: tuple, val: Any, dep: int, key: tuple | None) -> Node:
+        node = Node(op, args, val, len(self.nodes), dep)
         self.nodes.append(node)
         if key is not None:
             self._memo[key] = node
@@ -306,20 +314,13 @@ class Graph:
         hit = self._memo.get(key)
         if hit is not None:
             return hit
-        vals = [a.val for a in args]
-        if op == "select":
-            val = vals[1] if vals[0] else vals[2]
-        elif len(args) == 1:
-            val = _UNARY[op](vals[0])
-        else:
-            val = _py(op, *vals)
+        val = _apply(op, [a.val for a in args])
         dep = max(a.dep for a in args)
-        boolean = op in _BOOL_OPS or (op == "select" and args[1].boolean)
         if dep == CONST:  # fold: every leaf is a constant
             node = self.const(val)
             self._memo[key] = node
             return node
-        return self._new(op, args, val, dep, boolean, key)
+        return self._new(op, args, val, dep, key)
 
     def unary(self, op: str, a: Any) -> Node:
         a = self.wrap(a)
@@ -439,13 +440,7 @@ def evaluate(node: Node, params: Sequence[float]) -> Any:
         elif n.op == "sym":
             raise TraceError("a guard that depends on the state")
         else:
-            a = [ev(x) for x in n.args]
-            if n.op == "select":
-                v = a[1] if a[0] else a[2]
-            elif len(a) == 1:
-                v = _UNARY[n.op](a[0])
-            else:
-                v = _py(n.op, *a)
+            v = _apply(n.op, [ev(x) for x in n.args])
         memo[n.id] = v
         return v
 
@@ -511,6 +506,15 @@ class _MathShim:
         return getattr(math, name)
 
 
+def traced_sum(terms: Any) -> Any:
+    """The terms added left to right from 0 (as the compiled loops add them; a structural zero
+    term folds away)."""
+    total: Any = 0.0
+    for v in terms:
+        total = total + v
+    return total
+
+
 def _obj(shape: Any, fill: float = 0.0) -> np.ndarray:
     a = np.empty(shape, dtype=object)
     a.fill(_g().const(fill))
@@ -559,10 +563,7 @@ class _NumpyShim:
         return _g().unary("sqrt", x)
 
     def sum(self, a: Any) -> Any:
-        total: Any = 0.0
-        for v in np.asarray(a, dtype=object).reshape(-1):
-            total = total + v
-        return total
+        return traced_sum(np.asarray(a, dtype=object).reshape(-1))
 
     def concatenate(self, parts: Sequence[np.ndarray]) -> np.ndarray:
         return np.concatenate([np.asarray(p, dtype=object) for p in parts])
