@@ -105,10 +105,12 @@ def test_bad_command_lines(tmp_path, args, field):
 
 @pytest.mark.slow
 def test_run_writes_results_and_scenario_reproduces(tmp_path):
-    r = cli("run", "paper", "--set", "simulation.duration=3.0", "--out", "a", cwd=tmp_path)
+    r = cli("run", "paper", "--set", "simulation.duration=3.0", "--out", "a", "--python",
+            "--format", "npz,csv,mat,parquet", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     a = tmp_path / "a"
-    for f in ["metrics.json", "timeseries.csv", "timeseries.npz", "scenario.toml"]:
+    for f in ["metrics.json", "timeseries.csv", "timeseries.npz", "timeseries.mat",
+              "timeseries.parquet", "scenario.toml"]:
         assert (a / f).is_file()
     figs = sorted(p.name for p in (a / "figures").iterdir())
     assert figs == ["estimation_error.png", "fig3_position_tracking.png", "fig4_attitude_tracking.png",
@@ -120,21 +122,43 @@ def test_run_writes_results_and_scenario_reproduces(tmp_path):
         assert np.isfinite(m[key])
     npz = np.load(a / "timeseries.npz")
     assert {"t", "X", "X_hat", "reference", "U_cmd", "U", "rotor_speeds", "S"} <= set(npz.files)
+    # the CSV, the Parquet table and the MATLAB file read back exactly what the NPZ holds
     header = (a / "timeseries.csv").read_text().splitlines()[0].split(",")
-    assert header[:3] == ["t", "x", "xd"] and len(header) == sum(
-        1 if npz[k].ndim == 1 else npz[k].shape[1] for k in npz.files)
-    r2 = cli("run", str(a / "scenario.toml"), "--out", "b", "--no-figures", cwd=tmp_path)
+    per_step = [k for k in npz.files if npz[k].shape[0] == npz["t"].shape[0]]
+    blocks = [npz[k].reshape(npz["t"].shape[0], -1).astype(float) for k in per_step]
+    assert header[:3] == ["t", "x", "xd"] and len(header) == sum(b.shape[1] for b in blocks)
+    csv = np.loadtxt(a / "timeseries.csv", delimiter=",", skiprows=1)
+    assert np.array_equal(csv, np.hstack(blocks), equal_nan=True)
+    assert set(csv[:, header.index("saturated")]) <= {0.0, 1.0}
+    import pyarrow.parquet as pq
+    from scipy.io import loadmat
+
+    table = pq.read_table(a / "timeseries.parquet")
+    assert table.column_names == header
+    assert np.array_equal(table.column("z_hat").to_numpy(), npz["X_hat"][:, 4])
+    assert table.schema.field("saturated").type == "bool"
+    mat = loadmat(a / "timeseries.mat")
+    assert np.array_equal(mat["X"], npz["X"]) and mat["t"].shape == (npz["t"].size, 1)
+    assert [str(c[0]) for c in mat["columns"]["X"][0, 0].ravel()][:2] == ["x", "xd"]
+    assert mat["metrics"]["position_rmse_m"][0, 0].item() == m["position_rmse_m"]
+    r2 = cli("run", str(a / "scenario.toml"), "--out", "b", "--no-figures", "--python", cwd=tmp_path)
     assert r2.returncode == 0, r2.stderr
+    assert sorted(p.name for p in (tmp_path / "b").iterdir()) == [
+        ".quadsmc", "metrics.json", "scenario.toml", "timeseries.npz"]  # npz is the default
     npz2 = np.load(tmp_path / "b" / "timeseries.npz")
     for k in npz.files:
         assert np.array_equal(npz[k], npz2[k], equal_nan=True), k
     assert json.loads((tmp_path / "b" / "metrics.json").read_text()) == m
-    r3 = cli("run", str(a / "scenario.toml"), "--out", "c", "--no-figures", "--compiled", cwd=tmp_path)
+    r3 = cli("run", str(a / "scenario.toml"), "--out", "c", "--no-figures", cwd=tmp_path)
     assert r3.returncode == 0, r3.stderr
+    assert "engine: generated" in r3.stdout or "engine: generic" in r3.stdout  # compiled by default
     npz3 = np.load(tmp_path / "c" / "timeseries.npz")
     for k in npz.files:  # the engine flies the same numbers
         np.testing.assert_allclose(npz3[k].astype(float), npz[k].astype(float), rtol=1e-9, atol=1e-9)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b", "c"]  # no temporary leftovers
+    r4 = cli("run", "paper", "--format", "npz,xlsx", "--out", "d", cwd=tmp_path)
+    assert r4.returncode == 2 and "--format" in r4.stderr and "npz, csv, mat, parquet" in r4.stderr
+    assert not (tmp_path / "d").exists()
 
 
 @pytest.mark.slow

@@ -81,9 +81,29 @@ def _batches(threads: int | None, workers: int | None, scheduler: str | None) ->
         close_client(client)
 
 
-def _notice(message: str) -> None:
-    """What the engine says before it compiles (it can take a while, once)."""
-    err.print(message + "...", markup=False, highlight=False)
+class _Compiling:
+    """The engine's notice before it compiles: the message on stderr, then (on a terminal) a
+    spinner with the seconds elapsed until `stop()` (compiling takes a while, once)."""
+
+    def __init__(self) -> None:
+        self.bar: Any = None
+
+    def __call__(self, message: str) -> None:
+        self.stop()
+        err.print(message + "...", markup=False, highlight=False)
+        if not err.is_terminal:
+            return
+        from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+        self.bar = Progress(SpinnerColumn(), TextColumn("compiling"), TimeElapsedColumn(),
+                            console=err, transient=True)
+        self.bar.start()
+        self.bar.add_task("compiling", total=None)
+
+    def stop(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+            self.bar = None
 
 
 def fail(message: str, code: int = 2) -> None:
@@ -95,13 +115,15 @@ def fail(message: str, code: int = 2) -> None:
 class _LazyProgress:
     """A progress bar that appears only once a run has taken more than `delay` seconds."""
 
-    def __init__(self, label: str, delay: float = 1.0) -> None:
-        self.label, self.delay = label, delay
+    def __init__(self, label: str, delay: float = 1.0, compiling: _Compiling | None = None) -> None:
+        self.label, self.delay, self.compiling = label, delay, compiling
         self.start = time.perf_counter()
         self.bar: Any = None
         self.task = None
 
     def __call__(self, done: int, total: int) -> None:
+        if self.compiling is not None:  # a flight is done: nothing is compiling any more
+            self.compiling.stop()
         if self.bar is None:
             if time.perf_counter() - self.start < self.delay or done >= total:
                 return
@@ -115,6 +137,8 @@ class _LazyProgress:
         self.bar.update(self.task, completed=done)
 
     def close(self) -> None:
+        if self.compiling is not None:
+            self.compiling.stop()
         if self.bar is not None:
             self.bar.stop()
 
@@ -136,19 +160,25 @@ def run(
     )] = None,
     seed: Annotated[int | None, typer.Option(
         metavar="N", help="Seed of every random draw (overrides simulation.seed).", min=0)] = None,
-    figures: Annotated[bool, typer.Option(help="Write the PNG figures into <out>/figures.")] = True,
+    figures: Annotated[bool, typer.Option(help="Write the figures into <out>/figures.")] = True,
     compiled: Annotated[bool, typer.Option(
         "--compiled/--python",
-        help="Fly on the compiled engine (the same numbers to 1e-9; 7-35 s to compile a new "
-        "structure once, then about 1 us per step) or on the plain Python path.")] = False,
+        help="Fly on the compiled engine (the default: the same numbers to 1e-12, compiled once "
+        "per structure, then about 1 us per step) or on the plain Python reference path.")] = True,
+    formats: Annotated[str, typer.Option(
+        "--format", "-f", metavar="F,F,...",
+        help="Time-series files to write: npz (the default), csv, mat (MATLAB), parquet "
+        "(needs pyarrow), e.g. --format npz,csv.")] = "npz",
     force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
 ) -> None:
-    """Fly a scenario and write metrics.json, timeseries.csv/.npz, scenario.toml and figures/."""
+    """Fly a scenario; write metrics.json, scenario.toml, timeseries.npz (--format) and figures/."""
+    from quadsmc.results import OutError, parse_formats
     from quadsmc.scenario import ScenarioError, load_scenario
 
     try:
         sc = load_scenario(scenario, set_ or [], seed)
-    except ScenarioError as exc:
+        kinds = parse_formats(formats)
+    except (ScenarioError, OutError) as exc:
         fail(str(exc))
     target = checked_out(out_dir if out_dir is not None else Path("results") / sc.name, force)
     from quadsmc.components import ComponentError
@@ -159,7 +189,11 @@ def run(
         if compiled:
             from quadsmc.engine import simulate_fast
 
-            result = simulate_fast(sc, notice=_notice)
+            notice = _Compiling()
+            try:
+                result = simulate_fast(sc, tier="soonest", notice=notice)
+            finally:
+                notice.stop()
         else:
             bar = _LazyProgress(f"flying {sc.name}")
             try:
@@ -176,12 +210,11 @@ def run(
             make_figures(result, folder / "figures")
 
     try:
-        write_results(result, target, extra=_figs)
+        write_results(result, target, extra=_figs, formats=kinds)
     except OSError as exc:
         fail(f"--out {target}: cannot write results: {exc.strerror or exc}", code=1)
     out.print(result.summary(), markup=False, highlight=False)
-    if compiled:
-        out.print(f"engine: {result.engine}", markup=False, highlight=False)
+    out.print(f"engine: {result.engine}", markup=False, highlight=False)
     out.print(f"results: {target}", markup=False, highlight=False)
 
 
@@ -227,9 +260,10 @@ def montecarlo(
 
     t0 = time.perf_counter()
     with _batches(threads, workers, scheduler) as fly_batch:
-        bar = _LazyProgress(f"{runs} flights of {base.name}")
+        notice = _Compiling()
+        bar = _LazyProgress(f"{runs} flights of {base.name}", compiling=notice)
         try:
-            batch = fly_batch(base, overrides, progress=bar, notice=_notice)
+            batch = fly_batch(base, overrides, progress=bar, notice=notice)
         except (ScenarioError, ComponentError) as exc:
             fail(str(exc))
         finally:
@@ -357,10 +391,11 @@ def compare(
     n = len(ctrl) * len(est)
     t0 = time.perf_counter()
     with _batches(threads, workers, scheduler) as fly_batch:
-        bar = _LazyProgress(f"{n} combinations x {runs} flights of {base.name}")
+        notice = _Compiling()
+        bar = _LazyProgress(f"{n} combinations x {runs} flights of {base.name}", compiling=notice)
         try:
             result = cmp.run_compare(base, ctrl, est, runs, variations, progress=bar,
-                                     notice=_notice, batch=fly_batch)
+                                     notice=notice, batch=fly_batch)
         except (ScenarioError, ComponentError) as exc:
             fail(str(exc))
         finally:

@@ -6,7 +6,6 @@ plots, writers and metrics read it, none of them sits inside the loop.
 
 from __future__ import annotations
 
-import csv
 import glob
 import json
 import math
@@ -74,21 +73,91 @@ def _columns(name: str, arr: np.ndarray) -> tuple[str, ...]:
     return cols
 
 
+def table(result: Result) -> tuple[list[str], list[np.ndarray]]:
+    """The per-step arrays as named columns (COLUMNS' names), in the Result's order: what the
+    CSV and Parquet files hold."""
+    n = result.arrays["t"].shape[0]
+    names: list[str] = []
+    cols: list[np.ndarray] = []
+    for name, a in result.arrays.items():
+        if a.shape[0] != n:
+            continue
+        block = a.reshape(n, -1)
+        names.extend(_columns(name, a))
+        cols.extend(block[:, j] for j in range(block.shape[1]))
+    return names, cols
+
+
+def write_npz(result: Result, path: Path) -> None:
+    """Every array under its name (uncompressed: the flight's floats do not compress much, and
+    deflating them took 50 times longer than writing them)."""
+    np.savez(path, **result.arrays)
+
+
 def write_csv(result: Result, path: Path) -> None:
-    """All per-step arrays side by side, one header row of column names."""
-    names = [n for n, a in result.arrays.items() if a.shape[0] == result.arrays["t"].shape[0]]
-    header: list[str] = []
-    blocks = []
-    for n in names:
-        a = result.arrays[n]
-        header.extend(_columns(n, a))
-        blocks.append(a.reshape(a.shape[0], -1).astype(float))
-    table = np.hstack(blocks)
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        for row in table:
-            w.writerow([repr(float(v)) for v in row])
+    """One header row of column names, then one row per plant step; floats printed so that
+    they read back exactly, booleans as 0/1 (pyarrow's writer when it is installed, else
+    numpy's, about 4 times slower)."""
+    names, cols = table(result)
+    try:
+        import pyarrow as pa
+        import pyarrow.csv as pcsv
+    except ImportError:
+        fmt = ["%d" if c.dtype == bool else "%.17g" for c in cols]
+        np.savetxt(path, np.column_stack([c.astype(float) for c in cols]), fmt=fmt, delimiter=",",
+                   header=",".join(names), comments="")
+        return
+    arrays = [pa.array(c.astype(np.int8) if c.dtype == bool else c) for c in cols]
+    with open(path, "wb") as fh:  # the header unquoted, as numpy's
+        fh.write((",".join(names) + "\n").encode())
+        pcsv.write_csv(pa.Table.from_arrays(arrays, names=names), fh,
+                       pcsv.WriteOptions(include_header=False, quoting_style="none"))
+
+
+def write_parquet(result: Result, path: Path) -> None:
+    """The CSV's columns as a Parquet table (booleans stay boolean); needs pyarrow."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    names, cols = table(result)
+    pq.write_table(pa.Table.from_arrays([pa.array(c) for c in cols], names=names), str(path))
+
+
+def write_mat(result: Result, path: Path) -> None:
+    """A MATLAB file: each array under its name (X is n-by-12 in eq. 12's order), `columns` (a
+    struct of each array's column names) and `metrics` (a struct; null metrics are NaN)."""
+    from scipy.io import savemat
+
+    columns = {name: np.array(_columns(name, a), dtype=object) for name, a in result.arrays.items()}
+    metrics = {k: (np.nan if v is None else v) for k, v in json_safe(result.metrics).items()
+               if isinstance(v, int | float | str | bool) or v is None}
+    savemat(path, {**result.arrays, "columns": columns, "metrics": metrics},
+            do_compression=False, oned_as="column")
+
+
+WRITERS: dict[str, tuple[str, Callable[[Result, Path], None]]] = {
+    "npz": ("timeseries.npz", write_npz),
+    "csv": ("timeseries.csv", write_csv),
+    "mat": ("timeseries.mat", write_mat),
+    "parquet": ("timeseries.parquet", write_parquet),
+}
+FORMATS = tuple(WRITERS)
+
+
+def parse_formats(text: str) -> tuple[str, ...]:
+    """`--format npz,csv,mat,parquet` as a tuple, checked: unknown names, and parquet without
+    pyarrow, raise OutError naming what is allowed (before anything is flown)."""
+    names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
+    bad = [n for n in names if n not in WRITERS]
+    if bad or not names:
+        raise OutError(f"--format: expected a comma-separated list of {', '.join(FORMATS)}, "
+                       f"got {text!r}")
+    if "parquet" in names:
+        import importlib.util
+
+        if importlib.util.find_spec("pyarrow") is None:
+            raise OutError("--format parquet: needs pyarrow (pip install 'quadsmc[parquet]')")
+    return names
 
 
 def json_safe(v: Any) -> Any:
@@ -199,15 +268,20 @@ def write_folder_atomically(out: Path, fill: Callable[[Path], None]) -> Path:
     return out
 
 
-def write_results(result: Result, out: Path,
-                  extra: Callable[[Path], None] | None = None) -> Path:
-    """Write metrics.json, timeseries.csv/.npz, scenario.toml (and `extra(folder)`) atomically."""
+def write_results(result: Result, out: Path, extra: Callable[[Path], None] | None = None,
+                  formats: tuple[str, ...] = ("npz",)) -> Path:
+    """Write metrics.json, scenario.toml, the time series in each of `formats` (FORMATS:
+    timeseries.npz, .csv, .mat, .parquet) and `extra(folder)`, atomically."""
+    unknown = [f for f in formats if f not in WRITERS]
+    if unknown:
+        raise ValueError(f"formats: expected some of {', '.join(FORMATS)}, got {unknown}")
 
     def fill(tmp: Path) -> None:
         (tmp / "metrics.json").write_text(
             json.dumps(json_safe(result.metrics), indent=2, sort_keys=True, allow_nan=False) + "\n")
-        np.savez_compressed(tmp / "timeseries.npz", **result.arrays)
-        write_csv(result, tmp / "timeseries.csv")
+        for f in formats:
+            name, writer = WRITERS[f]
+            writer(result, tmp / name)
         (tmp / "scenario.toml").write_text(result.scenario.to_toml())
         if extra is not None:
             extra(tmp)

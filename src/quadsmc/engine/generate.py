@@ -724,7 +724,10 @@ def is_compiled(gen: Generated) -> bool:
 
     if gen.digest in _kernels:
         return True
-    return any((cache_dir() / "generated" / "__pycache__").glob(f"gen_{gen.digest}.kernel-*.nbc"))
+    # numba's cache, with NUMBA_CACHE_DIR set (jit._with_cache_dir), is one folder per source
+    # folder under it: <cache>/generated_<hash>/
+    root = cache_dir()
+    return root.is_dir() and any(root.glob(f"*/gen_{gen.digest}.kernel-*.nbc"))
 _programs: dict[str, list[Generated]] = {}
 
 

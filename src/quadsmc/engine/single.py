@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from quadsmc.components import is_user_function, plain
-from quadsmc.engine.jit import compiled, compiled_loop, jit_function, loop_is_compiled
+from quadsmc.engine.jit import cache_dir, compiled, compiled_loop, jit_function, loop_is_compiled
 from quadsmc.results import Result
 from quadsmc.scenario import Scenario
 from quadsmc.sim import Flight, build, finish, run
@@ -27,7 +27,7 @@ def compile_loop(flight: Flight) -> None:
     run(empty, compiled_loop(flight.functions()))
 
 
-TIERS = ("auto", "generated", "generic", "prefer")
+TIERS = ("auto", "generated", "generic", "prefer", "soonest")
 # Compiling a new generated kernel takes 7-30 s and saves about 12 us per step: in "auto" it is
 # compiled when a structure has at least this many steps to fly; a kernel already compiled is
 # always used. (A generated kernel serves one structure, the generic loop every structure of
@@ -63,6 +63,11 @@ def decide_tier(flight: Flight, tier: str = "auto", planned_steps: int | None = 
         return None, f"generic ({exc})"
     if tier == "prefer":
         return gen, "generated"
+    if tier == "soonest" and not is_compiled(gen):
+        if loop_is_compiled(flight.functions()):
+            return None, ("generic (the generated kernel of this structure is not compiled; "
+                          "the generic loop is)")
+        return gen, "generated"  # compiles in about half the generic loop's time
     if tier == "auto" and not is_compiled(gen):
         steps = flight.n_steps if planned_steps is None else planned_steps
         if steps < COMPILE_AT_STEPS:
@@ -84,8 +89,10 @@ def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = 
     every structure. "generated" compiles whatever it takes and raises TraceError instead of
     falling back; "generic": the compiled loop.py; "prefer": the generated kernel whenever the
     flight traces, compiled if need be (what a cluster's workers are told: the same choice on
-    every machine, whatever its cache holds). `notice(message)` is told before anything is
-    compiled (what, and about how long it takes).
+    every machine, whatever its cache holds); "soonest": whatever flies one flight soonest, a
+    compiled generated kernel, else a compiled generic loop, else the generated kernel compiled
+    (about half the generic loop's compile time; what `quadsmc run` uses). `notice(message)`
+    is told before anything is compiled (what, and about how long it takes).
     """
     if tier not in TIERS:
         raise ValueError(f"tier: must be one of {', '.join(TIERS)}, got {tier!r}")
@@ -95,20 +102,72 @@ def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = 
 
         gen, reason = decide_tier(flight, tier, planned_steps)
         if gen is not None:
-            if notice is not None and not is_compiled(gen):
+            cold = not is_compiled(gen)
+            if notice is not None and cold:
                 notice(f"compiling the flight's generated kernel once ({gen.n_ops} statements, "
-                       f"about {max(5, round(gen.n_ops / 300))} s)")
+                       f"about {compile_estimate('generated', gen.n_ops):.0f} s)")
             kernels = compile_generated(gen)
             t0 = time.perf_counter()
-            rec, failure = run_generated(flight, gen, kernels)
-            return rec, failure, "generated", time.perf_counter() - t0
-    if notice is not None and not loop_is_compiled(flight.functions()):
+            rec, failure = run_generated(flight, gen, kernels)  # numba compiles on the first call
+            seconds = time.perf_counter() - t0
+            if cold:
+                remember_compile("generated", seconds, gen.n_ops)
+            return rec, failure, "generated", seconds
+    cold = not loop_is_compiled(flight.functions())
+    if notice is not None and cold:
         notice(f"compiling the engine's loop for {flight.controller.kind} + "
-               f"{flight.estimator.kind} once (about 30 s)")
-    loop = compiled_loop(flight.functions())
+               f"{flight.estimator.kind} once (about {compile_estimate('generic'):.0f} s)")
     t0 = time.perf_counter()
+    loop = compiled_loop(flight.functions())
     rec, failure = run(flight, loop)
-    return rec, failure, reason, time.perf_counter() - t0
+    seconds = time.perf_counter() - t0
+    if cold:
+        remember_compile("generic", seconds)
+    return rec, failure, reason, seconds
+
+
+# Seconds to compile, as first guesses (this project's 2-core machine, cold cache): the generic
+# loop for one set of components, and a generated kernel per statement. Each compile measured
+# here replaces the guess in compile_times.json beside the cache, so that "about N s" is this
+# machine's own figure.
+_COMPILE_GUESS = {"generic": 35.0, "generated": 20.0 / 4200}
+
+
+def _times_file() -> Any:
+    return cache_dir().parent / "compile_times.json"
+
+
+def compile_estimate(kind: str, n_ops: int = 1) -> float:
+    """About how many seconds compiling takes: the generic loop ("generic"), or a generated
+    kernel of `n_ops` statements ("generated"), from the last compile measured here."""
+    import json
+
+    rate = _COMPILE_GUESS[kind]
+    try:
+        rate = float(json.loads(_times_file().read_text())[kind])
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    return max(1.0, rate * (n_ops if kind == "generated" else 1))
+
+
+def remember_compile(kind: str, seconds: float, n_ops: int = 1) -> None:
+    """Keep a measured compile time for compile_estimate (best effort: a read-only cache
+    folder or a concurrent writer only loses the measurement)."""
+    import json
+    import os
+
+    path = _times_file()
+    try:
+        times = json.loads(path.read_text()) if path.is_file() else {}
+        if not isinstance(times, dict):
+            times = {}
+        times[kind] = seconds / (n_ops if kind == "generated" else 1)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(times))
+        os.replace(tmp, path)
+    except (OSError, ValueError):
+        pass
 
 
 def simulate_fast(scenario: Scenario, controller: Any = None, estimator: Any = None,
