@@ -51,11 +51,12 @@ def __dir__() -> list[str]:
     return sorted([*globals(), *_LAZY])
 
 
-def plot(result: Result, folder: str) -> list[str]:
-    """Write the figures of a Result into `folder`; returns their paths (see quadsmc.plots)."""
+def plot(result: Result, folder: str, formats: tuple[str, ...] = ("png",)) -> list[str]:
+    """Write the figures of a Result into `folder` (png, pdf, svg); returns their paths (see
+    quadsmc.plots)."""
     from quadsmc.plots import make_figures
 
-    return [str(p) for p in make_figures(result, folder)]
+    return [str(p) for p in make_figures(result, folder, tuple(formats))]
 
 
 __all__ = [

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import os
 import sys
 import time
 from collections.abc import Iterator
@@ -165,6 +166,9 @@ def run(
         "--compiled/--python",
         help="Fly on the compiled engine (the default: the same numbers to 1e-12, compiled once "
         "per structure, then about 1 us per step) or on the plain Python reference path.")] = True,
+    figure_formats: Annotated[str, typer.Option(
+        "--figure-format", metavar="F,F,...", help="Figure files: png (the default), pdf, svg, "
+        "e.g. --figure-format png,pdf.")] = "png",
     formats: Annotated[str, typer.Option(
         "--format", "-f", metavar="F,F,...",
         help="Time-series files to write: npz (the default), csv, mat (MATLAB), parquet "
@@ -172,13 +176,15 @@ def run(
     force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
 ) -> None:
     """Fly a scenario; write metrics.json, scenario.toml, timeseries.npz (--format) and figures/."""
+    from quadsmc.plots import parse_figure_formats
     from quadsmc.results import OutError, parse_formats
     from quadsmc.scenario import ScenarioError, load_scenario
 
     try:
         sc = load_scenario(scenario, set_ or [], seed)
         kinds = parse_formats(formats)
-    except (ScenarioError, OutError) as exc:
+        figure_kinds = parse_figure_formats(figure_formats)
+    except (ScenarioError, OutError, ValueError) as exc:
         fail(str(exc))
     target = checked_out(out_dir if out_dir is not None else Path("results") / sc.name, force)
     from quadsmc.components import ComponentError
@@ -204,10 +210,11 @@ def run(
         fail(str(exc))
 
     def _figs(folder: Path) -> None:
-        if figures:
+        if figures:  # two processes: matplotlib's drawing is Python, one figure per core
             from quadsmc.plots import make_figures
 
-            make_figures(result, folder / "figures")
+            make_figures(result, folder / "figures", figure_kinds,
+                         processes=min(2, os.cpu_count() or 1))
 
     try:
         write_results(result, target, extra=_figs, formats=kinds)
