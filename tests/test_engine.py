@@ -96,7 +96,9 @@ def test_montecarlo_cli_writes_and_reproduces(tmp_path):
     pr = summary["metrics"]["position_rmse_m"]
     vals = [float(r["position_rmse_m"]) for r in rows]
     assert pr["mean"] == pytest.approx(np.mean(vals)) and pr["p50"] == pytest.approx(np.median(vals))
-    assert (tmp_path / "a" / "figures" / "histograms.png").is_file()
+    # the distributions, and each metric against each drawn field
+    assert sorted(f.name for f in (tmp_path / "a" / "figures").iterdir()) == [
+        "histograms.png", "vary_controller_k_0.png", "vary_vehicle_m.png"]
     # the compute cost per step is reported, and is a flight's loop time (a 2-s flight of
     # 2000 steps at 1 to 1000 us/step), not the wall time of the whole command
     us = summary["compute_us_per_step_median"]

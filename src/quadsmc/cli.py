@@ -42,6 +42,9 @@ def checked_out(target: Path, force: bool) -> Path:
     return target
 
 
+FigureFormatOpt = Annotated[str, typer.Option(
+    "--figure-format", metavar="F,F,...",
+    help="Figure files: png (the default), pdf, svg, e.g. --figure-format png,pdf.")]
 ThreadsOpt = Annotated[int | None, typer.Option(
     "--threads", metavar="K", min=1, help="Parallel threads on this machine (default: all cores).")]
 WorkersOpt = Annotated[int | None, typer.Option(
@@ -166,9 +169,7 @@ def run(
         "--compiled/--python",
         help="Fly on the compiled engine (the default: the same numbers to 1e-12, compiled once "
         "per structure, then about 1 us per step) or on the plain Python reference path.")] = True,
-    figure_formats: Annotated[str, typer.Option(
-        "--figure-format", metavar="F,F,...", help="Figure files: png (the default), pdf, svg, "
-        "e.g. --figure-format png,pdf.")] = "png",
+    figure_formats: FigureFormatOpt = "png",
     formats: Annotated[str, typer.Option(
         "--format", "-f", metavar="F,F,...",
         help="Time-series files to write: npz (the default), csv, mat (MATLAB), parquet "
@@ -248,17 +249,21 @@ def montecarlo(
     threads: ThreadsOpt = None,
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
+    figure_formats: FigureFormatOpt = "png",
     force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
 ) -> None:
-    """Fly N variations on the compiled engine; write runs.csv, summary.json and histograms."""
+    """Fly N variations on the compiled engine; write runs.csv, summary.json and figures (the
+    metrics' distributions, and each metric against each --vary field)."""
     from quadsmc import montecarlo as mc
+    from quadsmc.plots import parse_figure_formats
     from quadsmc.scenario import ScenarioError, load_scenario
 
     try:
         base = load_scenario(scenario, set_ or [], seed)
         variations = [mc.parse_variation(v) for v in vary or []]
         seeds, values, overrides = mc.plan(base, runs, variations)
-    except ScenarioError as exc:
+        figure_kinds = parse_figure_formats(figure_formats)
+    except (ScenarioError, ValueError) as exc:
         fail(str(exc))
     target = checked_out(out_dir if out_dir is not None
                          else Path("results") / f"{base.name}-montecarlo", force)
@@ -277,8 +282,8 @@ def montecarlo(
             bar.close()
     elapsed = time.perf_counter() - t0
     try:
-        write_folder_atomically(target, lambda d: mc.write_outputs(d, base, seeds, values, variations,
-                                                                   batch.rows, batch.seconds))
+        write_folder_atomically(target, lambda d: mc.write_outputs(
+            d, base, seeds, values, variations, batch.rows, batch.seconds, figure_kinds))
     except OSError as exc:
         fail(f"--out {target}: cannot write results: {exc.strerror or exc}", code=1)
     summary = mc.summarize(batch.rows)

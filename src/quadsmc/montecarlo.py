@@ -161,32 +161,6 @@ def write_runs_csv(path: Path, seeds: list[int], values: np.ndarray, variations:
                         *["" if r.get(k) is None else r.get(k) for k in keys]])
 
 
-def write_histograms(path: Path, rows: list[dict[str, Any]]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    keys = ["position_rmse_m", "velocity_estimate_rmse_mps", "thrust_total_variation_N_per_s",
-            "max_tilt_rad"]
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7))
-    ok = [r for r in rows if not r.get("failed")]
-    for ax, k in zip(axes.ravel(), keys, strict=True):
-        a = np.array([r[k] for r in ok if r.get(k) is not None], dtype=float)
-        a = a[np.isfinite(a)]
-        if a.size:
-            ax.hist(a, bins=min(50, max(5, a.size // 5)), color="C0", alpha=0.8)
-            ax.axvline(np.median(a), color="k", ls="--", lw=1, label=f"median {np.median(a):.3g}")
-            ax.legend(fontsize=8)
-        ax.set_xlabel(k)
-        ax.set_ylabel("flights")
-        ax.grid(alpha=0.3)
-    fig.suptitle(f"Monte Carlo: {len(rows)} flights, {len(rows) - len(ok)} failed")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def compute_us_per_step(seconds: list[float], n_steps: int) -> float:
     """The median over flights of a flight's loop time per step [us] (the compute cost of a
     step, compilation and I/O excluded)."""
@@ -195,8 +169,10 @@ def compute_us_per_step(seconds: list[float], n_steps: int) -> float:
 
 def write_outputs(folder: Path, base: Scenario, seeds: list[int], values: np.ndarray,
                   variations: list[Variation], rows: list[dict[str, Any]],
-                  seconds: list[float] | None = None) -> None:
-    """runs.csv, summary.json, scenario.toml (the base) and figures/histograms.png in folder."""
+                  seconds: list[float] | None = None,
+                  figure_formats: tuple[str, ...] = ("png",)) -> None:
+    """runs.csv, summary.json, scenario.toml (the base) and figures/ (histograms, and each drawn
+    field's metrics against its values) in folder."""
     from quadsmc.results import json_safe
 
     write_runs_csv(folder / "runs.csv", seeds, values, variations, rows)
@@ -209,5 +185,15 @@ def write_outputs(folder: Path, base: Scenario, seeds: list[int], values: np.nda
     (folder / "summary.json").write_text(json.dumps(json_safe(summary), indent=2, allow_nan=False)
                                          + "\n")
     (folder / "scenario.toml").write_text(base.to_toml())
+    from quadsmc.plots.batch import against_draws, histograms
+    from quadsmc.scenario import field_rows
+
     (folder / "figures").mkdir()
-    write_histograms(folder / "figures" / "histograms.png", rows)
+    histograms(folder / "figures", rows, figure_formats)
+    units = []
+    for v in variations:
+        parts = v.field.split(".")
+        field = ".".join(parts[:-1]) if parts[-1].isdigit() else v.field  # controller.k.0
+        found = field_rows(base, field)
+        units.append((v.field, found[0].unit if len(found) == 1 else ""))
+    against_draws(folder / "figures", rows, values, units, figure_formats)

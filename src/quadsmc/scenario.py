@@ -11,7 +11,7 @@ from __future__ import annotations
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import tomli_w
 from pydantic import (
@@ -315,3 +315,65 @@ def load_scenario(source: str | Path = "paper", overrides: list[str] | None = No
         data = apply_overrides(data, [f"simulation.seed={int(seed)}"])
     return validate_scenario(data)
 
+
+
+class FieldRow(NamedTuple):
+    """One scenario field as `quadsmc fields` lists it."""
+
+    path: str         # dotted, as --set takes it: controller.k, disturbances.0.start
+    type: str         # float, int, bool, one of (...), 6 floats, ...
+    value: Any        # in this scenario
+    default: Any      # the field's own default
+    bounds: str       # the allowed range, e.g. '> 0, <= 0.1'
+    unit: str         # from the description's [unit], '' where it has none
+    description: str
+
+
+_BOUND_SIGNS = (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<="))
+
+
+def _type_name(annotation: Any) -> str:
+    import typing
+
+    origin = typing.get_origin(annotation)
+    args = typing.get_args(annotation)
+    if origin is typing.Literal:
+        return "one of " + ", ".join(repr(a) for a in args)
+    if origin is tuple and args and all(a is args[0] for a in args):
+        return f"{len(args)} {_type_name(args[0])}s"
+    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+        return " or ".join(_type_name(a) for a in args)
+    return getattr(annotation, "__name__", str(annotation).replace("typing.", ""))
+
+
+def field_rows(scenario: Scenario, prefix: str = "") -> list[FieldRow]:
+    """Every field of a resolved scenario (its controller, estimator, references and
+    disturbances as configured there) under the dotted `prefix`, with type, value, default,
+    range and unit; the fields a component kind has appear when the scenario uses that kind."""
+    import re
+
+    rows: list[FieldRow] = []
+
+    def walk(model: BaseModel, path: str) -> None:
+        for name, fld in type(model).model_fields.items():
+            key = f"{path}{fld.alias or name}"
+            value = getattr(model, name)
+            if isinstance(value, BaseModel):
+                walk(value, key + ".")
+                continue
+            if isinstance(value, list | tuple) and value and all(isinstance(v, BaseModel) for v in value):
+                for i, v in enumerate(value):
+                    walk(v, f"{key}.{i}.")
+                continue
+            bounds = ", ".join(f"{sign} {getattr(m, attr):g}" for m in fld.metadata
+                               for attr, sign in _BOUND_SIGNS if hasattr(m, attr))
+            desc = fld.description or ""
+            unit = re.search(r"\[([^\[\]]+)\][^\[]*$", desc)  # the last [unit]
+            default = fld.get_default(call_default_factory=True)
+            rows.append(FieldRow(key, _type_name(fld.annotation), value,
+                                 default.model_dump() if isinstance(default, BaseModel) else default,
+                                 bounds, unit.group(1) if unit else "", desc))
+
+    walk(scenario, "")
+    prefix = prefix.strip(".")
+    return [r for r in rows if not prefix or r.path == prefix or r.path.startswith(prefix + ".")]

@@ -142,3 +142,23 @@ def save(fig: Any, folder: Path, stem: str, formats: Sequence[str] = ("png",)) -
         paths.append(path)
     plt.close(fig)
     return paths
+
+
+# metrics as a reader wants them on an axis: (name, scale from the stored SI value, unit)
+METRICS = {
+    "position_rmse_m": ("position RMSE", 100.0, "cm"),
+    "position_max_error_m": ("largest position error", 100.0, "cm"),
+    "yaw_rmse_rad": (r"yaw RMSE", 1000.0, "mrad"),
+    "velocity_estimate_rmse_mps": ("velocity estimate RMSE", 100.0, "cm/s"),
+    "thrust_total_variation_N_per_s": ("thrust total variation (chattering)", 1.0, "N/s"),
+    "max_tilt_rad": ("largest tilt", 180.0 / np.pi, "deg"),
+    "rotor_saturation_fraction": ("time at a rotor limit", 100.0, "%"),
+    "nees_mean": ("mean NEES", 1.0, "-"),
+}
+
+
+def metric_label(key: str) -> tuple[str, float]:
+    """('position RMSE [cm]', 100.0): the axis label of a stored metric and the factor from
+    its stored (SI) value to the label's unit."""
+    name, scale, unit = METRICS.get(key, (key, 1.0, ""))
+    return (f"{name} [{unit}]" if unit else name), scale
