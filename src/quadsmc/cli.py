@@ -45,6 +45,14 @@ def checked_out(target: Path, force: bool) -> Path:
 FigureFormatOpt = Annotated[str, typer.Option(
     "--figure-format", metavar="F,F,...",
     help="Figure files: png (the default), pdf, svg, e.g. --figure-format png,pdf.")]
+def default_out(source: str, name: str, suffix: str = "") -> Path:
+    """results/<file name> for a scenario file (a copy of paper.toml saved as my_flight.toml
+    writes results/my_flight, not over results/paper), results/<name> for a packaged one."""
+    path = Path(source)
+    stem = path.stem if path.suffix == ".toml" or path.is_file() else name
+    return Path("results") / f"{stem}{suffix}"
+
+
 ThreadsOpt = Annotated[int | None, typer.Option(
     "--threads", metavar="K", min=1, help="Parallel threads on this machine (default: all cores).")]
 WorkersOpt = Annotated[int | None, typer.Option(
@@ -155,7 +163,7 @@ def run(
     )] = "paper",
     out_dir: Annotated[Path | None, typer.Option(
         "--out", "-o", metavar="DIR",
-        help="Results folder (default: results/<scenario name>). A folder quadsmc wrote is "
+        help="Results folder (default: results/<file or scenario name>). A folder quadsmc wrote is "
         "replaced atomically once the new one is complete; anything else is refused (--force).",
     )] = None,
     set_: Annotated[list[str] | None, typer.Option(
@@ -187,7 +195,7 @@ def run(
         figure_kinds = parse_figure_formats(figure_formats)
     except (ScenarioError, OutError, ValueError) as exc:
         fail(str(exc))
-    target = checked_out(out_dir if out_dir is not None else Path("results") / sc.name, force)
+    target = checked_out(out_dir if out_dir is not None else default_out(scenario, sc.name), force)
     from quadsmc.components import ComponentError
     from quadsmc.results import write_results
     from quadsmc.sim import simulate
@@ -244,7 +252,8 @@ def montecarlo(
         help="Base seed (overrides simulation.seed): flight seeds and draws derive from it.",
     )] = None,
     out_dir: Annotated[Path | None, typer.Option(
-        "--out", "-o", metavar="DIR", help="Output folder (default: results/<scenario name>-montecarlo).",
+        "--out", "-o", metavar="DIR",
+        help="Output folder (default: results/<file or scenario name>-montecarlo).",
     )] = None,
     threads: ThreadsOpt = None,
     workers: WorkersOpt = None,
@@ -266,7 +275,7 @@ def montecarlo(
     except (ScenarioError, ValueError) as exc:
         fail(str(exc))
     target = checked_out(out_dir if out_dir is not None
-                         else Path("results") / f"{base.name}-montecarlo", force)
+                         else default_out(scenario, base.name, "-montecarlo"), force)
     from quadsmc.components import ComponentError
     from quadsmc.results import write_folder_atomically
 
@@ -373,7 +382,8 @@ def compare(
     )] = None,
     seed: Annotated[int | None, typer.Option(metavar="N", min=0, help="Base seed.")] = None,
     out_dir: Annotated[Path | None, typer.Option(
-        "--out", "-o", metavar="DIR", help="Output folder (default: results/<scenario name>-compare).",
+        "--out", "-o", metavar="DIR",
+        help="Output folder (default: results/<file or scenario name>-compare).",
     )] = None,
     threads: ThreadsOpt = None,
     workers: WorkersOpt = None,
@@ -397,7 +407,7 @@ def compare(
     except (ScenarioError, ComponentError) as exc:
         fail(str(exc))
     target = checked_out(out_dir if out_dir is not None
-                         else Path("results") / f"{base.name}-compare", force)
+                         else default_out(scenario, base.name, "-compare"), force)
     from quadsmc.results import write_folder_atomically
 
     n = len(ctrl) * len(est)

@@ -39,7 +39,12 @@ PACKAGED = "quadsmc.scenarios"
 
 
 class ScenarioError(ValueError):
-    """A scenario could not be read or validated; the message is one line naming the field."""
+    """A scenario could not be read or validated; the message is one line naming the field
+    (`loc`: the field's path, when validation found it)."""
+
+    def __init__(self, message: str, loc: tuple[Any, ...] = ()) -> None:
+        super().__init__(message)
+        self.loc = loc
 
 
 class _Section(BaseModel):
@@ -91,8 +96,8 @@ def _component_section(group: str, value: Any, default_kind: str, base: type) ->
     if unknown:
         hint = (f"; to change the kind, set the whole section, e.g. --set \"{group}={{kind='{kind}'}}\""
                 if kind != default_kind else "")
-        raise ValueError(f"{group}.{unknown[0]}: unknown field of kind {kind!r} (its fields: "
-                         f"{', '.join(shown)}{hint})")
+        raise ValueError(f"{group}.{unknown[0]}: unknown field of kind {kind!r}"
+                         f"{did_you_mean(unknown[0], shown)} (its fields: {', '.join(shown)}{hint})")
     return model.model_validate({**value, "kind": kind})
 
 
@@ -196,9 +201,104 @@ def _tomlable(v: Any) -> Any:
     return v
 
 
-def _format_error(err: ValidationError) -> str:
+def did_you_mean(word: str, choices: Any) -> str:
+    """' (did you mean 'x'?)' for the closest of `choices`, or '' when none is close."""
+    import difflib
+
+    close = difflib.get_close_matches(str(word), [str(c) for c in choices], n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _pick(annotation: Any, node: Any) -> Any:
+    """The model class a value of `annotation` takes for the data `node` (a discriminated
+    union picks by the node's kind), or None."""
+    import typing
+
+    args = typing.get_args(annotation)
+    if typing.get_origin(annotation) is typing.Annotated:
+        return _pick(args[0], node)
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    members = [a for a in args if isinstance(a, type) and issubclass(a, BaseModel)]
+    if not members:
+        return None
+    kind = node.get("kind") if isinstance(node, dict) else None
+    for m in members:
+        lit = typing.get_args(m.model_fields["kind"].annotation) if "kind" in m.model_fields else ()
+        if kind is None and m.model_fields.get("kind") is not None and \
+                m.model_fields["kind"].default in lit and m is members[0]:
+            return m
+        if kind in lit:
+            return m
+    return None
+
+
+def field_at(loc: tuple[Any, ...], data: dict[str, Any]) -> tuple[type[BaseModel] | None, Any]:
+    """(the model class holding the field at `loc`, its FieldInfo or None) for the raw data
+    being validated: what an error message needs to name the allowed fields and lengths."""
+    import typing
+
+    model: Any = Scenario
+    node: Any = data
+    fld = None
+    parts = [p for p in loc if not (isinstance(p, str) and p in _UNION_TAGS)]
+    for i, part in enumerate(parts):
+        if isinstance(part, int):
+            continue
+        if model is None:
+            return None, None
+        fields = {f.alias or n: f for n, f in model.model_fields.items()} | model.model_fields
+        fld = fields.get(part)
+        if fld is None or i == len(parts) - 1:
+            return model, fld
+        node = node.get(part) if isinstance(node, dict) else None
+        if part in ("controller", "estimator") and model is Scenario:
+            kind = node.get("kind") if isinstance(node, dict) else None
+            base = ComponentSpec if part == "controller" else EstimatorBase
+            try:
+                model = spec_model(part, kind or ("smc" if part == "controller" else "ekf"), base)
+            except ComponentError:
+                return None, None
+            continue
+        ann = fld.annotation
+        if typing.get_origin(ann) is list:
+            nxt = parts[i + 1] if i + 1 < len(parts) else None
+            node = node[nxt] if isinstance(node, list) and isinstance(nxt, int) and \
+                nxt < len(node) else None
+            ann = typing.get_args(ann)[0]
+        model = _pick(ann, node)
+    return model, fld
+
+
+def _components(fld: Any) -> str:
+    """'x, y, z' from a vector field's description, e.g. 'mean wind (x, y, z) [m/s]'."""
+    import re
+
+    found = re.search(r"\(([^()]*,[^()]*)\)", fld.description or "") if fld is not None else None
+    return found.group(1) if found else ""
+
+
+def _format_error(err: ValidationError, data: dict[str, Any] | None = None) -> str:
+    import typing
+
     e = err.errors()[0]
     loc = ".".join(str(p) for p in e["loc"] if not (isinstance(p, str) and p in _UNION_TAGS))
+    model, fld = field_at(tuple(e["loc"]), data) if data is not None else (None, None)
+    args = typing.get_args(fld.annotation) if fld is not None else ()
+    if fld is not None and typing.get_origin(fld.annotation) is tuple and args and \
+            Ellipsis not in args and e["type"] in ("missing", "too_long", "tuple_type"):
+        field = loc.rsplit(".", 1)[0] if e["loc"] and isinstance(e["loc"][-1], int) else loc
+        value = e.get("input")
+        what = _components(fld)
+        got = (f"got {len(value)}" if isinstance(value, list | tuple) else
+               f"got {value!r}" if e["type"] != "missing" else "got fewer")
+        if e["type"] == "missing" and isinstance(e["loc"][-1], int):
+            got = f"got {e['loc'][-1]}"
+        return f"{field}: expected {len(args)} values" + (f" ({what})" if what else "") + f", {got}"
+    if e["type"] == "extra_forbidden" and model is not None:
+        names = sorted({f.alias or n for n, f in model.model_fields.items()})
+        return (f"{loc}: unknown field{did_you_mean(e['loc'][-1], names)} (its section has: "
+                f"{', '.join(names)})")
     msg = e["msg"]
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
@@ -236,9 +336,10 @@ def _read_source(source: str | Path) -> tuple[dict[str, Any], str]:
             text = pkg.read_text()
             where = f"packaged scenario {source!r}"
         else:
-            names = ", ".join(packaged_scenarios())
-            raise ScenarioError(f"scenario: no file or packaged scenario {str(source)!r} "
-                                f"(packaged: {names})")
+            names = list(packaged_scenarios())
+            raise ScenarioError(f"scenario: no file or packaged scenario {str(source)!r}"
+                                f"{did_you_mean(str(source)[:200], names)} "
+                                f"(packaged: {', '.join(names)})")
     else:
         try:
             text = path.read_text()
@@ -268,13 +369,24 @@ def parse_override(item: str) -> tuple[list[str], Any]:
     return keys, value
 
 
-def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
-    """Return a copy of data with each 'key.path=value' set (lists indexed by number)."""
+def apply_overrides(data: dict[str, Any], overrides: list[str],
+                    resolved: Any = None) -> dict[str, Any]:
+    """Return a copy of data with each 'key.path=value' set (lists indexed by number).
+
+    `resolved()`, if given, returns the scenario with every default filled in: an index into
+    a field the data leaves at its default (controller.k.0=2) starts from that default.
+    """
     data = _lists(data)
     for item in overrides:
         keys, value = parse_override(item)
         node: Any = data
         for i, k in enumerate(keys[:-1]):
+            if isinstance(node, dict) and k not in node and keys[i + 1].isdigit() and resolved:
+                default: Any = resolved()
+                for part in keys[:i + 1]:
+                    default = default.get(part) if isinstance(default, dict) else None
+                if isinstance(default, list | tuple):
+                    node[k] = _lists(list(default))
             if isinstance(node, list):
                 try:
                     node = node[int(k)]
@@ -291,7 +403,8 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
             try:
                 node[int(last)] = value
             except (ValueError, IndexError):
-                raise ScenarioError(f"--set {item!r}: {last} is not a valid index") from None
+                raise ScenarioError(f"--set {item!r}: {last} is not a valid index of "
+                                    f"{'.'.join(keys[:-1])} (0..{len(node) - 1})") from None
         else:
             node[last] = value
     return data
@@ -302,18 +415,66 @@ def validate_scenario(data: dict[str, Any]) -> Scenario:
     try:
         return Scenario.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(_format_error(exc)) from None
+        loc = tuple(p for p in exc.errors()[0]["loc"] if not (isinstance(p, str) and p in _UNION_TAGS))
+        raise ScenarioError(_format_error(exc, data), loc) from None
+
+
+def line_of(text: str, loc: tuple[Any, ...]) -> int | None:
+    """The line (1-based) of a TOML text that sets the field at `loc` (('simulation', 'dt'),
+    ('disturbances', 1, 'start')), else of its table, else None."""
+    import re
+
+    want = [str(p) for p in loc]
+    table: list[str] = []
+    counts: dict[str, int] = {}
+    best = None
+    for n, raw in enumerate(text.splitlines(), 1):
+        line = raw.split("#", 1)[0].strip()
+        head = re.fullmatch(r"\[\[\s*([^\]]+?)\s*\]\]", line) or re.fullmatch(r"\[\s*([^\]]+?)\s*\]", line)
+        if head:
+            name = head.group(1).replace(" ", "")
+            table = name.split(".")
+            if line.startswith("[["):
+                counts[name] = counts.get(name, -1) + 1
+                table = [*table, str(counts[name])]
+            if table == want[:len(table)] and best is None or table == want:
+                best = n
+            continue
+        key = re.match(r"([A-Za-z0-9_.\-\"' ]+?)\s*=", line)
+        if key:
+            path = table + [k.strip().strip("\"'") for k in key.group(1).split(".")]
+            indexed = 1 if want and want[-1].isdigit() else 0  # k = [...] holds k.2
+            if path == want[:len(path)] and len(path) >= len(want) - indexed:
+                return n
+    return best
 
 
 def load_scenario(source: str | Path = "paper", overrides: list[str] | None = None,
                   seed: int | None = None) -> Scenario:
     """Read a scenario file or packaged scenario name, apply overrides and a seed, validate."""
-    data, _ = _read_source(source)
-    if overrides:
-        data = apply_overrides(data, overrides)
-    if seed is not None:
-        data = apply_overrides(data, [f"simulation.seed={int(seed)}"])
-    return validate_scenario(data)
+    data, where = _read_source(source)
+    try:
+        if overrides:
+            import functools
+
+            plain = data
+            data = apply_overrides(data, overrides, resolved=functools.cache(
+                lambda: validate_scenario(plain).to_dict()))
+        if seed is not None:
+            data = apply_overrides(data, [f"simulation.seed={int(seed)}"])
+        return validate_scenario(data)
+    except ScenarioError as exc:
+        set_here = any(exc.loc[:len(k)] == tuple(k) or tuple(k) == exc.loc[:len(k)]
+                       for k in (parse_override(o)[0] for o in overrides or []))
+        if not exc.loc or set_here or where.startswith("packaged"):
+            raise
+        try:
+            line = line_of(Path(source).read_text(), exc.loc)
+        except OSError:
+            line = None
+        if line is None:
+            raise
+        raise ScenarioError(f"{exc} ({where}, line {line})", exc.loc) from None
 
 
 
