@@ -231,3 +231,90 @@ def test_out_is_checked_before_flying(tmp_path):
     assert (tmp_path / "mine" / "data.csv").read_text() == "1,2,3\n"
     assert (tmp_path / "f.txt").read_text() == "x"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.txt", "mine"]
+
+
+def test_commented_starting_file_reads_back_for_every_scenario_and_kind(tmp_path):
+    from quadsmc.scenario import commented_toml
+
+    cases = [load_scenario(n) for n in packaged_scenarios()]
+    cases += [load_scenario("paper", [f"controller={{kind='{k}'}}", "estimator={kind='ukf'}"])
+              for k in ("pid", "lqr", "se3", "sta")]
+    for sc in cases:
+        text = commented_toml(sc)
+        path = tmp_path / f"{sc.name}.toml"
+        path.write_text(text)
+        assert load_scenario(path) == sc, sc.name
+    paper = commented_toml(load_scenario("paper"))
+    assert "dt = 0.001 # plant (RK4) step [s]; > 0, <= 0.1" in paper  # units, ranges, inline
+    assert "k = [0.5, 0.5, 0.5, 1.0, 1.0, 1.0] #" in paper
+
+
+def test_field_listing_has_types_units_ranges_and_defaults():
+    from quadsmc.scenario import field_rows
+
+    rows = {r.path: r for r in field_rows(load_scenario("robust_rigid"))}
+    dt = rows["simulation.dt"]
+    assert (dt.type, dt.unit, dt.bounds, dt.value, dt.default) == ("float", "s", "> 0, <= 0.1",
+                                                                   0.001, 0.001)
+    assert rows["vehicle.m"].unit == "kg"  # the last [unit] in 'total mass [kg] (Table 1)'
+    assert rows["controller.k"].type == "6 floats"
+    assert rows["controller.switching"].type == "one of 'sign', 'sat', 'tanh'"
+    assert rows["plant.mass_scale"].value == 1.2 and rows["plant.mass_scale"].default == 1.0
+    assert "disturbances.0.start" in rows and "estimator.gate_probability" in rows
+    assert [r.path for r in field_rows(load_scenario("paper"), "disturbances.1")] == [
+        "disturbances.1.force", "disturbances.1.torque", "disturbances.1.kind",
+        "disturbances.1.start", "disturbances.1.duration"]
+
+
+@pytest.mark.parametrize("overrides,msg", [
+    (["simulation.durration=2"], "simulation.durration: unknown field (did you mean 'duration'?)"),
+    (["disturbances.0.strat=1"], "disturbances.0.strat: unknown field (did you mean 'start'?)"),
+    (["reference.position.radus=2"], "(did you mean 'radius'?)"),
+    (["controller.swiching='sign'"], "(did you mean 'switching'?)"),
+    (["wind.mean=[3,0]"], "wind.mean: expected 3 values (x, y, z), got 2"),
+    (["wind.mean=[3,0,0,0]"], "wind.mean: expected 3 values (x, y, z), got 4"),
+    (["controller.k=[1,2]"], "controller.k: expected 6 values (x, y, z, psi, theta, phi), got 2"),
+    (["controller.k.9=1"], "9 is not a valid index of controller.k (0..5)"),
+])
+def test_errors_name_what_is_allowed(overrides, msg):
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario("paper", overrides)
+    assert msg in str(exc.value)
+
+
+def test_index_into_a_defaulted_vector_and_errors_with_file_and_line(tmp_path):
+    sc = load_scenario("paper", ["controller.k.0=2", "initial.position.2=0.5"])
+    assert sc.controller.k == (2.0, 0.5, 0.5, 1.0, 1.0, 1.0) and sc.initial.position == (1.0, 0.0, 0.5)
+    with pytest.raises(ScenarioError, match="did you mean 'paper'"):
+        load_scenario("papr")
+    f = tmp_path / "mine.toml"
+    f.write_text('name = "mine"\n[simulation]\nduration = 3.0\n\n[[disturbances]]\nkind = "gust"\n'
+                 '[[disturbances]]\nkind = "step"\nstart = -1.0\n')
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(f)
+    assert str(exc.value).startswith("disturbances.1.start:") and f"({f}, line 9)" in str(exc.value)
+    f.write_text('[simulation]\nduration = 3.0\n[controller]\n# gains\nk = [1.0, 2.0]\n')
+    with pytest.raises(ScenarioError, match=r"expected 6 values .*, got 2 \(.*mine.toml, line 5\)"):
+        load_scenario(f)
+    with pytest.raises(ScenarioError) as exc:  # set on the command line: no file line to name
+        load_scenario(f, ["controller.k=[1]"])
+    assert "line" not in str(exc.value)
+
+
+def test_version_fields_show_and_the_default_out(tmp_path):
+    r = cli("--version", cwd=tmp_path)
+    assert r.returncode == 0 and r.stdout.startswith("quadsmc ")
+    r = cli("fields", "estimator.measurement_std", cwd=tmp_path)
+    assert r.returncode == 0 and "estimator.measurement_std.position" in r.stdout and "[m]" in r.stdout
+    r = cli("fields", "contrler", cwd=tmp_path)
+    assert r.returncode == 2 and "did you mean 'controller'" in r.stderr
+    r = cli("show", "paper", "--set", "simulation.duration=0.5", "--set", "metrics.settle_time=0.1",
+            cwd=tmp_path)
+    assert r.returncode == 0
+    (tmp_path / "my_flight.toml").write_text(r.stdout)
+    assert load_scenario(tmp_path / "my_flight.toml").simulation.duration == 0.5
+    r = cli("run", "my_flight.toml", "--python", "--no-figures", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    # the folder is named after the file, not after the name inside it (paper)
+    assert (tmp_path / "results" / "my_flight" / "metrics.json").is_file()
+    assert not (tmp_path / "results" / "paper").exists()

@@ -432,6 +432,92 @@ def compare(
               highlight=False)
 
 
+def _version(value: bool) -> None:
+    if value:
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            v = version("quadsmc")
+        except PackageNotFoundError:
+            v = "unknown (not installed)"
+        out.print(f"quadsmc {v}", markup=False, highlight=False)
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(version: Annotated[bool, typer.Option(
+        "--version", callback=_version, is_eager=True, help="Print the version and exit.")] = False,
+) -> None:
+    """Sliding-mode control of a quadrotor with an EKF observer (the seed paper, made real)."""
+
+
+@app.command()
+def fields(
+    prefix: Annotated[str, typer.Argument(
+        metavar="[PREFIX]", help="Only fields under this dotted prefix, e.g. controller or "
+        "estimator.measurement_std.")] = "",
+    scenario: Annotated[str, typer.Option(
+        "--scenario", metavar="SCENARIO", help="Whose fields and values (its controller and "
+        "estimator kinds decide which fields exist).")] = "paper",
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", "-s", metavar="KEY=VALUE", help="Override a field first, e.g. "
+        "--set \"controller={kind='pid'}\" to see PID's fields.")] = None,
+) -> None:
+    """List every scenario field: path (as --set takes it), type, value here, default, range,
+    unit and what it means."""
+    from quadsmc.scenario import ScenarioError, did_you_mean, field_rows, load_scenario
+
+    try:
+        sc = load_scenario(scenario, set_ or [])
+    except ScenarioError as exc:
+        fail(str(exc))
+    rows = field_rows(sc, prefix)
+    if not rows:
+        every = sorted({p for r in field_rows(sc) for p in _prefixes(r.path)})
+        fail(f"fields: no field under {prefix!r}{did_you_mean(prefix, every)}")
+
+    def show(v: Any) -> str:
+        if isinstance(v, tuple | list):
+            return "[" + ", ".join(show(x) for x in v) + "]"
+        return repr(v) if isinstance(v, str) else f"{v:g}" if isinstance(v, float) else str(v)
+
+    width = max(len(r.path) for r in rows)
+    for r in rows:
+        if r.path == "description":
+            continue
+        value = show(r.value)
+        default = "" if show(r.default) == value else f"  (default {show(r.default)})"
+        unit = f" [{r.unit}]" if r.unit else ""
+        bounds = f"  range {r.bounds}" if r.bounds else ""
+        out.print(f"{r.path:{width}s}  {r.type}{unit} = {value}{default}{bounds}", markup=False,
+                  highlight=False, soft_wrap=True)
+        if r.description:
+            out.print(f"{'':{width}s}    {' '.join(r.description.split())}", markup=False,
+                      highlight=False, soft_wrap=True)
+
+
+def _prefixes(path: str) -> list[str]:
+    parts = path.split(".")
+    return [".".join(parts[:i]) for i in range(1, len(parts) + 1)]
+
+
+@app.command()
+def show(
+    scenario: Annotated[str, typer.Argument(
+        metavar="SCENARIO", help="Scenario file or packaged name (see `quadsmc scenarios`).")] = "paper",
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", "-s", metavar="KEY=VALUE", help="Override a field first (repeatable).")] = None,
+) -> None:
+    """Print a scenario as a commented TOML starting file: quadsmc show paper > my_flight.toml."""
+    from quadsmc.scenario import ScenarioError, commented_toml, load_scenario
+
+    try:
+        sc = load_scenario(scenario, set_ or [])
+    except ScenarioError as exc:
+        fail(str(exc))
+    sys.stdout.write(commented_toml(sc))
+
+
 @app.command("scenarios")
 def scenarios_cmd() -> None:
     """List the scenarios shipped with quadsmc (usable by name in `quadsmc run NAME`)."""

@@ -493,6 +493,15 @@ class FieldRow(NamedTuple):
 _BOUND_SIGNS = (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<="))
 
 
+def bounds_text(fld: Any) -> str:
+    """A field's allowed range from its constraints, e.g. '> 0, <= 0.1'."""
+    def num(v: Any) -> str:
+        return str(v) if isinstance(v, int) else f"{v:g}"
+
+    return ", ".join(f"{sign} {num(getattr(m, attr))}" for m in fld.metadata
+                     for attr, sign in _BOUND_SIGNS if hasattr(m, attr))
+
+
 def _type_name(annotation: Any) -> str:
     import typing
 
@@ -526,8 +535,7 @@ def field_rows(scenario: Scenario, prefix: str = "") -> list[FieldRow]:
                 for i, v in enumerate(value):
                     walk(v, f"{key}.{i}.")
                 continue
-            bounds = ", ".join(f"{sign} {getattr(m, attr):g}" for m in fld.metadata
-                               for attr, sign in _BOUND_SIGNS if hasattr(m, attr))
+            bounds = bounds_text(fld)
             desc = fld.description or ""
             unit = re.search(r"\[([^\[\]]+)\][^\[]*$", desc)  # the last [unit]
             default = fld.get_default(call_default_factory=True)
@@ -538,3 +546,58 @@ def field_rows(scenario: Scenario, prefix: str = "") -> list[FieldRow]:
     walk(scenario, "")
     prefix = prefix.strip(".")
     return [r for r in rows if not prefix or r.path == prefix or r.path.startswith(prefix + ".")]
+
+
+def commented_toml(scenario: Scenario) -> str:
+    """The resolved scenario as a TOML starting file: every field at its value, each with its
+    description, unit and allowed range as a comment; vectors inline. `load_scenario` reads it
+    back to an equal Scenario."""
+    import tomlkit
+
+    def comment(fld: Any) -> str:
+        bounds = bounds_text(fld)
+        text = " ".join((fld.description or "").split())
+        return "; ".join(x for x in (text, bounds) if x)
+
+    def fill(table: Any, model: BaseModel) -> None:
+        scalars, tables, arrays = [], [], []
+        for name, fld in type(model).model_fields.items():
+            value = getattr(model, name)
+            key = fld.alias or name
+            if isinstance(value, BaseModel):
+                tables.append((key, fld, value))
+            elif isinstance(value, list) and value and all(isinstance(v, BaseModel) for v in value):
+                arrays.append((key, fld, value))
+            else:
+                scalars.append((key, fld, value))
+        for key, fld, value in scalars:  # a table's own keys come before its sub-tables
+            if value is None:  # TOML has no null: unset, shown as a comment to fill in
+                table.add(tomlkit.comment(f"{key} = (unset)  # {comment(fld)}"))
+                continue
+            item = tomlkit.item(_tomlable(value))
+            if isinstance(value, str) and "\n" in value:
+                item = tomlkit.string(value, multiline=True)
+            c = comment(fld)
+            if c:
+                item.comment(c)
+            table.add(key, item)
+        for key, fld, value in tables:
+            sub = tomlkit.table()
+            if fld.description:
+                sub.comment(" ".join(fld.description.split()))
+            fill(sub, value)
+            table.add(key, sub)
+        for key, _fld, values in arrays:
+            aot = tomlkit.aot()
+            for v in values:
+                sub = tomlkit.table()
+                fill(sub, v)
+                aot.append(sub)
+            table.add(key, aot)
+
+    doc = tomlkit.document()
+    doc.add(tomlkit.comment(f"quadsmc scenario {scenario.name!r}: every field, at its value here."))
+    doc.add(tomlkit.comment("Edit and fly it with `quadsmc run FILE`; `quadsmc fields` lists "
+                            "each field's type, unit and range."))
+    fill(doc, scenario)
+    return tomlkit.dumps(doc)
