@@ -139,8 +139,9 @@ def test_markdown_and_figures(flown, small, steps, tmp_path):
     stored = [json.loads(p.read_text()) for p in flown[0].glob("*.json")]
     assert (f"the {len(stored)} cells ({3 * len(stored)} flights) took "
             f"{sum(c['seconds'] for c in stored) / 60:.1f} minutes") in text
-    assert [p.name for p in written] == ["wind.png", "mass.png", "outliers.png", "robustness.md"]
-    for p in written[:3]:
+    assert [p.name for p in written] == ["wind.png", "mass.png", "outliers.png", "ablation.png",
+                                         "robustness.md"]
+    for p in written[:4]:
         assert p.parent == tmp_path / "docs" / "robustness" and p.read_bytes()[:4] == b"\x89PNG"
         assert f"](robustness/{p.name})" in text
     assert "**3 flights**" in text

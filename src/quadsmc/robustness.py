@@ -292,60 +292,19 @@ def _save_atomically(fig, path: Path) -> None:
     tmp.replace(path)
 
 
-def write_figures(folder: Path, cells: dict[CellKey, Cell], runs: int) -> list[Path]:
-    """One figure per factor: success rate (top) and the RMSE median with its 5-95% band
-    (bottom), one column per plant, one colour per switching function (and one for the
-    rotated-thrust EKF), DE on solid, off dashed. A cell not flown yet leaves a gap."""
-    import matplotlib
-
-    matplotlib.use("Agg")  # files only, never a window
-    import matplotlib.pyplot as plt
-    from matplotlib import ticker
+def write_figures(folder: Path, cells: dict[CellKey, Cell], runs: int,
+                  steps: list[tuple[str, Cell | None]] | None = None) -> list[Path]:
+    """One figure per factor (plots/robustness.py: the RMSE of each configuration against the
+    factor's levels, DE off and on by plant, success shown where below 100%), and the ablation
+    figure when `steps` are given. A cell not flown yet leaves a gap."""
+    from quadsmc.plots.robustness import ablation_figure, factor_figure
 
     folder.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for factor, (label, levels, _) in FACTORS.items():
-        fig, axes = plt.subplots(2, len(PLANTS), figsize=(11, 6.5), sharex=True, sharey="row")
-        x = np.array(levels)
-        for j, plant in enumerate(PLANTS):
-            for row in (r for r in ROWS if r[0] == plant):
-                _, sw, de, pm = row
-                colour = f"C{SWITCHING.index(sw) if pm == 'paper' else len(SWITCHING)}"
-                cs = [cells.get((factor, v, *row)) for v in levels]
-
-                def col(get: Callable[[Cell], float], cs: list[Cell | None] = cs) -> list[float]:
-                    return [math.nan if c is None else get(c) for c in cs]
-
-                style = dict(color=colour, ls="-" if de else "--", marker="o", ms=3,
-                             label=_row_label(row).removeprefix(f"{plant} "))
-                axes[0, j].plot(x, col(lambda c: 100 * c.success), **style)
-                axes[1, j].plot(x, col(lambda c: c.rmse_cm["p50"]), **style)
-                axes[1, j].fill_between(x, col(lambda c: c.rmse_cm["p5"]),
-                                        col(lambda c: c.rmse_cm["p95"]), color=colour, alpha=0.12)
-            axes[0, j].set_title(f"plant = {plant}")
-            axes[0, j].legend(fontsize=7, ncol=2)
-            axes[0, j].set_ylim(-5, 105)
-            if any(np.isfinite(ln.get_ydata()).any() for ln in axes[1, j].get_lines()):
-                axes[1, j].set_yscale("log")  # (not on an axis whose cells are all still to fly)
-                # labels at 1-2-5 only: labelled minor ticks crowd below 1 cm
-                axes[1, j].yaxis.set_major_locator(ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
-                axes[1, j].yaxis.set_minor_formatter(ticker.NullFormatter())
-            axes[1, j].yaxis.set_major_formatter(ticker.FormatStrFormatter("%g"))
-            axes[1, j].set_xlabel(label)
-            pad = 0.05 * (x[-1] - x[0])
-            axes[1, j].set_xlim(x[0] - pad, x[-1] + pad)  # the whole sweep, flown or not
-            axes[1, j].set_xticks(x)
-            for ax in axes[:, j]:
-                ax.grid(alpha=0.3, which="both")
-        axes[0, 0].set_ylabel("success [%]")
-        axes[1, 0].set_ylabel("position RMSE [cm]\nmedian, 5-95% band")
-        missing = sum((factor, v, *row) not in cells for v in levels for row in ROWS)
-        fig.suptitle(f"{label}: {runs} flights per point (others nominal)"
-                     + (f"; {missing} of {len(levels) * len(ROWS)} points not flown yet" if missing else ""))
-        fig.tight_layout()
-        path = folder / f"{factor}.png"
-        _save_atomically(fig, path)
-        paths.append(path)
+    paths = [factor_figure(folder, factor, label, levels, PLANTS, ROWS, cells, runs,
+                           _save_atomically)
+             for factor, (label, levels, _) in FACTORS.items()]
+    if steps is not None:
+        paths.append(ablation_figure(folder, steps, runs, _save_atomically))
     return paths
 
 
@@ -412,7 +371,7 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
     """docs/robustness.md and its figures (in a folder named after it); returns what was written.
     Cells missing from `cells` (and None in `steps`) are shown as not flown yet."""
     fig_dir = path.with_suffix("")
-    figures = write_figures(fig_dir, cells, runs)
+    figures = write_figures(fig_dir, cells, runs, steps)
     flown: list[Cell] = []  # each cell once: a table and the ablation may share one (equal, if read twice)
     for c in [*cells.values(), *(c for _, c in steps or [])]:
         if c is not None and all(c != d for d in flown):
@@ -466,7 +425,8 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
         *summary_lines(cells),
         "",
     ]
-    for (factor, (label, levels, _)), fig in zip(FACTORS.items(), figures, strict=True):
+    for (factor, (label, levels, _)), fig in zip(FACTORS.items(), figures[:len(FACTORS)],
+                                                  strict=True):
         lines += [f"## {label}", "", f"![{factor}]({fig_dir.name}/{fig.name})", "",
                   "| plant | switching | DE | EKF | " + " | ".join(f"{v:g}" for v in levels) + " |",
                   "|---|---|---|---|" + "---|" * len(levels)]
@@ -481,6 +441,7 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
                   "The nominal perturbation on the rigid body (sat): first with the paper scenario's "
                   "estimator and controller settings, then adding robust_rigid's departures one at a "
                   "time; below, robust_rigid with one departure undone.", "",
+                  f"![ablation]({fig_dir.name}/{figures[-1].name})", "",
                   "| configuration | success | RMSE p50 / p95 [cm] | fixes rejected per flight |",
                   "|---|---|---|---|"]
         for label, c in steps:
