@@ -178,6 +178,11 @@ def run(
         help="Fly on the compiled engine (the default: the same numbers to 1e-12, compiled once "
         "per structure, then about 1 us per step) or on the plain Python reference path.")] = True,
     figure_formats: FigureFormatOpt = "png",
+    animation: Annotated[bool, typer.Option(
+        "--animation", help="Also write figures/flight_3d.gif (the 3-D flight, animated).")] = False,
+    report: Annotated[bool, typer.Option(
+        "--report", help="Also write report.html: one self-contained interactive page (quadsmc "
+        "report).")] = False,
     formats: Annotated[str, typer.Option(
         "--format", "-f", metavar="F,F,...",
         help="Time-series files to write: npz (the default), csv, mat (MATLAB), parquet "
@@ -224,6 +229,14 @@ def run(
 
             make_figures(result, folder / "figures", figure_kinds,
                          processes=min(2, os.cpu_count() or 1))
+        if animation:
+            from quadsmc.plots.animation import write_animation
+
+            write_animation(result, folder / "figures" / "flight_3d.gif")
+        if report:
+            from quadsmc.report import write_report
+
+            write_report(folder, folder / "report.html")
 
     try:
         write_results(result, target, extra=_figs, formats=kinds)
@@ -516,6 +529,34 @@ def show(
     except ScenarioError as exc:
         fail(str(exc))
     sys.stdout.write(commented_toml(sc))
+
+
+@app.command("report")
+def report_cmd(
+    folder: Annotated[Path, typer.Argument(
+        metavar="RESULTS_DIR", help="A folder `quadsmc run`, `montecarlo` or `compare` wrote.")],
+    out_file: Annotated[Path | None, typer.Option(
+        "--out", "-o", metavar="FILE", help="Where to write the page (default RESULTS_DIR/report.html).",
+    )] = None,
+) -> None:
+    """Write one self-contained HTML page (plotly, no network needed to view it): the metrics,
+    interactive plots and, for a flight, its 3-D path with the vehicle's attitude animated."""
+    from quadsmc.report import ReportError, write_report
+
+    if out_file is not None and (out_file.is_dir() or out_file.suffix.lower() not in (".html", ".htm")):
+        fail(f"--out {out_file}: expected a .html file name")
+    if out_file is not None and out_file.exists():
+        from quadsmc.results import is_results_folder
+
+        if not (out_file.parent.resolve() == folder.resolve() or is_results_folder(out_file.parent)):
+            fail(f"--out {out_file}: exists and quadsmc did not write it; choose another name")
+    try:
+        path = write_report(folder, out_file)
+    except ReportError as exc:
+        fail(str(exc))
+    except OSError as exc:
+        fail(f"report: cannot write: {exc.strerror or exc}", code=1)
+    out.print(f"report: {path}", markup=False, highlight=False)
 
 
 @app.command("scenarios")
