@@ -301,6 +301,7 @@ def test_index_into_a_defaulted_vector_and_errors_with_file_and_line(tmp_path):
     assert "line" not in str(exc.value)
 
 
+@pytest.mark.slow
 def test_version_fields_show_and_the_default_out(tmp_path):
     r = cli("--version", cwd=tmp_path)
     assert r.returncode == 0 and r.stdout.startswith("quadsmc ")
