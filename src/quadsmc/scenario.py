@@ -38,6 +38,42 @@ Vec3 = tuple[float, float, float]
 PACKAGED = "quadsmc.scenarios"
 
 
+# What one flight's records and their writing take per plant step: about 100 recorded floats,
+# the generated tier's packed covariance for the NEES (78 floats), and a copy while writing.
+RECORD_BYTES_PER_STEP = 1500
+MAX_TEXT = 1_000_000       # a scenario file or --set value [characters]
+MAX_DEPTH = 12             # tables and arrays nested
+MAX_ITEMS = 10_000         # entries of one array, keys of one table
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (Linux /proc/meminfo), None if unknown."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def check_shape(value: Any, where: str, depth: int = 0) -> None:
+    """Refuse input too deeply nested or too long before anything walks it recursively."""
+    if depth > MAX_DEPTH:
+        raise ScenarioError(f"{where}: nested more than {MAX_DEPTH} levels deep")
+    if isinstance(value, dict | list):
+        if len(value) > MAX_ITEMS:
+            raise ScenarioError(f"{where}: {len(value)} entries, at most {MAX_ITEMS} allowed")
+        for k, v in (value.items() if isinstance(value, dict) else enumerate(value)):
+            if isinstance(k, str) and len(k) > 200:
+                raise ScenarioError(f"{where}: a key of {len(k)} characters (at most 200)")
+            check_shape(v, f"{where}.{k}" if where else str(k), depth + 1)
+    elif isinstance(value, str) and len(value) > MAX_TEXT // 10:
+        raise ScenarioError(f"{where}: a string of {len(value)} characters, at most "
+                            f"{MAX_TEXT // 10} allowed")
+
+
 class ScenarioError(ValueError):
     """A scenario could not be read or validated; the message is one line naming the field
     (`loc`: the field's path, when validation found it)."""
@@ -85,7 +121,9 @@ def _component_section(group: str, value: Any, default_kind: str, base: type) ->
         raise ValueError("must be a table")
     kind = value.get("kind", default_kind)
     if not isinstance(kind, str):
-        raise ValueError(f"{group}.kind: must be a string (got {kind!r})")
+        raise ValueError(f"{group}.kind: must be a string (got {short(kind)})")
+    if len(kind) > 300:
+        raise ValueError(f"{group}.kind: a kind of {len(kind)} characters (at most 300)")
     try:
         model = spec_model(group, kind, base)
     except ComponentError as exc:
@@ -133,8 +171,9 @@ class Scenario(_Section):
     controller: SerializeAsAny[ComponentSpec] = Field(
         default_factory=SMCSpec, description="the controller (kind = smc by default, the paper's)")
     disturbances: list[Disturbance] = Field(
-        default_factory=lambda: [Gust(force=(0.3, -0.2, 0.1))],
-        description="additive external forces and torques, summed")
+        default_factory=lambda: [Gust(force=(0.3, -0.2, 0.1))], max_length=100,
+        description="additive external forces and torques, summed (at most 100: each is "
+        "evaluated at every step)")
     sensors: Sensors = Field(default_factory=Sensors, description="what is measured, how noisily, how often")
     estimator: SerializeAsAny[EstimatorBase] = Field(
         default_factory=EstimatorSpec,
@@ -162,8 +201,18 @@ class Scenario(_Section):
         steps = sim.duration / sim.dt
         if steps > 5e7:
             raise ValueError("simulation: duration / dt must be at most 5e7 steps")
-        if self.metrics.settle_time >= sim.duration:
-            raise ValueError("metrics.settle_time: must be shorter than simulation.duration")
+        if steps < 2:
+            raise ValueError(f"simulation: duration / dt must be at least 2 steps (got {steps:.3g})")
+        if self.metrics.settle_time > sim.duration - sim.dt:
+            raise ValueError("metrics.settle_time: must end at least one step (simulation.dt) "
+                             "before simulation.duration, or no sample is left to measure")
+        need = 2 * RECORD_BYTES_PER_STEP * (steps + 1)
+        have = available_memory()
+        if have is not None and need > have / 2:
+            raise ValueError(f"simulation: duration / dt = {steps:.3g} steps would record "
+                             f"{need / 2**30:.1f} GiB, more than half of the {have / 2**30:.1f} "
+                             "GiB this machine has available; fly shorter or with a larger "
+                             "simulation.dt")
         if self.sensors.sample_every % sim.control_every:
             raise ValueError("sensors.sample_every: must be a multiple of simulation.control_every")
         if self.estimator.kind == "finite_difference" and self.sensors.measured == "position":
@@ -270,6 +319,141 @@ def field_at(loc: tuple[Any, ...], data: dict[str, Any]) -> tuple[type[BaseModel
     return model, fld
 
 
+MAX_MAGNITUDE = 1e12  # no physical quantity here is larger; 1e200 overflows the filters
+
+
+_KINDS: dict[Any, set[type]] = {}
+
+
+def _kinds(annotation: Any) -> set[type]:
+    """The scalar types a field (or a tuple's entries) accepts: {float}, {int}, {bool}, {str}
+    (memoised where the annotation is hashable)."""
+    try:
+        found = _KINDS.get(annotation)
+    except TypeError:
+        return _kinds_of(annotation)
+    if found is None:
+        found = _KINDS[annotation] = _kinds_of(annotation)
+    return found
+
+
+def _kinds_of(annotation: Any) -> set[type]:
+    import types
+    import typing
+
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if origin is typing.Annotated:
+        return _kinds_of(args[0])
+    if origin in (typing.Union, types.UnionType):
+        return set().union(*(_kinds_of(a) for a in args))
+    if origin is typing.Literal:
+        return {type(a) for a in args}
+    if annotation in (float, int, bool, str):
+        return {annotation}
+    if annotation is type(None):
+        return {type(None)}
+    return set()
+
+
+def short(value: Any, limit: int = 60) -> str:
+    """repr(value), cut to `limit` characters: an error line stays one short line."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 5] + "...'" * isinstance(value, str) + \
+        "..." * (not isinstance(value, str))
+
+
+def _scalar_error(annotation: Any, value: Any) -> str | None:
+    """Why `value` is not what the field takes without coercion, or None."""
+    kinds = _kinds(annotation)
+    if not kinds:
+        return None  # a type this check does not know: pydantic decides
+    what = {bool: "a boolean", str: "a string", int: "an integer", float: "a number",
+            type(None): "nothing"}
+    if isinstance(value, bool):
+        ok = bool in kinds
+    elif isinstance(value, int):
+        ok = bool(kinds & {int, float})
+        if ok and int not in kinds and abs(value) > MAX_MAGNITUDE:
+            return f"expected a magnitude of at most {MAX_MAGNITUDE:g}, got {short(value)}"
+    elif isinstance(value, float):
+        ok = float in kinds
+        if ok and abs(value) > MAX_MAGNITUDE and value == value and abs(value) != float("inf"):
+            return f"expected a magnitude of at most {MAX_MAGNITUDE:g}, got {short(value)}"
+    elif isinstance(value, str):
+        ok = str in kinds
+    else:
+        return None
+    if ok:
+        return None
+    expected = " or ".join(what[k] for k in (float, int, bool, str, type(None))
+                           if k in kinds and not (k is int and float in kinds))
+    return f"expected {expected}, got {short(value)} ({what.get(type(value), type(value).__name__)})"
+
+
+def check_types(data: dict[str, Any]) -> None:
+    """Refuse what pydantic would quietly coerce: a string or a boolean where a number is
+    expected ("1.5", true), a number where a boolean or a string is, an integer field given a
+    fraction, and magnitudes beyond MAX_MAGNITUDE. ScenarioError naming the field."""
+    import typing
+
+    def walk(model: Any, node: dict[str, Any], path: str) -> None:
+        fields = {f.alias or n: f for n, f in model.model_fields.items()} | model.model_fields
+        for key, value in node.items():
+            fld = fields.get(key) if isinstance(key, str) else None
+            if fld is None:
+                continue  # unknown: the model's own check names it
+            where = f"{path}{key}"
+            ann = fld.annotation
+            if isinstance(value, dict):
+                if model is Scenario and key in ("controller", "estimator"):
+                    base = ComponentSpec if key == "controller" else EstimatorBase
+                    kind = value.get("kind", "smc" if key == "controller" else "ekf")
+                    try:
+                        sub = spec_model(key, kind, base) if isinstance(kind, str) else None
+                    except ComponentError:
+                        sub = None
+                else:
+                    sub = _pick(ann, value)
+                if sub is not None:
+                    walk(sub, value, where + ".")
+                continue
+            if isinstance(value, list):
+                most = next((m.max_length for m in fld.metadata if hasattr(m, "max_length")), None)
+                if most is not None and len(value) > most:
+                    raise ScenarioError(f"{where}: {len(value)} entries, at most {most} allowed",
+                                        tuple(where.split(".")))
+                ann = _strip(ann)
+                if typing.get_origin(ann) not in (list, tuple):  # Optional[tuple[...]]: the tuple
+                    ann = next((a for a in typing.get_args(ann)
+                                if typing.get_origin(_strip(a)) in (list, tuple)), ann)
+                origin, args = typing.get_origin(_strip(ann)), typing.get_args(_strip(ann))
+                if origin is list and args:
+                    for i, item in enumerate(value):
+                        sub = _pick(args[0], item) if isinstance(item, dict) else None
+                        if sub is not None:
+                            walk(sub, item, f"{where}.{i}.")
+                elif origin is tuple and args:
+                    for i, item in enumerate(value):
+                        elem = args[min(i, len(args) - 1)] if args[-1] is not Ellipsis else args[0]
+                        err = _scalar_error(elem, item)
+                        if err:
+                            raise ScenarioError(f"{where}.{i}: {err}", (*where.split("."), i))
+                continue
+            err = _scalar_error(ann, value)
+            if err:
+                raise ScenarioError(f"{where}: {err}", tuple(where.split(".")))
+
+    walk(Scenario, data, "")
+
+
+def _strip(annotation: Any) -> Any:
+    import typing
+
+    while typing.get_origin(annotation) is typing.Annotated:
+        annotation = typing.get_args(annotation)[0]
+    return annotation
+
+
 def _components(fld: Any) -> str:
     """'x, y, z' from a vector field's description, e.g. 'mean wind (x, y, z) [m/s]'."""
     import re
@@ -291,7 +475,7 @@ def _format_error(err: ValidationError, data: dict[str, Any] | None = None) -> s
         value = e.get("input")
         what = _components(fld)
         got = (f"got {len(value)}" if isinstance(value, list | tuple) else
-               f"got {value!r}" if e["type"] != "missing" else "got fewer")
+               f"got {short(value)}" if e["type"] != "missing" else "got fewer")
         if e["type"] == "missing" and isinstance(e["loc"][-1], int):
             got = f"got {e['loc'][-1]}"
         return f"{field}: expected {len(args)} values" + (f" ({what})" if what else "") + f", {got}"
@@ -302,7 +486,7 @@ def _format_error(err: ValidationError, data: dict[str, Any] | None = None) -> s
     msg = e["msg"]
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
-    extra = f" (got {e['input']!r})" if e["type"] not in ("missing", "extra_forbidden") and \
+    extra = f" (got {short(e['input'])})" if e["type"] not in ("missing", "extra_forbidden") and \
         not isinstance(e.get("input"), dict | list) else ""
     if e["type"] == "extra_forbidden":
         msg = "unknown field"
@@ -311,6 +495,11 @@ def _format_error(err: ValidationError, data: dict[str, Any] | None = None) -> s
         msg, extra = f"too few values (value {e['loc'][-1]} is missing)", ""
     if loc and msg.startswith(f"{loc}."):  # the message names its field already
         return msg
+    import re
+
+    inner = re.match(r"([a-z_][a-z0-9_]*): ", msg)
+    if loc and inner and model is not None:  # a section's own check naming one of its fields
+        return f"{loc}.{msg}"
     return f"{loc}: {msg}{extra}" if loc else f"{msg}{extra}"
 
 
@@ -330,7 +519,14 @@ def packaged_scenarios() -> dict[str, str]:
 
 def _read_source(source: str | Path) -> tuple[dict[str, Any], str]:
     path = Path(source)
-    if path.suffix != ".toml" and not path.exists():
+    if len(str(source)) > 4096:
+        raise ScenarioError(f"scenario: a name or path of {len(str(source))} characters "
+                            "(at most 4096)")
+    try:
+        missing = path.suffix != ".toml" and not path.exists()
+    except OSError as exc:  # e.g. a file name longer than the file system allows
+        raise ScenarioError(f"scenario: not a usable name or path ({exc.strerror or exc})") from None
+    if missing:
         pkg = resources.files(PACKAGED) / f"{source}.toml"
         if pkg.is_file():
             text = pkg.read_text()
@@ -342,16 +538,28 @@ def _read_source(source: str | Path) -> tuple[dict[str, Any], str]:
                                 f"(packaged: {', '.join(names)})")
     else:
         try:
+            if path.exists() and not path.is_file():
+                raise ScenarioError(f"scenario: {path} is not a regular file")
+            if path.exists() and path.stat().st_size > 4 * MAX_TEXT:
+                raise ScenarioError(f"scenario: {path} has {path.stat().st_size} bytes, at most "
+                                    f"{MAX_TEXT} characters")
             text = path.read_text()
         except FileNotFoundError:
             raise ScenarioError(f"scenario: file not found: {path}") from None
         except (OSError, UnicodeDecodeError) as exc:
             raise ScenarioError(f"scenario: cannot read {path}: {exc}") from None
         where = str(path)
+    if len(text) > MAX_TEXT:
+        raise ScenarioError(f"scenario: {where} has {len(text)} characters, at most {MAX_TEXT}")
     try:
-        return tomllib.loads(text), where
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"scenario: {where} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"scenario: {where} is nested too deeply (at most {MAX_DEPTH} "
+                            "levels)") from None
+    check_shape(data, "")
+    return data, where
 
 
 def parse_override(item: str) -> tuple[list[str], Any]:
@@ -362,10 +570,17 @@ def parse_override(item: str) -> tuple[list[str], Any]:
     keys = [k.strip() for k in key.strip().split(".")]
     if not all(keys):
         raise ScenarioError(f"--set {item!r}: empty key")
+    if len(item) > MAX_TEXT or len(keys) > MAX_DEPTH:
+        raise ScenarioError(f"--set {item[:60]!r}...: too long (at most {MAX_TEXT} characters "
+                            f"and {MAX_DEPTH} key parts)")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
+    except RecursionError:
+        raise ScenarioError(f"--set {key.strip()}: the value is nested too deeply "
+                            f"(at most {MAX_DEPTH} levels)") from None
+    check_shape(value, f"--set {key.strip()}")
     return keys, value
 
 
@@ -393,12 +608,18 @@ def apply_overrides(data: dict[str, Any], overrides: list[str],
                 except (ValueError, IndexError):
                     raise ScenarioError(f"--set {item!r}: {'.'.join(keys[:i + 1])} is not a valid "
                                         f"index (0..{len(node) - 1})") from None
+            elif not isinstance(node, dict):
+                raise ScenarioError(f"--set {item!r}: {'.'.join(keys[:i])} is a value, not a table "
+                                    "or an array")
             else:
                 nxt = node.setdefault(k, {})
                 if not isinstance(nxt, dict | list):
                     raise ScenarioError(f"--set {item!r}: {'.'.join(keys[:i + 1])} is not a table")
                 node = nxt
         last = keys[-1]
+        if not isinstance(node, dict | list):
+            raise ScenarioError(f"--set {item!r}: {'.'.join(keys[:-1])} is a value, not a table "
+                                "or an array")
         if isinstance(node, list):
             try:
                 node[int(last)] = value
@@ -411,7 +632,10 @@ def apply_overrides(data: dict[str, Any], overrides: list[str],
 
 
 def validate_scenario(data: dict[str, Any]) -> Scenario:
-    """Validate plain data into a Scenario or raise a one-line ScenarioError."""
+    """Validate plain data into a Scenario or raise a one-line ScenarioError: its shape
+    (check_shape), its types without coercion (check_types), then the models."""
+    check_shape(data, "")
+    check_types(data)
     try:
         return Scenario.model_validate(data)
     except ValidationError as exc:

@@ -18,12 +18,17 @@ step size. u, v, w act along the world x, y, z axes.
 from __future__ import annotations
 
 import math
+from typing import Annotated
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.linalg import cholesky, expm, solve_discrete_lyapunov
 
 Vec3 = tuple[float, float, float]
+Speed = Annotated[float, Field(ge=-100.0, le=100.0)]
+Speed3 = tuple[Speed, Speed, Speed]  # m/s: a gale is 25
+Sigma = Annotated[float, Field(gt=0.0, le=50.0)]
+Length = Annotated[float, Field(gt=0.0, le=1e5)]
 
 
 class WindGust(BaseModel):
@@ -31,15 +36,17 @@ class WindGust(BaseModel):
 
     start: float = Field(5.0, ge=0.0, description="gust onset [s]")
     duration: float = Field(2.0, gt=0.0, le=1e4, description="gust length [s]")
-    amplitude: Vec3 = Field((2.0, 0.0, 0.0), description="peak gust velocity (x, y, z) [m/s]")
+    amplitude: Speed3 = Field((2.0, 0.0, 0.0), description="peak gust velocity (x, y, z) [m/s]")
 
 
 class Dryden(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     enabled: bool = Field(False, description="add Dryden turbulence")
-    sigma: Vec3 = Field((1.0, 1.0, 0.7), description="intensities sigma_u, sigma_v, sigma_w [m/s]")
-    length: Vec3 = Field((200.0, 200.0, 50.0), description="scale lengths L_u, L_v, L_w [m]")
+    sigma: tuple[Sigma, Sigma, Sigma] = Field(
+        (1.0, 1.0, 0.7), description="intensities sigma_u, sigma_v, sigma_w, each in (0, 50] [m/s]")
+    length: tuple[Length, Length, Length] = Field(
+        (200.0, 200.0, 50.0), description="scale lengths L_u, L_v, L_w, each in (0, 1e5] [m]")
     airspeed: float = Field(0.0, ge=0.0, le=300.0,
                             description="airspeed V in the filters [m/s] (0: |mean wind|, at least 1)")
 
@@ -47,8 +54,10 @@ class Dryden(BaseModel):
 class Wind(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    mean: Vec3 = Field((0.0, 0.0, 0.0), description="mean wind velocity (x, y, z) [m/s]")
-    gusts: list[WindGust] = Field(default_factory=list, description="1-cosine gusts, summed")
+    mean: Speed3 = Field((0.0, 0.0, 0.0),
+                         description="mean wind velocity (x, y, z), each in [-100, 100] [m/s]")
+    gusts: list[WindGust] = Field(default_factory=list, max_length=100,
+                                  description="1-cosine gusts, summed (at most 100)")
     dryden: Dryden = Field(default_factory=Dryden, description="Dryden turbulence")
 
     @property

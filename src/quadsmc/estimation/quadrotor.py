@@ -48,8 +48,8 @@ class EstimatorBase(ComponentSpec):
 
     @model_validator(mode="after")
     def _p0(self) -> EstimatorBase:
-        if any(v <= 0.0 for v in self.p0_std):
-            raise ValueError("p0_std: must be > 0 (P0 positive-definite)")
+        if any(not 1e-9 <= v <= 1e6 for v in self.p0_std):
+            raise ValueError("p0_std: each in [1e-9, 1e6] (P0 positive-definite and representable)")
         return self
 
 
@@ -82,10 +82,17 @@ class EstimatorSpec(EstimatorBase):
 
     @model_validator(mode="after")
     def _check(self) -> EstimatorSpec:
-        if any(v < 0.0 for v in self.accel_noise_density):
-            raise ValueError("accel_noise_density: must be >= 0")
-        if self.kind == "ekf" and self.measurement_std.state_std().min() <= 0.0:
-            raise ValueError("measurement_std: must be > 0 for the EKF (R positive-definite)")
+        # bounds that keep Q, R and P0 (squares of these) positive and finite in float64
+        for name in ("accel_noise_density", "disturbance_density"):
+            if any(not 0.0 <= v <= 1e6 for v in getattr(self, name)):
+                raise ValueError(f"{name}: each in [0, 1e6]")
+        if any(not 1e-9 <= v <= 1e6 for v in self.disturbance_p0_std):
+            raise ValueError("disturbance_p0_std: each in [1e-9, 1e6]")
+        std = self.measurement_std.state_std()
+        if std.max() > 1e6:
+            raise ValueError("measurement_std: each at most 1e6")
+        if self.kind == "ekf" and std.min() < 1e-9:
+            raise ValueError("measurement_std: each at least 1e-9 for the EKF (R positive-definite)")
         return self
 
     @property
