@@ -165,3 +165,43 @@ def test_overrides_into_values_and_sizes_are_refused():
         load_scenario("p" * 5000)
     data = apply_overrides(load_scenario("paper").to_dict(), ["simulation.duration=3"])
     assert validate_scenario(data).simulation.duration == 3.0
+
+
+def test_fuzzed_files_on_the_command_line_exit_2_in_one_line_and_write_nothing(tmp_path):
+    """A few hundred mutated scenario files through `quadsmc run` itself (in-process): exit 2
+    with one `error:` line naming a field and nothing written, or a clean flight."""
+    import copy
+
+    import tomli_w
+    from typer.testing import CliRunner
+
+    from quadsmc.cli import app
+    from quadsmc.scenario import _tomlable
+
+    runner = CliRunner()
+    names = sorted(packaged_scenarios())
+    bases = {n: load_scenario(n, ["simulation.duration=0.02", "metrics.settle_time=0"]).to_dict()
+             for n in names}
+    counts = {"refused": 0, "flew": 0}
+    for i in range(250):
+        rng = np.random.default_rng(10_000 + i)
+        data = _mutate(rng, copy.deepcopy(bases[names[i % len(names)]]))
+        case = tmp_path / f"case{i}"
+        case.mkdir()
+        try:
+            text = tomli_w.dumps(_tomlable(data))
+        except (TypeError, ValueError, RecursionError):
+            continue  # not expressible as TOML (e.g. nan inside a nested list): not an input
+        (case / "s.toml").write_text(text)
+        r = runner.invoke(app, ["run", str(case / "s.toml"), "--out", str(case / "out"),
+                                "--python", "--no-figures"])
+        assert r.exception is None or isinstance(r.exception, SystemExit), (i, repr(r.exception))
+        if r.exit_code == 2:
+            lines = r.stderr.strip().splitlines() if r.stderr_bytes else r.output.strip().splitlines()
+            assert len(lines) == 1 and lines[0].startswith("error: ") and ":" in lines[0][7:], (i, lines)
+            assert sorted(p.name for p in case.iterdir()) == ["s.toml"], i  # nothing written
+            counts["refused"] += 1
+        else:
+            assert r.exit_code == 0, (i, r.output[-500:])
+            counts["flew"] += 1
+    assert counts["refused"] > 100 and counts["flew"] > 20, counts
