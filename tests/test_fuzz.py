@@ -123,7 +123,7 @@ def test_2000_mutated_scenarios_are_refused_in_one_line_or_fly():
         outcome["accepted"] += 1
         accepted.append((i, sc))
     assert outcome["refused"] > 500 and outcome["accepted"] > 200, outcome
-    for i, sc in accepted[::3]:  # a third of them flown, 20 steps each
+    for _i, sc in accepted[::3]:  # a third of them flown, 20 steps each
         flown[_fly_briefly(sc)] += 1
     assert flown["flew"] > 50, flown
 

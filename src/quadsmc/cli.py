@@ -64,13 +64,17 @@ SchedulerOpt = Annotated[str | None, typer.Option(
     "`dask scheduler`, and `dask worker ADDRESS` on each machine; pip install 'quadsmc[dask]').")]
 
 
+def _one_cluster(workers: int | None, scheduler: str | None) -> None:
+    if scheduler is not None and workers is not None:
+        fail("--scheduler, --workers: give one (a running scheduler, or a local cluster of N workers)")
+
+
 @contextlib.contextmanager
 def _batches(threads: int | None, workers: int | None, scheduler: str | None) -> Iterator[Any]:
     """How to fly a batch: threads here, or a dask cluster (simulate_batch's results either way)."""
     from quadsmc.engine import simulate_batch
 
-    if scheduler is not None and workers is not None:
-        fail("--scheduler, --workers: give one (a running scheduler, or a local cluster of N workers)")
+    _one_cluster(workers, scheduler)
     if scheduler is None and workers is None:
         yield functools.partial(simulate_batch, workers=threads)
         return
@@ -272,10 +276,16 @@ def montecarlo(
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
     figure_formats: FigureFormatOpt = "png",
+    fresh: Annotated[bool, typer.Option(
+        "--fresh", help="Fly every flight again, ignoring those an interrupted run of the same "
+        "command left in --out (by default they are kept and only the others fly).")] = False,
     force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
 ) -> None:
     """Fly N variations on the compiled engine; write runs.csv, summary.json and figures (the
-    metrics' distributions, and each metric against each --vary field)."""
+    metrics' distributions, and each metric against each --vary field).
+
+    Each flight is journaled in --out as it lands: Ctrl-C (or a kill) keeps every finished
+    flight, and running the same command again flies only the others (--resume says so)."""
     from quadsmc import montecarlo as mc
     from quadsmc.plots import parse_figure_formats
     from quadsmc.scenario import ScenarioError, load_scenario
@@ -290,18 +300,50 @@ def montecarlo(
     target = checked_out(out_dir if out_dir is not None
                          else default_out(scenario, base.name, "-montecarlo"), force)
     from quadsmc.components import ComponentError
+    from quadsmc.engine.batch import BatchInterrupted
     from quadsmc.results import write_folder_atomically
 
+    _one_cluster(workers, scheduler)  # before anything is written
+    journal = mc.Journal(target, mc.plan_digest(base, variations))
+    done = {} if fresh else {i: v for i, v in journal.load().items() if i < runs}
+    created = not target.exists()
+    try:
+        journal.open(keep=bool(done))
+    except OSError as exc:
+        fail(f"--out {target}: cannot write: {exc.strerror or exc}", code=1)
+    if done:
+        err.print(f"resuming: {len(done)} of {runs} flights already flown in {target} "
+                  "(--fresh flies them again)", markup=False, highlight=False)
+    # a resumed batch flies on the tier its first flights flew, so that every row is the
+    # one an uninterrupted run gives
+    engines = {e for _, _, e in done.values()}
+    tier = "auto" if not done else ("prefer" if engines == {"generated"} else "generic")
     t0 = time.perf_counter()
     with _batches(threads, workers, scheduler) as fly_batch:
         notice = _Compiling()
         bar = _LazyProgress(f"{runs} flights of {base.name}", compiling=notice)
         try:
-            batch = fly_batch(base, overrides, progress=bar, notice=notice)
+            if scheduler is None and workers is None:
+                batch = fly_batch(base, overrides, progress=bar, notice=notice, done=done,
+                                  on_row=journal.append, tier=tier)
+            else:
+                batch = fly_batch(base, overrides, progress=bar, notice=notice)
         except (ScenarioError, ComponentError) as exc:
+            journal.close()
+            if not done and not journal.appended:  # a bad flight before any landed: no trace
+                import shutil
+
+                shutil.rmtree(target if created else journal.folder, ignore_errors=True)
             fail(str(exc))
+        except BatchInterrupted as stop:
+            bar.close()
+            journal.close()
+            fail(f"interrupted: {stop.done} of {stop.total} flights are kept in {target}; run "
+                 "the same command again to fly the other "
+                 f"{stop.total - stop.done}", code=130)
         finally:
             bar.close()
+            journal.close()
     elapsed = time.perf_counter() - t0
     try:
         write_folder_atomically(target, lambda d: mc.write_outputs(

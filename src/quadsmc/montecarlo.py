@@ -10,8 +10,10 @@ own seed from `engine.flight_seeds`, so the same command gives the same numbers.
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
+import os
 import re
 import tomllib
 from dataclasses import dataclass
@@ -69,6 +71,15 @@ def parse_variation(text: str) -> Variation:
     return Variation(fld, kind, args)
 
 
+def field_stream(seed: int, field: str) -> np.random.Generator:
+    """The draws of one --vary field: a stream of its own, keyed by the base seed and the
+    field's name, so that flight i's value depends on (seed, i, field) only: not on --runs
+    (numpy's generators draw a sequence whose first n values do not depend on how many are
+    asked for), nor on the other fields varied, nor on their order."""
+    key = int.from_bytes(hashlib.sha256(field.encode()).digest()[:8], "little")
+    return np.random.default_rng([seed, 0x5EED, key])
+
+
 def plan(base: Scenario, runs: int, variations: list[Variation]) -> tuple[list[int], np.ndarray,
                                                                          list[list[str]]]:
     """Flight seeds, drawn values (runs x variations) and each flight's overrides.
@@ -84,9 +95,8 @@ def plan(base: Scenario, runs: int, variations: list[Variation]) -> tuple[list[i
             raise ScenarioError(f"--vary {v.field}: not a numeric field of the scenario")
         validate_scenario(apply_overrides(data, [f"{v.field}={v.args[0]!r}"]))
     seeds = flight_seeds(base.simulation.seed, runs)
-    rng = np.random.default_rng([base.simulation.seed, 0x5EED])
-    values = np.column_stack([v.draw(rng, runs) for v in variations]) if variations \
-        else np.zeros((runs, 0))
+    values = np.column_stack([v.draw(field_stream(base.simulation.seed, v.field), runs)
+                              for v in variations]) if variations else np.zeros((runs, 0))
     overrides = []
     for i in range(runs):
         ov = [f"simulation.seed={seeds[i]}"]
@@ -197,3 +207,68 @@ def write_outputs(folder: Path, base: Scenario, seeds: list[int], values: np.nda
         found = field_rows(base, field)
         units.append((v.field, found[0].unit if len(found) == 1 else ""))
     against_draws(folder / "figures", rows, values, units, figure_formats)
+
+
+JOURNAL = ".journal"  # inside --out while a batch flies: plan.json and flights.jsonl
+
+
+def plan_digest(base: Scenario, variations: list[Variation]) -> str:
+    """What decides every flight of a Monte Carlo batch but not how many there are: the
+    resolved base scenario (its seed included) and the variations."""
+    blob = json.dumps({"scenario": base.to_toml(),
+                       "variations": [[v.field, v.kind, list(v.args)] for v in variations]})
+    return hashlib.sha256(blob.encode()).hexdigest()[:24]
+
+
+class Journal:
+    """The flights of a batch as they land, one JSON line each, appended to
+    OUT/.journal/flights.jsonl (flushed per line: a killed process loses at most the line it
+    was writing, which is ignored on reading). A rerun of the same plan reads it back and flies
+    only what is missing; a different plan starts a new journal."""
+
+    def __init__(self, out: Path, digest: str) -> None:
+        self.out, self.digest = Path(out), digest
+        self.folder = self.out / JOURNAL
+        self.fh: Any = None
+        self.appended = 0
+
+    def load(self) -> dict[int, tuple[dict[str, Any], float, str]]:
+        """The flights already flown for this plan (index -> (row, seconds, engine))."""
+        try:
+            plan_ = json.loads((self.folder / "plan.json").read_text())
+            lines = (self.folder / "flights.jsonl").read_text().splitlines()
+        except (OSError, ValueError):
+            return {}
+        if plan_.get("digest") != self.digest:
+            return {}
+        done = {}
+        for line in lines:
+            try:
+                rec = json.loads(line)
+                done[int(rec["i"])] = (rec["row"], float(rec["seconds"]), str(rec["engine"]))
+            except (ValueError, KeyError, TypeError):
+                continue  # the torn last line of a killed run
+        return done
+
+    def open(self, keep: bool) -> None:
+        """Start appending (keep: after the flights load() returned; else a new journal)."""
+        from quadsmc.results import MARKER
+
+        self.folder.mkdir(parents=True, exist_ok=True)
+        (self.out / MARKER).write_text("a quadsmc results folder: quadsmc may replace it\n")
+        if not keep:
+            (self.folder / "flights.jsonl").unlink(missing_ok=True)
+        tmp = self.folder / f".plan.{os.getpid()}.tmp"
+        tmp.write_text(json.dumps({"digest": self.digest}))
+        os.replace(tmp, self.folder / "plan.json")
+        self.fh = open(self.folder / "flights.jsonl", "a")
+
+    def append(self, i: int, row: dict[str, Any], seconds: float, engine: str) -> None:
+        self.fh.write(json.dumps({"i": i, "row": row, "seconds": seconds, "engine": engine}) + "\n")
+        self.fh.flush()
+        self.appended += 1
+
+    def close(self) -> None:
+        if self.fh is not None:
+            self.fh.close()
+            self.fh = None

@@ -89,10 +89,22 @@ def choose_tiers(scenarios: Sequence[Scenario], tier: str = "auto", compile_now:
     return [chosen[k] for k in kinds]
 
 
+class BatchInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a batch: the flights still queued were dropped, those in the air landed;
+    `done` is how many flights of the batch are finished (each was given to `on_row`)."""
+
+    def __init__(self, done: int, total: int) -> None:
+        super().__init__(f"{done} of {total} flights finished")
+        self.done, self.total = done, total
+
+
 def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_every: int = 0,
                    workers: int | None = None, progress: Callable[[int, int], None] | None = None,
                    series_keys: Sequence[str] | None = None, tier: str = "auto",
-                   notice: Callable[[str], None] | None = None) -> BatchResult:
+                   notice: Callable[[str], None] | None = None,
+                   done: dict[int, tuple[dict[str, Any], float, str]] | None = None,
+                   on_row: Callable[[int, dict[str, Any], float, str], None] | None = None,
+                   ) -> BatchResult:
     """Fly len(overrides) variations of `base` (each a list of 'key=value' overrides).
 
     record_every > 0 keeps every record_every-th row of the time series (of `series_keys`
@@ -102,25 +114,56 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     with a ScenarioError naming the field. Rows come back in the order of `overrides`. `tier`:
     engine.single.fly_records (the generated kernel where the components trace and the batch
     pays for compiling it); `notice(message)` is told before anything is compiled.
+
+    Resuming: `done` maps the index of a flight already flown to its (row, seconds, engine),
+    which are taken as they are; the others fly. `on_row(index, row, seconds, engine)` is
+    called in this thread as each flight lands (to journal it). Ctrl-C drops the flights not
+    started, lets those in the air land (each is given to `on_row`) and raises
+    BatchInterrupted: within a flight's time, not the batch's.
     """
+    done = done or {}
     data = base.to_dict()
     scenarios = [validate_scenario(apply_overrides(data, list(ov))) for ov in overrides]
-    tiers = choose_tiers(scenarios, tier, compile_now=True, notice=notice)
+    todo = [i for i in range(len(scenarios)) if i not in done]
+    # the tier is decided from every flight of the batch, flown or not: a resumed batch flies
+    # on the tier the whole batch would (and so the same numbers)
+    tiers = choose_tiers(scenarios, tier, compile_now=bool(todo), notice=notice) if scenarios else []
     n = len(scenarios)
-    workers = workers or min(os.cpu_count() or 1, max(n, 1))
+    workers = workers or min(os.cpu_count() or 1, max(len(todo), 1))
     rows: list[dict[str, Any] | None] = [None] * n
     series: list[dict[str, np.ndarray] | None] = [None] * n
     seconds = [0.0] * n
     engines = [""] * n
-    done = 0
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(_fly, sc, record_every, series_keys, tiers[i]): i
-                   for i, sc in enumerate(scenarios)}
+    for i, (row, sec, eng) in done.items():
+        if 0 <= i < n:
+            rows[i], seconds[i], engines[i] = row, sec, eng
+    count = n - len(todo)
+    pool = ThreadPoolExecutor(max_workers=workers)
+    futures = {pool.submit(_fly, scenarios[i], record_every, series_keys, tiers[i]): i for i in todo}
+
+    def land(fut: Any) -> None:
+        nonlocal count
+        i = futures[fut]
+        rows[i], series[i], seconds[i], engines[i] = fut.result()
+        count += 1
+        if on_row is not None:
+            on_row(i, rows[i], seconds[i], engines[i])  # type: ignore[arg-type]
+        if progress is not None:
+            progress(count, n)
+
+    try:
         for fut in as_completed(futures):
-            i = futures[fut]
-            rows[i], series[i], seconds[i], engines[i] = fut.result()
-            done += 1
-            if progress is not None:
-                progress(done, n)
+            land(fut)
+    except KeyboardInterrupt:
+        for fut in futures:
+            fut.cancel()  # those not started
+        pool.shutdown(wait=True)  # those in the air land (a flight's time)
+        for fut in futures:
+            if fut.done() and not fut.cancelled() and rows[futures[fut]] is None \
+                    and fut.exception() is None:
+                land(fut)
+        raise BatchInterrupted(count, n) from None
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
     return BatchResult(rows=rows, series=series if record_every > 0 else None,  # type: ignore[arg-type]
                        overrides=[list(o) for o in overrides], seconds=seconds, engines=engines)
