@@ -293,6 +293,9 @@ def montecarlo(
     try:
         base = load_scenario(scenario, set_ or [], seed)
         variations = [mc.parse_variation(v) for v in vary or []]
+        from quadsmc.engine.batch import check_budget
+
+        check_budget(runs)
         seeds, values, overrides = mc.plan(base, runs, variations)
         figure_kinds = parse_figure_formats(figure_formats)
     except (ScenarioError, ValueError) as exc:

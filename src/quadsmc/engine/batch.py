@@ -17,8 +17,28 @@ from typing import Any
 import numpy as np
 
 from quadsmc.engine.single import decide_tier, engine_wrap, fly_records
-from quadsmc.scenario import Scenario, apply_overrides, validate_scenario
+from quadsmc.scenario import (
+    Scenario,
+    ScenarioError,
+    apply_overrides,
+    available_memory,
+    validate_scenario,
+)
 from quadsmc.sim import build, finish
+
+# what one validated scenario of a batch holds (measured with tracemalloc: 18.5 KB)
+SCENARIO_BYTES = 20_000
+
+
+def check_budget(flights: int) -> None:
+    """Refuse (ScenarioError, one line) a batch whose validated scenarios would not fit in half
+    of this machine's available memory, before anything is planned or flown."""
+    have = available_memory()
+    need = flights * SCENARIO_BYTES
+    if have is not None and need > have / 2:
+        raise ScenarioError(f"--runs: {flights} flights would hold {need / 2**30:.1f} GiB of "
+                            f"validated scenarios, more than half of the {have / 2**30:.1f} GiB "
+                            f"available; fly at most {int(have / 2 / SCENARIO_BYTES)} at a time")
 
 
 @dataclass(frozen=True)
@@ -122,6 +142,7 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     BatchInterrupted: within a flight's time, not the batch's.
     """
     done = done or {}
+    check_budget(len(overrides))
     data = base.to_dict()
     scenarios = [validate_scenario(apply_overrides(data, list(ov))) for ov in overrides]
     todo = [i for i in range(len(scenarios)) if i not in done]
