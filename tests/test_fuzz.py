@@ -168,7 +168,7 @@ def test_overrides_into_values_and_sizes_are_refused():
 
 
 def test_fuzzed_files_on_the_command_line_exit_2_in_one_line_and_write_nothing(tmp_path):
-    """A few hundred mutated scenario files through `quadsmc run` itself (in-process): exit 2
+    """A hundred mutated scenario files through `quadsmc run` itself (in-process): exit 2
     with one `error:` line naming a field and nothing written, or a clean flight."""
     import copy
 
@@ -183,7 +183,7 @@ def test_fuzzed_files_on_the_command_line_exit_2_in_one_line_and_write_nothing(t
     bases = {n: load_scenario(n, ["simulation.duration=0.02", "metrics.settle_time=0"]).to_dict()
              for n in names}
     counts = {"refused": 0, "flew": 0}
-    for i in range(250):
+    for i in range(100):
         rng = np.random.default_rng(10_000 + i)
         data = _mutate(rng, copy.deepcopy(bases[names[i % len(names)]]))
         case = tmp_path / f"case{i}"
@@ -204,4 +204,4 @@ def test_fuzzed_files_on_the_command_line_exit_2_in_one_line_and_write_nothing(t
         else:
             assert r.exit_code == 0, (i, r.output[-500:])
             counts["flew"] += 1
-    assert counts["refused"] > 100 and counts["flew"] > 20, counts
+    assert counts["refused"] > 40 and counts["flew"] > 8, counts

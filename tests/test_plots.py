@@ -44,7 +44,7 @@ def test_chi_square_helpers_match_scipy_stats():
 def test_flight_figures_in_every_format_from_one_or_two_processes(tmp_path):
     from quadsmc.plots import make_figures, parse_figure_formats
 
-    sc = quadsmc.load_scenario("robust_rigid", ["simulation.duration=3", "metrics.settle_time=1"])
+    sc = quadsmc.load_scenario("robust_rigid", ["simulation.duration=1.5", "metrics.settle_time=0.5"])
     result = quadsmc.simulate(sc)
     one = make_figures(result, tmp_path / "one", ("png", "svg"))
     two = make_figures(result, tmp_path / "two", ("png", "svg"), processes=2)

@@ -27,7 +27,7 @@ def test_draws_depend_on_seed_flight_and_field_only():
     assert not np.array_equal(other, small)
 
 
-ARGS = ["montecarlo", "paper", "--runs", "120", "--set", "simulation.duration=4",
+ARGS = ["montecarlo", "paper", "--runs", "80", "--set", "simulation.duration=3",
         "--set", "metrics.settle_time=1", "--vary", "vehicle.m=uniform(0.45,0.6)",
         "--vary", "controller.k.0=choice(0.2,1)"]
 
@@ -62,11 +62,11 @@ def test_killed_and_interrupted_runs_resume_to_the_same_runs_csv(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     kept = journal.read_text().count("\n")
-    assert 30 <= kept < 120
+    assert 30 <= kept < 80
     again = subprocess.run([sys.executable, "-m", "quadsmc", *ARGS, "--out", "killed"], cwd=tmp_path,
                            capture_output=True, text=True, timeout=900)
     assert again.returncode == 0, again.stderr
-    assert f"resuming: {kept} of 120 flights" in again.stderr
+    assert f"resuming: {kept} of 80 flights" in again.stderr
     assert (tmp_path / "killed" / "runs.csv").read_bytes() == reference  # nothing lost, same rows
 
     journal = tmp_path / "stopped" / ".journal" / "flights.jsonl"

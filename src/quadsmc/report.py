@@ -88,19 +88,21 @@ def _flight_figures(a: dict[str, np.ndarray], metrics: dict[str, Any]) -> list[t
                                for c in cols])
         for j, c in enumerate(cols, 1):
             first = j == 1
-            fig.add_trace(go.Scatter(x=_thin(t, R[:, c])[0], y=_thin(t, R[:, c])[1], name="reference",
-                                     line={"color": "black", "dash": "dash"}, legendgroup="r",
-                                     showlegend=first), 1, j)
-            fig.add_trace(go.Scatter(x=_thin(t, X[:, c])[0], y=_thin(t, X[:, c])[1], name="actual",
-                                     line={"color": "#1f5fa8"}, legendgroup="a", showlegend=first), 1, j)
+
+            def line(y: np.ndarray, **kw: Any) -> Any:
+                tt, yy = _thin(t, y)
+                return go.Scatter(x=tt, y=yy, **kw)
+
+            fig.add_trace(line(R[:, c], name="reference", line={"color": "black", "dash": "dash"},
+                               legendgroup="r", showlegend=first), 1, j)
+            fig.add_trace(line(X[:, c], name="actual", line={"color": "#1f5fa8"}, legendgroup="a",
+                               showlegend=first), 1, j)
             if Xh is not None and not np.array_equal(Xh[:, c], X[:, c], equal_nan=True):
-                fig.add_trace(go.Scatter(x=_thin(t, Xh[:, c])[0], y=_thin(t, Xh[:, c])[1],
-                                         name="estimate", line={"color": "#e08214", "width": 1},
-                                         legendgroup="e", showlegend=first), 1, j)
-            scale = ERROR_UNITS[c][0]
-            e = (X[:, c] - R[:, c]) * scale
-            fig.add_trace(go.Scatter(x=_thin(t, e)[0], y=_thin(t, e)[1], name="error",
-                                     line={"color": "#1f5fa8", "width": 1}, showlegend=False), 2, j)
+                fig.add_trace(line(Xh[:, c], name="estimate", line={"color": "#e08214", "width": 1},
+                                   legendgroup="e", showlegend=first), 1, j)
+            e = (X[:, c] - R[:, c]) * ERROR_UNITS[c][0]
+            fig.add_trace(line(e, name="error", line={"color": "#1f5fa8", "width": 1},
+                               showlegend=False), 2, j)
         fig.update_xaxes(title_text="t [s]", row=2)
         fig.update_layout(title=title, height=560)
         figs.append((title, fig))
