@@ -354,7 +354,7 @@ def montecarlo(
     except OSError as exc:
         fail(f"--out {target}: cannot write results: {exc.strerror or exc}", code=1)
     summary = mc.summarize(batch.rows)
-    steps = runs * base.n_steps
+    steps = (runs - len(done)) * base.n_steps  # the rate of what flew now, not what resumed
     out.print(f"{runs} flights, {summary['failures']} failed, {elapsed:.2f} s "
               f"({steps / elapsed:,.0f} vehicle-steps/s); a flight's loop "
               f"{mc.compute_us_per_step(batch.seconds, base.n_steps):.2f} us/step (median)",

@@ -271,13 +271,12 @@ def _pick(annotation: Any, node: Any) -> Any:
     members = [a for a in args if isinstance(a, type) and issubclass(a, BaseModel)]
     if not members:
         return None
+    if len(members) == 1:
+        return members[0]
     kind = node.get("kind") if isinstance(node, dict) else None
-    for m in members:
+    for m in members:  # without a kind the union cannot choose: pydantic says so
         lit = typing.get_args(m.model_fields["kind"].annotation) if "kind" in m.model_fields else ()
-        if kind is None and m.model_fields.get("kind") is not None and \
-                m.model_fields["kind"].default in lit and m is members[0]:
-            return m
-        if kind in lit:
+        if kind is not None and kind in lit:
             return m
     return None
 
