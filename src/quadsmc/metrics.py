@@ -70,7 +70,70 @@ def flight_metrics(arrays: dict[str, np.ndarray], settle_time: float,
         "measurements_rejected": int(np.sum(arrays["rejected"])),
         "finite": finite,
         "settle_time_s": settle_time,
+        **divergence(t, arrays["S"], arrays["nees"], settle_time),
     }
+
+
+DIVERGENCE_WINDOW_S = 1.0
+DIVERGENCE_FACTOR = 3.0
+
+
+def _onset(above: np.ndarray) -> int | None:
+    """The first window from which every later window is flagged, or None."""
+    if above.size == 0 or not above[-1]:
+        return None
+    clear = np.flatnonzero(~above)
+    return int(clear[-1] + 1) if clear.size else 0
+
+
+def divergence(t: np.ndarray, S: np.ndarray, nees: np.ndarray, settle_time: float) -> dict[str, Any]:
+    """When a flight started to diverge, even if it stayed inside the envelope.
+
+    The flight after settle_time is cut into windows of DIVERGENCE_WINDOW_S. Two indicators are
+    kept per window:
+    - the sliding-surface envelope: the largest, over the six channels, of the window's RMS of
+      S_i divided by that channel's median window RMS over the first three windows;
+    - the NEES: the window's mean NEES divided by the upper end of its 99.9% interval,
+      chi2(N n) / N for N samples of an n = 12 state.
+    A flight diverges from the first window after which an indicator stays above
+    DIVERGENCE_FACTOR to the end: a disturbance that passes does not count, growth that never
+    recovers does. diverging_from_s is that window's start [s] (None if neither indicator
+    does); divergence_indicator names the earlier one.
+    """
+    from scipy.special import gammaincinv
+
+    keep = np.flatnonzero(t >= settle_time - 1e-12)
+    none: dict[str, Any] = {"diverging_from_s": None, "divergence_indicator": None}
+    if keep.size < 2:
+        return none
+    dt = float(t[1] - t[0]) if t.size > 1 else 1.0
+    w = max(1, int(round(DIVERGENCE_WINDOW_S / dt)))
+    nw = keep.size // w
+    if nw < 4:  # too short to tell growth from a baseline
+        return none
+    idx = keep[:nw * w].reshape(nw, w)
+    starts = t[idx[:, 0]]
+    onsets: dict[str, int] = {}
+    rms = np.sqrt(np.mean(S[idx] ** 2, axis=1))  # windows x channels
+    base = np.median(rms[:3], axis=0)
+    ok = base > 0
+    if ok.any() and np.all(np.isfinite(rms[:, ok])):
+        k = _onset(np.max(rms[:, ok] / base[ok], axis=1) > DIVERGENCE_FACTOR)
+        if k is not None:
+            onsets["sliding surfaces"] = k
+    e = nees[idx]
+    finite = np.isfinite(e)
+    count = finite.sum(axis=1)
+    if np.all(count > 0):
+        mean = np.where(finite, e, 0.0).sum(axis=1) / count
+        upper = 2.0 * gammaincinv(count * 12 / 2.0, 0.999) / count
+        k = _onset(mean / upper > DIVERGENCE_FACTOR)
+        if k is not None:
+            onsets["NEES"] = k
+    if not onsets:
+        return none
+    name = min(onsets, key=lambda n: onsets[n])
+    return {"diverging_from_s": float(starts[onsets[name]]), "divergence_indicator": name}
 
 
 def _mean_or_none(a: np.ndarray) -> float | None:
