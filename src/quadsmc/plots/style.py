@@ -113,6 +113,8 @@ def clip_transient(ax: Any, t: np.ndarray, y: np.ndarray, settle: float,
     before = (t < settle) & np.isfinite(y)
     if before.any() and float(np.max(np.abs(y[before]))) > lim:
         ax.axvspan(t[0], settle, color="0.85", alpha=0.5, lw=0)
+        ax.text(t[0], 0.02, " transient\n clipped", transform=ax.get_xaxis_transform(),
+                fontsize=6.5, color="0.35", va="bottom")
 
 
 def tidy(fig: Any, top: float = 0.92, left: float = 0.075, wspace: float = 0.3,
