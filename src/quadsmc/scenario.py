@@ -281,6 +281,24 @@ def _pick(annotation: Any, node: Any) -> Any:
     return None
 
 
+def _fields_of(model: Any) -> dict[str, Any]:
+    """A model's fields by alias and by name (lambda and lambda_)."""
+    return {f.alias or n: f for n, f in model.model_fields.items()} | model.model_fields
+
+
+def _component_model(group: str, node: Any) -> Any:
+    """The section model of the [controller] / [estimator] kind that raw `node` names (its
+    default kind if none), or None for a kind that does not resolve."""
+    kind = node.get("kind", "smc" if group == "controller" else "ekf") if isinstance(node, dict) \
+        else ("smc" if group == "controller" else "ekf")
+    if not isinstance(kind, str):
+        return None
+    try:
+        return spec_model(group, kind, ComponentSpec if group == "controller" else EstimatorBase)
+    except ComponentError:
+        return None
+
+
 def field_at(loc: tuple[Any, ...], data: dict[str, Any]) -> tuple[type[BaseModel] | None, Any]:
     """(the model class holding the field at `loc`, its FieldInfo or None) for the raw data
     being validated: what an error message needs to name the allowed fields and lengths."""
@@ -295,18 +313,12 @@ def field_at(loc: tuple[Any, ...], data: dict[str, Any]) -> tuple[type[BaseModel
             continue
         if model is None:
             return None, None
-        fields = {f.alias or n: f for n, f in model.model_fields.items()} | model.model_fields
-        fld = fields.get(part)
+        fld = _fields_of(model).get(part)
         if fld is None or i == len(parts) - 1:
             return model, fld
         node = node.get(part) if isinstance(node, dict) else None
         if part in ("controller", "estimator") and model is Scenario:
-            kind = node.get("kind") if isinstance(node, dict) else None
-            base = ComponentSpec if part == "controller" else EstimatorBase
-            try:
-                model = spec_model(part, kind or ("smc" if part == "controller" else "ekf"), base)
-            except ComponentError:
-                return None, None
+            model = _component_model(part, node)
             continue
         ann = fld.annotation
         if typing.get_origin(ann) is list:
@@ -396,7 +408,7 @@ def check_types(data: dict[str, Any]) -> None:
     import typing
 
     def walk(model: Any, node: dict[str, Any], path: str) -> None:
-        fields = {f.alias or n: f for n, f in model.model_fields.items()} | model.model_fields
+        fields = _fields_of(model)
         for key, value in node.items():
             fld = fields.get(key) if isinstance(key, str) else None
             if fld is None:
@@ -405,12 +417,7 @@ def check_types(data: dict[str, Any]) -> None:
             ann = fld.annotation
             if isinstance(value, dict):
                 if model is Scenario and key in ("controller", "estimator"):
-                    base = ComponentSpec if key == "controller" else EstimatorBase
-                    kind = value.get("kind", "smc" if key == "controller" else "ekf")
-                    try:
-                        sub = spec_model(key, kind, base) if isinstance(kind, str) else None
-                    except ComponentError:
-                        sub = None
+                    sub = _component_model(key, value)
                 else:
                     sub = _pick(ann, value)
                 if sub is not None:
