@@ -94,3 +94,36 @@ def test_a_bad_draw_leaves_nothing_behind(tmp_path):
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1 and "vehicle.m" in lines[0], r.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow
+def test_an_interrupted_compare_resumes_to_the_same_flights(tmp_path):
+    import csv
+
+    args = [sys.executable, "-m", "quadsmc", "compare", "paper", "-c", "smc,pid", "-e", "ekf",
+            "--runs", "40", "--set", "simulation.duration=2", "--set", "metrics.settle_time=1"]
+    full = subprocess.run([*args, "--out", "full"], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=900)
+    assert full.returncode == 0, full.stderr
+    proc = subprocess.Popen([*args, "--out", "cut"], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    journals = tmp_path / "cut" / ".journal"
+    t0 = time.time()
+    while time.time() - t0 < 600 and proc.poll() is None:  # the second combination part-way
+        files = list(journals.rglob("flights.jsonl")) if journals.exists() else []
+        if sum(f.read_text().count("\n") for f in files) >= 50:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "interrupted:" in err.strip().splitlines()[-1], err
+    again = subprocess.run([*args, "--out", "cut"], cwd=tmp_path, capture_output=True, text=True,
+                           timeout=900)
+    assert again.returncode == 0, again.stderr
+    assert "resuming: 40 of 40 flights" in again.stderr  # the first combination is not flown again
+
+    def rows(folder):  # every column but the compute time, which no two runs share
+        with open(tmp_path / folder / "flights.csv") as fh:
+            return [{k: v for k, v in r.items() if "compute" not in k} for r in csv.DictReader(fh)]
+
+    assert rows("cut") == rows("full") and len(rows("full")) == 80

@@ -64,6 +64,37 @@ SchedulerOpt = Annotated[str | None, typer.Option(
     "`dask scheduler`, and `dask worker ADDRESS` on each machine; pip install 'quadsmc[dask]').")]
 
 
+def _say(line: str) -> None:
+    err.print(line, markup=False, highlight=False)
+
+
+@contextlib.contextmanager
+def _journaled(target: Path) -> Iterator[None]:
+    """Around the journaled batches of a command writing `target`: a bad flight before any
+    landed leaves no trace (the folder, if this run made it, or else its journal); Ctrl-C keeps
+    every flight that landed and says how to resume (exit 130)."""
+    import shutil
+
+    from quadsmc.components import ComponentError
+    from quadsmc.engine.batch import BatchInterrupted
+    from quadsmc.montecarlo import JOURNAL
+    from quadsmc.scenario import ScenarioError
+
+    created = not target.exists()
+    try:
+        yield
+    except (ScenarioError, ComponentError) as exc:
+        kept = sum(f.read_text().count("\n") for f in (target / JOURNAL).rglob("flights.jsonl"))
+        if not kept:
+            shutil.rmtree(target if created else target / JOURNAL, ignore_errors=True)
+        fail(str(exc))
+    except BatchInterrupted as stop:
+        fail(f"interrupted: {stop.done} of {stop.total} flights of this batch are kept in "
+             f"{target}; run the same command again to fly the rest", code=130)
+    except OSError as exc:
+        fail(f"--out {target}: cannot write: {exc.strerror or exc}", code=1)
+
+
 def _one_cluster(workers: int | None, scheduler: str | None) -> None:
     if scheduler is not None and workers is not None:
         fail("--scheduler, --workers: give one (a running scheduler, or a local cluster of N workers)")
@@ -302,51 +333,22 @@ def montecarlo(
         fail(str(exc))
     target = checked_out(out_dir if out_dir is not None
                          else default_out(scenario, base.name, "-montecarlo"), force)
-    from quadsmc.components import ComponentError
-    from quadsmc.engine.batch import BatchInterrupted
     from quadsmc.results import write_folder_atomically
 
     _one_cluster(workers, scheduler)  # before anything is written
     journal = mc.Journal(target, mc.plan_digest(base, variations))
-    done = {} if fresh else {i: v for i, v in journal.load().items() if i < runs}
-    created = not target.exists()
-    try:
-        journal.open(keep=bool(done))
-    except OSError as exc:
-        fail(f"--out {target}: cannot write: {exc.strerror or exc}", code=1)
-    if done:
-        err.print(f"resuming: {len(done)} of {runs} flights already flown in {target} "
-                  "(--fresh flies them again)", markup=False, highlight=False)
-    # a resumed batch flies on the tier its first flights flew, so that every row is the
-    # one an uninterrupted run gives
-    engines = {e for _, _, e in done.values()}
-    tier = "auto" if not done else ("prefer" if engines == {"generated"} else "generic")
     t0 = time.perf_counter()
-    with _batches(threads, workers, scheduler) as fly_batch:
+    with _journaled(target), _batches(threads, workers, scheduler) as fly_batch:
         notice = _Compiling()
         bar = _LazyProgress(f"{runs} flights of {base.name}", compiling=notice)
         try:
             if scheduler is None and workers is None:
-                batch = fly_batch(base, overrides, progress=bar, notice=notice, done=done,
-                                  on_row=journal.append, tier=tier)
-            else:
-                batch = fly_batch(base, overrides, progress=bar, notice=notice)
-        except (ScenarioError, ComponentError) as exc:
-            journal.close()
-            if not done and not journal.appended:  # a bad flight before any landed: no trace
-                import shutil
-
-                shutil.rmtree(target if created else journal.folder, ignore_errors=True)
-            fail(str(exc))
-        except BatchInterrupted as stop:
-            bar.close()
-            journal.close()
-            fail(f"interrupted: {stop.done} of {stop.total} flights are kept in {target}; run "
-                 "the same command again to fly the other "
-                 f"{stop.total - stop.done}", code=130)
+                batch, resumed = mc.fly_journaled(fly_batch, journal, base, overrides, fresh,
+                                                  say=_say, progress=bar, notice=notice)
+            else:  # a cluster's rows arrive at the end: nothing to journal as they land
+                batch, resumed = fly_batch(base, overrides, progress=bar, notice=notice), 0
         finally:
             bar.close()
-            journal.close()
     elapsed = time.perf_counter() - t0
     try:
         write_folder_atomically(target, lambda d: mc.write_outputs(
@@ -354,7 +356,7 @@ def montecarlo(
     except OSError as exc:
         fail(f"--out {target}: cannot write results: {exc.strerror or exc}", code=1)
     summary = mc.summarize(batch.rows)
-    steps = (runs - len(done)) * base.n_steps  # the rate of what flew now, not what resumed
+    steps = (runs - resumed) * base.n_steps  # the rate of what flew now, not what resumed
     out.print(f"{runs} flights, {summary['failures']} failed, {elapsed:.2f} s "
               f"({steps / elapsed:,.0f} vehicle-steps/s); a flight's loop "
               f"{mc.compute_us_per_step(batch.seconds, base.n_steps):.2f} us/step (median)",
@@ -446,10 +448,14 @@ def compare(
     threads: ThreadsOpt = None,
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
+    fresh: Annotated[bool, typer.Option(
+        "--fresh", help="Fly every flight again, ignoring those an interrupted run of the same "
+        "command left in --out.")] = False,
     force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
 ) -> None:
     """Fly every controller x estimator combination on identical seeds; write flights.csv,
-    summary.json, summary.md and figures."""
+    summary.json, summary.md and figures. Flights are journaled in --out as they land: an
+    interrupted run resumes where it stopped when the same command runs again."""
     from quadsmc import compare as cmp
     from quadsmc import montecarlo as mc
     from quadsmc.components import ComponentError
@@ -469,15 +475,20 @@ def compare(
     from quadsmc.results import write_folder_atomically
 
     n = len(ctrl) * len(est)
+    _one_cluster(workers, scheduler)  # before anything is written
+    local = scheduler is None and workers is None  # a cluster's rows arrive only at the end
+
+    def journal(label: str, digest: str) -> Any:
+        return mc.Journal(target, digest, name=label)
+
     t0 = time.perf_counter()
-    with _batches(threads, workers, scheduler) as fly_batch:
+    with _journaled(target), _batches(threads, workers, scheduler) as fly_batch:
         notice = _Compiling()
         bar = _LazyProgress(f"{n} combinations x {runs} flights of {base.name}", compiling=notice)
         try:
             result = cmp.run_compare(base, ctrl, est, runs, variations, progress=bar,
-                                     notice=notice, batch=fly_batch)
-        except (ScenarioError, ComponentError) as exc:
-            fail(str(exc))
+                                     notice=notice, batch=fly_batch,
+                                     journal=journal if local else None, fresh=fresh, say=_say)
         finally:
             bar.close()
     elapsed = time.perf_counter() - t0

@@ -30,7 +30,14 @@ import numpy as np
 
 from quadsmc.components import available
 from quadsmc.control.smc import SMCSpec
-from quadsmc.montecarlo import Variation, compute_us_per_step, plan, summarize
+from quadsmc.montecarlo import (
+    Variation,
+    compute_us_per_step,
+    fly_journaled,
+    plan,
+    plan_digest,
+    summarize,
+)
 from quadsmc.scenario import Scenario, ScenarioError, apply_overrides, validate_scenario
 
 DEFAULT_CONTROLLERS = ("smc", "pid", "lqr", "se3", "backstepping", "fl", "sta")
@@ -113,12 +120,16 @@ def run_compare(base: Scenario, controllers: list[str], estimators: list[str], r
                 variations: list[Variation], workers: int | None = None,
                 progress: Callable[[int, int], None] | None = None,
                 notice: Callable[[str], None] | None = None,
-                batch: Callable[..., Any] | None = None) -> dict[str, Any]:
+                batch: Callable[..., Any] | None = None,
+                journal: Callable[[str, str], Any] | None = None, fresh: bool = False,
+                say: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Fly every combination on the same plan; returns rows, per-combination summaries (with
     the engine tier that flew it: its compute time depends on it), the one-seed time series
     for the figures, and the gains. `notice`: told before the engine compiles. `batch`: how to
     fly a batch (simulate_batch's signature; default simulate_batch with `workers` threads,
-    or engine.distributed.simulate_distributed on a cluster)."""
+    or engine.distributed.simulate_distributed on a cluster). `journal(label, digest)`: the
+    montecarlo.Journal of a combination, whose flights land in it and are not flown again by a
+    rerun (unless `fresh`; `say` is told what is resumed)."""
     from quadsmc.engine import simulate_batch, simulate_fast
 
     seeds, values, overrides = plan(base, runs, variations)
@@ -134,7 +145,12 @@ def run_compare(base: Scenario, controllers: list[str], estimators: list[str], r
                 progress(offset + d, total)
 
         fly = batch or functools.partial(simulate_batch, workers=workers)
-        flown = fly(cb.scenario, overrides, progress=tick, notice=notice)
+        if journal is not None:
+            flown, _ = fly_journaled(fly, journal(cb.label, plan_digest(cb.scenario, variations)),
+                                     cb.scenario, overrides, fresh, say, progress=tick,
+                                     notice=notice)
+        else:
+            flown = fly(cb.scenario, overrides, progress=tick, notice=notice)
         done += runs
         for i, r in enumerate(flown.rows):
             rows.append({"controller": cb.controller, "estimator": cb.estimator, "run": i,

@@ -226,9 +226,11 @@ class Journal:
     was writing, which is ignored on reading). A rerun of the same plan reads it back and flies
     only what is missing; a different plan starts a new journal."""
 
-    def __init__(self, out: Path, digest: str) -> None:
+    def __init__(self, out: Path, digest: str, name: str = "") -> None:
         self.out, self.digest = Path(out), digest
-        self.folder = self.out / JOURNAL
+        # one journal per batch of a command (compare flies one batch per combination)
+        self.folder = self.out / JOURNAL / re.sub(r"[^A-Za-z0-9_.-]+", "_", name) if name \
+            else self.out / JOURNAL
         self.fh: Any = None
         self.appended = 0
 
@@ -272,3 +274,23 @@ class Journal:
         if self.fh is not None:
             self.fh.close()
             self.fh = None
+
+
+def fly_journaled(fly: Any, journal: Journal, base: Scenario, overrides: list[list[str]],
+                  fresh: bool = False, say: Any = None, **kw: Any) -> Any:
+    """`fly(base, overrides, done=, on_row=, tier=, **kw)` (simulate_batch's signature) with
+    the flights `journal` already holds taken as flown (unless `fresh`) and each new one
+    appended as it lands. A resumed batch flies on the tier its journaled flights flew, so that
+    every row is the one an uninterrupted run gives. `say(line)` is told what is resumed."""
+    runs = len(overrides)
+    done = {} if fresh else {i: v for i, v in journal.load().items() if i < runs}
+    journal.open(keep=bool(done))
+    if done and say is not None:
+        say(f"resuming: {len(done)} of {runs} flights already flown in {journal.out} "
+            "(--fresh flies them again)")
+    engines = {e for _, _, e in done.values()}
+    tier = "auto" if not done else ("prefer" if engines == {"generated"} else "generic")
+    try:
+        return fly(base, overrides, done=done, on_row=journal.append, tier=tier, **kw), len(done)
+    finally:
+        journal.close()
