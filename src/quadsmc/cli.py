@@ -53,6 +53,9 @@ def default_out(source: str, name: str, suffix: str = "") -> Path:
     return Path("results") / f"{stem}{suffix}"
 
 
+FreshOpt = Annotated[bool, typer.Option(
+    "--fresh", help="Fly every flight again, ignoring those an interrupted run of the same "
+    "command left in --out (by default they are kept and only the others fly).")]
 ThreadsOpt = Annotated[int | None, typer.Option(
     "--threads", metavar="K", min=1, help="Parallel threads on this machine (default: all cores).")]
 WorkersOpt = Annotated[int | None, typer.Option(
@@ -307,9 +310,7 @@ def montecarlo(
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
     figure_formats: FigureFormatOpt = "png",
-    fresh: Annotated[bool, typer.Option(
-        "--fresh", help="Fly every flight again, ignoring those an interrupted run of the same "
-        "command left in --out (by default they are kept and only the others fly).")] = False,
+    fresh: FreshOpt = False,
     force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
 ) -> None:
     """Fly N variations on the compiled engine; write runs.csv, summary.json and figures (the
@@ -448,9 +449,7 @@ def compare(
     threads: ThreadsOpt = None,
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
-    fresh: Annotated[bool, typer.Option(
-        "--fresh", help="Fly every flight again, ignoring those an interrupted run of the same "
-        "command left in --out.")] = False,
+    fresh: FreshOpt = False,
     force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
 ) -> None:
     """Fly every controller x estimator combination on identical seeds; write flights.csv,

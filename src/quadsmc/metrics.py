@@ -74,6 +74,14 @@ def flight_metrics(arrays: dict[str, np.ndarray], settle_time: float,
     }
 
 
+def chi2_ppf(p: Any, dof: Any) -> Any:
+    """The chi-square quantile, 2 P^-1(dof / 2, p) (scipy.special: scipy.stats takes a second
+    to import)."""
+    from scipy.special import gammaincinv
+
+    return 2.0 * gammaincinv(np.asarray(dof, float) / 2.0, p)
+
+
 DIVERGENCE_WINDOW_S = 1.0
 DIVERGENCE_FACTOR = 3.0
 
@@ -100,8 +108,6 @@ def divergence(t: np.ndarray, S: np.ndarray, nees: np.ndarray, settle_time: floa
     recovers does. diverging_from_s is that window's start [s] (None if neither indicator
     does); divergence_indicator names the earlier one.
     """
-    from scipy.special import gammaincinv
-
     keep = np.flatnonzero(t >= settle_time - 1e-12)
     none: dict[str, Any] = {"diverging_from_s": None, "divergence_indicator": None}
     if keep.size < 2:
@@ -126,7 +132,7 @@ def divergence(t: np.ndarray, S: np.ndarray, nees: np.ndarray, settle_time: floa
     count = finite.sum(axis=1)
     if np.all(count > 0):
         mean = np.where(finite, e, 0.0).sum(axis=1) / count
-        upper = 2.0 * gammaincinv(count * 12 / 2.0, 0.999) / count
+        upper = chi2_ppf(0.999, count * 12) / count
         k = _onset(mean / upper > DIVERGENCE_FACTOR)
         if k is not None:
             onsets["NEES"] = k

@@ -144,14 +144,20 @@ WRITERS: dict[str, tuple[str, Callable[[Result, Path], None]]] = {
 FORMATS = tuple(WRITERS)
 
 
+def parse_choices(text: str, allowed: tuple[str, ...], option: str) -> tuple[str, ...]:
+    """'a, b,a' -> ('a', 'b'), each one of `allowed`; OutError (a ValueError) naming `option`
+    and what it allows otherwise."""
+    names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
+    if not names or any(n not in allowed for n in names):
+        raise OutError(f"{option}: expected a comma-separated list of {', '.join(allowed)}, "
+                       f"got {text!r}")
+    return names
+
+
 def parse_formats(text: str) -> tuple[str, ...]:
     """`--format npz,csv,mat,parquet` as a tuple, checked: unknown names, and parquet without
     pyarrow, raise OutError naming what is allowed (before anything is flown)."""
-    names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
-    bad = [n for n in names if n not in WRITERS]
-    if bad or not names:
-        raise OutError(f"--format: expected a comma-separated list of {', '.join(FORMATS)}, "
-                       f"got {text!r}")
+    names = parse_choices(text, FORMATS, "--format")
     if "parquet" in names:
         import importlib.util
 

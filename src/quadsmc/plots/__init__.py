@@ -13,11 +13,9 @@ FIGURE_FORMATS = ("png", "pdf", "svg")
 
 def parse_figure_formats(text: str) -> tuple[str, ...]:
     """`--figure-format png,pdf,svg` as a tuple; ValueError naming the allowed values."""
-    names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
-    if not names or any(n not in FIGURE_FORMATS for n in names):
-        raise ValueError(f"--figure-format: expected a comma-separated list of "
-                         f"{', '.join(FIGURE_FORMATS)}, got {text!r}")
-    return names
+    from quadsmc.results import parse_choices
+
+    return parse_choices(text, FIGURE_FORMATS, "--figure-format")
 
 
 def make_figures(result: Any, folder: str | Path, formats: tuple[str, ...] = ("png",),

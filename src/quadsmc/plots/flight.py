@@ -13,15 +13,9 @@ from typing import Any
 
 import numpy as np
 
+from quadsmc.metrics import chi2_ppf as _chi2_ppf
 from quadsmc.plots import style as st
 from quadsmc.plots.style import plt
-
-
-def _chi2_ppf(p: Any, dof: float) -> Any:
-    """The chi-square quantile (scipy.special: scipy.stats takes a second to import)."""
-    from scipy.special import gammaincinv
-
-    return 2.0 * gammaincinv(dof / 2.0, p)
 
 
 def _chi2_pdf(x: np.ndarray, dof: float) -> np.ndarray:
