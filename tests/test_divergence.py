@@ -42,10 +42,10 @@ def test_growth_that_never_recovers_is_dated_and_a_passing_gust_is_not():
 def test_the_yaw_blind_ekf_is_seen_diverging_before_the_flight_fails():
     from quadsmc.engine import simulate_fast
 
-    long = simulate_fast(quadsmc.load_scenario("robust_rigid", ["simulation.duration=40"])).metrics
+    long = simulate_fast(quadsmc.load_scenario("robust_rigid", [
+        "simulation.duration=40", "estimator.process_model='paper'"])).metrics
     assert long["failed"] and long["failure_time_s"] > 20.0
     assert long["divergence_indicator"] is not None
     assert 10.0 <= long["diverging_from_s"] < long["failure_time_s"] - 3.0
-    fitted = simulate_fast(quadsmc.load_scenario("robust_rigid", [
-        "simulation.duration=40", "estimator.process_model='rotated_thrust'"])).metrics
+    fitted = simulate_fast(quadsmc.load_scenario("robust_rigid", ["simulation.duration=40"])).metrics
     assert not fitted["failed"] and fitted["diverging_from_s"] is None

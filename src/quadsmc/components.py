@@ -111,6 +111,7 @@ class BuildContext:
     sensor_idx: np.ndarray   # measured entries of X (eq. 12 indices)
     x0_hat: np.ndarray       # the estimator's initial estimate (12)
     scenario: Any            # the whole validated Scenario, read-only
+    plant_kind: str = "paper"  # the plant flown (plant.kind): what an "auto" process model fits
 
 
 @dataclass(frozen=True)

@@ -94,7 +94,8 @@ def context(scenario: Scenario, x0_hat: np.ndarray) -> BuildContext:
     """What components' records may read besides their own section."""
     sim, sens = scenario.simulation, scenario.sensors
     return BuildContext(scenario.vehicle.vector(), sim.dt, sim.dt * sim.control_every,
-                        sim.dt * sens.sample_every, sens.indices, x0_hat, scenario)
+                        sim.dt * sens.sample_every, sens.indices, x0_hat, scenario,
+                        scenario.plant.kind)
 
 
 def initial_state(scenario: Scenario) -> np.ndarray:

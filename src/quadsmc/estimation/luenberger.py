@@ -23,7 +23,13 @@ import numpy as np
 from pydantic import Field
 
 from quadsmc.components import BuildContext
-from quadsmc.estimation.quadrotor import EstimatorBase, ekf_process, no_innovation
+from quadsmc.estimation.quadrotor import (
+    EstimatorBase,
+    ProcessModel,
+    ekf_process,
+    no_innovation,
+    rotated_thrust,
+)
 
 
 class LuenbergerSpec(EstimatorBase):
@@ -31,8 +37,9 @@ class LuenbergerSpec(EstimatorBase):
     bandwidth: tuple[float, float, float, float, float, float] = Field(
         (20.0, 20.0, 20.0, 40.0, 40.0, 40.0),
         description="observer bandwidth omega per axis x, y, z, psi, theta, phi [rad/s]")
-    process_model: Literal["paper", "rotated_thrust"] = Field(
-        "paper", description="the model the estimate is propagated with (as the EKF's)")
+    process_model: ProcessModel = Field(
+        "auto", description="the model the estimate is propagated with (as the EKF's; auto: the "
+        "one that fits the plant flown)")
 
 
 class LuenbergerConfig(NamedTuple):
@@ -99,5 +106,5 @@ class Luenberger:
             if not full and i % 2 == 0:
                 l2[j] = b
         return LuenbergerConfig(np.asarray(ctx.p, dtype=float), float(ctx.control_dt),
-                                spec.process_model == "rotated_thrust", idx, l1, l2,
+                                rotated_thrust(spec.process_model, ctx.plant_kind), idx, l1, l2,
                                 np.asarray(ctx.x0_hat, dtype=float).copy())

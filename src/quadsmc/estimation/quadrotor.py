@@ -53,6 +53,20 @@ class EstimatorBase(ComponentSpec):
         return self
 
 
+ProcessModel = Literal["auto", "paper", "rotated_thrust"]
+
+
+def rotated_thrust(process_model: str, plant_kind: str) -> bool:
+    """Whether the process model turns the thrust with yaw (R(psi, theta, phi) e3) rather than
+    eq. 14's yaw-blind direction. "auto" picks the model that fits the plant: eq. 14 on the
+    paper's plant (eq. 3, the same dynamics), the rotated thrust on the rigid body, where eq. 14
+    is wrong once psi is far from 0 (the EKF's estimate degrades past about 2.5 rad of yaw and
+    the paper's scenario then fails: tests/test_long_flight.py)."""
+    if process_model == "auto":
+        return plant_kind != "paper"
+    return process_model == "rotated_thrust"
+
+
 class EstimatorSpec(EstimatorBase):
     """The [estimator] section of the built-in estimators (they share the EKF's settings)."""
 
@@ -67,9 +81,11 @@ class EstimatorSpec(EstimatorBase):
     gate_probability: float | None = Field(
         None, gt=0.0, le=1.0,
         description="chi-square gate on the NIS: reject a sample beyond this quantile (1 or unset: none)")
-    process_model: Literal["paper", "rotated_thrust"] = Field(
-        "paper", description="paper: eq. 14, whose thrust direction ignores yaw; rotated_thrust: "
-        "the thrust along the rigid body's R(psi, theta, phi) e3, so yaw turns it (not in the paper)")
+    process_model: ProcessModel = Field(
+        "auto", description="paper: eq. 14, whose thrust direction ignores yaw; rotated_thrust: "
+        "the thrust along the rigid body's R(psi, theta, phi) e3, so yaw turns it (not in the "
+        "paper); auto: the one that fits the plant flown (paper on plant.kind = paper, whose eq. 3 "
+        "is eq. 14's; rotated_thrust on rigid_body)")
     estimate_disturbances: bool = Field(
         False, description="augment the EKF with the additive disturbance D of eq. 14 (random walk; "
         "not in the paper) and let the controller cancel it")
@@ -119,10 +135,10 @@ class QuadrotorEKF:
     estimation/ekf.py."""
 
     def __init__(self, spec: EstimatorSpec, indices: np.ndarray, p: np.ndarray, dt: float,
-                 x0: np.ndarray) -> None:
+                 x0: np.ndarray, plant_kind: str = "paper") -> None:
         nd = spec.n_dist
         self.n_dist = nd
-        rot = spec.process_model == "rotated_thrust"
+        rot = rotated_thrust(spec.process_model, plant_kind)
         self.rotated = rot
         C = np.zeros((indices.size, 12 + nd))
         C[:, :12] = selection_matrix(indices)
@@ -165,7 +181,7 @@ class EKFConfig(NamedTuple):
     p: np.ndarray
     dt: float          # control period: one RK4 step of the process model
     n_dist: int        # 0, or 6 disturbance states appended to eq. 12's
-    rotated: bool      # process_model = "rotated_thrust"
+    rotated: bool      # the thrust turns with yaw (rotated_thrust(process_model, plant kind))
     C: np.ndarray      # y = C x (a selection of x)
     R: np.ndarray
     Q: np.ndarray
@@ -175,13 +191,15 @@ class EKFConfig(NamedTuple):
 
 
 def ekf_config(spec: EstimatorSpec, indices: np.ndarray, p: np.ndarray, dt: float,
-               x0: np.ndarray) -> EKFConfig:
-    """The record of the quadrotor EKF for the scenario's settings."""
+               x0: np.ndarray, plant_kind: str = "paper") -> EKFConfig:
+    """The record of the quadrotor EKF for the scenario's settings (`plant_kind`: the plant
+    flown, which an "auto" process model fits)."""
     nd = spec.n_dist
     C = np.zeros((indices.size, 12 + nd))
     C[:, :12] = selection_matrix(indices)
     r = spec.measurement_std.state_std()[indices]
-    return EKFConfig(np.asarray(p, dtype=float), float(dt), nd, spec.process_model == "rotated_thrust",
+    return EKFConfig(np.asarray(p, dtype=float), float(dt), nd,
+                     rotated_thrust(spec.process_model, plant_kind),
                      C, np.diag(r * r), spec.Q(dt), gate_thresholds(indices.size, spec.gate_probability),
                      np.concatenate([x0, np.zeros(nd)]), spec.P0())
 
@@ -228,7 +246,7 @@ class EKF:
 
     @staticmethod
     def record(spec: EstimatorSpec, ctx: BuildContext) -> EKFConfig:
-        return ekf_config(spec, ctx.sensor_idx, ctx.p, ctx.control_dt, ctx.x0_hat)
+        return ekf_config(spec, ctx.sensor_idx, ctx.p, ctx.control_dt, ctx.x0_hat, ctx.plant_kind)
 
 
 class InitialEstimate(NamedTuple):

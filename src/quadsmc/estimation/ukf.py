@@ -28,7 +28,13 @@ from pydantic import Field, model_validator
 
 from quadsmc.components import BuildContext
 from quadsmc.estimation.ekf import gate_thresholds, symmetrize
-from quadsmc.estimation.quadrotor import EstimatorSpec, ekf_init, ekf_output, ekf_process
+from quadsmc.estimation.quadrotor import (
+    EstimatorSpec,
+    ekf_init,
+    ekf_output,
+    ekf_process,
+    rotated_thrust,
+)
 from quadsmc.linalg import cho_solve, cholesky, solve_lower
 
 
@@ -170,6 +176,6 @@ class UKF:
         r = spec.measurement_std.state_std()[idx]
         Wm, Wc, scale = merwe_weights(n, spec.alpha, spec.beta, spec.kappa)
         return UKFConfig(np.asarray(ctx.p, dtype=float), float(ctx.control_dt), nd,
-                         spec.process_model == "rotated_thrust", idx, np.diag(r * r),
+                         rotated_thrust(spec.process_model, ctx.plant_kind), idx, np.diag(r * r),
                          spec.Q(ctx.control_dt), gate_thresholds(idx.size, spec.gate_probability),
                          np.concatenate([ctx.x0_hat, np.zeros(nd)]), spec.P0(), Wm, Wc, scale)
