@@ -18,6 +18,7 @@ step size. u, v, w act along the world x, y, z axes.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from typing import Annotated
 
 import numpy as np
@@ -121,13 +122,24 @@ def dryden_series(spec: Dryden, V: float, h: float, n: int, rng: np.random.Gener
     """
     out = np.zeros((n, 3))
     for axis, kind in enumerate("uvw"):
-        A, B, C = dryden_state_space(spec.sigma[axis], spec.length[axis], V, kind)
-        Ad, Qd = discretize(A, B, math.pi, h)
-        P = solve_discrete_lyapunov(Ad, Qd)
-        x0 = cholesky(0.5 * (P + P.T), lower=True) @ rng.standard_normal(A.shape[0])
-        z = rng.standard_normal((n, A.shape[0])) @ cholesky(Qd, lower=True).T
+        Ad, C, Lp, Lq = _dryden_axis(float(spec.sigma[axis]), float(spec.length[axis]), float(V),
+                                     kind, float(h))
+        x0 = Lp @ rng.standard_normal(Ad.shape[0])
+        z = rng.standard_normal((n, Ad.shape[0])) @ Lq.T
         out[:, axis] = run(Ad, C, x0, z)
     return out
+
+
+@lru_cache(maxsize=256)
+def _dryden_axis(sigma: float, L: float, V: float, kind: str, h: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(Ad, C, chol of the stationary covariance, chol of Qd) of one axis: the same for every
+    flight of a batch, and an expm and a Lyapunov solve each time (a third of a short flight's
+    setup) if not kept. Callers only read the arrays."""
+    A, B, C = dryden_state_space(sigma, L, V, kind)
+    Ad, Qd = discretize(A, B, math.pi, h)
+    P = solve_discrete_lyapunov(Ad, Qd)
+    return Ad, C, cholesky(0.5 * (P + P.T), lower=True), cholesky(Qd, lower=True)
 
 
 def wind_series(spec: Wind, n: int, h: float, rng: np.random.Generator,

@@ -15,12 +15,21 @@ Filter state: z = [theta_c, thetad_c, phi_c, phid_c].
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.linalg import expm
 
 
 def command_filter_matrices(wn: float, zeta: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH discretisation (Ad, Bd) of one channel [c, c_d] with input r over step dt."""
+    Ad, Bd = _zoh(float(wn), float(zeta), float(dt))
+    return Ad.copy(), Bd.copy()
+
+
+@lru_cache(maxsize=256)
+def _zoh(wn: float, zeta: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    # an expm per flight otherwise, the same for every flight of a batch
     A = np.array([[0.0, 1.0], [-wn * wn, -2.0 * zeta * wn]])
     B = np.array([0.0, wn * wn])
     M = np.zeros((3, 3))

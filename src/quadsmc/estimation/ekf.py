@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -135,10 +136,15 @@ def _checked_output(name: str, value: object, shape: tuple[int, ...]) -> np.ndar
 def gate_thresholds(m: int, probability: float | None) -> np.ndarray:
     """NIS thresholds for 0..m entries present: chi-square quantiles, or inf without gating
     (probability None or 1)."""
+    if probability is not None and probability != 1.0 and not 0.0 < probability < 1.0:
+        raise ValueError(f"gate_probability: must lie in (0, 1], got {probability}")
+    return _gate_thresholds(int(m), None if probability is None else float(probability)).copy()
+
+
+@lru_cache(maxsize=64)
+def _gate_thresholds(m: int, probability: float | None) -> np.ndarray:
     out = np.full(m + 1, math.inf)
     if probability is not None and probability != 1.0:
-        if not 0.0 < probability < 1.0:
-            raise ValueError(f"gate_probability: must lie in (0, 1], got {probability}")
         from scipy.stats import chi2  # a second of import time, only when gating
 
         out[1:] = chi2.ppf(probability, np.arange(1, m + 1))
