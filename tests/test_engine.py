@@ -145,3 +145,14 @@ def test_fast_engine_matches_python_path_for_the_baselines(controller, estimator
     sc = load_scenario("paper", ["simulation.duration=1.5", "metrics.settle_time=0.5",
                                  f"controller={{kind='{controller}'}}", f"estimator.kind='{estimator}'"])
     assert_same(simulate_fast(sc), quadsmc.simulate(sc))
+
+
+def test_auto_compiles_a_generated_kernel_only_when_its_steps_pay_for_it(monkeypatch):
+    from quadsmc.engine import single
+
+    monkeypatch.setattr(single, "compile_estimate", lambda kind, n_ops=1: 30.0)
+    assert not single.worth_compiling(7000, 1_200_000)  # 12 s saved, 30 s to compile
+    assert single.worth_compiling(7000, 3_000_000)
+    monkeypatch.setattr(single, "compile_estimate", lambda kind, n_ops=1: 2.0)
+    assert not single.worth_compiling(7000, 500_000)  # never below COMPILE_AT_STEPS
+    assert single.worth_compiling(7000, single.COMPILE_AT_STEPS)

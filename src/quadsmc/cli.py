@@ -422,6 +422,56 @@ def robustness(
 
 
 @app.command()
+def limits(
+    runs: Annotated[int, typer.Option("--runs", "-n", metavar="N", min=1,
+                                      help="Flights per cell.")] = 200,
+    seed: Annotated[int, typer.Option(metavar="N", min=0, help="Base seed.")] = 0,
+    out_file: Annotated[Path, typer.Option("--out", "-o", metavar="FILE",
+                                           help="Markdown file to write; its figures and cells go "
+                                                "in the folder of the same name.")] = Path("docs/limits.md"),
+    fresh: Annotated[bool, typer.Option(
+        "--fresh", help="Fly every cell again, ignoring those stored beside --out.")] = False,
+    no_fly: Annotated[bool, typer.Option(
+        "--no-fly", help="Fly nothing: render from the cells already stored (the search stops at the "
+                         "first missing one).")] = False,
+    threads: ThreadsOpt = None,
+    workers: WorkersOpt = None,
+    scheduler: SchedulerOpt = None,
+) -> None:
+    """Where the envelope ends: flight length, held yaw and control rate, and the failure boundary
+    of wind, mass error and outlier rate (bisection over Monte Carlo cells)."""
+    from quadsmc import limits as lm
+    from quadsmc import robustness as rb
+
+    if out_file.suffix != ".md":
+        fail(f"--out: expected a .md file, got {str(out_file)!r}")
+    if fresh and no_fly:
+        fail("--fresh and --no-fly: choose one (--fresh flies every cell, --no-fly none)")
+    t0 = time.perf_counter()
+
+    def say(line: str) -> None:
+        err.print(line, markup=False, highlight=False)
+
+    folder = rb.cells_folder(out_file)
+    flying = contextlib.nullcontext(None) if no_fly else _batches(threads, workers, scheduler)
+    with flying as fly_batch:
+        cell = lm.cell_function(runs, seed, folder, fresh=fresh, fly=not no_fly, batch=fly_batch,
+                                progress=say)
+        cells = lm.long_cells(cell)
+        edges = lm.boundaries(cell)
+    elapsed = time.perf_counter() - t0
+    command = f"quadsmc limits --runs {runs} --seed {seed} --out {out_file}"
+    try:
+        written = lm.write_markdown(out_file, cells, edges, runs, seed, command, elapsed)
+    except OSError as exc:
+        fail(f"--out {out_file}: cannot write: {exc.strerror or exc}", code=1)
+    if not no_fly:
+        lm.keep(folder, runs, seed, edges)
+    out.print(f"wrote {', '.join(map(str, written))} ({elapsed / 60:.1f} min)", markup=False,
+              highlight=False)
+
+
+@app.command()
 def compare(
     scenario: Annotated[str, typer.Argument(
         metavar="SCENARIO", help="Scenario file or packaged name; its controller section is the SMC "

@@ -28,12 +28,20 @@ def compile_loop(flight: Flight) -> None:
 
 
 TIERS = ("auto", "generated", "generic", "prefer", "soonest")
-# Compiling a new generated kernel takes 7-30 s and saves about 12 us per step: in "auto" it is
-# compiled when a structure has at least this many steps to fly; a kernel already compiled is
-# always used. (A generated kernel serves one structure, the generic loop every structure of
-# a set of components: compiling one per structure for short flights would cost more than it
-# saves, as in a test suite or a sweep over switching kinds.)
+# Compiling a new generated kernel takes 10-80 s (compile_estimate: this machine's last measured
+# rate per statement) and saves about 10 us per step against the generic loop (robust_rigid:
+# 4.4 against 16 us): in "auto" it is compiled when the steps a structure has to fly save at
+# least the compile's time, and never below COMPILE_AT_STEPS; a kernel already compiled is
+# always used. (A generated kernel serves one structure, the generic loop every structure of a
+# set of components: compiling one per structure for short flights would cost more than it
+# saves, as in a test suite or a sweep over switching kinds or loop rates.)
 COMPILE_AT_STEPS = 1_000_000
+SAVED_PER_STEP_S = 10e-6
+
+
+def worth_compiling(n_ops: int, steps: int) -> bool:
+    """Whether `steps` to fly pay for compiling a generated kernel of `n_ops` statements."""
+    return steps >= COMPILE_AT_STEPS and steps * SAVED_PER_STEP_S >= compile_estimate("generated", n_ops)
 
 
 def fly_compiled(flight: Flight, scenario: Scenario) -> Result:
@@ -70,7 +78,7 @@ def decide_tier(flight: Flight, tier: str = "auto", planned_steps: int | None = 
         return gen, "generated"  # compiles in about half the generic loop's time
     if tier == "auto" and not is_compiled(gen):
         steps = flight.n_steps if planned_steps is None else planned_steps
-        if steps < COMPILE_AT_STEPS:
+        if not worth_compiling(gen.n_ops, steps):
             return None, ("generic (the generated kernel of this structure is not compiled, "
                           "and too few steps are planned to pay for compiling it)")
     return gen, "generated"
@@ -84,7 +92,8 @@ def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = 
 
     tier "auto": the generated straight-line kernel when the flight's components trace
     (engine/generate.py) and its kernel is compiled, or worth compiling: `planned_steps`, the
-    steps to be flown with this structure (default: this flight's), reach COMPILE_AT_STEPS.
+    steps to be flown with this structure (default: this flight's), pay for the compile
+    (`worth_compiling`).
     Else the generic compiled loop, which is compiled once per set of components and serves
     every structure. "generated" compiles whatever it takes and raises TraceError instead of
     falling back; "generic": the compiled loop.py; "prefer": the generated kernel whenever the

@@ -29,12 +29,14 @@ def factor_figure(folder: Path, factor: str, label: str, levels: Sequence[float]
     """RMSE median (marker) and 5-95% range (bar) per configuration against the factor's
     levels; configurations side by side around each level so that equal ones stay visible.
     `save(fig, path)` writes the file (atomically)."""
-    fig, axes = plt.subplots(2, len(plants), figsize=(11, 7), sharex=True, squeeze=False)
+    des = sorted({de for _, _, de, _ in rows})  # a panel row per DE setting the rows have
+    fig, axes = plt.subplots(len(des), len(plants), figsize=(11, 1.5 + 2.75 * len(des)),
+                             sharex=True, squeeze=False)
     x = np.arange(len(levels), dtype=float)  # levels evenly spaced, labelled with their value
     looks = sorted({(sw, pm) for _, sw, _, pm in rows}, key=list(_LOOK).index)
     width = 0.5 / max(len(looks), 1)
     failures = 0
-    for i, de in enumerate((False, True)):
+    for i, de in enumerate(des):
         for j, plant in enumerate(plants):
             ax = axes[i, j]
             for k, (sw, pm) in enumerate(looks):
@@ -78,8 +80,9 @@ def factor_figure(folder: Path, factor: str, label: str, levels: Sequence[float]
             if n not in names:
                 handles.append(h)
                 names.append(n)
-    fig.legend(handles, names, loc="upper center", ncol=len(names), bbox_to_anchor=(0.5, 0.955),
-               frameon=False)
+    if names:
+        fig.legend(handles, names, loc="upper center", ncol=len(names),
+                   bbox_to_anchor=(0.5, 1 - 0.2 / (1.5 + 2.75 * len(des))), frameon=False)
     missing = sum((factor, v, *row) not in cells for v in levels for row in rows)
     flown = len(levels) * len(rows) - missing
     if flown and not failures:
@@ -88,10 +91,63 @@ def factor_figure(folder: Path, factor: str, label: str, levels: Sequence[float]
         success = "red: the share of flights that stayed in the envelope, where below 100%"
     fig.suptitle(f"{label}: {runs} flights per point (others nominal); {success}"
                  + (f"; {missing} points not flown yet" if missing else ""), fontsize=9.5)
-    fig.subplots_adjust(left=0.09, right=0.985, top=0.86, bottom=0.08, hspace=0.3, wspace=0.15)
+    height = 1.5 + 2.75 * len(des)
+    fig.subplots_adjust(left=0.09, right=0.985, top=1 - 1.0 / height, bottom=0.56 / height,
+                        hspace=0.3, wspace=0.15)
     path = folder / f"{factor}.png"
     save(fig, path)
     return path
+
+
+def boundary_figure(folder: Path, edges: dict[Any, Any], labels: dict[str, str],
+                    rows: Sequence[tuple[str, str, bool, str]], threshold: float, runs: int,
+                    save: Any) -> Path:
+    """Per factor, the share of flights that stayed in the envelope at every level the
+    bisection flew (one line per configuration), the threshold, and the boundary found: the
+    bracket [holds up to, fails from] shaded."""
+    factors = list(labels)
+    fig, axes = plt.subplots(1, len(factors), figsize=(11, 3.9), squeeze=False)
+    looks = [("#d95f02", "s"), ("#e7298a", "D"), ("#1b9e77", "o"), ("#7570b3", "^")]
+    for j, factor in enumerate(factors):
+        ax = axes[0, j]
+        for k, row in enumerate(rows):
+            b = edges.get((factor, row))
+            if b is None or not b.points:
+                continue
+            colour, marker = looks[k % len(looks)]
+            pts = sorted(b.points)
+            ax.plot([v for v, _ in pts], [100 * s for _, s in pts], color=colour, marker=marker,
+                    ms=4.5, lw=0.9, label=_row_name(row))
+            if b.inside is not None and b.outside is not None:
+                ax.axvspan(b.inside, b.outside, color=colour, alpha=0.18, lw=0)
+        ax.axhline(100 * threshold, color="0.3", lw=0.8, ls="--")
+        ax.text(0.98, 100 * threshold - 1.5, f"{100 * threshold:g}%", transform=ax.get_yaxis_transform(),
+                va="top", ha="right", fontsize=7.5, color="0.3")
+        ax.set_xlabel(labels[factor])
+        ax.set_ylim(-3, 103)
+        if j == 0:
+            ax.set_ylabel("flights in the envelope [%]")
+    handles, names = axes[0, 0].get_legend_handles_labels()
+    for ax in axes[0, 1:]:
+        for h, n in zip(*ax.get_legend_handles_labels(), strict=True):
+            if n not in names:
+                handles.append(h)
+                names.append(n)
+    if names:
+        fig.legend(handles, names, loc="upper center", ncol=len(names), bbox_to_anchor=(0.5, 0.9),
+                   frameon=False, fontsize=8)
+    fig.suptitle(f"Failure boundary per factor (others nominal, {runs} flights per point): the "
+                 f"levels the bisection flew; shaded, between the last level with >= "
+                 f"{100 * threshold:g}% and the first below", fontsize=9.5)
+    fig.subplots_adjust(left=0.07, right=0.985, top=0.76, bottom=0.15, wspace=0.25)
+    path = folder / "boundaries.png"
+    save(fig, path)
+    return path
+
+
+def _row_name(row: tuple[str, str, bool, str]) -> str:
+    plant, sw, de, pm = row
+    return f"{plant} plant, {_name(sw, pm)}" + ("" if de else ", DE off")
 
 
 def ablation_figure(folder: Path, steps: Sequence[tuple[str, Any]], runs: int, save: Any) -> Path:
@@ -138,4 +194,4 @@ def ablation_figure(folder: Path, steps: Sequence[tuple[str, Any]], runs: int, s
     return path
 
 
-__all__ = ["ablation_figure", "factor_figure", "st"]
+__all__ = ["ablation_figure", "boundary_figure", "factor_figure", "st"]

@@ -1,0 +1,85 @@
+"""The limits study: its bisection, its cells' settings, its document (docs/limits.md)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from quadsmc import limits as lm
+from quadsmc import robustness as rb
+
+
+def test_bisection_brackets_the_level_where_success_crosses_the_threshold():
+    edge = 17.3  # success 1 below it, falling linearly to 0 over 5 units above it
+
+    def success(v):
+        return 1.0 if v <= edge else max(0.0, 1.0 - (v - edge) / 5.0)
+
+    b = lm.bisect(success, 3.0, 30.0, steps=8, threshold=0.99)
+    assert b.complete and b.inside is not None and b.outside is not None
+    crossing = edge + 0.05  # where the line passes 0.99
+    assert b.inside <= crossing < b.outside
+    assert b.outside - b.inside == pytest.approx(27.0 / 2**8)
+    assert success(b.inside) >= 0.99 > success(b.outside)
+    assert len(b.points) == 2 + 8 and b.points[:2] == ((3.0, 1.0), (30.0, 0.0))
+
+
+def test_bisection_says_when_the_whole_bracket_holds_or_none_of_it_does():
+    holds = lm.bisect(lambda v: 1.0, 3.0, 30.0)
+    assert (holds.inside, holds.outside, holds.complete) == (30.0, None, True)
+    fails = lm.bisect(lambda v: 0.5, 3.0, 30.0)
+    assert (fails.inside, fails.outside, fails.complete) == (None, 3.0, True)
+    assert len(fails.points) == 1  # nothing past a failing start is flown
+    stored = {3.0: 1.0, 30.0: 0.0}  # --no-fly: the search stops at the first missing cell
+    part = lm.bisect(stored.get, 3.0, 30.0)
+    assert (part.inside, part.outside, part.complete) == (3.0, 30.0, False)
+
+
+def test_each_cell_is_the_scenario_it_says():
+    row = ("rigid_body", "sat", True, "rotated_thrust")
+    long = rb.cell_scenario(lm.long_settings("duration", 120.0, row), 6.0)
+    assert long.simulation.duration == 120.0 and long.metrics.settle_time == 2.0
+    assert long.estimator.process_model == "rotated_thrust" and long.plant.kind == "rigid_body"
+    assert long.disturbances == [] and long.plant.mass_scale == pytest.approx(1.2)
+    yaw = rb.cell_scenario(lm.long_settings("yaw", 1.5, row), 6.0)
+    assert yaw.reference.yaw.kind == "constant" and yaw.reference.yaw.value == 1.5
+    assert yaw.initial.attitude[0] == 1.5
+    slow = rb.cell_scenario(lm.long_settings("rate", 100.0, ("paper", "sat", True, "paper")), 6.0)
+    assert slow.simulation.control_every == 10 and slow.sensors.sample_every == 10
+    assert slow.simulation.dt == lm.DT and slow.plant.kind == "paper"
+    edge = rb.cell_scenario(lm.boundary_settings("wind", 16.5, row), 6.0)
+    assert edge.wind.mean == (16.5, 0.0, 0.0) and edge.wind.dryden.enabled
+    # the nominal point of a boundary and the 6 s, 1 kHz long-flight cell are one cell
+    same = [rb._cell_digest(s, 10, 6.0, 0) for s in (
+        lm.boundary_settings("mass", 20.0, row), lm.long_settings("duration", 6.0, row),
+        lm.long_settings("rate", 1000.0, row))]
+    assert len(set(same)) == 1
+
+
+def _cell(success: float, p50: float) -> rb.Cell:
+    stats = {f"p{q}": p50 * (0.8 + 0.004 * q) for q in rb.PERCENTILES}
+    stats["mean"] = p50
+    return rb.Cell(runs=10, success=success, rmse_cm=stats if success else dict.fromkeys(stats, math.nan),
+                   rejected=3.0, failures={} if success == 1 else {"tilt beyond": 1}, seconds=1.0)
+
+
+def test_the_document_reports_every_cell_and_boundary(tmp_path):
+    cells = {("duration", v, *row): _cell(1.0 if row[3] != "paper" or row[0] == "paper" or v < 30
+                                          else 0.0, 1.0 + v / 100)
+             for v in lm.LONG_FACTORS["duration"][1] for row in lm.ROWS}
+    b = lm.Boundary(11.4375, 12.28125, ((3.0, 1.0), (30.0, 0.2), (16.5, 0.9), (9.75, 1.0),
+                                        (13.125, 0.95), (11.4375, 0.995), (12.28125, 0.97)), True)
+    edges = {("wind", lm.BOUNDARY_ROWS[1]): b,
+             ("mass", lm.BOUNDARY_ROWS[1]): lm.Boundary(300.0, None, ((20.0, 1.0), (300.0, 1.0)), True)}
+    path = tmp_path / "limits.md"
+    written = lm.write_markdown(path, cells, edges, 10, 0, "quadsmc limits --runs 10", 1.0)
+    text = path.read_text()
+    assert {p.name for p in written} == {"duration.png", "yaw.png", "rate.png", "boundaries.png",
+                                         "limits.md"}
+    assert "| rigid_body plant, sat, DE on, paper's EKF | 100% ok, 1.06 / " in text
+    assert "| rigid_body plant, sat, DE on, paper's EKF | 100% ok, 1.06 / 1.25 | 0% ok | 0% ok |" in text
+    assert "| 11.4 m/s | 12.3 m/s | 3 - 30 |" in text
+    assert "| 300 % | beyond 300 % | 20 - 300 |" in text
+    assert "9.75: 100.0%, 11.44: 99.5%, 12.28: 97.0%" in text
+    assert text.count("not flown") == 3 * 3 + 3 * 4  # the yaw and rate tables, 3 rows each
