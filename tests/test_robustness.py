@@ -99,7 +99,7 @@ def test_the_rotated_thrust_ekf_flies_the_rigid_body_where_the_papers_crashes():
     # predictions go wrong and the flight is lost; the rotated-thrust model is the plant's own.
     base = ["plant.kind='rigid_body'", "plant.motor_time_constant=0.0", "controller.yaw_compensation=true",
             "reference.yaw={kind='ramp', rate=0.3}", "simulation.duration=8.0"]
-    paper = simulate_fast(load_scenario("paper", base)).metrics
+    paper = simulate_fast(load_scenario("paper", [*base, "estimator.process_model='paper'"])).metrics
     rotated = simulate_fast(load_scenario("paper", [*base, "estimator.process_model='rotated_thrust'"]))
     rotated = rotated.metrics
     assert paper["failed"] or paper["position_rmse_m"] > 0.1

@@ -100,7 +100,7 @@ def test_the_ablation_goes_from_the_paper_settings_to_robust_rigid(small, steps)
     configs = rb.ablation_configs()
     assert [label for label, _ in configs] == [label for label, _ in steps]
     n = len(rb.DEPARTURES)
-    assert len(steps) == 1 + n + 1 + n
+    assert len(steps) == 1 + n + n
     first = rb.cell_scenario(configs[0][1], 1.0)
     paper = rb.load_scenario("paper")
     assert first.plant.kind == "rigid_body" and first.plant.mass_scale == pytest.approx(1.2)
@@ -111,13 +111,18 @@ def test_the_ablation_goes_from_the_paper_settings_to_robust_rigid(small, steps)
         paper.controller.lambda_, paper.controller.q, paper.controller.filter_wn)
     full = rb.cell_scenario(configs[n][1], 1.0)
     robust = rb.load_scenario("robust_rigid")
-    assert full.estimator == robust.estimator and full.controller == robust.controller
-    # the full set and "without DE" are cells of the tables: the same flights, the same numbers
+    assert robust.estimator.process_model == "auto" and full.estimator.process_model == "rotated_thrust"
+    assert full.estimator == robust.estimator.model_copy(update={"process_model": "rotated_thrust"})
+    assert full.controller == robust.controller
+    # the full set, "without DE" and "without the rotated thrust" are cells of the tables: the
+    # same flights, the same numbers
     by_label = dict(steps)
     nominal = ("wind", 3.0, "rigid_body", "sat")
-    assert steps[n][1] == small[(*nominal, True, "paper")]
-    assert steps[n + 1][1] == small[(*nominal, True, "rotated_thrust")]
-    assert by_label["robust_rigid without disturbance estimation"] == small[(*nominal, False, "paper")]
+    assert steps[n][1] == small[(*nominal, True, "rotated_thrust")]
+    without_de = by_label["robust_rigid without disturbance estimation"]
+    assert without_de == small[(*nominal, False, "rotated_thrust")]
+    undo_rotation = next(label for label in by_label if label.startswith("robust_rigid without rotated"))
+    assert by_label[undo_rotation] == small[(*nominal, True, "paper")]
 
 
 def test_failures_are_counted_by_reason():
@@ -156,7 +161,7 @@ def test_markdown_and_figures(flown, small, steps, tmp_path):
     assert not list(tmp_path.rglob(".*tmp*"))
     assert "## From the paper scenario's settings to robust_rigid" in text
     assert sum(ln.startswith("| + ") or ln.startswith("| robust_rigid without") for ln in text.splitlines()) \
-        == 2 * len(rb.DEPARTURES) + 1
+        == 2 * len(rb.DEPARTURES)
 
 
 def test_cli_rejects_an_out_file_that_is_not_markdown(tmp_path):
@@ -188,7 +193,7 @@ def test_cells_live_beside_the_document_and_prune_keeps_exactly_this_runs(steps,
 
 def test_no_fly_renders_part_way_from_the_cells_present(small, steps, cache, tmp_path, monkeypatch):
     configs = dict(rb.table_configs())
-    nominal = ("wind", rb.NOMINAL["wind"], "rigid_body", "sat", True, "paper")  # robust_rigid itself
+    nominal = ("wind", rb.NOMINAL["wind"], "rigid_body", "sat", True, "rotated_thrust")  # robust_rigid itself
     for key in (next(iter(configs)), nominal):
         (cache / f"{rb._cell_digest(configs[key], 3, 1.0, 7)}.json").unlink()
     monkeypatch.setattr(rb, "run_cell", lambda *a: pytest.fail("--no-fly must not fly"))

@@ -227,6 +227,7 @@ DEPARTURES: dict[str, list[str]] = {
     "softer attitude loop (lambda = q = 12, 12 rad/s filter; paper scenario: 20, 20, 20)": [
         "controller.lambda=[3.0, 3.0, 3.0, 20.0, 20.0, 20.0]",
         "controller.q=[6.0, 6.0, 6.0, 20.0, 20.0, 20.0]", "controller.filter_wn=20.0"],
+    "rotated-thrust EKF (not in the paper; auto on the rigid body)": ["estimator.process_model='paper'"],
 }
 
 
@@ -237,16 +238,14 @@ def point_settings(point: dict[str, float]) -> list[str]:
 
 def ablation_configs() -> list[tuple[str, list[str]]]:
     """At the nominal perturbation, rigid body, sat: the paper scenario's settings, then each of
-    robust_rigid's departures added in turn, then the rotated-thrust EKF; and robust_rigid with
-    each departure alone undone. (label, settings) for each."""
-    base = [*point_settings(NOMINAL), *_config_overrides("rigid_body", "sat", True)]
+    robust_rigid's departures added in turn (the last: robust_rigid's own settings); and
+    robust_rigid with each departure alone undone. (label, settings) for each."""
+    base = [*point_settings(NOMINAL), *_config_overrides("rigid_body", "sat", True, "rotated_thrust")]
     names = list(DEPARTURES)
     configs: list[tuple[str, list[str]]] = []
     for i in range(len(names) + 1):
         undo = [u for n in names[i:] for u in DEPARTURES[n]]
         configs.append(("paper scenario's settings" if i == 0 else f"+ {names[i - 1]}", [*base, *undo]))
-    rotated = _config_overrides("rigid_body", "sat", True, "rotated_thrust")
-    configs.append(("+ rotated-thrust EKF (not in the paper)", [*point_settings(NOMINAL), *rotated]))
     configs += [(f"robust_rigid without {n}", [*base, *DEPARTURES[n]]) for n in names]
     return configs
 
