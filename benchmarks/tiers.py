@@ -71,9 +71,9 @@ def single(repeats: int) -> dict:
             rec = new_records(n, inp.sensor_idx.size, tm.dt)
             pp = np.empty((n, max(gen.n_packed, 1)))
             status = np.zeros(2, dtype=np.int64)
-            best_loop = min(best_loop, _cpu(lambda: loop(
+            best_loop = min(best_loop, _cpu(lambda loop=loop, gen=gen, rec=rec, pp=pp, status=status: loop(
                 gen.params, gen.init, inp.sensor_noise, np.zeros((1, 3)), np.zeros((1, 12)), tm.dt,
-                n, Records(**rec), pp, status)))  # noqa: B023
+                n, Records(**rec), pp, status)))
             if after is not None:
                 best_after = min(best_after, _cpu(lambda: after(pp, rec["X"], rec["X_hat"],  # noqa: B023
                                                                 rec["nees"], n)))  # noqa: B023
@@ -136,7 +136,8 @@ def main() -> None:
         print(f"| {name} | {v:.3f} | x{s['generic_us'] / v:.1f} | x{s['python_us'] / v:.0f} |")
     print(f"\nstatements in the generated loop: {s['gen_ops']} (NEES after), "
           f"{s['gen_nees_loop_ops']} (NEES in the loop)\n")
-    print(f"| batch of {args.batch} two-second flights, 2 threads | vehicle-steps/s | loop us/step (median) |")
+    print(f"| batch of {args.batch} two-second flights, 2 threads | vehicle-steps/s "
+          "| loop us/step (median) |")
     print("|---|---|---|")
     for tier in ("generated", "generic"):
         print(f"| {tier} | {b[tier]:,.0f} | {b[tier + '_loop_us']:.2f} |")
