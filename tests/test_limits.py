@@ -79,7 +79,18 @@ def test_the_document_reports_every_cell_and_boundary(tmp_path):
                                          "limits.md"}
     assert "| rigid_body plant, sat, DE on, paper's EKF | 100% ok, 1.06 / " in text
     assert "| rigid_body plant, sat, DE on, paper's EKF | 100% ok, 1.06 / 1.25 | 0% ok | 0% ok |" in text
-    assert "| 11.4 m/s | 12.3 m/s | 3 - 30 |" in text
+    assert "| 11.4 m/s | 12.3 m/s | 3 - 60 |" in text
     assert "| 300 % | beyond 300 % | 20 - 300 |" in text
     assert "9.75: 100.0%, 11.44: 99.5%, 12.28: 97.0%" in text
     assert text.count("not flown") == 3 * 3 + 3 * 4  # the yaw and rate tables, 3 rows each
+
+
+def test_a_boundary_success_is_a_flight_in_the_envelope_that_tracks():
+    rows = [{"failed": False, "position_rmse_m": r, "measurements_rejected": 0}
+            for r in (0.005, 0.03, 0.3)]
+    rows.append({"failed": True, "position_rmse_m": 0.001, "measurements_rejected": 0,
+                 "failure_reason": "tilt beyond envelope_tilt = 1.3 rad"})
+    c = rb.reduce_rows(rows)
+    assert c.success == 0.75
+    assert c.tracking == {"1": 0.25, "2": 0.25, "5": 0.5, "10": 0.5, "20": 0.5, "50": 0.75}
+    assert str(lm.TRACK_CM) in c.tracking

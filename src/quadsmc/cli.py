@@ -424,7 +424,10 @@ def robustness(
 @app.command()
 def limits(
     runs: Annotated[int, typer.Option("--runs", "-n", metavar="N", min=1,
-                                      help="Flights per cell.")] = 200,
+                                      help="Flights per cell of the long-flight tables.")] = 200,
+    boundary_runs: Annotated[int, typer.Option(
+        "--boundary-runs", metavar="N", min=1,
+        help="Flights per point of the failure-boundary search.")] = 1000,
     seed: Annotated[int, typer.Option(metavar="N", min=0, help="Base seed.")] = 0,
     out_file: Annotated[Path, typer.Option("--out", "-o", metavar="FILE",
                                            help="Markdown file to write; its figures and cells go "
@@ -455,18 +458,20 @@ def limits(
     folder = rb.cells_folder(out_file)
     flying = contextlib.nullcontext(None) if no_fly else _batches(threads, workers, scheduler)
     with flying as fly_batch:
-        cell = lm.cell_function(runs, seed, folder, fresh=fresh, fly=not no_fly, batch=fly_batch,
-                                progress=say)
-        cells = lm.long_cells(cell)
-        edges = lm.boundaries(cell)
+        cells = lm.long_cells(lm.cell_function(runs, seed, folder, fresh=fresh, fly=not no_fly,
+                                               batch=fly_batch, progress=say))
+        edges = lm.boundaries(lm.cell_function(boundary_runs, seed, folder, fresh=fresh,
+                                               fly=not no_fly, batch=fly_batch, progress=say))
     elapsed = time.perf_counter() - t0
-    command = f"quadsmc limits --runs {runs} --seed {seed} --out {out_file}"
+    command = (f"quadsmc limits --runs {runs} --boundary-runs {boundary_runs} --seed {seed} "
+               f"--out {out_file}")
     try:
-        written = lm.write_markdown(out_file, cells, edges, runs, seed, command, elapsed)
+        written = lm.write_markdown(out_file, cells, edges, runs, seed, command, elapsed,
+                                    boundary_runs)
     except OSError as exc:
         fail(f"--out {out_file}: cannot write: {exc.strerror or exc}", code=1)
     if not no_fly:
-        lm.keep(folder, runs, seed, edges)
+        lm.keep(folder, runs, seed, edges, boundary_runs)
     out.print(f"wrote {', '.join(map(str, written))} ({elapsed / 60:.1f} min)", markup=False,
               highlight=False)
 

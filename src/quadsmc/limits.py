@@ -9,9 +9,11 @@ stays under 0.6 rad. This study looks where those tables cannot:
 - control rate, 100 / 250 / 500 / 1000 Hz (the controller, the estimator and the sensors at that
   rate, the plant at 1 kHz, zero-order hold between);
 - the failure boundary of wind, mass error and outlier rate: the largest level at which at
-  least `THRESHOLD` of a cell's flights stay in the envelope, found by bisection between the
-  nominal level (inside) and a level past the edge. Bisection assumes success falls as the level
-  rises; the flown points are listed, so a reader can see whether it did.
+  least `THRESHOLD` of a cell's flights succeed, found by bisection between the nominal level
+  (inside) and a level past the edge. A success here is a flight that stays in the envelope
+  *and* tracks within `TRACK_CM` (position RMSE): the envelope alone (50 m, 1.3 rad) counts a
+  vehicle too heavy to hover, sinking 15 m in 6 s, as a success. Bisection assumes success falls
+  as the level rises; the flown points are listed, so a reader can see whether it did.
 
 Rows: the sat SMC with disturbance estimation, on the paper's plant with the paper's EKF, and
 on the rigid body with the paper's (yaw-blind) EKF and with the rotated-thrust one (what
@@ -50,8 +52,9 @@ ROWS: tuple[Row, ...] = (("paper", "sat", True, "paper"), ("rigid_body", "sat", 
                          ("rigid_body", "sat", True, "rotated_thrust"))
 # (the nominal level, a level expected past the edge): the mass bracket ends beyond the rotors'
 # thrust-to-weight ratio (4 b w_max^2 / (m g) = 3.7)
-BRACKETS: dict[str, tuple[float, float]] = {"wind": (3.0, 30.0), "mass": (20.0, 300.0),
-                                            "outliers": (1.0, 80.0)}
+BRACKETS: dict[str, tuple[float, float]] = {"wind": (3.0, 60.0), "mass": (20.0, 300.0),
+                                            "outliers": (1.0, 99.0)}
+TRACK_CM = 10  # of robustness.TRACKING_CM: about 7x the nominal point's median
 BOUNDARY_ROWS: tuple[Row, ...] = (("paper", "sat", True, "paper"),
                                   ("rigid_body", "sat", True, "rotated_thrust"))
 THRESHOLD = 0.99
@@ -113,18 +116,21 @@ def bisect(success_at: Callable[[float], float | None], lo: float, hi: float,
     return Boundary(lo, hi, tuple(points), True)
 
 
-CellFn = Callable[[list[str], str], "rb.Cell | None"]
+CellFn = Callable[[list[str], str, bool], "rb.Cell | None"]
 
 
 def cell_function(runs: int, seed: int, folder: Path, fresh: bool = False, fly: bool = True,
                   batch: rb.BatchFn | None = None,
                   progress: Callable[[str], None] | None = None) -> CellFn:
-    """(settings, label) -> the cell (stored in `folder`, flown if missing and `fly`), as
-    robustness.py keeps its own; `progress` is told each cell by its label."""
+    """(settings, label, tracked) -> the cell (stored in `folder`, flown if missing and `fly`),
+    as robustness.py keeps its own; `tracked`: a stored cell without its tracking shares (kept
+    since 2026-12-13) is flown again. `progress` is told each cell by its label."""
     count = [0]
 
-    def cell(settings: list[str], label: str) -> rb.Cell | None:
+    def cell(settings: list[str], label: str, tracked: bool = False) -> rb.Cell | None:
         c, cached = rb._cached_cell(settings, runs, 6.0, seed, fresh, folder, fly, batch)
+        if tracked and c is not None and not c.tracking:
+            c, cached = rb._cached_cell(settings, runs, 6.0, seed, True, folder, fly, batch)
         count[0] += 1
         if progress is not None:
             what = "not flown" if c is None else f"{100 * c.success:.1f}% ok, p50 {c.p50_cm:.2f} cm"
@@ -144,7 +150,7 @@ def long_cells(cell: CellFn) -> dict[LongKey, rb.Cell]:
     for factor, (_, levels, _) in LONG_FACTORS.items():
         for row in ROWS:
             for v in levels:
-                c = cell(long_settings(factor, v, row), f"{factor}={v:g}, {_row_label(row)}")
+                c = cell(long_settings(factor, v, row), f"{factor}={v:g}, {_row_label(row)}", False)
                 if c is not None:
                     out[(factor, v, *row)] = c
     return out
@@ -157,8 +163,8 @@ def boundaries(cell: CellFn) -> dict[tuple[str, Row], Boundary]:
         for factor, (lo, hi) in BRACKETS.items():
             def success(v: float, factor: str = factor, row: Row = row) -> float | None:
                 c = cell(boundary_settings(factor, v, row),
-                         f"boundary {factor}={v:.4g}, {_row_label(row)}")
-                return None if c is None else c.success
+                         f"boundary {factor}={v:.4g}, {_row_label(row)}", True)
+                return None if c is None else c.tracking[str(TRACK_CM)]
 
             out[(factor, row)] = bisect(success, lo, hi)
     return out
@@ -179,8 +185,11 @@ def _level(factor: str, v: float | None) -> str:
 
 
 def write_markdown(path: Path, cells: dict[LongKey, rb.Cell], edges: dict[tuple[str, Row], Boundary],
-                   runs: int, seed: int, command: str, elapsed: float) -> list[Path]:
-    """docs/limits.md and its figures (in a folder named after it); returns what was written."""
+                   runs: int, seed: int, command: str, elapsed: float,
+                   boundary_runs: int | None = None) -> list[Path]:
+    """docs/limits.md and its figures (in a folder named after it); returns what was written.
+    `runs`: flights per long-flight cell; `boundary_runs` (default `runs`) per boundary cell."""
+    b_runs = runs if boundary_runs is None else boundary_runs
     from quadsmc.plots.robustness import boundary_figure, factor_figure
 
     fig_dir = path.with_suffix("")
@@ -189,8 +198,8 @@ def write_markdown(path: Path, cells: dict[LongKey, rb.Cell], edges: dict[tuple[
                              rb._save_atomically)
                for f, (label, levels, _) in LONG_FACTORS.items()]
     labels = {f: rb.FACTORS[f][0] for f in BRACKETS}
-    figures.append(boundary_figure(fig_dir, edges, labels, BOUNDARY_ROWS, THRESHOLD, runs,
-                                   rb._save_atomically))
+    figures.append(boundary_figure(fig_dir, edges, labels, BOUNDARY_ROWS, THRESHOLD, b_runs,
+                                   rb._save_atomically, TRACK_CM))
     flown = {id(c): c for c in cells.values()}
     cpu = sum(c.seconds for c in flown.values())
     lines = [
@@ -208,10 +217,13 @@ def write_markdown(path: Path, cells: dict[LongKey, rb.Cell], edges: dict[tuple[
         f"kernels of `{rb._engine_version()}`.) Base: robustness.md's, the `robust_rigid` "
         "scenario without its scripted gust at the nominal perturbation (3 m/s mean wind with "
         "Dryden turbulence, 20% mass error, 1% of position fixes 1 m off), 6 s, 1 kHz, position "
-        f"RMSE after 2 s; **{runs} flights** per cell, base seed {seed}. The rows are the sat SMC "
+        f"RMSE after 2 s; **{runs} flights** per cell of the tables and **{b_runs}** per point of "
+        f"the boundary search, base seed {seed}. The rows are the sat SMC "
         "with disturbance estimation: on the paper's plant with the paper's EKF (eq. 14, exact "
         "there), and on the rigid body with the paper's yaw-blind EKF and with the rotated-thrust "
-        "one, which `estimator.process_model = \"auto\"` (the default) picks on the rigid body.",
+        "one, which `estimator.process_model = \"auto\"` (the default) picks on the rigid body. "
+        "On the paper's plant the thrust direction does not turn with yaw (eq. 3), so a held yaw "
+        "changes nothing there: its row is the same at every yaw, to the digit.",
         "",
         "Each cell: the share of flights that stayed in the envelope (tilt <= 1.3 rad, within "
         "50 m of the reference), then the median / 95th percentile position RMSE of those, in cm.",
@@ -229,10 +241,12 @@ def write_markdown(path: Path, cells: dict[LongKey, rb.Cell], edges: dict[tuple[
         "## Failure boundaries",
         "",
         f"The largest level of each factor (the others nominal, 6 s flights) at which at least "
-        f"{100 * THRESHOLD:g}% of {runs} flights stay in the envelope, by bisection ({STEPS} steps) "
-        "between the nominal level and the bracket's end. With "
-        f"{runs} flights a cell at {100 * THRESHOLD:g}% has a binomial standard error of "
-        f"{100 * math.sqrt(THRESHOLD * (1 - THRESHOLD) / runs):.2g} points.",
+        f"{100 * THRESHOLD:g}% of {b_runs} flights succeed, by bisection ({STEPS} steps) between the "
+        f"nominal level and the bracket's end. A success: the flight stays in the envelope and "
+        f"its position RMSE is at most {TRACK_CM} cm (the envelope alone counts a vehicle too "
+        "heavy to hover, sinking 15 m in 6 s, as a success). With "
+        f"{b_runs} flights a cell at {100 * THRESHOLD:g}% has a binomial standard error of "
+        f"{100 * math.sqrt(THRESHOLD * (1 - THRESHOLD) / b_runs):.2g} points.",
         "",
         f"![boundaries]({fig_dir.name}/{figures[-1].name})",
         "",
@@ -255,12 +269,15 @@ def write_markdown(path: Path, cells: dict[LongKey, rb.Cell], edges: dict[tuple[
     return [*figures, path]
 
 
-def keep(cells_dir: Path, runs: int, seed: int, edges: dict[tuple[str, Row], Boundary]) -> list[Path]:
+def keep(cells_dir: Path, runs: int, seed: int, edges: dict[tuple[str, Row], Boundary],
+         boundary_runs: int | None = None) -> list[Path]:
     """Remove the cell files this run did not use; returns what was removed."""
-    wanted = [long_settings(f, v, row) for f, (_, levels, _) in LONG_FACTORS.items()
-              for row in ROWS for v in levels]
-    wanted += [boundary_settings(f, v, row) for (f, row), b in edges.items() for v, _ in b.points]
-    names = {rb._cell_digest(s, runs, 6.0, seed) for s in wanted}
+    long = [long_settings(f, v, row) for f, (_, levels, _) in LONG_FACTORS.items()
+            for row in ROWS for v in levels]
+    edge = [boundary_settings(f, v, row) for (f, row), b in edges.items() for v, _ in b.points]
+    b_runs = runs if boundary_runs is None else boundary_runs
+    names = {rb._cell_digest(s, runs, 6.0, seed) for s in long}
+    names |= {rb._cell_digest(s, b_runs, 6.0, seed) for s in edge}
     stale = [p for p in cells_dir.glob("*.json") if p.stem not in names]
     for p in stale:
         p.unlink()

@@ -29,6 +29,14 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
 
 def flight_metrics(arrays: dict[str, np.ndarray], settle_time: float,
                    control_dt: float) -> dict[str, Any]:
+    """Tracking, tilt, chattering and saturation metrics (`_flight_metrics`): a flight whose
+    numbers grew past float64 has inf or NaN metrics, said without numpy's warnings."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _flight_metrics(arrays, settle_time, control_dt)
+
+
+def _flight_metrics(arrays: dict[str, np.ndarray], settle_time: float,
+                    control_dt: float) -> dict[str, Any]:
     """Tracking, tilt, chattering and saturation metrics.
 
     position_rmse_m: RMS of the 3-D position error |p - p_ref| over t >= settle_time.

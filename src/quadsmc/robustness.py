@@ -28,7 +28,7 @@ import math
 import time
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +55,7 @@ ROWS: tuple[tuple[str, str, bool, str], ...] = (
     ("rigid_body", "sat", False, "rotated_thrust"), ("rigid_body", "sat", True, "rotated_thrust"),
 )
 PERCENTILES = (5, 25, 50, 75, 95)
+TRACKING_CM = (1, 2, 5, 10, 20, 50)
 CellKey = tuple[str, float, str, str, bool, str]  # factor, level, plant, switching, DE, process model
 
 
@@ -69,6 +70,9 @@ class Cell:
     rejected: float
     failures: dict[str, int]
     seconds: float
+    # the share of all flights that stayed in the envelope with a position RMSE of at most
+    # B cm, for B in TRACKING_CM (keys str(B)); empty in cells stored before it was kept
+    tracking: dict[str, float] = field(default_factory=dict)
 
     @property
     def p50_cm(self) -> float:
@@ -105,9 +109,10 @@ def reduce_rows(rows: list[dict], seconds: float = 0.0) -> Cell:
     stats = {f"p{q}": float(np.percentile(rmse, q)) if rmse.size else math.nan for q in PERCENTILES}
     stats["mean"] = math.fsum(rmse) / rmse.size if rmse.size else math.nan
     reasons = Counter(str(r["failure_reason"]).split(" (")[0] for r in rows if r["failed"])
+    tracking = {str(b): int(np.count_nonzero(rmse <= b)) / len(rows) for b in TRACKING_CM}
     return Cell(runs=len(rows), success=len(ok) / len(rows), rmse_cm=stats,
                 rejected=math.fsum(float(r["measurements_rejected"]) for r in rows) / len(rows),
-                failures=dict(sorted(reasons.items())), seconds=seconds)
+                failures=dict(sorted(reasons.items())), seconds=seconds, tracking=tracking)
 
 
 BatchFn = Callable[..., Any]  # simulate_batch's signature (or engine.distributed's, on a cluster)

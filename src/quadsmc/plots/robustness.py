@@ -54,7 +54,7 @@ def factor_figure(folder: Path, factor: str, label: str, levels: Sequence[float]
                     if c is not None and c.success < 1.0:
                         failures += 1
                         where = m if np.isfinite(m) else None
-                        ax.annotate(f"{100 * c.success:.3g}%", (xi, where or 1.0),
+                        ax.annotate(f"{100 * c.success:.3g}%", (xi, where or 0.9),
                                     xycoords=("data", "data" if where else "axes fraction"),
                                     xytext=(3, 3), textcoords="offset points", fontsize=7,
                                     color="#b2182b")
@@ -101,7 +101,7 @@ def factor_figure(folder: Path, factor: str, label: str, levels: Sequence[float]
 
 def boundary_figure(folder: Path, edges: dict[Any, Any], labels: dict[str, str],
                     rows: Sequence[tuple[str, str, bool, str]], threshold: float, runs: int,
-                    save: Any) -> Path:
+                    save: Any, track_cm: float) -> Path:
     """Per factor, the share of flights that stayed in the envelope at every level the
     bisection flew (one line per configuration), the threshold, and the boundary found: the
     bracket [holds up to, fails from] shaded."""
@@ -126,7 +126,7 @@ def boundary_figure(folder: Path, edges: dict[Any, Any], labels: dict[str, str],
         ax.set_xlabel(labels[factor])
         ax.set_ylim(-3, 103)
         if j == 0:
-            ax.set_ylabel("flights in the envelope [%]")
+            ax.set_ylabel("flights that succeed [%]")
     handles, names = axes[0, 0].get_legend_handles_labels()
     for ax in axes[0, 1:]:
         for h, n in zip(*ax.get_legend_handles_labels(), strict=True):
@@ -136,10 +136,11 @@ def boundary_figure(folder: Path, edges: dict[Any, Any], labels: dict[str, str],
     if names:
         fig.legend(handles, names, loc="upper center", ncol=len(names), bbox_to_anchor=(0.5, 0.9),
                    frameon=False, fontsize=8)
-    fig.suptitle(f"Failure boundary per factor (others nominal, {runs} flights per point): the "
-                 f"levels the bisection flew; shaded, between the last level with >= "
-                 f"{100 * threshold:g}% and the first below", fontsize=9.5)
-    fig.subplots_adjust(left=0.07, right=0.985, top=0.76, bottom=0.15, wspace=0.25)
+    fig.suptitle(f"Failure boundary per factor (others nominal, {runs} flights per point; a "
+                 f"success: in the envelope, RMSE <= {track_cm:g} cm): the levels the bisection "
+                 f"flew;\nshaded, between the last level with >= {100 * threshold:g}% and the "
+                 "first below", fontsize=9.5)
+    fig.subplots_adjust(left=0.07, right=0.985, top=0.74, bottom=0.15, wspace=0.25)
     path = folder / "boundaries.png"
     save(fig, path)
     return path
