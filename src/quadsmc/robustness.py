@@ -423,6 +423,9 @@ def write_markdown(path: Path, cells: dict[CellKey, Cell], runs: int, duration: 
         "`paper` is eq. 14, whose thrust direction ignores yaw; `rotated` models the thrust along "
         "the rigid body's R e3 (`estimator.process_model = \"rotated_thrust\"`, not in the paper).",
         "",
+        "What these 6 s flights cannot show (longer flights, a yaw far from 0, slower loops) and "
+        "where each factor ends the envelope: [limits.md](limits.md) (`quadsmc limits`).",
+        "",
         *partial,
         "## What the tables say",
         "",
