@@ -15,6 +15,19 @@ measurement if a sample is due, then the controller runs on its output, the mixe
 rotor speeds and back into the input the estimator will predict with; every plant step, the
 plant integrates with the held rotor commands, and the injected process noise is added.
 Row n of every record is the situation at t = n dt, before that step's integration.
+
+Late measurements (`Timing.delay` = D control steps, sensors.delay): the sample taken at
+control step i arrives at step i + D and is fused at its time of validity, by a filter that
+runs D steps behind (predict and update exactly as the undelayed filter at step i, on the
+inputs the loop gave then) and whose state is propagated over the D inputs since (predictions
+only, covariance included) to give the controller its estimate now: what flight stacks such as
+PX4's EKF2 do with a delayed fusion horizon. After a fusion the D predictions are made again
+from the delayed filter; between fusions (sensors slower than the loop) the propagated
+estimate takes one more prediction, which is the same arithmetic. With D = 0 it is the
+undelayed loop, operation for operation. `Timing.compensate` off gives the naive filter, which
+fuses a late sample on arrival as if it were current. The y, innovation, NIS and rejection of a
+sample are recorded on the row of its time of validity; X_hat, P and NEES are those of the
+estimate the controller used.
 """
 
 from __future__ import annotations
@@ -44,6 +57,8 @@ class Timing(NamedTuple):
     n_steps: int
     envelope_tilt: float
     envelope_error: float
+    delay: int = 0  # control steps between a measurement's time of validity and its arrival
+    compensate: bool = True  # fuse a late sample at its time of validity (else as if current)
 
 
 class Inputs(NamedTuple):
@@ -88,6 +103,7 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
     dt = tm.dt
     X = inp.X0.copy()
     es = est_init(ec)  # noqa: F821 - bound by `bind`
+    now = es  # with late measurements: es is the delayed filter, `now` its propagation to t
     X_hat, d_out, P = est_output(ec, es, X)  # noqa: F821
     zero6 = np.zeros(6)
     d_hat = d_out if d_out.size == 6 else zero6
@@ -105,6 +121,12 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
     has_noise = inp.plant_noise.shape[0] > 0
     status[0] = 0
     status[1] = FAIL_NONE
+    lag = tm.delay
+    ce = tm.control_every
+    # the last lag + 1 inputs the estimator predicted with, and (delayed) the true states the
+    # samples not yet arrived measure: ring buffers indexed by control step
+    U_ring = np.zeros((lag + 1, 4))
+    X_ring = np.zeros((lag + 1, X.size))
     for n in range(tm.n_steps):
         if n > 0:
             code = envelope_violation(X, ref_row, tm.envelope_tilt, tm.envelope_error)
@@ -112,17 +134,47 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
                 status[1] = code
                 return
         t = n * dt
-        if n % tm.control_every == 0:
-            if n > 0:
-                es = est_predict(ec, es, U_est)  # noqa: F821
-            if n % tm.sample_every == 0:
-                y = measure(X, inp.sensor_idx, inp.sensor_noise[n // tm.sample_every])
-                es, nu, nis, ok, present = est_update(ec, es, y)  # noqa: F821
-                out.y[n] = y
-                out.innovation[n] = nu
-                out.nis[n] = nis
-                out.rejected[n] = (not ok) and present > 0
-            X_hat, d_out, P = est_output(ec, es, X)  # noqa: F821
+        if n % ce == 0:
+            c = n // ce
+            if lag == 0 or not tm.compensate:
+                if lag > 0:  # the naive filter: a late sample fused on arrival, as if current
+                    X_ring[c % (lag + 1)] = X
+                if n > 0:
+                    es = est_predict(ec, es, U_est)  # noqa: F821
+                ni = n - lag * ce  # the sample arriving now was taken here
+                if ni >= 0 and ni % tm.sample_every == 0:
+                    y = measure(X_ring[(c - lag) % (lag + 1)] if lag > 0 else X, inp.sensor_idx,
+                                inp.sensor_noise[ni // tm.sample_every])
+                    es, nu, nis, ok, present = est_update(ec, es, y)  # noqa: F821
+                    out.y[ni] = y
+                    out.innovation[ni] = nu
+                    out.nis[ni] = nis
+                    out.rejected[ni] = (not ok) and present > 0
+                X_hat, d_out, P = est_output(ec, es, X)  # noqa: F821
+            else:
+                X_ring[c % (lag + 1)] = X
+                i = c - lag  # the delayed filter's step: its sample arrives now
+                fused = False
+                if i >= 0:
+                    ni = i * ce
+                    if i > 0:
+                        es = est_predict(ec, es, U_ring[(i - 1) % (lag + 1)])  # noqa: F821
+                    if ni % tm.sample_every == 0:
+                        y = measure(X_ring[i % (lag + 1)], inp.sensor_idx,
+                                    inp.sensor_noise[ni // tm.sample_every])
+                        es, nu, nis, ok, present = est_update(ec, es, y)  # noqa: F821
+                        out.y[ni] = y
+                        out.innovation[ni] = nu
+                        out.nis[ni] = nis
+                        out.rejected[ni] = (not ok) and present > 0
+                        fused = True
+                if fused:  # propagated again from the delayed filter over the inputs since
+                    now = es
+                    for m in range(i, c):
+                        now = est_predict(ec, now, U_ring[m % (lag + 1)])  # noqa: F821
+                elif c > 0:  # nothing fused: the same predictions, one more than last step
+                    now = est_predict(ec, now, U_ring[(c - 1) % (lag + 1)])  # noqa: F821
+                X_hat, d_out, P = est_output(ec, now, X)  # noqa: F821
             if d_out.size == 6:
                 d_hat = d_out
             if P.shape[0] > 0:
@@ -131,6 +183,8 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
             U_cmd, S, att, z, lim = ctrl_step(cc, z, t, X_hat, R, d_hat)  # noqa: F821
             w, sat = mix(U_cmd, X_hat, p)
             U_est = unmix(w, X_hat, p)  # what the rotors give, as far as the vehicle knows
+            if lag > 0:
+                U_ring[c % (lag + 1)] = U_est
             for i in range(3):
                 ref_row[2 * i] = R[i, 0]
                 ref_row[2 * i + 1] = R[i, 1]

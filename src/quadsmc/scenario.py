@@ -215,6 +215,8 @@ class Scenario(_Section):
                              "simulation.dt")
         if self.sensors.sample_every % sim.control_every:
             raise ValueError("sensors.sample_every: must be a multiple of simulation.control_every")
+        if self.sensors.delay % sim.control_every:
+            raise ValueError("sensors.delay: must be a multiple of simulation.control_every")
         if self.estimator.kind == "finite_difference" and self.sensors.measured == "position":
             raise ValueError("estimator.kind: finite_difference needs sensors.measured = pose or full")
         return self

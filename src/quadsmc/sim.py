@@ -168,7 +168,7 @@ def build(scenario: Scenario, filter_run: Callable | None = None, controller: An
     estm = _user_component("estimator", estimator, scenario.estimator, ctx) \
         or build_component("estimator", scenario.estimator, ctx)
     timing = Timing(sim.dt, sim.control_every, sens.sample_every, n_steps, sim.envelope_tilt,
-                    sim.envelope_error)
+                    sim.envelope_error, sens.delay // sim.control_every, sens.compensate_delay)
     inputs = Inputs(X0, sens.indices, sensor_noise, plant_noise, wind)
     return Flight(ctrl, estm, build_plant(scenario), build_reference(scenario), ctx.p, timing, inputs)
 

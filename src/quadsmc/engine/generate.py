@@ -403,6 +403,9 @@ def _check_flyable(flight: Any) -> None:
     inp = flight.inputs
     if inp.sensor_noise.size and np.isnan(inp.sensor_noise).any():
         raise TraceError("missing measurements (NaN samples): the generic tier fuses them")
+    if flight.timing.delay:
+        raise TraceError("late measurements (sensors.delay): the generic tier fuses them at "
+                         "their time of validity")
 
 
 class Layout(NamedTuple):

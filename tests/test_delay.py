@@ -1,0 +1,96 @@
+"""Late measurements (sensors.delay): fused at their time of validity, checked against the
+undelayed filter run by hand on the same inputs and the same noise."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import quadsmc
+from quadsmc.mixer import mix, unmix
+from quadsmc.scenario import ScenarioError
+from quadsmc.sim import build, simulate
+
+
+def _late(delay: int, extra: tuple[str, ...] = ()) -> quadsmc.Scenario:
+    return quadsmc.load_scenario("robust_rigid", [
+        "simulation.duration=0.12", "metrics.settle_time=0.02", f"sensors.delay={delay}", *extra])
+
+
+@pytest.mark.parametrize("extra", [(), ("simulation.control_every=2", "sensors.sample_every=6")])
+def test_the_late_filter_is_the_undelayed_one_delayed_and_propagated(extra):
+    """Replay the flight's own inputs through the EKF's pure functions with every sample fused
+    on time (the undelayed filter); delayed by D control steps and propagated over the inputs
+    since, it must give the loop's estimates exactly."""
+    sc = _late(8 if extra else 5, extra)
+    ce, se = sc.simulation.control_every, sc.sensors.sample_every
+    lag = sc.sensors.delay // ce
+    r = simulate(sc)
+    assert not r.metrics["failed"]
+    flight = build(sc)  # the same draws: the same noise, the same first estimate
+    e, p = flight.estimator, flight.p
+    X, Xh, Uc = r.arrays["X"], r.arrays["X_hat"], r.arrays["U_cmd"]
+    steps = range(0, X.shape[0], ce)
+    U = [unmix(mix(Uc[n], Xh[n], p)[0], Xh[n], p) for n in steps]  # what the estimator predicted with
+    on_time = []  # the undelayed filter's state after each control step's fusion
+    es = e.init(e.cfg)
+    for c, n in enumerate(steps):
+        if c > 0:
+            es = e.predict(e.cfg, es, U[c - 1])
+        if n % se == 0:
+            y = X[n, flight.inputs.sensor_idx] + flight.inputs.sensor_noise[n // se]
+            if n + lag * ce < X.shape[0]:  # arrived before the flight ended
+                np.testing.assert_array_equal(r.arrays["y"][n], y)
+            es = e.update(e.cfg, es, y)[0]
+        on_time.append(es)
+    fused = 0
+    for c, n in enumerate(steps):
+        i = max(c - lag, 0)
+        now = on_time[i] if c >= lag else e.init(e.cfg)
+        for m in range(i if c >= lag else 0, c):
+            now = e.predict(e.cfg, now, U[m])
+        np.testing.assert_array_equal(Xh[n], e.output(e.cfg, now, X[n])[0])
+        fused += c >= lag
+    assert fused > 0 and lag > 0
+    # the samples not yet arrived when the flight ended were never fused
+    last = X.shape[0] - 1 - (lag * ce)
+    assert np.isnan(r.arrays["y"][last + 1:]).all() and not np.isnan(r.arrays["y"][last - last % se]).any()
+
+
+def test_no_delay_is_the_loop_it_was():
+    a, b = simulate(_late(0)), simulate(_late(0, ("sensors.compensate_delay=false",)))
+    for k in ("X", "X_hat", "y", "P_diag"):
+        np.testing.assert_array_equal(a.arrays[k], b.arrays[k])
+
+
+def test_the_naive_filter_fuses_a_late_sample_as_if_it_were_current():
+    r = simulate(_late(5, ("sensors.compensate_delay=false",)))
+    flight = build(r.scenario)
+    X, n = r.arrays["X"], 40
+    # the sample recorded on row n measured X[n] and reached the filter 5 steps later
+    np.testing.assert_array_equal(r.arrays["y"][n], X[n, flight.inputs.sensor_idx]
+                                  + flight.inputs.sensor_noise[n])
+    assert r.metrics["nees_mean"] > simulate(_late(5)).metrics["nees_mean"]
+
+
+def test_the_engine_flies_late_measurements_on_the_generic_loop_as_the_python_path():
+    from quadsmc.engine import simulate_fast
+    from quadsmc.engine.trace import TraceError
+
+    sc = _late(4, ("simulation.control_every=2", "sensors.sample_every=2"))
+    fast = simulate_fast(sc)
+    assert fast.engine.startswith("generic (late measurements")
+    slow = simulate(sc)
+    for k in ("X", "X_hat", "P_diag"):
+        np.testing.assert_allclose(fast.arrays[k], slow.arrays[k], rtol=1e-12, atol=1e-12)
+    with pytest.raises(TraceError, match="sensors.delay"):
+        simulate_fast(sc, tier="generated")
+
+
+@pytest.mark.parametrize(("setting", "field"), [
+    ("sensors.delay=3", "sensors.delay"), ("sensors.delay=-1", "sensors.delay"),
+    ("sensors.delay=20000", "sensors.delay")])
+def test_a_delay_the_loop_cannot_fly_is_refused(setting, field):
+    with pytest.raises(ScenarioError, match=field):
+        quadsmc.load_scenario("robust_rigid", ["simulation.control_every=2", "sensors.sample_every=2",
+                                               setting])
