@@ -136,38 +136,27 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
         t = n * dt
         if n % ce == 0:
             c = n // ce
-            if lag == 0 or not tm.compensate:
-                if lag > 0:  # the naive filter: a late sample fused on arrival, as if current
-                    X_ring[c % (lag + 1)] = X
-                if n > 0:
-                    es = est_predict(ec, es, U_est)  # noqa: F821
-                ni = n - lag * ce  # the sample arriving now was taken here
-                if ni >= 0 and ni % tm.sample_every == 0:
-                    y = measure(X_ring[(c - lag) % (lag + 1)] if lag > 0 else X, inp.sensor_idx,
-                                inp.sensor_noise[ni // tm.sample_every])
-                    es, nu, nis, ok, present = est_update(ec, es, y)  # noqa: F821
-                    out.y[ni] = y
-                    out.innovation[ni] = nu
-                    out.nis[ni] = nis
-                    out.rejected[ni] = (not ok) and present > 0
-                X_hat, d_out, P = est_output(ec, es, X)  # noqa: F821
-            else:
+            late = lag > 0 and tm.compensate
+            if lag > 0:
                 X_ring[c % (lag + 1)] = X
-                i = c - lag  # the delayed filter's step: its sample arrives now
-                fused = False
-                if i >= 0:
-                    ni = i * ce
-                    if i > 0:
-                        es = est_predict(ec, es, U_ring[(i - 1) % (lag + 1)])  # noqa: F821
-                    if ni % tm.sample_every == 0:
-                        y = measure(X_ring[i % (lag + 1)], inp.sensor_idx,
-                                    inp.sensor_noise[ni // tm.sample_every])
-                        es, nu, nis, ok, present = est_update(ec, es, y)  # noqa: F821
-                        out.y[ni] = y
-                        out.innovation[ni] = nu
-                        out.nis[ni] = nis
-                        out.rejected[ni] = (not ok) and present > 0
-                        fused = True
+            i = c - lag  # the step whose sample arrives now (c itself without a delay)
+            ni = i * ce
+            if late:  # the delayed filter steps to i, on the input the loop gave then
+                if i > 0:
+                    es = est_predict(ec, es, U_ring[(i - 1) % (lag + 1)])  # noqa: F821
+            elif n > 0:  # on time, or the naive filter, which takes a late sample as current
+                es = est_predict(ec, es, U_est)  # noqa: F821
+            fused = False
+            if i >= 0 and ni % tm.sample_every == 0:
+                y = measure(X_ring[i % (lag + 1)] if lag > 0 else X, inp.sensor_idx,
+                            inp.sensor_noise[ni // tm.sample_every])
+                es, nu, nis, ok, present = est_update(ec, es, y)  # noqa: F821
+                out.y[ni] = y
+                out.innovation[ni] = nu
+                out.nis[ni] = nis
+                out.rejected[ni] = (not ok) and present > 0
+                fused = True
+            if late:
                 if fused:  # propagated again from the delayed filter over the inputs since
                     now = es
                     for m in range(i, c):
@@ -175,6 +164,8 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
                 elif c > 0:  # nothing fused: the same predictions, one more than last step
                     now = est_predict(ec, now, U_ring[(c - 1) % (lag + 1)])  # noqa: F821
                 X_hat, d_out, P = est_output(ec, now, X)  # noqa: F821
+            else:
+                X_hat, d_out, P = est_output(ec, es, X)  # noqa: F821
             if d_out.size == 6:
                 d_hat = d_out
             if P.shape[0] > 0:
