@@ -56,6 +56,12 @@ def default_out(source: str, name: str, suffix: str = "") -> Path:
 FreshOpt = Annotated[bool, typer.Option(
     "--fresh", help="Fly every flight again, ignoring those an interrupted run of the same "
     "command left in --out (by default they are kept and only the others fly).")]
+FreshCellsOpt = Annotated[bool, typer.Option(
+    "--fresh", help="Fly every cell again, ignoring the cells an earlier (or interrupted) run left "
+    "in the cells folder beside --out.")]
+NoFlyOpt = Annotated[bool, typer.Option(
+    "--no-fly", help="Fly nothing: render from the cells already in the cells folder, the others "
+    "shown as not flown (to read a long run part-way; a boundary search stops at the first).")]
 ThreadsOpt = Annotated[int | None, typer.Option(
     "--threads", metavar="K", min=1, help="Parallel threads on this machine (default: all cores).")]
 WorkersOpt = Annotated[int | None, typer.Option(
@@ -380,13 +386,8 @@ def robustness(
     out_file: Annotated[Path, typer.Option("--out", "-o", metavar="FILE",
                                            help="Markdown file to write; its figures go in the "
                                                 "folder of the same name.")] = Path("docs/robustness.md"),
-    fresh: Annotated[bool, typer.Option(
-        "--fresh", help="Fly every cell again, ignoring the cells an earlier (or interrupted) run left in "
-                   "the cells folder beside --out.")
-    ] = False,
-    no_fly: Annotated[bool, typer.Option(
-        "--no-fly", help="Fly nothing: render from the cells already in the cells folder, the others "
-                         "shown as not flown (to read a long run part-way).")] = False,
+    fresh: FreshCellsOpt = False,
+    no_fly: NoFlyOpt = False,
     threads: ThreadsOpt = None,
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
@@ -432,11 +433,8 @@ def limits(
     out_file: Annotated[Path, typer.Option("--out", "-o", metavar="FILE",
                                            help="Markdown file to write; its figures and cells go "
                                                 "in the folder of the same name.")] = Path("docs/limits.md"),
-    fresh: Annotated[bool, typer.Option(
-        "--fresh", help="Fly every cell again, ignoring those stored beside --out.")] = False,
-    no_fly: Annotated[bool, typer.Option(
-        "--no-fly", help="Fly nothing: render from the cells already stored (the search stops at the "
-                         "first missing one).")] = False,
+    fresh: FreshCellsOpt = False,
+    no_fly: NoFlyOpt = False,
     threads: ThreadsOpt = None,
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
