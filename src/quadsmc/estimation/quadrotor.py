@@ -60,8 +60,8 @@ def rotated_thrust(process_model: str, plant_kind: str) -> bool:
     """Whether the process model turns the thrust with yaw (R(psi, theta, phi) e3) rather than
     eq. 14's yaw-blind direction. "auto" picks the model that fits the plant: eq. 14 on the
     paper's plant (eq. 3, the same dynamics), the rotated thrust on the rigid body, where eq. 14
-    is wrong once psi is far from 0 (the EKF's estimate degrades past about 2.5 rad of yaw and
-    the paper's scenario then fails: tests/test_long_flight.py)."""
+    is wrong once psi is far from 0 (robust_rigid with the yaw held at 1.5 rad tracks 5 cm, at
+    2 rad and beyond it fails: tests/test_long_flight.py)."""
     if process_model == "auto":
         return plant_kind != "paper"
     return process_model == "rotated_thrust"

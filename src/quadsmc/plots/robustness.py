@@ -102,9 +102,9 @@ def factor_figure(folder: Path, factor: str, label: str, levels: Sequence[float]
 def boundary_figure(folder: Path, edges: dict[Any, Any], labels: dict[str, str],
                     rows: Sequence[tuple[str, str, bool, str]], threshold: float, runs: int,
                     save: Any, track_cm: float) -> Path:
-    """Per factor, the share of flights that stayed in the envelope at every level the
-    bisection flew (one line per configuration), the threshold, and the boundary found: the
-    bracket [holds up to, fails from] shaded."""
+    """Per factor, the share of flights that succeeded (in the envelope, RMSE <= track_cm) at
+    every level the bisection flew (one line per configuration), the threshold, and the
+    boundary found: the bracket [holds up to, fails from] shaded."""
     factors = list(labels)
     fig, axes = plt.subplots(1, len(factors), figsize=(11, 3.9), squeeze=False)
     looks = [("#d95f02", "s"), ("#e7298a", "D"), ("#1b9e77", "o"), ("#7570b3", "^")]
