@@ -94,3 +94,33 @@ def test_a_boundary_success_is_a_flight_in_the_envelope_that_tracks():
     assert c.success == 0.75
     assert c.tracking == {"1": 0.25, "2": 0.25, "5": 0.5, "10": 0.5, "20": 0.5, "50": 0.75}
     assert str(lm.TRACK_CM) in c.tracking
+
+
+def _cli(*args: str):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "quadsmc", "limits", *args], capture_output=True,
+                          text=True)
+
+
+@pytest.mark.slow
+def test_the_command_refuses_what_it_cannot_do_in_one_line_and_writes_nothing(tmp_path):
+    for args, field in ((("--out", str(tmp_path / "limits.txt")), "--out"),
+                        (("--fresh", "--no-fly", "--out", str(tmp_path / "l.md")), "--fresh"),
+                        (("--boundary-runs", "0", "--out", str(tmp_path / "l.md")), "--boundary-runs")):
+        r = _cli(*args)
+        assert r.returncode == 2, r.stderr
+        assert field in r.stderr and "Traceback" not in r.stderr
+    assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.slow
+def test_no_fly_renders_the_document_from_nothing_stored(tmp_path):
+    r = _cli("--no-fly", "--out", str(tmp_path / "limits.md"))
+    assert r.returncode == 0, r.stderr
+    text = (tmp_path / "limits.md").read_text()
+    boundaries = len(lm.BOUNDARY_ROWS) * len(lm.BRACKETS)
+    assert text.count("not flown") == 3 * (3 + 3 + 4) + 2 * boundaries
+    assert "below the nominal level" not in text  # a search not begun says so, not a verdict
+    assert (tmp_path / "limits" / "boundaries.png").read_bytes()[:4] == b"\x89PNG"

@@ -248,7 +248,8 @@ def write_markdown(path: Path, cells: dict[LongKey, rb.Cell], edges: dict[tuple[
     ]
     for (factor, row), b in edges.items():
         lo, hi = BRACKETS[factor]
-        inside = _level(factor, b.inside) if b.inside is not None else "below the nominal level"
+        inside = _level(factor, b.inside) if b.inside is not None else (
+            "below the nominal level" if b.complete else "not flown yet")
         outside = _level(factor, b.outside) if b.outside is not None else (
             f"beyond {_level(factor, hi)}" if b.complete else "not flown yet")
         pts = ", ".join(f"{v:.4g}: {100 * s:.1f}%" for v, s in sorted(b.points))
