@@ -20,6 +20,7 @@ from quadsmc.control import (
     smc_config,
     switch,
 )
+from quadsmc.control.cascade import LATCH
 from quadsmc.control.smc import controller_step
 from quadsmc.model import f
 from quadsmc.params import P_G, P_M
@@ -175,7 +176,8 @@ def test_controller_component_threads_state(p):
     ref[0, 0] = 1.0
     z0 = SMC.init(cfg, X)
     U, S, att, z1, _ = SMC.step(cfg, z0, 0.0, X, ref, np.zeros(6))
-    assert np.array_equal(z0, command_filter_init(0.0, 0.0))  # not mutated
+    assert np.array_equal(z0[0:4], command_filter_init(0.0, 0.0))  # not mutated
+    assert np.array_equal(z0[4:], np.zeros(LATCH))  # the position loop's latch, open
     assert not np.array_equal(z1, z0)
     # the component is the chained law itself
     U2, S2, att2, z2, _ = controller_step(z0, X, ref, cfg.k, cfg.q, cfg.lam, cfg.kind, cfg.width,
@@ -245,7 +247,7 @@ def test_the_smc_hands_its_attitude_law_that_reference(p):
     assert theta_d != 0.0
     from quadsmc.control.cascade import attitude_reference
 
-    want, zn = attitude_reference(z0, ref, theta_d, 0.0, cfg.wn, cfg.zeta, cfg.Ad, cfg.Bd)
+    want, zn = attitude_reference(z0[0:4], ref, theta_d, 0.0, cfg.wn, cfg.zeta, cfg.Ad, cfg.Bd)
     np.testing.assert_array_equal(att, want)
-    np.testing.assert_array_equal(z1, zn)
+    np.testing.assert_array_equal(z1[0:4], zn)
     assert att[1, 0] != 0.0  # the command is in the reference already

@@ -106,12 +106,18 @@ class BuildContext:
 
     p: np.ndarray            # the nominal vehicle, params.QuadParams.vector()
     dt: float                # plant step [s]
-    control_dt: float        # controller and estimator period [s]
+    control_dt: float        # controller (attitude loop) period [s]
     sensor_dt: float         # sensor period [s]
     sensor_idx: np.ndarray   # measured entries of X (eq. 12 indices)
     x0_hat: np.ndarray       # the estimator's initial estimate (12)
     scenario: Any            # the whole validated Scenario, read-only
     plant_kind: str = "paper"  # the plant flown (plant.kind): what an "auto" process model fits
+    estimator_dt: float = 0.0  # the estimator's period [s] (0: control_dt)
+    position_every: int = 1  # control steps per position-loop step (control/cascade.py latch)
+
+    def __post_init__(self) -> None:
+        if self.estimator_dt <= 0.0:
+            object.__setattr__(self, "estimator_dt", self.control_dt)
 
 
 @dataclass(frozen=True)

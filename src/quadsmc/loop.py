@@ -9,15 +9,24 @@ set of components, plain (the Python path, sim.py) or compiled by numba (the eng
 the loop is specialised on them and has no per-kind switch. Configuration travels as records
 (NamedTuples): one per component, `Timing`, `Inputs` and the `Records` it fills.
 
-Order of operations, at t = n dt: the envelope is checked (after the first step); at a control
-step, the estimator predicts with the input the rotors gave as it believed, then takes the
-measurement if a sample is due, then the controller runs on its output, the mixer turns U into
-rotor speeds and back into the input the estimator will predict with; every plant step, the
-plant integrates with the held rotor commands, and the injected process noise is added.
-Row n of every record is the situation at t = n dt, before that step's integration.
+Order of operations, at t = n dt: the envelope is checked (after the first step); at an
+estimator step, the estimator predicts with the input the rotors gave over its last period as
+it believed, then takes the measurement if a sample is due; at a control step the controller
+runs on the estimator's latest output, the mixer turns U into rotor speeds and back into the
+input the estimator will predict with; every plant step, the plant integrates with the held
+rotor commands, and the injected process noise is added. Row n of every record is the
+situation at t = n dt, before that step's integration.
 
-Late measurements (`Timing.delay` = D control steps, sensors.delay): the sample taken at
-control step i arrives at step i + D and is fused at its time of validity, by a filter that
+Multirate (`Timing.estimate_every`, simulation.estimator_every; the position loop's own rate
+is the controller's, control/cascade.py): the estimator steps every `estimate_every` plant
+steps, the controller every `control_every`, each holding its output in between. The input
+the estimator predicts with over its period is the one held over it when the control period
+is a whole number of estimator periods (the single-rate loop, operation for operation), and
+otherwise the mean of the inputs over the period, the zero-order-hold input its one RK4 step
+sees best (a running mean, exact when the input did not change).
+
+Late measurements (`Timing.delay` = D estimator steps, sensors.delay): the sample taken at
+estimator step i arrives at step i + D and is fused at its time of validity, by a filter that
 runs D steps behind (predict and update exactly as the undelayed filter at step i, on the
 inputs the loop gave then) and whose state is propagated over the D inputs since (predictions
 only, covariance included) to give the controller its estimate now: what flight stacks such as
@@ -57,8 +66,9 @@ class Timing(NamedTuple):
     n_steps: int
     envelope_tilt: float
     envelope_error: float
-    delay: int = 0  # control steps between a measurement's time of validity and its arrival
+    delay: int = 0  # estimator steps between a measurement's time of validity and its arrival
     compensate: bool = True  # fuse a late sample at its time of validity (else as if current)
+    estimate_every: int = 1  # the estimator's period in plant steps
 
 
 class Inputs(NamedTuple):
@@ -123,10 +133,15 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
     status[1] = FAIL_NONE
     lag = tm.delay
     ce = tm.control_every
+    ee = tm.estimate_every
     # the last lag + 1 inputs the estimator predicted with, and (delayed) the true states the
-    # samples not yet arrived measure: ring buffers indexed by control step
+    # samples not yet arrived measure: ring buffers indexed by estimator step
     U_ring = np.zeros((lag + 1, 4))
     X_ring = np.zeros((lag + 1, X.size))
+    mean_input = ce % ee != 0  # the input may change within an estimator period
+    U_mean = np.zeros(4)
+    U_prev = np.zeros(4)
+    n_mean = 0
     for n in range(tm.n_steps):
         if n > 0:
             code = envelope_violation(X, ref_row, tm.envelope_tilt, tm.envelope_error)
@@ -134,18 +149,28 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
                 status[1] = code
                 return
         t = n * dt
-        if n % ce == 0:
-            c = n // ce
+        if n % ee == 0:
+            c = n // ee
+            if mean_input:
+                for j in range(4):
+                    U_prev[j] = U_mean[j]
+                    U_mean[j] = 0.0
+                n_mean = 0
+                U_in = U_prev
+            else:
+                U_in = U_est
             late = lag > 0 and tm.compensate
             if lag > 0:
                 X_ring[c % (lag + 1)] = X
+                if c > 0:
+                    U_ring[(c - 1) % (lag + 1)] = U_in
             i = c - lag  # the step whose sample arrives now (c itself without a delay)
-            ni = i * ce
+            ni = i * ee
             if late:  # the delayed filter steps to i, on the input the loop gave then
                 if i > 0:
                     es = est_predict(ec, es, U_ring[(i - 1) % (lag + 1)])  # noqa: F821
             elif n > 0:  # on time, or the naive filter, which takes a late sample as current
-                es = est_predict(ec, es, U_est)  # noqa: F821
+                es = est_predict(ec, es, U_in)  # noqa: F821
             fused = False
             if i >= 0 and ni % tm.sample_every == 0:
                 y = measure(X_ring[i % (lag + 1)] if lag > 0 else X, inp.sensor_idx,
@@ -170,17 +195,20 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
                 d_hat = d_out
             if P.shape[0] > 0:
                 out.nees[n] = nees(X, X_hat, P)
+        if n % ce == 0:
             R = ref_step(rc, t)  # noqa: F821
             U_cmd, S, att, z, lim = ctrl_step(cc, z, t, X_hat, R, d_hat)  # noqa: F821
             w, sat = mix(U_cmd, X_hat, p)
             U_est = unmix(w, X_hat, p)  # what the rotors give, as far as the vehicle knows
-            if lag > 0:
-                U_ring[c % (lag + 1)] = U_est
             for i in range(3):
                 ref_row[2 * i] = R[i, 0]
                 ref_row[2 * i + 1] = R[i, 1]
                 ref_row[6 + 2 * i] = att[i, 0]
                 ref_row[7 + 2 * i] = att[i, 1]
+        if mean_input:
+            n_mean += 1
+            for j in range(4):
+                U_mean[j] += (U_est[j] - U_mean[j]) / n_mean
         if n == 0:
             s_plant = plant_init(pc, X, w)  # noqa: F821 - the rotors start at their first command
         s_now, s_plant, U, D = plant_step(pc, s_plant, w, t, inp.wind[n] if has_wind else no_wind,  # noqa: F821

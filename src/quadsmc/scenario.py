@@ -92,12 +92,32 @@ class Simulation(_Section):
     duration: float = Field(20.0, gt=0.0, le=36000.0, description="flight length [s]")
     dt: float = Field(1e-3, gt=0.0, le=0.1, description="plant (RK4) step [s]")
     control_every: int = Field(1, ge=1, le=1000,
-                               description="controller period in plant steps (zero-order hold)")
+                               description="controller (attitude loop) period in plant steps "
+                               "(zero-order hold of the rotor commands)")
+    position_loop_every: int | None = Field(
+        None, ge=1, le=100000,
+        description="position loop period in plant steps, a multiple of control_every: its thrust "
+        "and tilt commands are held in between (default: control_every, one rate)")
+    estimator_every: int | None = Field(
+        None, ge=1, le=100000,
+        description="estimator period in plant steps: it predicts over the mean input since its "
+        "last step; sensors.sample_every and sensors.delay are multiples of it (default: "
+        "control_every)")
     seed: int = Field(0, ge=0, le=2**63 - 1, description="seed of every random draw")
     envelope_tilt: float = Field(1.3, gt=0.0, lt=1.57,
                                  description="a flight whose |theta| or |phi| exceeds this fails [rad]")
     envelope_error: float = Field(50.0, gt=0.0,
                                   description="a flight farther than this from its reference fails [m]")
+
+    @property
+    def position_period(self) -> int:
+        """The position loop's period in plant steps."""
+        return self.control_every if self.position_loop_every is None else self.position_loop_every
+
+    @property
+    def estimator_period(self) -> int:
+        """The estimator's period in plant steps."""
+        return self.control_every if self.estimator_every is None else self.estimator_every
 
 
 class Initial(_Section):
@@ -213,10 +233,16 @@ class Scenario(_Section):
                              f"{need / 2**30:.1f} GiB, more than half of the {have / 2**30:.1f} "
                              "GiB this machine has available; fly shorter or with a larger "
                              "simulation.dt")
-        if self.sensors.sample_every % sim.control_every:
-            raise ValueError("sensors.sample_every: must be a multiple of simulation.control_every")
-        if self.sensors.delay % sim.control_every:
-            raise ValueError("sensors.delay: must be a multiple of simulation.control_every")
+        if sim.position_period % sim.control_every:
+            raise ValueError("simulation.position_loop_every: must be a multiple of "
+                             "simulation.control_every (the position loop runs at control steps)")
+        rate = ("simulation.estimator_every" if sim.estimator_every is not None
+                else "simulation.control_every (the estimator's period unless "
+                "simulation.estimator_every is set)")
+        if self.sensors.sample_every % sim.estimator_period:
+            raise ValueError(f"sensors.sample_every: must be a multiple of {rate}")
+        if self.sensors.delay % sim.estimator_period:
+            raise ValueError(f"sensors.delay: must be a multiple of {rate}")
         if self.estimator.kind == "finite_difference" and self.sensors.measured == "position":
             raise ValueError("estimator.kind: finite_difference needs sensors.measured = pose or full")
         return self

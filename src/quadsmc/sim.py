@@ -95,7 +95,8 @@ def context(scenario: Scenario, x0_hat: np.ndarray) -> BuildContext:
     sim, sens = scenario.simulation, scenario.sensors
     return BuildContext(scenario.vehicle.vector(), sim.dt, sim.dt * sim.control_every,
                         sim.dt * sens.sample_every, sens.indices, x0_hat, scenario,
-                        scenario.plant.kind)
+                        scenario.plant.kind, sim.dt * sim.estimator_period,
+                        sim.position_period // sim.control_every)
 
 
 def initial_state(scenario: Scenario) -> np.ndarray:
@@ -167,8 +168,9 @@ def build(scenario: Scenario, filter_run: Callable | None = None, controller: An
         or build_component("controller", scenario.controller, ctx)
     estm = _user_component("estimator", estimator, scenario.estimator, ctx) \
         or build_component("estimator", scenario.estimator, ctx)
+    ee = sim.estimator_period
     timing = Timing(sim.dt, sim.control_every, sens.sample_every, n_steps, sim.envelope_tilt,
-                    sim.envelope_error, sens.delay // sim.control_every, sens.compensate_delay)
+                    sim.envelope_error, sens.delay // ee, sens.compensate_delay, ee)
     inputs = Inputs(X0, sens.indices, sensor_noise, plant_noise, wind)
     return Flight(ctrl, estm, build_plant(scenario), build_reference(scenario), ctx.p, timing, inputs)
 

@@ -60,7 +60,8 @@ def bs_step(cfg: BacksteppingConfig, z: np.ndarray, t: float, X_hat: np.ndarray,
     for i in range(3):
         a[i] = backstepping_channel(X_hat[2 * i], X_hat[2 * i + 1], ref[i, 0], ref[i, 1], ref[i, 2],
                                     cfg.a1[i], cfg.a2[i]) - d_hat[i]
-    U, att, zn, limited = thrust_and_attitude_reference(a, z, X_hat, ref, cfg.cas)
+    zn = np.empty(z.size)
+    U, att, limited = thrust_and_attitude_reference(a, z, zn, X_hat, ref, cfg.cas)
     for j in range(3):
         U[1 + j] = backstepping_channel(X_hat[6 + 2 * j], X_hat[7 + 2 * j], att[j, 0], att[j, 1],
                                         att[j, 2], cfg.a1[3 + j], cfg.a2[3 + j]) - d_hat[3 + j]

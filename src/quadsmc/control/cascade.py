@@ -13,6 +13,15 @@ compensation, (a_x, a_y) is first rotated into the yaw frame.
 
 theta_d and phi_d then pass through the second-order command filter (command_filter.py),
 whose state and acceleration are the attitude reference the attitude law tracks.
+
+Multirate (simulation.position_loop_every): the position loop's output (u, theta_d, phi_d and
+whether a bound was active) is latched at its own rate, every `every` control steps, and held
+in between (zero-order hold), while the command filter and the attitude law run at every
+control step, as an autopilot's position and attitude loops do. The latch lives in the last
+`LATCH` entries of the controller's state: [control steps since the position loop last ran,
+the four held outputs]. The position law is evaluated at every control step and its output
+taken only when the latch opens (`latch`): the same numbers as evaluating it only then, and
+branch-free, so the generated tier traces it.
 """
 
 from __future__ import annotations
@@ -28,9 +37,43 @@ from quadsmc.control.command_filter import (
     command_filter_output,
     command_filter_step,
 )
+from quadsmc.ops import select
 from quadsmc.params import P_B, P_G, P_M, P_WMAX
 
 LIM_MAX_TILT, LIM_AZ_MIN, LIM_COS_MIN, LIM_U_MAX, LIM_YAW_COMP = range(5)
+LATCH = 5  # the position loop's latch at the end of a controller's state: counter, 4 outputs
+
+
+def latch(z: np.ndarray, zn: np.ndarray, v: np.ndarray, every: int) -> np.ndarray:
+    """The position loop's output held over `every` control steps: v (4) when the latch in z's
+    last LATCH entries opens (its counter is 0), the held values otherwise. Writes the latch's
+    next state into zn's last LATCH entries and returns the output in force (4)."""
+    b = z.size - LATCH
+    bn = zn.size - LATCH
+    out = np.empty(LATCH - 1)
+    if every == 1:  # a configuration branch, not the state's: every step is a position step
+        for j in range(LATCH - 1):
+            out[j] = v[j]
+            zn[bn + 1 + j] = v[j]
+        zn[bn] = 0.0
+        return out
+    due = z[b] < 0.5
+    for j in range(LATCH - 1):
+        out[j] = select(due, v[j], z[b + 1 + j])
+        zn[bn + 1 + j] = out[j]
+    nxt = z[b] + 1.0
+    zn[bn] = select(nxt > every - 0.5, 0.0, nxt)
+    return out
+
+
+def latched_command(z: np.ndarray, zn: np.ndarray, u: float, theta_d: float, phi_d: float,
+                    limited: bool, every: int) -> tuple[float, float, float, bool]:
+    """(u, theta_d, phi_d, limited) in force this control step (`latch`)."""
+    v = np.empty(LATCH - 1)
+    v[0], v[1], v[2] = u, theta_d, phi_d
+    v[3] = select(limited, 1.0, 0.0)
+    out = latch(z, zn, v, every)
+    return out[0], out[1], out[2], out[3] > 0.5
 
 
 def invert_acceleration(a: np.ndarray, X: np.ndarray, limits: np.ndarray, p: np.ndarray
@@ -91,17 +134,19 @@ class CascadeConfig(NamedTuple):
     Ad: np.ndarray
     Bd: np.ndarray
     p: np.ndarray
+    every: int = 1  # the position loop's period in control steps (`latch`)
 
 
 def cascade_config(p: np.ndarray, dt: float, max_tilt: float = 0.6, az_min: float = 1.0,
                    cos_min: float = 0.5, filter_wn: float = 20.0, filter_zeta: float = 1.0,
-                   yaw_compensation: bool = False) -> CascadeConfig:
-    """The record for the nominal vehicle p and the control period dt (u_max = 4 b w_max^2)."""
+                   yaw_compensation: bool = False, position_every: int = 1) -> CascadeConfig:
+    """The record for the nominal vehicle p and the control period dt (u_max = 4 b w_max^2);
+    position_every: the position loop's period in control steps."""
     p = np.asarray(p, dtype=float)
     Ad, Bd = command_filter_matrices(float(filter_wn), float(filter_zeta), dt)
     u_max = 4.0 * p[P_B] * p[P_WMAX] ** 2
     return CascadeConfig(np.array([max_tilt, az_min, cos_min, u_max, float(yaw_compensation)]),
-                         float(filter_wn), float(filter_zeta), Ad, Bd, p)
+                         float(filter_wn), float(filter_zeta), Ad, Bd, p, int(position_every))
 
 
 def surfaces(X: np.ndarray, ref: np.ndarray, att: np.ndarray, lam: np.ndarray) -> np.ndarray:
@@ -115,22 +160,26 @@ def surfaces(X: np.ndarray, ref: np.ndarray, att: np.ndarray, lam: np.ndarray) -
     return S
 
 
-def thrust_and_attitude_reference(a: np.ndarray, z: np.ndarray, X: np.ndarray, ref: np.ndarray,
-                                  cas: CascadeConfig
-                                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+def thrust_and_attitude_reference(a: np.ndarray, z: np.ndarray, zn: np.ndarray, X: np.ndarray,
+                                  ref: np.ndarray, cas: CascadeConfig
+                                  ) -> tuple[np.ndarray, np.ndarray, bool]:
     """The cascade for a commanded acceleration a: (U with the thrust set and the torques left
-    to the attitude law, the attitude reference (3, 3), the command filter's next state,
-    limited). z[0:4] is the command filter's state."""
+    to the attitude law, the attitude reference (3, 3), limited). z[0:4] is the command
+    filter's state and z's last LATCH entries the position loop's latch; their next values are
+    written into zn (the caller's new state, of z's size)."""
     u, theta_d, phi_d, limited = invert_acceleration(a, X, cas.limits, cas.p)
-    att, zn = attitude_reference(z[0:4], ref, theta_d, phi_d, cas.wn, cas.zeta, cas.Ad, cas.Bd)
+    u, theta_d, phi_d, limited = latched_command(z, zn, u, theta_d, phi_d, limited, cas.every)
+    att, zf = attitude_reference(z[0:4], ref, theta_d, phi_d, cas.wn, cas.zeta, cas.Ad, cas.Bd)
+    zn[0:4] = zf
     U = np.zeros(4)
     U[0] = u
-    return U, att, zn, limited
+    return U, att, limited
 
 
 def filter_at_rest(X_hat: np.ndarray, size: int) -> np.ndarray:
-    """A controller state of `size` entries: the command filter at rest on the estimated pitch
-    and roll, then zeros (a baseline's own memory)."""
-    z = np.zeros(size)
+    """A controller state of size + LATCH entries: the command filter at rest on the estimated
+    pitch and roll, zeros (a baseline's own memory, to `size`), then the position loop's latch
+    (open: its counter is 0)."""
+    z = np.zeros(size + LATCH)
     z[0:4] = command_filter_init(X_hat[8], X_hat[10])
     return z

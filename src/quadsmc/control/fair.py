@@ -102,7 +102,7 @@ class BaselineSpec(ComponentSpec):
     def cascade(self, ctx: BuildContext) -> CascadeConfig:
         m = self.match
         return cascade_config(ctx.p, ctx.control_dt, m.max_tilt, m.az_min, m.cos_min, m.filter_wn,
-                              m.filter_zeta, m.yaw_compensation)
+                              m.filter_zeta, m.yaw_compensation, ctx.position_every)
 
 
 def gains_or(given: tuple[float, ...] | None, matched: np.ndarray) -> np.ndarray:

@@ -56,7 +56,8 @@ def fl_step(cfg: FLConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.n
     for i in range(3):
         e, ed = X_hat[2 * i] - ref[i, 0], X_hat[2 * i + 1] - ref[i, 1]
         a[i] = ref[i, 2] - cfg.kd[i] * ed - cfg.kp[i] * e - d_hat[i]
-    U, att, zn, limited = thrust_and_attitude_reference(a, z, X_hat, ref, cfg.cas)
+    zn = np.empty(z.size)
+    U, att, limited = thrust_and_attitude_reference(a, z, zn, X_hat, ref, cfg.cas)
     for j in range(3):
         e, ed = X_hat[6 + 2 * j] - att[j, 0], X_hat[7 + 2 * j] - att[j, 1]
         U[1 + j] = att[j, 2] - cfg.kd[3 + j] * ed - cfg.kp[3 + j] * e - d_hat[3 + j]

@@ -18,7 +18,10 @@ Law, with the reference's derivatives (references.py gives them to the fourth):
 u is clipped to [0, 4 b w_max^2]. With the matched SMC's yaw compensation, the x-y errors and
 feedforward are rotated into the yaw frame. Fair rule (fair.py): each chain's r is bisected so
 that its slowest closed-loop pole is the matched SMC channel's slowest, min(lambda, c) (x for
-the x chain, y, z, psi). State: none (a 1-entry placeholder).
+the x chain, y, z, psi). Multirate (simulation.position_loop_every): the terms of U that read
+the reference and the position and velocity errors (K's first six columns) are the position
+loop's and are latched at its rate; the attitude-error terms run at every control step. State:
+that latch (control/cascade.py).
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ import numpy as np
 from pydantic import Field
 
 from quadsmc.components import BuildContext
-from quadsmc.control.cascade import LIM_U_MAX, LIM_YAW_COMP, surfaces
+from quadsmc.control.cascade import LATCH, LIM_U_MAX, LIM_YAW_COMP, latch, surfaces
 from quadsmc.control.fair import BaselineSpec, smc_poles
 from quadsmc.model import dfdU, dfdX
 from quadsmc.params import P_G, P_M
@@ -59,6 +62,7 @@ class LQRConfig(NamedTuple):
     limits: np.ndarray
     m: float
     g: float
+    every: int = 1     # the position loop's period in control steps (cascade.latch)
 
 
 def hover_linearisation(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -105,7 +109,7 @@ def matched_weights(p: np.ndarray, poles: np.ndarray) -> np.ndarray:
 
 
 def lqr_init(cfg: LQRConfig, X_hat: np.ndarray) -> np.ndarray:
-    return np.zeros(1)
+    return np.zeros(LATCH)  # the position loop's latch (cascade.latch), open
 
 
 def lqr_step(cfg: LQRConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
@@ -132,17 +136,24 @@ def lqr_step(cfg: LQRConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np
     for j in range(3):
         E[6 + 2 * j] = X_hat[6 + 2 * j] - att[j, 0]
         E[7 + 2 * j] = X_hat[7 + 2 * j] - att[j, 1]
-    U = np.empty(4)
-    U[0] = cfg.m * (g + ref[2, 2] - d_hat[2])
-    U[1], U[2], U[3] = att[0, 2] - d_hat[3], att[1, 2] - d_hat[4], att[2, 2] - d_hat[5]
+    V = np.empty(4)  # the position loop's part: feedforward and position-velocity feedback
+    V[0] = cfg.m * (g + ref[2, 2] - d_hat[2])
+    V[1], V[2], V[3] = att[0, 2] - d_hat[3], att[1, 2] - d_hat[4], att[2, 2] - d_hat[5]
     for r in range(4):
         acc = 0.0
-        for c in range(12):
+        for c in range(6):
+            acc += cfg.K[r, c] * E[c]
+        V[r] -= acc
+    zn = np.empty(LATCH)
+    U = latch(z, zn, V, cfg.every)
+    for r in range(4):  # the attitude loop's part, at every control step
+        acc = 0.0
+        for c in range(6, 12):
             acc += cfg.K[r, c] * E[c]
         U[r] -= acc
     limited = (U[0] < 0.0) | (U[0] > cfg.limits[LIM_U_MAX])
     U[0] = min(max(U[0], 0.0), cfg.limits[LIM_U_MAX])
-    return U, surfaces(X_hat, ref, att, cfg.lam), att, z, limited
+    return U, surfaces(X_hat, ref, att, cfg.lam), att, zn, limited
 
 
 class LQR:
@@ -160,4 +171,4 @@ class LQR:
         A, B = hover_linearisation(p)
         K = lqr_gain(A, B, output_weights(), np.diag(weights))
         return LQRConfig(K, np.array(spec.match.lambda_, dtype=float), spec.cascade(ctx).limits,
-                         float(p[P_M]), float(p[P_G]))
+                         float(p[P_M]), float(p[P_G]), ctx.position_every)

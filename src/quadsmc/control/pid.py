@@ -26,6 +26,7 @@ from pydantic import Field
 
 from quadsmc.components import BuildContext
 from quadsmc.control.cascade import (
+    LATCH,
     CascadeConfig,
     filter_at_rest,
     surfaces,
@@ -74,7 +75,7 @@ def pid_init(cfg: PIDConfig, X_hat: np.ndarray) -> np.ndarray:
 
 def pid_step(cfg: PIDConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
              d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
-    zn = np.empty(11)
+    zn = np.empty(11 + LATCH)
     a = np.empty(3)
     freeze = z[10] > 0.0  # a bound was active at the previous step: hold the translational integrals
     for i in range(3):
@@ -82,8 +83,7 @@ def pid_step(cfg: PIDConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np
                                       ref[i, 2], cfg.kp[i], cfg.kv[i], cfg.ki[i], z[4 + i], cfg.dt,
                                       cfg.i_limit[i], freeze)
         a[i] -= d_hat[i]
-    U, att, zf, limited = thrust_and_attitude_reference(a, z, X_hat, ref, cfg.cas)
-    zn[0:4] = zf
+    U, att, limited = thrust_and_attitude_reference(a, z, zn, X_hat, ref, cfg.cas)
     for j in range(3):
         U[1 + j], zn[7 + j] = pid_channel(X_hat[6 + 2 * j], X_hat[7 + 2 * j], att[j, 0], att[j, 1],
                                           att[j, 2], cfg.kp[3 + j], cfg.kv[3 + j], cfg.ki[3 + j],

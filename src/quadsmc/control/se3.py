@@ -31,7 +31,8 @@ Bounds (the matched SMC's, as for every baseline): F_d,z >= m az_min; the tilt o
 max_tilt; 0 <= f <= u_max. Default gains, the fair rule (fair.py): per position axis
 k_x = lambda c, k_v = lambda + c of the x, y, z channels; per body axis (x, y, z) k_R and k_W
 from the phi, theta, psi channels (fields kx, kv, kr, kw), so the linearised poles at hover
-are the SMC's. State: none (one unused entry).
+are the SMC's. State: the position loop's latch (control/cascade.py), which holds F_d and
+whether a bound was active between position-loop steps (simulation.position_loop_every).
 """
 
 from __future__ import annotations
@@ -44,15 +45,18 @@ from pydantic import Field
 
 from quadsmc.components import BuildContext
 from quadsmc.control.cascade import (
+    LATCH,
     LIM_AZ_MIN,
     LIM_MAX_TILT,
     LIM_U_MAX,
     LIM_YAW_COMP,
+    latch,
     surfaces,
 )
 from quadsmc.control.fair import BaselineSpec, gains_or, pd_gains, smc_poles
 from quadsmc.linalg import solve3
 from quadsmc.model import euler_rate_matrix, euler_rate_terms, thrust_axis
+from quadsmc.ops import select
 from quadsmc.params import P_G, P_M
 from quadsmc.rigid_body import rotation_matrix
 
@@ -83,10 +87,11 @@ class SE3Config(NamedTuple):
     limits: np.ndarray  # cascade.LIM_* layout
     m: float
     g: float
+    every: int = 1     # the position loop's period in control steps (cascade.latch)
 
 
 def se3_init(cfg: SE3Config, X_hat: np.ndarray) -> np.ndarray:
-    return np.zeros(1)
+    return np.zeros(LATCH)  # the position loop's latch (cascade.latch), open
 
 
 def desired_rotation(F: np.ndarray, psi_d: float) -> np.ndarray:
@@ -144,6 +149,13 @@ def se3_step(cfg: SE3Config, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np
     scale = h_max / max(h, h_max)  # exactly 1 within the tilt bound
     F[0] *= scale
     F[1] *= scale
+    # the position loop ends here: F_d is held between its steps (multirate, cascade.latch)
+    v = np.empty(LATCH - 1)
+    v[0], v[1], v[2], v[3] = F[0], F[1], F[2], select(limited, 1.0, 0.0)
+    zn = np.empty(LATCH)
+    held = latch(z, zn, v, cfg.every)
+    F[0], F[1], F[2] = held[0], held[1], held[2]
+    limited = held[3] > 0.5
     rotated = lim[LIM_YAW_COMP] > 0.0
     ax, ay, az = thrust_axis(X_hat, rotated)
     f = F[0] * ax + F[1] * ay + F[2] * az
@@ -190,7 +202,7 @@ def se3_step(cfg: SE3Config, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np
     Wdd[2] = ref[3, 1]
     rates = solve3(euler_rate_matrix(eta_ds), Wdd)
     att[1, 1], att[2, 1] = -rates[1], -rates[2]
-    return U, surfaces(X_hat, ref, att, cfg.lam), att, z, limited
+    return U, surfaces(X_hat, ref, att, cfg.lam), att, zn, limited
 
 
 class SE3:
@@ -208,4 +220,4 @@ class SE3:
         return SE3Config(gains_or(spec.kx, kp[0:3]), gains_or(spec.kv, kd[0:3]),
                          gains_or(spec.kr, kp[body]), gains_or(spec.kw, kd[body]),
                          np.array(spec.match.lambda_, dtype=float), spec.cascade(ctx).limits,
-                         float(p[P_M]), float(p[P_G]))
+                         float(p[P_M]), float(p[P_G]), ctx.position_every)

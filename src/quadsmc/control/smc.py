@@ -30,7 +30,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from quadsmc.components import BuildContext, ComponentSpec
-from quadsmc.control.cascade import attitude_reference, invert_acceleration
+from quadsmc.control.cascade import LATCH, attitude_reference, invert_acceleration, latched_command
 from quadsmc.control.command_filter import (
     command_filter_init,
     command_filter_matrices,
@@ -106,15 +106,21 @@ def attitude_law(X: np.ndarray, ref: np.ndarray, k: np.ndarray, q: np.ndarray, l
 def controller_step(z: np.ndarray, X: np.ndarray, ref: np.ndarray, k: np.ndarray, q: np.ndarray,
                     lam: np.ndarray, kind: int, width: float, limits: np.ndarray, wn: float,
                     zeta: float, Ad: np.ndarray, Bd: np.ndarray, p: np.ndarray,
-                    d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+                    d_hat: np.ndarray, every: int = 1
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
     """The chained controller of Fig. 2: position SMC -> command filter -> attitude SMC.
 
-    z is the command-filter state; ref is the (4, >=3) reference for x, y, z, psi.
-    Returns (U_cmd[4], S[6], attitude reference (3 x 3) for psi, theta, phi, new z, limited).
+    z: the command-filter state (4), then the position loop's latch (cascade.LATCH; `every`
+    control steps per position step, cascade.latch); ref is the (4, >=3) reference for x, y,
+    z, psi. Returns (U_cmd[4], S[6], attitude reference (3 x 3) for psi, theta, phi, new z,
+    limited). S is the surfaces' value at this step, also between position steps.
     """
     u, theta_d, phi_d, S_pos, _, limited = position_law(X, ref, k, q, lam, kind, width, limits, p,
                                                         d_hat)
-    att, zn = attitude_reference(z, ref, theta_d, phi_d, wn, zeta, Ad, Bd)
+    zn = np.empty(4 + LATCH)
+    u, theta_d, phi_d, limited = latched_command(z, zn, u, theta_d, phi_d, limited, every)
+    att, zf = attitude_reference(z[0:4], ref, theta_d, phi_d, wn, zeta, Ad, Bd)
+    zn[0:4] = zf
     tau, S_att = attitude_law(X, att, k, q, lam, kind, width, d_hat)
     U = np.empty(4)
     U[0] = u
@@ -175,33 +181,38 @@ class SMCConfig(NamedTuple):
     Ad: np.ndarray
     Bd: np.ndarray
     p: np.ndarray       # the nominal vehicle
+    every: int = 1      # the position loop's period in control steps (cascade.latch)
 
 
 def smc_config(k: np.ndarray, q: np.ndarray, lam: np.ndarray, p: np.ndarray, dt: float,
                switching: str = "sat", width: float = 0.05, max_tilt: float = 0.6,
                az_min: float = 1.0, cos_min: float = 0.5, u_max: float = math.inf,
                filter_wn: float = 20.0, filter_zeta: float = 1.0,
-               yaw_compensation: bool = False) -> SMCConfig:
-    """The record from readable settings (dt: the control period, for the command filter)."""
+               yaw_compensation: bool = False, position_every: int = 1) -> SMCConfig:
+    """The record from readable settings (dt: the control period, for the command filter;
+    position_every: the position loop's period in control steps)."""
     if switching not in SWITCHING_CODES:
         raise ValueError(f"switching: must be one of {sorted(SWITCHING_CODES)}, got {switching!r}")
     Ad, Bd = command_filter_matrices(float(filter_wn), float(filter_zeta), dt)
     gains = tuple(np.array(v, dtype=float).reshape(6) for v in (k, q, lam))
     return SMCConfig(*gains, SWITCHING_CODES[switching], float(width),
                      np.array([max_tilt, az_min, cos_min, u_max, float(yaw_compensation)]),
-                     float(filter_wn), float(filter_zeta), Ad, Bd, np.asarray(p, dtype=float))
+                     float(filter_wn), float(filter_zeta), Ad, Bd, np.asarray(p, dtype=float),
+                     int(position_every))
 
 
 def smc_init(cfg: SMCConfig, X_hat: np.ndarray) -> np.ndarray:
-    """Command filter at rest on the estimated pitch and roll."""
-    return command_filter_init(X_hat[8], X_hat[10])
+    """Command filter at rest on the estimated pitch and roll; the position loop's latch open."""
+    z = np.zeros(4 + LATCH)
+    z[0:4] = command_filter_init(X_hat[8], X_hat[10])
+    return z
 
 
 def smc_step(cfg: SMCConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
              d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
     """One control step of the chained SMC (`controller_step`)."""
     return controller_step(z, X_hat, ref, cfg.k, cfg.q, cfg.lam, cfg.kind, cfg.width, cfg.limits,
-                           cfg.wn, cfg.zeta, cfg.Ad, cfg.Bd, cfg.p, d_hat)
+                           cfg.wn, cfg.zeta, cfg.Ad, cfg.Bd, cfg.p, d_hat, cfg.every)
 
 
 class SMC:
@@ -209,7 +220,7 @@ class SMC:
 
     Laws: eq. 23, 25, 32, 33 as corrected in this module's docstring, chained through the
     command filter (control/command_filter.py). State z: the command filter's [theta_c,
-    thetad_c, phi_c, phid_c].
+    thetad_c, phi_c, phid_c], then the position loop's latch (control/cascade.py).
     """
 
     Config = SMCSpec
@@ -221,4 +232,5 @@ class SMC:
         u_max = 4.0 * ctx.p[P_B] * ctx.p[P_WMAX] ** 2
         return smc_config(spec.k, spec.q, spec.lambda_, ctx.p, ctx.control_dt, spec.switching,
                           spec.boundary_layer, spec.max_tilt, spec.az_min, spec.cos_min, u_max,
-                          spec.filter_wn, spec.filter_zeta, spec.yaw_compensation)
+                          spec.filter_wn, spec.filter_zeta, spec.yaw_compensation,
+                          ctx.position_every)

@@ -27,7 +27,12 @@ import numpy as np
 from pydantic import Field
 
 from quadsmc.components import BuildContext
-from quadsmc.control.cascade import CascadeConfig, filter_at_rest, thrust_and_attitude_reference
+from quadsmc.control.cascade import (
+    LATCH,
+    CascadeConfig,
+    filter_at_rest,
+    thrust_and_attitude_reference,
+)
 from quadsmc.control.fair import BaselineSpec, Gains, gains_or, sta_gains
 from quadsmc.control.smc import SWITCHING_CODES, switch
 
@@ -68,7 +73,7 @@ def sta_init(cfg: STAConfig, X_hat: np.ndarray) -> np.ndarray:
 
 def sta_step(cfg: STAConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
              d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
-    zn = np.empty(10)
+    zn = np.empty(10 + LATCH)
     a = np.empty(3)
     S = np.empty(6)
     for i in range(3):
@@ -76,8 +81,7 @@ def sta_step(cfg: STAConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np
                                             ref[i, 2], cfg.lam[i], cfg.alpha[i], cfg.beta[i],
                                             cfg.q[i], z[4 + i], cfg.dt, cfg.kind, cfg.width)
         a[i] -= d_hat[i]
-    U, att, zf, limited = thrust_and_attitude_reference(a, z, X_hat, ref, cfg.cas)
-    zn[0:4] = zf
+    U, att, limited = thrust_and_attitude_reference(a, z, zn, X_hat, ref, cfg.cas)
     for j in range(3):
         i = 3 + j
         U[1 + j], S[i], zn[4 + i] = sta_channel(X_hat[6 + 2 * j], X_hat[7 + 2 * j], att[j, 0],

@@ -406,6 +406,9 @@ def _check_flyable(flight: Any) -> None:
     if flight.timing.delay:
         raise TraceError("late measurements (sensors.delay): the generic tier fuses them at "
                          "their time of validity")
+    if flight.timing.estimate_every != flight.timing.control_every:
+        raise TraceError("an estimator at its own rate (simulation.estimator_every): the generic "
+                         "tier flies it")
 
 
 class Layout(NamedTuple):

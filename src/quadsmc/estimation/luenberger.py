@@ -105,6 +105,6 @@ class Luenberger:
             l1[j] = a
             if not full and i % 2 == 0:
                 l2[j] = b
-        return LuenbergerConfig(np.asarray(ctx.p, dtype=float), float(ctx.control_dt),
+        return LuenbergerConfig(np.asarray(ctx.p, dtype=float), float(ctx.estimator_dt),
                                 rotated_thrust(spec.process_model, ctx.plant_kind), idx, l1, l2,
                                 np.asarray(ctx.x0_hat, dtype=float).copy())

@@ -179,7 +179,7 @@ class EKFConfig(NamedTuple):
     """The EKF component's record: the process model's settings and the filter's matrices."""
 
     p: np.ndarray
-    dt: float          # control period: one RK4 step of the process model
+    dt: float          # estimator period: one RK4 step of the process model
     n_dist: int        # 0, or 6 disturbance states appended to eq. 12's
     rotated: bool      # the thrust turns with yaw (rotated_thrust(process_model, plant kind))
     C: np.ndarray      # y = C x (a selection of x)
@@ -246,7 +246,7 @@ class EKF:
 
     @staticmethod
     def record(spec: EstimatorSpec, ctx: BuildContext) -> EKFConfig:
-        return ekf_config(spec, ctx.sensor_idx, ctx.p, ctx.control_dt, ctx.x0_hat, ctx.plant_kind)
+        return ekf_config(spec, ctx.sensor_idx, ctx.p, ctx.estimator_dt, ctx.x0_hat, ctx.plant_kind)
 
 
 class InitialEstimate(NamedTuple):

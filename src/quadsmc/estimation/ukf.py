@@ -175,7 +175,7 @@ class UKF:
         idx = np.asarray(ctx.sensor_idx, dtype=np.int64)
         r = spec.measurement_std.state_std()[idx]
         Wm, Wc, scale = merwe_weights(n, spec.alpha, spec.beta, spec.kappa)
-        return UKFConfig(np.asarray(ctx.p, dtype=float), float(ctx.control_dt), nd,
+        return UKFConfig(np.asarray(ctx.p, dtype=float), float(ctx.estimator_dt), nd,
                          rotated_thrust(spec.process_model, ctx.plant_kind), idx, np.diag(r * r),
-                         spec.Q(ctx.control_dt), gate_thresholds(idx.size, spec.gate_probability),
+                         spec.Q(ctx.estimator_dt), gate_thresholds(idx.size, spec.gate_probability),
                          np.concatenate([ctx.x0_hat, np.zeros(nd)]), spec.P0(), Wm, Wc, scale)
