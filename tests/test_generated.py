@@ -30,6 +30,7 @@ VARIANTS = [
     ("climb", []),
     ("lemniscate", []),
     ("robust_rigid", []),
+    ("autopilot", ["sensors.delay=0"]),  # its rates (a late sensor flies on the generic tier)
     # each option once, combined so that each combination is one compiled kernel
     ("paper", ["controller={kind='pid'}", "estimator.kind='true_state'"]),
     ("paper", ["controller={kind='lqr'}", "estimator.kind='finite_difference'"]),

@@ -172,3 +172,18 @@ def test_the_generated_tier_flies_a_slower_position_loop():
 def test_rates_the_loop_cannot_fly_are_refused(settings, field):
     with pytest.raises(ScenarioError, match=field.replace(".", r"\.")):
         quadsmc.load_scenario("paper", settings)
+
+
+@pytest.mark.parametrize("rates", [
+    ["simulation.estimator_every=4", "sensors.sample_every=8"],  # estimator slower, mean input
+    ["simulation.control_every=4", "simulation.estimator_every=2", "sensors.sample_every=4"],
+    ["simulation.control_every=2", "simulation.position_loop_every=10",
+     "simulation.estimator_every=4", "sensors.sample_every=20"]])
+def test_the_generated_tier_flies_an_estimator_at_its_own_rate(rates):
+    from quadsmc.engine import simulate_fast
+
+    sc = quadsmc.load_scenario("robust_rigid", [*SHORT, *rates])
+    gen, ref = simulate_fast(sc, tier="generated"), simulate_fast(sc, tier="generic")
+    assert gen.engine == "generated"
+    for k in ("X", "X_hat", "U_cmd", "P_diag", "nees", "y"):
+        np.testing.assert_allclose(gen.arrays[k], ref.arrays[k], rtol=1e-12, atol=1e-12)

@@ -80,6 +80,7 @@ BUILTIN_ESTIMATORS: dict[str, str] = {
     "finite_difference": "quadsmc.estimation.quadrotor:FiniteDifference",
     "ukf": "quadsmc.estimation.ukf:UKF",
     "luenberger": "quadsmc.estimation.luenberger:Luenberger",
+    "ins": "quadsmc.estimation.ins:INS",
 }
 GROUPS = {"controller": ("quadsmc.controllers", BUILTIN_CONTROLLERS, CONTROLLER_FUNCTIONS),
           "estimator": ("quadsmc.estimators", BUILTIN_ESTIMATORS, ESTIMATOR_FUNCTIONS)}

@@ -25,6 +25,12 @@ is a whole number of estimator periods (the single-rate loop, operation for oper
 otherwise the mean of the inputs over the period, the zero-order-hold input its one RK4 step
 sees best (a running mean, exact when the input did not change).
 
+IMU (`Timing.imu_every` > 0, sensors.imu): after each plant step the ideal IMU's increment
+over it (sensors.imu_truth) is summed; when a sample is complete its mean plus its pre-drawn
+noise and bias is recorded and enters the running mean over the estimator's period, and at
+an estimator step the estimator predicts on that mean (6: specific force, body rates) instead
+of U, as a strapdown filter propagates on down-sampled IMU data.
+
 Late measurements (`Timing.delay` = D estimator steps, sensors.delay): the sample taken at
 estimator step i arrives at step i + D and is fused at its time of validity, by a filter that
 runs D steps behind (predict and update exactly as the undelayed filter at step i, on the
@@ -51,7 +57,8 @@ import numpy as np
 from quadsmc.envelope import FAIL_NONE, envelope_violation
 from quadsmc.estimation.quadrotor import nees
 from quadsmc.mixer import mix, unmix
-from quadsmc.sensors import measure
+from quadsmc.params import P_G
+from quadsmc.sensors import imu_truth, measure
 
 ROLES = ("ctrl_init", "ctrl_step", "est_init", "est_predict", "est_update", "est_output",
          "plant_init", "plant_step", "ref_step")
@@ -69,6 +76,7 @@ class Timing(NamedTuple):
     delay: int = 0  # estimator steps between a measurement's time of validity and its arrival
     compensate: bool = True  # fuse a late sample at its time of validity (else as if current)
     estimate_every: int = 1  # the estimator's period in plant steps
+    imu_every: int = 0  # the IMU's period in plant steps; 0: no IMU, the estimator predicts on U
 
 
 class Inputs(NamedTuple):
@@ -79,6 +87,7 @@ class Inputs(NamedTuple):
     sensor_noise: np.ndarray  # (samples, m): noise, bias, outliers, NaN = missing
     plant_noise: np.ndarray   # (n_steps, 12), or (0, 12) for none
     wind: np.ndarray          # (n_steps, 3) world-frame wind velocity, or (0, 3) for none
+    imu_noise: np.ndarray     # (IMU samples, 6): noise and bias of each, or (0, 6) for no IMU
 
 
 class Records(NamedTuple):
@@ -102,6 +111,7 @@ class Records(NamedTuple):
     P_diag: np.ndarray
     nees: np.ndarray
     d_hat: np.ndarray
+    imu: np.ndarray  # the IMU sample over [t, t + imu_every dt) on row t, NaN elsewhere
 
 
 def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba types it
@@ -134,14 +144,20 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
     lag = tm.delay
     ce = tm.control_every
     ee = tm.estimate_every
-    # the last lag + 1 inputs the estimator predicted with, and (delayed) the true states the
-    # samples not yet arrived measure: ring buffers indexed by estimator step
-    U_ring = np.zeros((lag + 1, 4))
+    ie = tm.imu_every
+    g = p[P_G]
+    # the last lag + 1 inputs the estimator predicted with (U, or the IMU's mean), and
+    # (delayed) the true states the samples not yet arrived measure: by estimator step
+    U_ring = np.zeros((lag + 1, 6 if ie > 0 else 4))
     X_ring = np.zeros((lag + 1, X.size))
     mean_input = ce % ee != 0  # the input may change within an estimator period
     U_mean = np.zeros(4)
     U_prev = np.zeros(4)
     n_mean = 0
+    imu_sum = np.zeros(6)  # the ideal IMU's increments over its current sample
+    imu_mean = np.zeros(6)  # the mean of the IMU samples over the estimator's period
+    imu_prev = np.zeros(6)
+    n_imu = 0
     for n in range(tm.n_steps):
         if n > 0:
             code = envelope_violation(X, ref_row, tm.envelope_tilt, tm.envelope_error)
@@ -151,7 +167,13 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
         t = n * dt
         if n % ee == 0:
             c = n // ee
-            if mean_input:
+            if ie > 0:  # a strapdown estimator predicts on the IMU's samples of its period
+                for j in range(6):
+                    imu_prev[j] = imu_mean[j]
+                    imu_mean[j] = 0.0
+                n_imu = 0
+                U_in = imu_prev
+            elif mean_input:
                 for j in range(4):
                     U_prev[j] = U_mean[j]
                     U_mean[j] = 0.0
@@ -231,7 +253,20 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
         if has_noise:
             for i in range(12):
                 s_plant[i] += inp.plant_noise[n, i]
+        X_before = X
         X = s_plant[0:12].copy()
+        if ie > 0:
+            inc = imu_truth(X_before, X, dt, g)
+            for j in range(6):
+                imu_sum[j] += inc[j]
+            if (n + 1) % ie == 0:  # a sample is complete: its mean, noise and bias
+                k = (n + 1) // ie - 1
+                n_imu += 1
+                for j in range(6):
+                    sample = imu_sum[j] / ie + inp.imu_noise[k, j]
+                    out.imu[n + 1 - ie, j] = sample
+                    imu_mean[j] += (sample - imu_mean[j]) / n_imu
+                    imu_sum[j] = 0.0
         status[0] = n + 1
         if tick is not None:
             if (n + 1) % 500 == 0:

@@ -38,7 +38,7 @@ Vec3 = tuple[float, float, float]
 PACKAGED = "quadsmc.scenarios"
 
 
-# What one flight's records and their writing take per plant step: about 100 recorded floats,
+# What one flight's records and their writing take per plant step: about 110 recorded floats,
 # the generated tier's packed covariance for the NEES (78 floats), and a copy while writing.
 RECORD_BYTES_PER_STEP = 1500
 MAX_TEXT = 1_000_000       # a scenario file or --set value [characters]
@@ -243,6 +243,20 @@ class Scenario(_Section):
             raise ValueError(f"sensors.sample_every: must be a multiple of {rate}")
         if self.sensors.delay % sim.estimator_period:
             raise ValueError(f"sensors.delay: must be a multiple of {rate}")
+        imu = self.sensors.imu
+        if imu.enabled and sim.estimator_period % imu.every:
+            ee = sim.estimator_period
+            raise ValueError(f"sensors.imu.every: the estimator's period ({ee} plant step"
+                             f"{'s' * (ee != 1)}, simulation.estimator_every) must be a whole "
+                             "number of IMU periods")
+        if self.estimator.kind == "ins" and not imu.enabled:
+            raise ValueError("estimator.kind: ins predicts with the IMU; set sensors.imu.enabled = true")
+        if self.estimator.kind == "ins" and self.sensors.measured == "full":
+            raise ValueError("estimator.kind: ins fuses positions and angles; sensors.measured = "
+                             "'full' measures angle rates, which are not its states (pose or position)")
+        if imu.enabled and self.estimator.kind in ("ekf", "ukf", "luenberger"):
+            raise ValueError(f"sensors.imu.enabled: the {self.estimator.kind} estimator predicts "
+                             "with the rotor inputs, not the IMU (estimator.kind = 'ins' does)")
         if self.estimator.kind == "finite_difference" and self.sensors.measured == "position":
             raise ValueError("estimator.kind: finite_difference needs sensors.measured = pose or full")
         return self
@@ -770,7 +784,9 @@ def _type_name(annotation: Any) -> str:
     if origin is tuple and args and all(a is args[0] for a in args):
         return f"{len(args)} {_type_name(args[0])}s"
     if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
-        return " or ".join(_type_name(a) for a in args)
+        named = [_type_name(a) for a in args if a is not type(None)]
+        optional = " (optional)" if len(named) < len(args) else ""  # TOML has no null: leave it out
+        return " or ".join(named) + optional
     return getattr(annotation, "__name__", str(annotation).replace("typing.", ""))
 
 

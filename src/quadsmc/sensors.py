@@ -4,6 +4,14 @@ y = X[idx] + v, v ~ N(0, diag(std^2)), sampled every `sample_every` plant steps.
 Layouts: "pose" (default: x, y, z, psi, theta, phi: a position fix and an attitude; the rates
 are what the paper calls the unmeasured states), "position" (x, y, z only) and "full" (all 12).
 The noise injected here and the R the estimator assumes are separate settings.
+
+IMU (sensors.imu, off by default): an accelerometer and a gyro strapped to the body, sampled
+every `imu.every` plant steps. Each sample is what an integrating IMU reports, the mean over
+its period of the specific force f = R^T (a + g e3) [m/s^2] and of the body rates Omega
+[rad/s] (frames.py conventions), plus white noise and a bias that walks: per sample of period
+T, the white part has std N / sqrt(T) for a noise density N (datasheet units, m/s^2/sqrt(Hz),
+rad/s/sqrt(Hz)), and the bias steps by K sqrt(T) for a random-walk density K (m/s^3/sqrt(Hz),
+rad/s^2/sqrt(Hz)), from its turn-on value.
 """
 
 from __future__ import annotations
@@ -12,6 +20,9 @@ from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from quadsmc.model import euler_rate_terms
+from quadsmc.rigid_body import rotation_matrix
 
 LAYOUTS: dict[str, tuple[int, ...]] = {
     "pose": (0, 2, 4, 6, 8, 10),
@@ -64,6 +75,35 @@ class Faults(BaseModel):
                                 description="position entries arrive every k-th sample only (lower rate)")
 
 
+class Imu(BaseModel):
+    """The IMU's period and its error model, in a datasheet's units. The defaults are of the
+    order of a consumer MEMS part (the MPU-6000's datasheet gives 400 ug/sqrt(Hz) for the
+    accelerometer and 0.005 deg/s/sqrt(Hz) for the gyro); take yours from the datasheet or an
+    Allan-variance plot."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    enabled: bool = Field(False, description="fly an IMU (an estimator such as kind = ins uses it)")
+    every: int = Field(1, ge=1, le=1000, description="IMU period in plant steps")
+    accel_noise_density: float = Field(3.9e-3, ge=0.0, le=10.0,
+                                       description="accelerometer white noise [m/s^2/sqrt(Hz)]")
+    gyro_noise_density: float = Field(8.7e-5, ge=0.0, le=10.0,
+                                      description="gyro white noise [rad/s/sqrt(Hz)]")
+    accel_random_walk: float = Field(1e-3, ge=0.0, le=10.0,
+                                     description="accelerometer bias random walk [m/s^3/sqrt(Hz)]")
+    gyro_random_walk: float = Field(1e-5, ge=0.0, le=10.0,
+                                    description="gyro bias random walk [rad/s^2/sqrt(Hz)]")
+    accel_bias: Std3 = Field((0.0, 0.0, 0.0),
+                             description="accelerometer turn-on bias, body x, y, z [m/s^2]")
+    gyro_bias: Std3 = Field((0.0, 0.0, 0.0), description="gyro turn-on bias, body x, y, z [rad/s]")
+
+    @model_validator(mode="after")
+    def _bias(self) -> Imu:
+        if max(map(abs, self.accel_bias)) > 100.0 or max(map(abs, self.gyro_bias)) > 10.0:
+            raise ValueError("accel_bias, gyro_bias: at most 100 m/s^2 and 10 rad/s in magnitude")
+        return self
+
+
 class Sensors(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
@@ -80,6 +120,7 @@ class Sensors(BaseModel):
     compensate_delay: bool = Field(
         True, description="fuse a late sample at its time of validity (a filter sensors.delay "
         "behind, propagated to now); false: on arrival, as if it were current (the naive filter)")
+    imu: Imu = Field(default_factory=Imu, description="accelerometer and gyro (off by default)")
 
     @property
     def indices(self) -> np.ndarray:
@@ -110,6 +151,46 @@ def measurement_errors(sensors: Sensors, n_samples: int, rng: np.random.Generato
         late = (np.arange(n_samples) % fl.position_every) != 0
         err[np.ix_(late, pos)] = np.nan
     return err
+
+
+def imu_errors(imu: Imu, n_samples: int, period: float, rng: np.random.Generator) -> np.ndarray:
+    """What is added to each IMU sample (n_samples, 6: accelerometer x, y, z, then gyro): white
+    noise of std N / sqrt(period) and the bias, which starts at its turn-on value and steps by
+    K sqrt(period) per sample (module docstring)."""
+    white = rng.standard_normal((n_samples, 6))
+    steps = rng.standard_normal((n_samples, 6))
+    N = np.array([imu.accel_noise_density] * 3 + [imu.gyro_noise_density] * 3)
+    K = np.array([imu.accel_random_walk] * 3 + [imu.gyro_random_walk] * 3)
+    bias = np.concatenate([imu.accel_bias, imu.gyro_bias])
+    walk = np.zeros((n_samples, 6))
+    if n_samples > 1:
+        walk[1:] = np.cumsum(steps[:-1] * (K * np.sqrt(period)), axis=0)
+    return white * (N / np.sqrt(period)) + bias + walk
+
+
+def imu_truth(X0: np.ndarray, X1: np.ndarray, dt: float, g: float) -> np.ndarray:
+    """What an ideal integrating IMU reports over the plant step from X0 to X1 (eq. 12
+    states): the mean specific force R^T (dv / dt + g e3) [m/s^2] and the mean body rates
+    W(eta_s) deta_s / dt [rad/s] (6), with R and W at the step's mid-point attitude."""
+    psi = 0.5 * (X0[6] + X1[6])
+    theta = 0.5 * (X0[8] + X1[8])
+    phi = 0.5 * (X0[10] + X1[10])
+    R = rotation_matrix(psi, theta, phi)
+    a0 = (X1[1] - X0[1]) / dt
+    a1 = (X1[3] - X0[3]) / dt
+    a2 = (X1[5] - X0[5]) / dt + g
+    out = np.empty(6)
+    for i in range(3):
+        out[i] = R[0, i] * a0 + R[1, i] * a1 + R[2, i] * a2
+    eta = np.empty(3)
+    eta[0], eta[1], eta[2] = psi, -theta, -phi
+    etad = np.empty(3)
+    etad[0] = (X1[6] - X0[6]) / dt
+    etad[1] = -(X1[8] - X0[8]) / dt
+    etad[2] = -(X1[10] - X0[10]) / dt
+    om = euler_rate_terms(eta, etad)[0]
+    out[3], out[4], out[5] = om[0], om[1], om[2]
+    return out
 
 
 def selection_matrix(indices: np.ndarray) -> np.ndarray:

@@ -39,7 +39,7 @@ from quadsmc.plant import PLANTS, PlantConfig
 from quadsmc.references import ReferenceConfig, Trajectory
 from quadsmc.results import Result
 from quadsmc.scenario import Scenario
-from quadsmc.sensors import measurement_errors
+from quadsmc.sensors import imu_errors, measurement_errors
 from quadsmc.wind import filter_series, wind_series
 
 ProgressFn = Callable[[int, int], None]
@@ -73,7 +73,9 @@ class Flight:
         """Run the controller and the estimator once and check their outputs' shapes (`wrap`:
         how to call each function; the engine compiles the user's here, to name a failure)."""
         X0 = self.inputs.X0
-        check_estimator(self.estimator, X0, np.zeros(4), self.inputs.sensor_idx.size, wrap)
+        # what predict takes: the believed rotor input (4), or the IMU's mean (6) with an IMU
+        u = np.zeros(6 if self.timing.imu_every else 4)
+        check_estimator(self.estimator, X0, u, self.inputs.sensor_idx.size, wrap)
         check_controller(self.controller, X0, plain(self.reference.step)(self.reference.cfg, 0.0), wrap)
 
 
@@ -140,17 +142,19 @@ def build(scenario: Scenario, filter_run: Callable | None = None, controller: An
           estimator: Any = None) -> Flight:
     """Build a flight from a scenario: components, inputs and every random draw.
 
-    Five independent streams are spawned from simulation.seed: sensor noise, plant noise, the
-    initial estimation error, turbulence and sensor faults, so changing one setting does not
-    reshuffle the others. `filter_run` is the turbulence filter recursion (the engine passes
-    its compiled twin; the numbers are the same). `controller` / `estimator` replace the
+    Six independent streams are spawned from simulation.seed: sensor noise, plant noise, the
+    initial estimation error, turbulence, sensor faults and the IMU's errors, so changing one
+    setting does not reshuffle the others (the sixth was added after the first five: spawned
+    children do not depend on how many are spawned, so the first five are as they were).
+    `filter_run` is the turbulence filter recursion (the engine passes its compiled twin; the
+    numbers are the same). `controller` / `estimator` replace the
     scenario's with your own component classes (or Built components).
     """
     sim = scenario.simulation
     X0 = initial_state(scenario)
     n_steps = scenario.n_steps
-    rng_sensor, rng_plant, rng_init, rng_wind, rng_fault = (
-        np.random.default_rng(s) for s in np.random.SeedSequence(sim.seed).spawn(5))
+    rng_sensor, rng_plant, rng_init, rng_wind, rng_fault, rng_imu = (
+        np.random.default_rng(s) for s in np.random.SeedSequence(sim.seed).spawn(6))
     sens = scenario.sensors
     n_samples = -(-n_steps // sens.sample_every)
     sensor_noise = measurement_errors(sens, n_samples, rng_sensor, rng_fault)
@@ -169,9 +173,13 @@ def build(scenario: Scenario, filter_run: Callable | None = None, controller: An
     estm = _user_component("estimator", estimator, scenario.estimator, ctx) \
         or build_component("estimator", scenario.estimator, ctx)
     ee = sim.estimator_period
+    imu = sens.imu
+    imu_every = imu.every if imu.enabled else 0
+    imu_noise = (imu_errors(imu, n_steps // imu.every, sim.dt * imu.every, rng_imu)
+                 if imu.enabled else np.zeros((0, 6)))
     timing = Timing(sim.dt, sim.control_every, sens.sample_every, n_steps, sim.envelope_tilt,
-                    sim.envelope_error, sens.delay // ee, sens.compensate_delay, ee)
-    inputs = Inputs(X0, sens.indices, sensor_noise, plant_noise, wind)
+                    sim.envelope_error, sens.delay // ee, sens.compensate_delay, ee, imu_every)
+    inputs = Inputs(X0, sens.indices, sensor_noise, plant_noise, wind, imu_noise)
     return Flight(ctrl, estm, build_plant(scenario), build_reference(scenario), ctx.p, timing, inputs)
 
 
@@ -211,6 +219,7 @@ def new_records(N: int, ny: int, dt: float) -> dict[str, np.ndarray]:
         "P_diag": np.full((N, N_STATE), np.nan),
         "nees": np.full(N, np.nan),
         "d_hat": np.full((N, 6), np.nan),
+        "imu": np.full((N, 6), np.nan),
     }
 
 

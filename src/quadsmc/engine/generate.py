@@ -356,7 +356,7 @@ def _unique(names: list[str]) -> list[str]:
 
 
 def _nees_after(g: Graph, V: dict[str, Var], init_values: dict[str, Any], every: int) -> list[str]:
-    """Source of `nees_after`: the NEES of every control step from the recorded X, X_hat and
+    """Source of `nees_after`: the NEES of every estimator step from the recorded X, X_hat and
     packed P, after the flight (its steps are independent, so the CPU overlaps them)."""
     from quadsmc.engine.lower import nees
 
@@ -406,9 +406,13 @@ def _check_flyable(flight: Any) -> None:
     if flight.timing.delay:
         raise TraceError("late measurements (sensors.delay): the generic tier fuses them at "
                          "their time of validity")
-    if flight.timing.estimate_every != flight.timing.control_every:
-        raise TraceError("an estimator at its own rate (simulation.estimator_every): the generic "
-                         "tier flies it")
+    if flight.timing.imu_every:
+        raise TraceError("an IMU (sensors.imu): the generic tier samples it")
+
+
+def _mean_input(tm: Any) -> bool:
+    """Whether the input may change within an estimator period (loop.py's mean_input)."""
+    return tm.control_every % tm.estimate_every != 0
 
 
 class Layout(NamedTuple):
@@ -447,14 +451,17 @@ def _layout(flight: Any) -> Layout:
     values = {"X": X0, "es": es0, "xh": xh0, "Pm": Pm0, "z": z0, "rr": np.zeros(12),
               "ucmd": np.zeros(4), "uest": zero4, "S": np.zeros(6), "w": zero4, "sat": False,
               "lim": False, "sp": sp0, "dh": np.zeros(6)}
+    if _mean_input(flight.timing):  # the mean input over the estimator's period (loop.py)
+        values.update({"uprev": np.zeros(4), "umean": np.zeros(4)})
     shapes = {"ucmd": U0, "S": S0, "w": w0, "sat": bool(sat0), "lim": bool(lim0)}
     plain_vars = {k: make_var(shapes.get(k, v), k) for k, v in values.items()}
     # The floats the loop carries from step to step live in one array, st: numba's SSA pass
     # costs (variables assigned more than once) x (statements), and a loop-carried scalar is
     # assigned twice; in st they are loads and stores that stay in L1. What is written before
     # it is read in every step stays a local (a register), when every step is a control step.
+    tm = flight.timing
     local = {"xh", "Pm", "ucmd", "S", "w", "sat", "lim"} | ({"dh"} if est_dist else set()) \
-        if flight.timing.control_every == 1 else set()
+        if tm.control_every == 1 and tm.estimate_every == 1 else set()
     V = dict(plain_vars)
     slots: dict[str, int] = {}
     init_vals: list[float] = []
@@ -535,7 +542,8 @@ def structure_key(flight: Any) -> tuple[str, np.ndarray, np.ndarray]:
     lay = _layout(flight)
     inp = flight.inputs
     h = hashlib.sha256()
-    for part in (*tokens, tm.control_every, tm.sample_every, inp.sensor_idx.tolist(),
+    for part in (*tokens, tm.control_every, tm.sample_every, tm.estimate_every,
+                 inp.sensor_idx.tolist(),
                  inp.wind.shape[0] > 0, inp.plant_noise.shape[0] > 0, list(lay.slots),
                  [v.template for v in lay.V.values()],
                  [source_digest_parts(fn) for fn in flight.functions().values()]):
@@ -559,7 +567,7 @@ def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
 def _generate(flight: Any, nees_in_loop: bool = False) -> Generated:
     """Trace `flight` (a sim.Flight) into the source of its generated loop.
 
-    nees_in_loop False (the default) records P once per pair at each control step and computes
+    nees_in_loop False (the default) records P once per pair at each estimator step and computes
     the NEES after the loop (`nees_after`): the loop's latency is the filter's and the
     controller's, not a diagnostic's; True computes it in the loop, as loop.py does."""
     inp, tm = flight.inputs, flight.timing
@@ -589,9 +597,11 @@ def _generate(flight: Any, nees_in_loop: bool = False) -> Generated:
             em.line("    return", indent)
 
     I1, I2 = " " * 8, " " * 12
-    ce, se = tm.control_every, tm.sample_every
-    IC = I1 if ce == 1 else I2  # the control step's block (no test when every step is one)
-    IS = IC if se == 1 else IC + "    "  # the sample's
+    ce, se, ee = tm.control_every, tm.sample_every, tm.estimate_every
+    mean_input = _mean_input(tm)
+    IE = I1 if ee == 1 else I2  # the estimator step's block (no test when every step is one)
+    IC = I1 if ce == 1 else I2  # the control step's (one block with the estimator's if ce == ee)
+    IS = IE if se == 1 else IE + "    "  # the sample's
     with Tracing(g):
         # envelope (n > 0)
         X, rr = seg("X", "rr")
@@ -602,16 +612,21 @@ def _generate(flight: Any, nees_in_loop: bool = False) -> Generated:
         em.line(f"    status[1] = {em.ref(code)}", I2)
         em.line("    return", I2)
         em.line("t = n * dt", I1)
-        if ce > 1:
-            em.line(f"if n % {ce} == 0:", I1)
-        # predict (n > 0)
-        es, uest = seg("es", "uest")
-        em.line("if n > 0:", IC)
-        em.assign(V["es"], T["est_predict"](ec, es, uest), IC + "    ")
-        check_failures(IC + "    ")
+        if ee > 1:
+            em.line(f"if n % {ee} == 0:", I1)
+        # predict (n > 0), on the input held over the period or its mean
+        if mean_input:
+            for a, b in zip(V["uprev"].names, V["umean"].names, strict=True):
+                em.line(f"{a} = {b}", IE)
+                em.line(f"{b} = 0.0", IE)
+            em.line("n_mean = 0", IE)
+        es, uest = seg("es", "uprev" if mean_input else "uest")
+        em.line("if n > 0:", IE)
+        em.assign(V["es"], T["est_predict"](ec, es, uest), IE + "    ")
+        check_failures(IE + "    ")
         # measure and update
         if se > 1:
-            em.line(f"if n % {se} == 0:", IC)
+            em.line(f"if n % {se} == 0:", IE)
         em.line(f"k = n // {se}" if se > 1 else "k = n", IS)
         X, es = seg("X", "es")
         noise = np.array([g.sym(f"noise[k, {j}]", inp.sensor_noise[0, j] if inp.sensor_noise.size else 0.0)
@@ -633,21 +648,23 @@ def _generate(flight: Any, nees_in_loop: bool = False) -> Generated:
         # output
         es, X = seg("es", "X")
         xh, d_out, Pm = T["est_output"](ec, es, X)
-        em.assign(V["xh"], xh, IC)
+        em.assign(V["xh"], xh, IE)
         if est_dist:
-            em.assign(V["dh"], d_out, IC)
+            em.assign(V["dh"], d_out, IE)
         if has_P:
-            em.assign(V["Pm"], Pm, IC)
+            em.assign(V["Pm"], Pm, IE)
             if not nees_in_loop:
                 for j, nm in enumerate(_unique(V["Pm"].names)):
-                    em.line(f"ppack[n, {j}] = {nm}", IC)
+                    em.line(f"ppack[n, {j}] = {nm}", IE)
             else:
                 X, xh, Pm = seg("X", "xh", "Pm")
                 v = g.wrap(TK["nees"](X, xh, Pm))
-                em.compute([v], IC)
-                check_failures(IC)
-                em.line(f"out.nees[n] = {em.ref(v)}", IC)
+                em.compute([v], IE)
+                check_failures(IE)
+                em.line(f"out.nees[n] = {em.ref(v)}", IE)
         # reference, controller, mixer
+        if ce > 1 and ce != ee:
+            em.line(f"if n % {ce} == 0:", I1)
         xh, z, dh = seg("xh", "z", "dh")
         t = g.sym("t", 0.0)
         Rm = T["ref_step"](rc, t)
@@ -661,6 +678,10 @@ def _generate(flight: Any, nees_in_loop: bool = False) -> Generated:
         em.assign_many([(V[name], val) for name, val in (
             ("ucmd", Ucmd), ("S", S), ("z", zn), ("lim", lim), ("w", w), ("sat", sat),
             ("uest", ue), ("rr", rrow))], IC)
+        if mean_input:  # the input over [n, n + 1) into the period's running mean
+            em.line("n_mean += 1", I1)
+            for a, b in zip(V["umean"].names, V["uest"].names, strict=True):
+                em.line(f"{a} = {a} + ({b} - {a}) / n_mean", I1)
         # plant
         X, w = seg("X", "w")
         em.line("if n == 0:", I1)
@@ -702,14 +723,14 @@ def _generate(flight: Any, nees_in_loop: bool = False) -> Generated:
                          "generated tier compiles in reasonable time")
     after: list[str] = []
     if has_P and not nees_in_loop:
-        after = _nees_after(g, plain_vars, init_values, tm.control_every)
+        after = _nees_after(g, plain_vars, init_values, tm.estimate_every)
     lines = ["import math", "", "from numba import njit", "", "",
              "@njit(cache=True)", "def select(c, a, b):", "    return a if c else b", "", "",
              "def kernel(params, init, noise, wind, plant_noise, dt, n_steps, out, ppack, status):",
              "    st = init.copy()"]
     lines += ["    " + line for line in scalars]
     lines += em.prologue
-    lines += ["    t = 0.0", "    k = 0", "    status[0] = 0", "    status[1] = 0",
+    lines += ["    t = 0.0", "    k = 0", "    n_mean = 0", "    status[0] = 0", "    status[1] = 0",
               "    for n in range(n_steps):"]
     lines += em.body
     lines += after

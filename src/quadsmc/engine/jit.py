@@ -46,7 +46,7 @@ KERNELS: dict[str, tuple[str, ...]] = {
     "quadsmc.references": ("reference", "_quintic", "_harmonic", "reference_step"),
     "quadsmc.disturbances": ("disturbance", "disturbance_wrench", "wrench_to_accel"),
     "quadsmc.plant": ("plant_init", "external_input", "paper_plant_step", "rigid_plant_step"),
-    "quadsmc.sensors": ("measure",),
+    "quadsmc.sensors": ("measure", "imu_truth"),
     "quadsmc.envelope": ("envelope_violation",),
     "quadsmc.wind": ("filter_series",),
     "quadsmc.rigid_body": ("rotation_matrix", "rigid_body_derivative", "rigid_body_rk4_step"),
@@ -58,6 +58,9 @@ KERNELS: dict[str, tuple[str, ...]] = {
                                      "fd_update", "fd_output"),
     "quadsmc.estimation.ukf": ("sigma_points", "ukf_predict", "ukf_correct"),
     "quadsmc.estimation.luenberger": ("lu_init", "lu_predict", "lu_correct", "lu_output"),
+    "quadsmc.estimation.ins": ("ins_derivative", "ins_step", "ins_step_jacobian", "rate_map",
+                               "ins_process_noise", "ins_init", "ins_predict", "ins_correct",
+                               "ins_output"),
 }
 
 

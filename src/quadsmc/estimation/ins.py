@@ -1,0 +1,264 @@
+"""A strapdown inertial navigation EKF: it predicts with the IMU and corrects with the pose.
+
+Not in the paper (whose EKF predicts with the model, eq. 14, and the rotor inputs); this is how
+flight stacks (PX4's EKF2, ArduPilot's EKF3) estimate: the accelerometer and the gyro drive the
+kinematics, and a position and attitude fix (motion capture, GNSS and a compass) at 10-100 Hz
+corrects them. It needs no model of the vehicle, so mass, thrust and drag errors do not enter.
+
+State (15): position p (3, world), velocity v (3, world), the paper's angles eta = (psi, theta,
+phi), accelerometer bias b_a (3, body) and gyro bias b_g (3, body). Inputs: the IMU's mean
+specific force f_m and body rates w_m over the estimator's period (sensors.imu; the loop
+averages its samples, loop.py). Mechanisation, frames as in frames.py (R = Rz(psi) Ry(-theta)
+Rx(-phi) body to world, Omega = W(eta_s) eta_s_dot with eta_s = (psi, -theta, -phi)):
+
+    p_dot = v,   v_dot = R(eta) (f_m - b_a) - g e3,
+    eta_s_dot = W(eta_s)^-1 (w_m - b_g)  (psi_dot = eta_s_dot[0], theta_dot = -eta_s_dot[1],
+                                          phi_dot = -eta_s_dot[2]),
+    b_a_dot = 0 + random walk,  b_g_dot = 0 + random walk,
+
+discretised by one RK4 step of the estimator period with the inputs held. F is the exact
+Jacobian of that discrete map, by complex-step differentiation (F e_k = Im f(x + i h e_k) / h,
+h = 1e-30: no subtraction, so exact to rounding; Martins, Sturdza and Alonso, "The complex-step
+derivative approximation", ACM TOMS 2003), from the same function that propagates the state.
+Q: the accelerometer's white noise N_a integrated into velocity and position (the white-
+acceleration blocks, isotropic, so R drops out), the gyro's N_g mapped into the angles by
+M = S W(eta_s)^-1 (S = diag(1, -1, -1)), and the biases' random walks K_a, K_g.
+
+Measurements: the pose layout (position and angles) or position only; y = H x with H a
+selection; the update, with missing entries and chi-square gating, is estimation/ekf.py's.
+Output, in eq. 12 order: position, velocity, angles, and the angle rates M (w_m - b_g) from the
+bias-corrected gyro; its covariance P12 = A P A^T + M (N_g^2 / T) M^T, A the map from the state
+(rates: -M on b_g), T the estimator period (the gyro noise of the period's mean).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal, NamedTuple
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from quadsmc.components import BuildContext
+from quadsmc.estimation.ekf import covariance_predict, ekf_update, gate_thresholds
+from quadsmc.estimation.quadrotor import EstimatorBase
+from quadsmc.linalg import matmul
+from quadsmc.params import P_G
+from quadsmc.sensors import NoiseStd
+
+N_INS = 15
+# eq. 12 index -> INS state index (x, y, z, xd, yd, zd, psi, theta, phi); the rates are not states
+FROM_EQ12 = {0: 0, 2: 1, 4: 2, 1: 3, 3: 4, 5: 5, 6: 6, 8: 7, 10: 8}
+COMPLEX_STEP = 1e-30
+
+
+class InsSpec(EstimatorBase):
+    """The [estimator] section for kind = "ins" (sensors.imu must be enabled)."""
+
+    kind: Literal["ins"] = Field("ins", description="strapdown EKF: predicts with the IMU, "
+                                 "corrects with the pose (not in the paper)")
+    measurement_std: NoiseStd = Field(default_factory=NoiseStd,
+                                      description="the pose noise std the filter assumes (its R)")
+    accel_noise_density: float = Field(
+        3.9e-3, gt=0.0, le=10.0, description="the accelerometer white noise it assumes [m/s^2/sqrt(Hz)]")
+    gyro_noise_density: float = Field(
+        8.7e-5, gt=0.0, le=10.0, description="the gyro white noise it assumes [rad/s/sqrt(Hz)]")
+    accel_random_walk: float = Field(
+        1e-3, gt=0.0, le=10.0, description="the accelerometer bias walk it assumes [m/s^3/sqrt(Hz)]")
+    gyro_random_walk: float = Field(
+        1e-5, gt=0.0, le=10.0, description="the gyro bias walk it assumes [rad/s^2/sqrt(Hz)]")
+    accel_bias_p0_std: float = Field(0.2, gt=0.0, le=100.0,
+                                     description="sqrt of P0 for each accelerometer bias [m/s^2]")
+    gyro_bias_p0_std: float = Field(0.01, gt=0.0, le=10.0,
+                                    description="sqrt of P0 for each gyro bias [rad/s]")
+    gate_probability: float | None = Field(
+        None, gt=0.0, le=1.0,
+        description="chi-square gate on the NIS: reject a sample beyond this quantile (1 or unset: none)")
+
+    @model_validator(mode="after")
+    def _std(self) -> InsSpec:
+        std = self.measurement_std.state_std()
+        if std.max() > 1e6 or std.min() < 1e-9:
+            raise ValueError("measurement_std: each in [1e-9, 1e6] (R positive-definite)")
+        return self
+
+
+class InsConfig(NamedTuple):
+    dt: float          # estimator period: one RK4 step
+    g: float
+    H: np.ndarray      # (m, 15) selection
+    R: np.ndarray
+    gates: np.ndarray
+    noise: np.ndarray  # [N_a^2, N_g^2, K_a^2, K_g^2] (continuous densities squared)
+    x0: np.ndarray
+    P0: np.ndarray
+
+
+def ins_config(spec: InsSpec, indices: np.ndarray, p: np.ndarray, dt: float,
+               x0_hat: np.ndarray) -> InsConfig:
+    """The record for the sensor layout `indices` (eq. 12), estimator period dt, first estimate."""
+    bad = [int(i) for i in indices if int(i) not in FROM_EQ12]
+    if bad:
+        raise ValueError("estimator.kind: ins fuses positions, velocities and angles; the angle "
+                         "rates of sensors.measured = 'full' are not its states (use pose or position)")
+    H = np.zeros((indices.size, N_INS))
+    for r, i in enumerate(indices):
+        H[r, FROM_EQ12[int(i)]] = 1.0
+    std = spec.measurement_std.state_std()[indices]
+    x0 = np.zeros(N_INS)
+    s0 = np.empty(N_INS)
+    p0 = np.array(spec.p0_std)
+    for i, j in FROM_EQ12.items():
+        x0[j] = x0_hat[i]
+        s0[j] = p0[i]
+    s0[9:12] = spec.accel_bias_p0_std
+    s0[12:15] = spec.gyro_bias_p0_std
+    noise = np.array([spec.accel_noise_density, spec.gyro_noise_density, spec.accel_random_walk,
+                      spec.gyro_random_walk]) ** 2
+    return InsConfig(float(dt), float(p[P_G]), H, np.diag(std * std),
+                     gate_thresholds(indices.size, spec.gate_probability), noise, x0,
+                     np.diag(s0 * s0))
+
+
+def ins_derivative(x: np.ndarray, imu: np.ndarray, g: float) -> np.ndarray:
+    """x_dot of the mechanisation (module docstring) for the IMU's (f_m, w_m); x may be complex
+    (complex-step differentiation), so every array is made like x and only np functions used."""
+    xd = np.zeros_like(x)
+    psi, theta, phi = x[6], x[7], x[8]
+    cs, ss = np.cos(psi), np.sin(psi)
+    ct, st = np.cos(theta), -np.sin(theta)  # of -theta, -phi: the standard ZYX angles
+    cp, sp = np.cos(phi), -np.sin(phi)
+    f0, f1, f2 = imu[0] - x[9], imu[1] - x[10], imu[2] - x[11]
+    # R = Rz(psi) Ry(-theta) Rx(-phi), as rigid_body.rotation_matrix
+    xd[0], xd[1], xd[2] = x[3], x[4], x[5]
+    xd[3] = cs * ct * f0 + (cs * st * sp - ss * cp) * f1 + (cs * st * cp + ss * sp) * f2
+    xd[4] = ss * ct * f0 + (ss * st * sp + cs * cp) * f1 + (ss * st * cp - cs * sp) * f2
+    xd[5] = -st * f0 + ct * sp * f1 + ct * cp * f2 - g
+    w0, w1, w2 = imu[3] - x[12], imu[4] - x[13], imu[5] - x[14]
+    # eta_s_dot = W(eta_s)^-1 Omega (ZYX): psi_s' = (sp w1 + cp w2) / ct, theta_s' = cp w1 - sp w2,
+    # phi_s' = w0 + (st / ct)(sp w1 + cp w2)
+    a = (sp * w1 + cp * w2) / ct
+    xd[6] = a
+    xd[7] = -(cp * w1 - sp * w2)
+    xd[8] = -(w0 + st * a)
+    return xd
+
+
+def ins_step(x: np.ndarray, imu: np.ndarray, g: float, dt: float) -> np.ndarray:
+    """One classical RK4 step of the mechanisation with the IMU held over dt (x may be complex)."""
+    k1 = ins_derivative(x, imu, g)
+    k2 = ins_derivative(x + 0.5 * dt * k1, imu, g)
+    k3 = ins_derivative(x + 0.5 * dt * k2, imu, g)
+    k4 = ins_derivative(x + dt * k3, imu, g)
+    return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def ins_step_jacobian(x: np.ndarray, imu: np.ndarray, g: float, dt: float) -> np.ndarray:
+    """d ins_step / dx (15 x 15) by complex step: exact to rounding (module docstring)."""
+    F = np.empty((N_INS, N_INS))
+    xc = np.zeros(N_INS, dtype=np.complex128)
+    for k in range(N_INS):
+        for i in range(N_INS):
+            xc[i] = x[i]
+        xc[k] = x[k] + COMPLEX_STEP * 1j
+        col = ins_step(xc, imu, g, dt)
+        for i in range(N_INS):
+            F[i, k] = col[i].imag / COMPLEX_STEP
+    return F
+
+
+def rate_map(x: np.ndarray) -> np.ndarray:
+    """M (3 x 3): the paper's angle rates (psid, thetad, phid) from body rates, at x's angles."""
+    theta, phi = x[7], x[8]
+    ct, st = math.cos(theta), -math.sin(theta)
+    cp, sp = math.cos(phi), -math.sin(phi)
+    M = np.empty((3, 3))
+    M[0, 0], M[0, 1], M[0, 2] = 0.0, sp / ct, cp / ct
+    M[1, 0], M[1, 1], M[1, 2] = 0.0, -cp, sp
+    M[2, 0], M[2, 1], M[2, 2] = -1.0, -st * sp / ct, -st * cp / ct
+    return M
+
+
+def ins_process_noise(cfg: InsConfig, x: np.ndarray) -> np.ndarray:
+    """Q over one period (module docstring)."""
+    dt = cfg.dt
+    na, ng, ka, kg = cfg.noise[0], cfg.noise[1], cfg.noise[2], cfg.noise[3]
+    Q = np.zeros((N_INS, N_INS))
+    for i in range(3):
+        Q[i, i] = na * dt ** 3 / 3.0
+        Q[i, 3 + i] = Q[3 + i, i] = na * dt * dt / 2.0
+        Q[3 + i, 3 + i] = na * dt
+        Q[9 + i, 9 + i] = ka * dt
+        Q[12 + i, 12 + i] = kg * dt
+    M = rate_map(x)
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += M[i, k] * M[j, k]
+            Q[6 + i, 6 + j] = ng * dt * acc
+    return Q
+
+
+def ins_init(cfg: InsConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x, P, the last IMU mean)."""
+    return cfg.x0.copy(), cfg.P0.copy(), np.zeros(6)
+
+
+def ins_predict(cfg: InsConfig, s: tuple[np.ndarray, np.ndarray, np.ndarray], imu: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """x- = f(x+, imu), P- = F P+ F^T + Q, F the exact Jacobian at the posterior."""
+    x, P, _ = s
+    Fm = ins_step_jacobian(x, imu, cfg.g, cfg.dt)
+    Q = ins_process_noise(cfg, x)
+    return ins_step(x, imu, cfg.g, cfg.dt), covariance_predict(Fm, P, Q), imu.copy()
+
+
+def ins_correct(cfg: InsConfig, s: tuple[np.ndarray, np.ndarray, np.ndarray], y: np.ndarray
+                ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray, float, bool, int]:
+    """The pose update (estimation/ekf.py: Joseph form, missing entries, gating)."""
+    x, P, imu = s
+    xn, Pn, nu, _, nis, ok, present = ekf_update(x, P, y, matmul(cfg.H, x), cfg.H, cfg.R, cfg.gates)
+    return (xn, Pn, imu), nu, nis, ok, present
+
+
+def ins_output(cfg: InsConfig, s: tuple[np.ndarray, np.ndarray, np.ndarray], X: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """X_hat in eq. 12 order, the rates from the bias-corrected gyro, and its covariance."""
+    x, P, imu = s
+    M = rate_map(x)
+    X_hat = np.empty(12)
+    A = np.zeros((12, N_INS))
+    for i, j in ((0, 0), (2, 1), (4, 2), (1, 3), (3, 4), (5, 5), (6, 6), (8, 7), (10, 8)):
+        X_hat[i] = x[j]
+        A[i, j] = 1.0
+    for r in range(3):
+        acc = 0.0
+        for k in range(3):
+            acc += M[r, k] * (imu[3 + k] - x[12 + k])
+            A[7 + 2 * r, 12 + k] = -M[r, k]
+        X_hat[7 + 2 * r] = acc
+    P12 = matmul(matmul(A, P), A.T)
+    white = cfg.noise[1] / cfg.dt  # the gyro's white noise in the period's mean
+    for r in range(3):
+        for c in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += M[r, k] * M[c, k]
+            P12[7 + 2 * r, 7 + 2 * c] += white * acc
+    return X_hat, np.zeros(0), P12
+
+
+class INS:
+    """The strapdown EKF as a component (see the module docstring). State: (x of 15, P, the
+    IMU mean of the last period)."""
+
+    Config = InsSpec
+    init = staticmethod(ins_init)
+    predict = staticmethod(ins_predict)
+    update = staticmethod(ins_correct)
+    output = staticmethod(ins_output)
+
+    @staticmethod
+    def record(spec: InsSpec, ctx: BuildContext) -> InsConfig:
+        return ins_config(spec, ctx.sensor_idx, ctx.p, ctx.estimator_dt, ctx.x0_hat)
