@@ -161,7 +161,28 @@ def test_the_engine_flies_the_ins_as_the_python_path():
      "sensors.imu.every"),
     ([*INS, "sensors.imu.accel_noise_density=-1"], "sensors.imu.accel_noise_density"),
     ([*INS, "sensors.imu.gyro_bias=[20,0,0]"], "sensors.imu"),
+    ([*INS, "estimator.disturbance_time_constant=0"], "estimator.disturbance_time_constant"),
 ])
 def test_an_imu_setup_the_loop_cannot_fly_is_refused(settings, field):
     with pytest.raises(ScenarioError, match=field.replace(".", r"\.")):
         quadsmc.load_scenario("robust_rigid", settings)
+
+
+def test_the_ins_disturbance_estimate_agrees_with_the_model_based_ekf_and_lets_the_smc_track():
+    """Two independent estimates of eq. 14's translational disturbance on robust_rigid (20%
+    mass error, 3 m/s wind): the INS's, from the accelerometer against the model's acceleration,
+    and the pose EKF's random-walk states, inferred from the position fixes. Their means over
+    3-7 s agree, and the SMC cancelling the INS's tracks far better than without it."""
+    from quadsmc.engine import simulate_fast
+
+    de = ["sensors.imu.enabled=true",
+          "estimator={kind='ins', gate_probability=0.999, estimate_disturbances=true}"]
+    ins = simulate_fast(quadsmc.load_scenario("robust_rigid", ["simulation.duration=8", *de]))
+    ekf = simulate_fast(quadsmc.load_scenario("robust_rigid", ["simulation.duration=8"]))
+    bare = simulate_fast(quadsmc.load_scenario("robust_rigid", ["simulation.duration=8", *INS]))
+    a = np.nanmean(ins.arrays["d_hat"][3000:7000, :3], axis=0)
+    b = np.nanmean(ekf.arrays["d_hat"][3000:7000, :3], axis=0)
+    assert a[2] < -1.0 and b[2] < -1.0  # the 20% heavier vehicle sinks without it
+    np.testing.assert_allclose(a, b, atol=0.3)
+    assert np.all(ins.arrays["d_hat"][:, 3:6] == 0.0)
+    assert ins.metrics["position_rmse_m"] < 0.3 * bare.metrics["position_rmse_m"]

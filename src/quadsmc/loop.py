@@ -28,8 +28,9 @@ sees best (a running mean, exact when the input did not change).
 IMU (`Timing.imu_every` > 0, sensors.imu): after each plant step the ideal IMU's increment
 over it (sensors.imu_truth) is summed; when a sample is complete its mean plus its pre-drawn
 noise and bias is recorded and enters the running mean over the estimator's period, and at
-an estimator step the estimator predicts on that mean (6: specific force, body rates) instead
-of U, as a strapdown filter propagates on down-sampled IMU data.
+an estimator step the estimator predicts on that mean (specific force, body rates) followed by
+the period's input as above (10 entries) instead of U alone, as a strapdown filter propagates
+on down-sampled IMU data (the input lets it tell the model's acceleration from the measured).
 
 Late measurements (`Timing.delay` = D estimator steps, sensors.delay): the sample taken at
 estimator step i arrives at step i + D and is fused at its time of validity, by a filter that
@@ -148,7 +149,7 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
     g = p[P_G]
     # the last lag + 1 inputs the estimator predicted with (U, or the IMU's mean), and
     # (delayed) the true states the samples not yet arrived measure: by estimator step
-    U_ring = np.zeros((lag + 1, 6 if ie > 0 else 4))
+    U_ring = np.zeros((lag + 1, 10 if ie > 0 else 4))
     X_ring = np.zeros((lag + 1, X.size))
     mean_input = ce % ee != 0  # the input may change within an estimator period
     U_mean = np.zeros(4)
@@ -156,7 +157,7 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
     n_mean = 0
     imu_sum = np.zeros(6)  # the ideal IMU's increments over its current sample
     imu_mean = np.zeros(6)  # the mean of the IMU samples over the estimator's period
-    imu_prev = np.zeros(6)
+    imu_prev = np.zeros(10)  # the IMU's mean (6), then the period's input as U_in (4)
     n_imu = 0
     for n in range(tm.n_steps):
         if n > 0:
@@ -167,13 +168,7 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
         t = n * dt
         if n % ee == 0:
             c = n // ee
-            if ie > 0:  # a strapdown estimator predicts on the IMU's samples of its period
-                for j in range(6):
-                    imu_prev[j] = imu_mean[j]
-                    imu_mean[j] = 0.0
-                n_imu = 0
-                U_in = imu_prev
-            elif mean_input:
+            if mean_input:
                 for j in range(4):
                     U_prev[j] = U_mean[j]
                     U_mean[j] = 0.0
@@ -181,6 +176,14 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
                 U_in = U_prev
             else:
                 U_in = U_est
+            if ie > 0:  # a strapdown estimator predicts on the IMU's samples of its period
+                for j in range(6):
+                    imu_prev[j] = imu_mean[j]
+                    imu_mean[j] = 0.0
+                for j in range(4):
+                    imu_prev[6 + j] = U_in[j]
+                n_imu = 0
+                U_in = imu_prev
             late = lag > 0 and tm.compensate
             if lag > 0:
                 X_ring[c % (lag + 1)] = X

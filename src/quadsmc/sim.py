@@ -73,8 +73,8 @@ class Flight:
         """Run the controller and the estimator once and check their outputs' shapes (`wrap`:
         how to call each function; the engine compiles the user's here, to name a failure)."""
         X0 = self.inputs.X0
-        # what predict takes: the believed rotor input (4), or the IMU's mean (6) with an IMU
-        u = np.zeros(6 if self.timing.imu_every else 4)
+        # what predict takes: the believed rotor input (4), or with an IMU its mean (6) then U
+        u = np.zeros(10 if self.timing.imu_every else 4)
         check_estimator(self.estimator, X0, u, self.inputs.sensor_idx.size, wrap)
         check_controller(self.controller, X0, plain(self.reference.step)(self.reference.cfg, 0.0), wrap)
 

@@ -59,7 +59,8 @@ KERNELS: dict[str, tuple[str, ...]] = {
     "quadsmc.estimation.ukf": ("sigma_points", "ukf_predict", "ukf_correct"),
     "quadsmc.estimation.luenberger": ("lu_init", "lu_predict", "lu_correct", "lu_output"),
     "quadsmc.estimation.ins": ("ins_derivative", "ins_step", "ins_step_jacobian", "rate_map",
-                               "ins_process_noise", "ins_init", "ins_predict", "ins_correct",
+                               "ins_process_noise", "ins_init", "ins_disturbance", "ins_predict",
+                               "ins_correct",
                                "ins_output"),
 }
 

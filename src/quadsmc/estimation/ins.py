@@ -8,8 +8,9 @@ corrects them. It needs no model of the vehicle, so mass, thrust and drag errors
 State (15): position p (3, world), velocity v (3, world), the paper's angles eta = (psi, theta,
 phi), accelerometer bias b_a (3, body) and gyro bias b_g (3, body). Inputs: the IMU's mean
 specific force f_m and body rates w_m over the estimator's period (sensors.imu; the loop
-averages its samples, loop.py). Mechanisation, frames as in frames.py (R = Rz(psi) Ry(-theta)
-Rx(-phi) body to world, Omega = W(eta_s) eta_s_dot with eta_s = (psi, -theta, -phi)):
+averages its samples, loop.py), then the period's rotor input U (the loop hands 10 entries).
+Mechanisation, frames as in frames.py (R = Rz(psi) Ry(-theta) Rx(-phi) body to world,
+Omega = W(eta_s) eta_s_dot with eta_s = (psi, -theta, -phi)):
 
     p_dot = v,   v_dot = R(eta) (f_m - b_a) - g e3,
     eta_s_dot = W(eta_s)^-1 (w_m - b_g)  (psi_dot = eta_s_dot[0], theta_dot = -eta_s_dot[1],
@@ -23,6 +24,14 @@ derivative approximation", ACM TOMS 2003), from the same function that propagate
 Q: the accelerometer's white noise N_a integrated into velocity and position (the white-
 acceleration blocks, isotropic, so R drops out), the gyro's N_g mapped into the angles by
 M = S W(eta_s)^-1 (S = diag(1, -1, -1)), and the biases' random walks K_a, K_g.
+
+Disturbance estimate (estimate_disturbances, for a controller that cancels it, as with the
+pose EKF's option): the IMU measures the acceleration the model of eq. 14 only predicts, so
+their difference is the additive disturbance D of eq. 14's translation, measured each period:
+z = R(eta)(f_m - b_a) - a_axis(eta) U_1 / m (a_axis the model's thrust direction, model.
+thrust_axis, the one that fits the plant as the EKF's process_model "auto" chooses), low-pass
+filtered with time constant tau, d <- d + T / (tau + T) (z - d). The rotational part is left at
+0: the gyro gives no angular acceleration without differencing its noise.
 
 Measurements: the pose layout (position and angles) or position only; y = H x with H a
 selection; the update, with missing entries and chi-square gating, is estimation/ekf.py's.
@@ -41,9 +50,11 @@ from pydantic import Field, model_validator
 
 from quadsmc.components import BuildContext
 from quadsmc.estimation.ekf import covariance_predict, ekf_update, gate_thresholds
-from quadsmc.estimation.quadrotor import EstimatorBase
+from quadsmc.estimation.quadrotor import EstimatorBase, rotated_thrust
 from quadsmc.linalg import matmul
-from quadsmc.params import P_G
+from quadsmc.model import thrust_axis
+from quadsmc.params import P_G, P_M
+from quadsmc.rigid_body import rotation_matrix
 from quadsmc.sensors import NoiseStd
 
 N_INS = 15
@@ -74,6 +85,11 @@ class InsSpec(EstimatorBase):
     gate_probability: float | None = Field(
         None, gt=0.0, le=1.0,
         description="chi-square gate on the NIS: reject a sample beyond this quantile (1 or unset: none)")
+    estimate_disturbances: bool = Field(
+        False, description="estimate eq. 14's translational disturbance from the accelerometer and "
+        "the rotor input, for the controller to cancel (module docstring)")
+    disturbance_time_constant: float = Field(
+        0.1, gt=0.0, le=100.0, description="low-pass time constant of that estimate [s]")
 
     @model_validator(mode="after")
     def _std(self) -> InsSpec:
@@ -86,6 +102,9 @@ class InsSpec(EstimatorBase):
 class InsConfig(NamedTuple):
     dt: float          # estimator period: one RK4 step
     g: float
+    m: float           # the nominal mass, for the disturbance estimate
+    rotated: bool      # the model's thrust turns with yaw (the rigid body's), model.thrust_axis
+    alpha: float       # the estimate's low-pass gain T / (tau + T); 0: not estimated
     H: np.ndarray      # (m, 15) selection
     R: np.ndarray
     gates: np.ndarray
@@ -95,8 +114,9 @@ class InsConfig(NamedTuple):
 
 
 def ins_config(spec: InsSpec, indices: np.ndarray, p: np.ndarray, dt: float,
-               x0_hat: np.ndarray) -> InsConfig:
-    """The record for the sensor layout `indices` (eq. 12), estimator period dt, first estimate."""
+               x0_hat: np.ndarray, plant_kind: str = "paper") -> InsConfig:
+    """The record for the sensor layout `indices` (eq. 12), estimator period dt, first
+    estimate, and the plant flown (the thrust direction the disturbance estimate assumes)."""
     bad = [int(i) for i in indices if int(i) not in FROM_EQ12]
     if bad:
         raise ValueError("estimator.kind: ins fuses positions, velocities and angles; the angle "
@@ -115,7 +135,9 @@ def ins_config(spec: InsSpec, indices: np.ndarray, p: np.ndarray, dt: float,
     s0[12:15] = spec.gyro_bias_p0_std
     noise = np.array([spec.accel_noise_density, spec.gyro_noise_density, spec.accel_random_walk,
                       spec.gyro_random_walk]) ** 2
-    return InsConfig(float(dt), float(p[P_G]), H, np.diag(std * std),
+    alpha = dt / (spec.disturbance_time_constant + dt) if spec.estimate_disturbances else 0.0
+    return InsConfig(float(dt), float(p[P_G]), float(p[P_M]),
+                     rotated_thrust("auto", plant_kind), float(alpha), H, np.diag(std * std),
                      gate_thresholds(indices.size, spec.gate_probability), noise, x0,
                      np.diag(s0 * s0))
 
@@ -200,32 +222,52 @@ def ins_process_noise(cfg: InsConfig, x: np.ndarray) -> np.ndarray:
     return Q
 
 
-def ins_init(cfg: InsConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(x, P, the last IMU mean)."""
-    return cfg.x0.copy(), cfg.P0.copy(), np.zeros(6)
+InsState = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
-def ins_predict(cfg: InsConfig, s: tuple[np.ndarray, np.ndarray, np.ndarray], imu: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """x- = f(x+, imu), P- = F P+ F^T + Q, F the exact Jacobian at the posterior."""
-    x, P, _ = s
+def ins_init(cfg: InsConfig) -> InsState:
+    """(x, P, the last period's IMU mean, the disturbance estimate d (3))."""
+    return cfg.x0.copy(), cfg.P0.copy(), np.zeros(6), np.zeros(3)
+
+
+def ins_disturbance(cfg: InsConfig, x: np.ndarray, u: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """d low-pass filtered towards R (f_m - b_a) - a_axis U_1 / m (module docstring)."""
+    R = rotation_matrix(x[6], x[7], x[8])
+    X = np.zeros(12)
+    X[6], X[8], X[10] = x[6], x[7], x[8]
+    axis = thrust_axis(X, cfg.rotated)
+    dn = np.empty(3)
+    for i in range(3):
+        z = R[i, 0] * (u[0] - x[9]) + R[i, 1] * (u[1] - x[10]) + R[i, 2] * (u[2] - x[11])
+        z -= axis[i] * u[6] / cfg.m
+        dn[i] = d[i] + cfg.alpha * (z - d[i])
+    return dn
+
+
+def ins_predict(cfg: InsConfig, s: InsState, u: np.ndarray) -> InsState:
+    """x- = f(x+, imu), P- = F P+ F^T + Q, F the exact Jacobian at the posterior; u is the
+    IMU's mean (6) then the period's rotor input (4)."""
+    x, P, _, d = s
+    imu = u[0:6].copy()
     Fm = ins_step_jacobian(x, imu, cfg.g, cfg.dt)
     Q = ins_process_noise(cfg, x)
-    return ins_step(x, imu, cfg.g, cfg.dt), covariance_predict(Fm, P, Q), imu.copy()
+    dn = ins_disturbance(cfg, x, u, d) if cfg.alpha > 0.0 else d
+    return ins_step(x, imu, cfg.g, cfg.dt), covariance_predict(Fm, P, Q), imu, dn
 
 
-def ins_correct(cfg: InsConfig, s: tuple[np.ndarray, np.ndarray, np.ndarray], y: np.ndarray
-                ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray, float, bool, int]:
+def ins_correct(cfg: InsConfig, s: InsState, y: np.ndarray
+                ) -> tuple[InsState, np.ndarray, float, bool, int]:
     """The pose update (estimation/ekf.py: Joseph form, missing entries, gating)."""
-    x, P, imu = s
+    x, P, imu, d = s
     xn, Pn, nu, _, nis, ok, present = ekf_update(x, P, y, matmul(cfg.H, x), cfg.H, cfg.R, cfg.gates)
-    return (xn, Pn, imu), nu, nis, ok, present
+    return (xn, Pn, imu, d), nu, nis, ok, present
 
 
-def ins_output(cfg: InsConfig, s: tuple[np.ndarray, np.ndarray, np.ndarray], X: np.ndarray
+def ins_output(cfg: InsConfig, s: InsState, X: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """X_hat in eq. 12 order, the rates from the bias-corrected gyro, and its covariance."""
-    x, P, imu = s
+    """X_hat in eq. 12 order, the rates from the bias-corrected gyro, and its covariance; the
+    disturbance estimate (6, rotational part 0) when it is estimated."""
+    x, P, imu, d = s
     M = rate_map(x)
     X_hat = np.empty(12)
     A = np.zeros((12, N_INS))
@@ -246,12 +288,16 @@ def ins_output(cfg: InsConfig, s: tuple[np.ndarray, np.ndarray, np.ndarray], X: 
             for k in range(3):
                 acc += M[r, k] * M[c, k]
             P12[7 + 2 * r, 7 + 2 * c] += white * acc
+    if cfg.alpha > 0.0:
+        d_hat = np.zeros(6)
+        d_hat[0], d_hat[1], d_hat[2] = d[0], d[1], d[2]
+        return X_hat, d_hat, P12
     return X_hat, np.zeros(0), P12
 
 
 class INS:
     """The strapdown EKF as a component (see the module docstring). State: (x of 15, P, the
-    IMU mean of the last period)."""
+    IMU mean of the last period, the disturbance estimate)."""
 
     Config = InsSpec
     init = staticmethod(ins_init)
@@ -261,4 +307,4 @@ class INS:
 
     @staticmethod
     def record(spec: InsSpec, ctx: BuildContext) -> InsConfig:
-        return ins_config(spec, ctx.sensor_idx, ctx.p, ctx.estimator_dt, ctx.x0_hat)
+        return ins_config(spec, ctx.sensor_idx, ctx.p, ctx.estimator_dt, ctx.x0_hat, ctx.plant_kind)
