@@ -48,6 +48,12 @@ def test_each_cell_is_the_scenario_it_says():
     slow = rb.cell_scenario(lm.long_settings("rate", 100.0, ("paper", "sat", True, "paper")), 6.0)
     assert slow.simulation.control_every == 10 and slow.sensors.sample_every == 10
     assert slow.simulation.dt == lm.DT and slow.plant.kind == "paper"
+    multi = rb.cell_scenario(lm.long_settings("position_rate", 50.0, row), 6.0)
+    assert multi.simulation.position_period == 20 and multi.simulation.control_every == 1
+    late = rb.cell_scenario(lm.long_settings("delay", 50.0, row), 6.0)
+    assert (late.sensors.delay, late.sensors.sample_every, late.sensors.compensate_delay) == (50, 10, True)
+    naive = rb.cell_scenario(lm.long_settings("delay_naive", 10.0, row), 6.0)
+    assert (naive.sensors.delay, naive.sensors.compensate_delay) == (10, False)
     edge = rb.cell_scenario(lm.boundary_settings("wind", 16.5, row), 6.0)
     assert edge.wind.mean == (16.5, 0.0, 0.0) and edge.wind.dryden.enabled
     # the nominal point of a boundary and the 6 s, 1 kHz long-flight cell are one cell
@@ -75,14 +81,16 @@ def test_the_document_reports_every_cell_and_boundary(tmp_path):
     path = tmp_path / "limits.md"
     written = lm.write_markdown(path, cells, edges, 10, 0, "quadsmc limits --runs 10", 1.0)
     text = path.read_text()
-    assert {p.name for p in written} == {"duration.png", "yaw.png", "rate.png", "boundaries.png",
+    assert {p.name for p in written} == {"duration.png", "yaw.png", "rate.png", "position_rate.png",
+                                         "delay.png", "delay_naive.png", "boundaries.png",
                                          "limits.md"}
     assert "| rigid_body plant, sat, DE on, paper's EKF | 100% ok, 1.06 / " in text
     assert "| rigid_body plant, sat, DE on, paper's EKF | 100% ok, 1.06 / 1.25 | 0% ok | 0% ok |" in text
     assert "| 11.4 m/s | 12.3 m/s | 3 - 60 |" in text
     assert "| 300 % | beyond 300 % | 20 - 300 |" in text
     assert "9.75: 100.0%, 11.44: 99.5%, 12.28: 97.0%" in text
-    assert text.count("not flown") == 3 * 3 + 3 * 4  # the yaw and rate tables, 3 rows each
+    # the yaw, rate, position-rate and two delay tables, 3 rows each
+    assert text.count("not flown") == 3 * (3 + 4 + 4 + 3 + 3)
 
 
 def test_a_boundary_success_is_a_flight_in_the_envelope_that_tracks():
@@ -121,6 +129,8 @@ def test_no_fly_renders_the_document_from_nothing_stored(tmp_path):
     assert r.returncode == 0, r.stderr
     text = (tmp_path / "limits.md").read_text()
     boundaries = len(lm.BOUNDARY_ROWS) * len(lm.BRACKETS)
-    assert text.count("not flown") == 3 * (3 + 3 + 4) + 2 * boundaries
+    cells = sum(len(levels) for _, levels, _ in lm.LONG_FACTORS.values())
+    assert cells == 3 + 3 + 4 + 4 + 3 + 3
+    assert text.count("not flown") == len(lm.ROWS) * cells + 2 * boundaries
     assert "below the nominal level" not in text  # a search not begun says so, not a verdict
     assert (tmp_path / "limits" / "boundaries.png").read_bytes()[:4] == b"\x89PNG"

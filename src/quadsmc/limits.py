@@ -8,6 +8,12 @@ stays under 0.6 rad. This study looks where those tables cannot:
   direction ignores yaw, which the paper's plant shares and the rigid body does not;
 - control rate, 100 / 250 / 500 / 1000 Hz (the controller, the estimator and the sensors at that
   rate, the plant at 1 kHz, zero-order hold between);
+- the position loop alone at 25 / 50 / 100 / 1000 Hz (multirate: the attitude loop, the
+  estimator and the sensors stay at 1 kHz);
+- a late pose sensor (100 Hz, 0 / 10 / 50 ms), fused at its time of validity and, the naive
+  filter, on arrival as if it were current. Its failure boundary is not searched: the delayed
+  filter re-predicts the delay's steps after every fusion, about 40 us each with the disturbance
+  states, so that 1000 flights of a 64 ms cell take hours on two cores (measured, 2026-12-13);
 - the failure boundary of wind, mass error and outlier rate: the largest level at which at
   least `THRESHOLD` of a cell's flights succeed, found by bisection between the nominal level
   (inside) and a level past the edge. A success here is a flight that stays in the envelope
@@ -41,12 +47,30 @@ def _rate(hz: float) -> list[str]:
     return [f"simulation.control_every={every}", f"sensors.sample_every={every}"]
 
 
+def _position_rate(hz: float) -> list[str]:
+    return [f"simulation.position_loop_every={round(1.0 / (hz * DT))}"]
+
+
+DELAY_SAMPLE_EVERY = 10  # the delay tables' pose sensor: 100 Hz, as a motion-capture system
+
+
+def _delay(ms: float, compensate: bool = True) -> list[str]:
+    return [f"sensors.sample_every={DELAY_SAMPLE_EVERY}", f"sensors.delay={round(ms * 1e-3 / DT)}",
+            f"sensors.compensate_delay={'true' if compensate else 'false'}"]
+
+
 LONG_FACTORS: dict[str, tuple[str, list[float], Callable[[float], list[str]]]] = {
     "duration": ("flight length [s]", [6.0, 30.0, 120.0],
                  lambda v: [f"simulation.duration={v}", f"metrics.settle_time={rb.settle_time(v)}"]),
     "yaw": ("yaw held at psi [rad] (instead of the ramp)", [0.0, 1.5, 3.0],
             lambda v: [f"reference.yaw={{kind='constant', value={v}}}", f"initial.attitude=[{v}, 0.0, 0.0]"]),
     "rate": ("control, estimator and sensor rate [Hz]", [100.0, 250.0, 500.0, 1000.0], _rate),
+    "position_rate": ("position loop rate [Hz] (attitude loop, estimator, sensors at 1 kHz)",
+                      [25.0, 50.0, 100.0, 1000.0], _position_rate),
+    "delay": ("pose sensor delay [ms] (100 Hz), fused at its time of validity", [0.0, 10.0, 50.0],
+              _delay),
+    "delay_naive": ("pose sensor delay [ms] (100 Hz), fused on arrival as if current",
+                    [0.0, 10.0, 50.0], lambda ms: _delay(ms, False)),
 }
 ROWS: tuple[Row, ...] = (("paper", "sat", True, "paper"), ("rigid_body", "sat", True, "paper"),
                          ("rigid_body", "sat", True, "rotated_thrust"))
