@@ -40,6 +40,8 @@ COLUMNS: dict[str, tuple[str, ...]] = {
     "nees": ("nees",),
     "rejected": ("rejected",),
     "d_hat": ("dhat_x", "dhat_y", "dhat_z", "dhat_psi", "dhat_theta", "dhat_phi"),
+    # the IMU sample over [t, t + imu.every dt), body axes: specific force, then body rates
+    "imu": ("imu_fx", "imu_fy", "imu_fz", "imu_wx", "imu_wy", "imu_wz"),
 }
 
 

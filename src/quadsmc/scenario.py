@@ -438,8 +438,10 @@ def _scalar_error(annotation: Any, value: Any) -> str | None:
         return None
     if ok:
         return None
-    expected = " or ".join(what[k] for k in (float, int, bool, str, type(None))
+    expected = " or ".join(what[k] for k in (float, int, bool, str)
                            if k in kinds and not (k is int and float in kinds))
+    if type(None) in kinds:  # TOML has no null: an optional field is left out
+        expected = f"{expected} (or the field left out)" if expected else "the field left out"
     return f"expected {expected}, got {short(value)} ({what.get(type(value), type(value).__name__)})"
 
 
