@@ -128,6 +128,7 @@ def test_the_flight_records_the_imu_samples_at_their_rate():
     assert abs(np.mean(imu[::2, 2]) - G) < 1.0  # hovering-ish: the accelerometer reads about g
 
 
+@pytest.mark.slow  # an 8 s flight on the Python path, or the INS kernel's compile
 def test_the_ins_estimates_better_than_the_pose_ekf_and_is_consistent():
     """robust_rigid over 8 s: the IMU gives the velocity and rates far better than eq. 14's
     prediction from the rotor inputs (which the mass error and wind make wrong), and the NEES
@@ -140,6 +141,7 @@ def test_the_ins_estimates_better_than_the_pose_ekf_and_is_consistent():
     assert 6.0 < ins["nees_mean"] < 20.0
 
 
+@pytest.mark.slow  # an 8 s flight on the Python path, or the INS kernel's compile
 def test_the_engine_flies_the_ins_as_the_python_path():
     from quadsmc.engine import simulate_fast
 
@@ -168,6 +170,7 @@ def test_an_imu_setup_the_loop_cannot_fly_is_refused(settings, field):
         quadsmc.load_scenario("robust_rigid", settings)
 
 
+@pytest.mark.slow  # an 8 s flight on the Python path, or the INS kernel's compile
 def test_the_ins_disturbance_estimate_agrees_with_the_model_based_ekf_and_lets_the_smc_track():
     """Two independent estimates of eq. 14's translational disturbance on robust_rigid (20%
     mass error, 3 m/s wind): the INS's, from the accelerometer against the model's acceleration,

@@ -150,6 +150,7 @@ def test_the_engine_flies_multirate_loops_as_the_python_path():
         np.testing.assert_allclose(fast.arrays[k], slow.arrays[k], rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.slow  # a generated kernel's cold compile
 def test_the_generated_tier_flies_a_slower_position_loop():
     from quadsmc.engine import simulate_fast
 
@@ -174,6 +175,7 @@ def test_rates_the_loop_cannot_fly_are_refused(settings, field):
         quadsmc.load_scenario("paper", settings)
 
 
+@pytest.mark.slow  # a generated kernel's cold compile each
 @pytest.mark.parametrize("rates", [
     ["simulation.estimator_every=4", "sensors.sample_every=8"],  # estimator slower, mean input
     ["simulation.control_every=4", "simulation.estimator_every=2", "sensors.sample_every=4"],
