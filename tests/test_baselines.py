@@ -10,6 +10,7 @@ from conftest import central_jacobian
 
 import quadsmc
 from quadsmc.components import BuildContext, build_component
+from quadsmc.control.cascade import LATCH
 from quadsmc.control.fair import INTEGRATOR_RATIO, smc_poles
 from quadsmc.control.lqr import CHAINS, hover_linearisation, matched_weights, output_weights
 from quadsmc.control.smc import SMCSpec
@@ -36,7 +37,11 @@ def test_hover_is_an_equilibrium(kind, p):
     U, S, att, z1, limited = c.step(c.cfg, z, 0.0, X, HOVER_REF, np.zeros(6))
     np.testing.assert_allclose(U, [p[0] * p[2], 0.0, 0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(S, 0.0, atol=1e-12)
-    np.testing.assert_allclose(z1, z, atol=1e-12)  # and the controller's state stays put
+    # all but the position loop's latch stays put; the latch takes the step's command
+    np.testing.assert_allclose(z1[:-(LATCH - 1)], z[:-(LATCH - 1)], atol=1e-12)
+    U2, _, _, z2, _ = c.step(c.cfg, z1, 0.0, X, HOVER_REF, np.zeros(6))
+    np.testing.assert_allclose(z2, z1, atol=1e-12)  # and from then on the whole state stays put
+    np.testing.assert_allclose(U2, U, atol=1e-12)
     assert not limited
 
 
