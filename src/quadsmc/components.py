@@ -15,11 +15,16 @@ Controller (the reference, the estimate -> the inputs U of eq. 9-11)
         S: the six surfaces (or errors) the controller reports, channel order x, y, z, psi,
         theta, phi; att: its attitude reference, rows psi, theta, phi, columns value, rate,
         acceleration (recorded); limited: a bound was active. d_hat: the estimator's additive
-        disturbance estimate (zeros when it has none).
+        disturbance estimate (zeros when it has none). The position loop may run slower than
+        the controller (simulation.position_loop_every): ctx.position_every control steps per
+        position step; the built-in controllers latch its output (control/cascade.py latch).
 
 Estimator (the measurements -> X_hat)
     init(cfg) -> s
-    predict(cfg, s, U[4]) -> s                       once per control step, with the held input
+    predict(cfg, s, U[4]) -> s                       once per estimator step (simulation.
+        estimator_every), with the input over the period (held, or its mean when the control
+        period is not a whole number of estimator periods); with an IMU (sensors.imu) the
+        argument is u[10]: the IMU's mean specific force [3] and body rates [3], then U[4].
     update(cfg, s, y[m]) -> (s, innovation[m], nis, accepted, present)
         y entries may be NaN (missing). An estimator without innovations returns NaNs, NaN,
         True and 0.
