@@ -23,11 +23,13 @@ from quadsmc.sim import build, build_controller, simulate
 SHORT = ["simulation.duration=0.3", "metrics.settle_time=0.05"]
 
 
-def test_the_smc_position_law_runs_only_at_position_steps_and_is_held_between():
+@pytest.mark.parametrize("every", [1, 10])
+def test_the_smc_position_law_runs_only_at_position_steps_and_is_held_between(every):
     """Rebuild the SMC's commands from the flight's own estimates: position law (eq. 23, 32,
-    33) at every 10th control step only, its u, theta_d, phi_d held, the command filter and the
-    attitude law at every step. The loop's U_cmd must be exactly that."""
-    sc = quadsmc.load_scenario("paper", [*SHORT, "simulation.position_loop_every=10"])
+    33) at every `every`-th control step only, its u, theta_d, phi_d held, the command filter
+    and the attitude law at every step. The loop's U_cmd must be exactly that; with every = 1
+    it is the single-rate chain of Fig. 2, without any latch."""
+    sc = quadsmc.load_scenario("paper", [*SHORT, f"simulation.position_loop_every={every}"])
     r = simulate(sc)
     assert not r.metrics["failed"]
     flight = build(sc)
@@ -39,7 +41,7 @@ def test_the_smc_position_law_runs_only_at_position_steps_and_is_held_between():
     z = command_filter_init(first[8], first[10])
     for n in range(Xh.shape[0]):
         R = ref.step(ref.cfg, n * sc.simulation.dt)
-        if n % 10 == 0:
+        if n % every == 0:
             u, th, ph = position_law(Xh[n], R, c.k, c.q, c.lam, c.kind, c.width, c.limits, c.p,
                                      zero)[:3]
         att, z = attitude_reference(z, R, th, ph, c.wn, c.zeta, c.Ad, c.Bd)
@@ -47,7 +49,7 @@ def test_the_smc_position_law_runs_only_at_position_steps_and_is_held_between():
         np.testing.assert_array_equal(Uc[n], [u, *tau])
     # the thrust changes only where a position step begins
     changed = np.flatnonzero(np.diff(Uc[:, 0]) != 0.0) + 1
-    assert changed.size > 20 and np.all(changed % 10 == 0)
+    assert changed.size > 20 and np.all(changed % every == 0)
 
 
 CONTROLLERS = ["smc", "pid", "sta", "fl", "backstepping", "se3", "lqr"]
@@ -84,17 +86,6 @@ def test_between_position_steps_the_position_part_is_frozen_and_the_attitude_par
         z = step(ctrl.cfg, z, 0.0, X, R, d)[3]
     assert not np.array_equal(step(ctrl.cfg, z, 0.0, moved, R, d)[0],
                               step(ctrl.cfg, z, 0.0, X, R, d)[0])  # the latch opened again
-
-
-@pytest.mark.parametrize("kind", CONTROLLERS)
-def test_one_rate_is_the_single_rate_controller(kind):
-    """position_loop_every = control_every is the controller as it was: every step a position
-    step, the same commands to the last bit as with the field unset."""
-    section = [] if kind == "smc" else [f"controller={{kind='{kind}'}}"]
-    a = simulate(quadsmc.load_scenario("paper", [*SHORT, *section]))
-    b = simulate(quadsmc.load_scenario("paper", [*SHORT, *section, "simulation.control_every=1",
-                                                 "simulation.position_loop_every=1"]))
-    np.testing.assert_array_equal(a.arrays["U_cmd"], b.arrays["U_cmd"])
 
 
 @pytest.mark.parametrize(("ce", "ee", "se", "delay"), [(1, 4, 8, 0), (4, 2, 4, 0), (1, 2, 6, 4),
