@@ -23,8 +23,9 @@ Estimator (the measurements -> X_hat)
     init(cfg) -> s
     predict(cfg, s, U[4]) -> s                       once per estimator step (simulation.
         estimator_every), with the input over the period (held, or its mean when the control
-        period is not a whole number of estimator periods); with an IMU (sensors.imu) the
-        argument is u[10]: the IMU's mean specific force [3] and body rates [3], then U[4].
+        period is not a whole number of estimator periods); an estimator whose section's
+        `predicts_with_imu` is true (EstimatorBase, False by default) flies with sensors.imu on
+        and takes u[10]: the IMU's mean specific force [3] and body rates [3], then U[4].
     update(cfg, s, y[m]) -> (s, innovation[m], nis, accepted, present)
         y entries may be NaN (missing). An estimator without innovations returns NaNs, NaN,
         True and 0.

@@ -249,14 +249,19 @@ class Scenario(_Section):
             raise ValueError(f"sensors.imu.every: the estimator's period ({ee} plant step"
                              f"{'s' * (ee != 1)}, simulation.estimator_every) must be a whole "
                              "number of IMU periods")
-        if self.estimator.kind == "ins" and not imu.enabled:
-            raise ValueError("estimator.kind: ins predicts with the IMU; set sensors.imu.enabled = true")
+        takes_imu = self.estimator.predicts_with_imu
+        if takes_imu and not imu.enabled:
+            raise ValueError(f"estimator.kind: {self.estimator.kind} predicts with the IMU; set "
+                             "sensors.imu.enabled = true")
         if self.estimator.kind == "ins" and self.sensors.measured == "full":
             raise ValueError("estimator.kind: ins fuses positions and angles; sensors.measured = "
                              "'full' measures angle rates, which are not its states (pose or position)")
-        if imu.enabled and self.estimator.kind in ("ekf", "ukf", "luenberger"):
+        # the oracle and finite differences ignore what predict is given
+        if imu.enabled and not takes_imu and self.estimator.kind not in ("true_state",
+                                                                         "finite_difference"):
             raise ValueError(f"sensors.imu.enabled: the {self.estimator.kind} estimator predicts "
-                             "with the rotor inputs, not the IMU (estimator.kind = 'ins' does)")
+                             "with the rotor inputs, not the IMU (estimator.kind = 'ins' does; "
+                             "a section whose predicts_with_imu is true)")
         if self.estimator.kind == "finite_difference" and self.sensors.measured == "position":
             raise ValueError("estimator.kind: finite_difference needs sensors.measured = pose or full")
         return self

@@ -111,11 +111,12 @@ class Sensors(BaseModel):
         "pose", description="what is measured: pose = x, y, z, psi, theta, phi; position; full")
     noise: NoiseStd = Field(default_factory=NoiseStd, description="injected noise std per channel")
     sample_every: int = Field(1, ge=1, le=100000,
-                              description="sensor period in plant steps (a multiple of control_every)")
+                              description="sensor period in plant steps (a multiple of the estimator's, "
+                              "simulation.estimator_every or control_every)")
     faults: Faults = Field(default_factory=Faults, description="outliers, dropouts, bias, lower rates")
     delay: int = Field(0, ge=0, le=10000,
                        description="plant steps between a sample's time of validity and its arrival "
-                       "at the estimator (a multiple of simulation.control_every), which fuses it "
+                       "at the estimator (a multiple of the estimator's period), which fuses it "
                        "at its time of validity")
     compensate_delay: bool = Field(
         True, description="fuse a late sample at its time of validity (a filter sensors.delay "

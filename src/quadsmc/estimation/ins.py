@@ -58,8 +58,9 @@ from quadsmc.rigid_body import rotation_matrix
 from quadsmc.sensors import NoiseStd
 
 N_INS = 15
-# eq. 12 index -> INS state index (x, y, z, xd, yd, zd, psi, theta, phi); the rates are not states
-FROM_EQ12 = {0: 0, 2: 1, 4: 2, 1: 3, 3: 4, 5: 5, 6: 6, 8: 7, 10: 8}
+# (eq. 12 index, INS state index) for x, y, z, xd, yd, zd, psi, theta, phi; rates are not states
+EQ12_PAIRS = ((0, 0), (2, 1), (4, 2), (1, 3), (3, 4), (5, 5), (6, 6), (8, 7), (10, 8))
+FROM_EQ12 = dict(EQ12_PAIRS)
 COMPLEX_STEP = 1e-30
 
 
@@ -90,6 +91,10 @@ class InsSpec(EstimatorBase):
         "the rotor input, for the controller to cancel (module docstring)")
     disturbance_time_constant: float = Field(
         0.1, gt=0.0, le=100.0, description="low-pass time constant of that estimate [s]")
+
+    @property
+    def predicts_with_imu(self) -> bool:
+        return True
 
     @model_validator(mode="after")
     def _std(self) -> InsSpec:
@@ -190,7 +195,8 @@ def ins_step_jacobian(x: np.ndarray, imu: np.ndarray, g: float, dt: float) -> np
 
 
 def rate_map(x: np.ndarray) -> np.ndarray:
-    """M (3 x 3): the paper's angle rates (psid, thetad, phid) from body rates, at x's angles."""
+    """M (3 x 3): the paper's angle rates (psid, thetad, phid) from body rates, at x's angles:
+    the matrix of the rows ins_derivative writes out for xd[6:9] (which must take complex x)."""
     theta, phi = x[7], x[8]
     ct, st = math.cos(theta), -math.sin(theta)
     cp, sp = math.cos(phi), -math.sin(phi)
@@ -271,7 +277,7 @@ def ins_output(cfg: InsConfig, s: InsState, X: np.ndarray
     M = rate_map(x)
     X_hat = np.empty(12)
     A = np.zeros((12, N_INS))
-    for i, j in ((0, 0), (2, 1), (4, 2), (1, 3), (3, 4), (5, 5), (6, 6), (8, 7), (10, 8)):
+    for i, j in EQ12_PAIRS:
         X_hat[i] = x[j]
         A[i, j] = 1.0
     for r in range(3):

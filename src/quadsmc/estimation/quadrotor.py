@@ -46,6 +46,12 @@ class EstimatorBase(ComponentSpec):
     sample_initial_error: bool = Field(
         False, description="draw x0 - X(0) from N(initial_offset, P0) with the scenario seed")
 
+    @property
+    def predicts_with_imu(self) -> bool:
+        """Whether predict takes the IMU's mean and the input (10) rather than U (4): an
+        estimator's section says so, and sensors.imu must then be on (and off otherwise)."""
+        return False
+
     @model_validator(mode="after")
     def _p0(self) -> EstimatorBase:
         if any(not 1e-9 <= v <= 1e6 for v in self.p0_std):
