@@ -127,20 +127,27 @@ def divergence(t: np.ndarray, S: np.ndarray, nees: np.ndarray, settle_time: floa
         return none
     idx = keep[:nw * w].reshape(nw, w)
     starts = t[idx[:, 0]]
-    onsets: dict[str, int] = {}
     rms = np.sqrt(np.mean(S[idx] ** 2, axis=1))  # windows x channels
+    e = nees[idx]
+    finite = np.isfinite(e)
+    return _divergence_onset(starts, rms, np.where(finite, e, 0.0).sum(axis=1), finite.sum(axis=1))
+
+
+def _divergence_onset(starts: np.ndarray, rms: np.ndarray, nees_sum: np.ndarray,
+                      nees_count: np.ndarray) -> dict[str, Any]:
+    """`divergence` from its windows: their start times [s], the RMS of each S_i (windows x 6),
+    and the sum and count of the finite NEES values in each."""
+    none: dict[str, Any] = {"diverging_from_s": None, "divergence_indicator": None}
+    onsets: dict[str, int] = {}
     base = np.median(rms[:3], axis=0)
     ok = base > 0
     if ok.any() and np.all(np.isfinite(rms[:, ok])):
         k = _onset(np.max(rms[:, ok] / base[ok], axis=1) > DIVERGENCE_FACTOR)
         if k is not None:
             onsets["sliding surfaces"] = k
-    e = nees[idx]
-    finite = np.isfinite(e)
-    count = finite.sum(axis=1)
-    if np.all(count > 0):
-        mean = np.where(finite, e, 0.0).sum(axis=1) / count
-        upper = chi2_ppf(0.999, count * 12) / count
+    if np.all(nees_count > 0):
+        mean = nees_sum / nees_count
+        upper = chi2_ppf(0.999, nees_count * 12) / nees_count
         k = _onset(mean / upper > DIVERGENCE_FACTOR)
         if k is not None:
             onsets["NEES"] = k
@@ -154,3 +161,81 @@ def _mean_or_none(a: np.ndarray) -> float | None:
     """Mean of the finite entries; None (JSON null) when there are none, e.g. no covariance."""
     a = a[np.isfinite(a)]
     return _mean(a) if a.size else None
+
+
+# -- the same metrics from sums accumulated in a batch kernel (engine/generate.py, lanes) ---------
+#
+# A batch kernel keeps no series: per flight it adds row n into these sums, where the flight
+# has not failed (every row of the flight, or those at t >= settle_time, as flight_metrics
+# keeps them), and metrics_from_sums gives flight_metrics' numbers from them (to rounding: the
+# sums are in row order, not correctly rounded).
+SUMS = ("e2", "ex2", "ey2", "ez2", "e2max", "yaw2", "tq2", "ep2", "ev2", "ea2", "er2",
+        "nees", "nees_n", "nis", "nis_n", "tv", "u_prev", "sat", "lim", "rejected", "cmin",
+        "wmax", "finite")
+# per divergence window (DIVERGENCE_WINDOW_S) after settle_time: sum S_i^2 (6), then the sum
+# and count of the finite NEES values
+WINDOW_SUMS = 8
+ROW_VALUES = ("nees", "nis", "rejected")  # a row's values the estimator blocks leave for the sums
+
+
+def sums_start(windows: int) -> np.ndarray:
+    """The sums of one flight before its first row."""
+    s = np.zeros(len(SUMS) + windows * WINDOW_SUMS)
+    for name, v in (("e2max", -math.inf), ("cmin", math.inf), ("wmax", -math.inf), ("finite", 1.0)):
+        s[SUMS.index(name)] = v
+    return s
+
+
+def settle_row(n_steps: int, dt: float, settle_time: float) -> int:
+    """The first row flight_metrics keeps (t = n dt >= settle_time, as sim.new_records)."""
+    return int(np.count_nonzero(np.arange(n_steps) * dt < settle_time - 1e-12))
+
+
+def window_rows(dt: float) -> int:
+    """The rows of one divergence window."""
+    return max(1, int(round(DIVERGENCE_WINDOW_S / dt)))
+
+
+def metrics_from_sums(sums: np.ndarray, rows: int, n_steps: int, dt: float, settle_time: float,
+                      control_dt: float) -> dict[str, Any]:
+    """flight_metrics' figures for a flight whose first `rows` rows (>= 1) were added into
+    `sums` (SUMS, then the divergence windows)."""
+    v = dict(zip(SUMS, sums[:len(SUMS)].tolist(), strict=True))
+    n0 = settle_row(n_steps, dt, settle_time)
+    k = max(rows - n0, 0)
+
+    def rms(name: str) -> float:
+        return math.sqrt(v[name] / k) if k else math.nan
+
+    span = max((rows - 1) * dt, control_dt) if rows > 1 else control_dt
+    out = {
+        "position_rmse_m": rms("e2"),
+        "position_max_error_m": math.sqrt(v["e2max"]) if k else math.nan,
+        "position_rmse_xyz_m": [rms("ex2"), rms("ey2"), rms("ez2")],
+        "yaw_rmse_rad": rms("yaw2"),
+        "max_tilt_rad": float(np.arccos(np.clip(v["cmin"], -1.0, 1.0))),
+        "thrust_total_variation_N_per_s": v["tv"] / span,
+        "torque_rms_radps2": rms("tq2"),
+        "rotor_saturation_fraction": v["sat"] / rows,
+        "limit_active_fraction": v["lim"] / rows,
+        "max_rotor_speed_radps": v["wmax"],
+        "velocity_estimate_rmse_mps": rms("ev2"),
+        "angle_estimate_rmse_rad": rms("ea2"),
+        "rate_estimate_rmse_radps": rms("er2"),
+        "position_estimate_rmse_m": rms("ep2"),
+        "nees_mean": v["nees"] / v["nees_n"] if v["nees_n"] else None,
+        "nis_mean": v["nis"] / v["nis_n"] if v["nis_n"] else None,
+        "measurements_rejected": int(v["rejected"]),
+        "finite": bool(v["finite"]),
+        "settle_time_s": settle_time,
+    }
+    w = window_rows(dt)
+    nw = k // w
+    if k < 2 or nw < 4:
+        out.update({"diverging_from_s": None, "divergence_indicator": None})
+        return out
+    win = sums[len(SUMS):len(SUMS) + nw * WINDOW_SUMS].reshape(nw, WINDOW_SUMS)
+    starts = (n0 + np.arange(nw) * w) * dt
+    with np.errstate(over="ignore", invalid="ignore"):
+        out.update(_divergence_onset(starts, np.sqrt(win[:, :6] / w), win[:, 6], win[:, 7]))
+    return out

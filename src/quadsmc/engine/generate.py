@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import math
+import re
 import sys
 import threading
 import types
@@ -36,6 +37,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from quadsmc.engine.trace import PARAM, SHIMS, Graph, Node, TraceError, Tracing, evaluate
+from quadsmc.metrics import ROW_VALUES, SUMS, WINDOW_SUMS
 
 FAIL_LINALG = -1  # status code: a Cholesky factor failed (the compiled kernels raise LinAlgError)
 # numba compiles about 300 statements a second; past this a step takes over 40 s to compile
@@ -237,8 +239,13 @@ _CALLS = {"sin": "math.sin", "cos": "math.cos", "tan": "math.tan", "atan": "math
 class Emitter:
     """Generated source: a prologue (configuration-only values) and the loop body."""
 
-    def __init__(self, g: Graph) -> None:
+    def __init__(self, g: Graph, lanes: int = 0) -> None:
         self.g = g
+        # lanes > 0: the body runs inside a loop over `lanes` vehicles (index l); parameters
+        # and configuration-only values are per vehicle (params / pro, vehicle innermost)
+        self.lanes = lanes
+        self.pro: dict[int, int] = {}  # configuration-only node -> its entry of pro
+        self._in_prologue = False
         self.prologue: list[str] = []
         self.body: list[str] = []
         self._global_done: set[int] = set()
@@ -253,6 +260,9 @@ class Emitter:
             return _lit(node.val)
         if node.op == "sym":
             return self._load(node.args[0])
+        if self.lanes and not self._in_prologue and node.id in self._global_done:
+            j = self.pro.setdefault(node.id, len(self.pro))
+            return f"pro[{j * self.lanes} + l]"
         return f"v{node.id}"
 
     def _sync(self) -> None:
@@ -262,19 +272,20 @@ class Emitter:
     def _load(self, name: str) -> str:
         """A state entry (st[i]) read by a segment: loaded once into a local, where first used
         (LLVM cannot keep it in a register across the stores to the records)."""
-        if not name.startswith("st["):
+        if not name.startswith(("st[", "bst[")):
             return name
         self._sync()
         local = self._loads.get(name)
         if local is None:
-            local = self._loads[name] = f"s{len(self.body)}_{name[3:-1]}"
+            kind, _, index = name[:-1].partition("[")
+            local = self._loads[name] = f"{kind[0]}{len(self.body)}_{index}"
             self.body.append(f"{self._indent}{local} = {name}")
         return local
 
     def _expr(self, node: Node) -> str:
         op, a = node.op, node.args
         if op == "param":
-            return f"params[{a[0]}]"
+            return f"params[{a[0] * self.lanes} + l]" if self.lanes else f"params[{a[0]}]"
         if op in _INFIX:
             return f"{self.ref(a[0])} {_INFIX[op]} {self.ref(a[1])}"
         if op == "neg":
@@ -302,7 +313,9 @@ class Emitter:
             stack.extend(node.args if node.op != "param" else ())
         for nid in sorted(need):
             node = need[nid]
+            self._in_prologue = node.dep == PARAM
             line = f"v{nid} = {self._expr(node)}"
+            self._in_prologue = False
             if node.dep == PARAM:
                 self.prologue.append("    " + line)
                 self._global_done.add(nid)
@@ -391,6 +404,9 @@ class Generated(NamedTuple):
     nees_after: bool          # NEES computed after the loop (nees_after) from packed P
     n_packed: int             # entries of P recorded per step for it
     guards: tuple             # (configuration-only node, the value the trace took)
+    lanes: int = 0            # > 0: the batch kernel of that many flights (no records, sums)
+    binit: Any = None         # lanes: the boolean state's first values
+    n_pro: int = 0            # lanes: configuration-only values kept per flight (pro)
 
 
 def _plain(fn: Callable) -> Callable:
@@ -426,10 +442,12 @@ class Layout(NamedTuple):
     scalars: list[str]          # boolean loop variables' first definitions
     est_dist: bool
     has_P: bool  # noqa: N815 - P, the covariance
+    binit: list[bool]           # lanes: the boolean state's first values (bst)
 
 
-def _layout(flight: Any) -> Layout:
-    """Every loop variable from the components' plain init functions: structure and values."""
+def _layout(flight: Any, lanes: int = 0) -> Layout:
+    """Every loop variable from the components' plain init functions: structure and values
+    (lanes: every variable in st or bst, one entry per vehicle)."""
     from quadsmc.mixer import mix
 
     inp = flight.inputs
@@ -461,16 +479,24 @@ def _layout(flight: Any) -> Layout:
     # it is read in every step stays a local (a register), when every step is a control step.
     tm = flight.timing
     local = {"xh", "Pm", "ucmd", "S", "w", "sat", "lim"} | ({"dh"} if est_dist else set()) \
-        if tm.control_every == 1 and tm.estimate_every == 1 else set()
+        if tm.control_every == 1 and tm.estimate_every == 1 and not lanes else set()
     V = dict(plain_vars)
     slots: dict[str, int] = {}
+    bslots: dict[str, int] = {}
     init_vals: list[float] = []
+    binit: list[bool] = []
     scalars: list[str] = []
     for key, var in plain_vars.items():
         if key in local:
             continue
         names = []
         for name, b, val in zip(var.names, var.booleans, flatten(values[key]), strict=True):
+            if b and lanes:
+                if name not in bslots:
+                    bslots[name] = len(bslots)
+                    binit.append(bool(val))
+                names.append(f"bst[{bslots[name]}]")
+                continue
             if b:
                 scalars.append(f"{name} = {bool(val)}")
                 names.append(name)
@@ -480,7 +506,7 @@ def _layout(flight: Any) -> Layout:
                 init_vals.append(float(val))
             names.append(f"st[{slots[name]}]")
         V[key] = Var(var.template, names, var.booleans)
-    return Layout(V, plain_vars, values, init_vals, slots, scalars, est_dist, has_P)
+    return Layout(V, plain_vars, values, init_vals, slots, scalars, est_dist, has_P, binit)
 
 
 def _configuration(g: Graph, flight: Any) -> tuple[Any, ...]:
@@ -552,49 +578,80 @@ def structure_key(flight: Any) -> tuple[str, np.ndarray, np.ndarray]:
     return h.hexdigest()[:20], np.array(params, dtype=float), np.array(lay.init, dtype=float)
 
 
-def generate(flight: Any, nees_in_loop: bool = False) -> Generated:
+def generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Generated:
     """Trace `flight` (a sim.Flight) into the source of its generated loop (see `_generate`);
     a kernel the tracer cannot run (a function of `math` imported by name, say) raises
     TraceError, like a branch on the state."""
     try:
-        return _generate(flight, nees_in_loop)
+        return _generate(flight, nees_in_loop, lanes)
     except TraceError:
         raise
     except (TypeError, ValueError, AttributeError, IndexError, KeyError) as exc:
         raise TraceError(f"could not trace the step: {type(exc).__name__}: {exc}") from exc
 
 
-def _generate(flight: Any, nees_in_loop: bool = False) -> Generated:
+def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Generated:
     """Trace `flight` (a sim.Flight) into the source of its generated loop.
 
     nees_in_loop False (the default) records P once per pair at each estimator step and computes
     the NEES after the loop (`nees_after`): the loop's latency is the filter's and the
-    controller's, not a diagnostic's; True computes it in the loop, as loop.py does."""
+    controller's, not a diagnostic's; True computes it in the loop, as loop.py does.
+
+    lanes > 0: the batch kernel (`lanes_kernel`): `lanes` flights of this structure side by
+    side, every variable of the loop one entry per flight with the flight innermost (st[i W +
+    l]), each block of the step a loop over the flights with no branch in it (a failure marks
+    its flight instead of returning), and no records: the sums of metrics.SUMS accumulated per
+    flight instead, the NEES in the loop over the rows they keep."""
     inp, tm = flight.inputs, flight.timing
     _check_flyable(flight)
     fns = flight.functions()
     T = {role: _traced(fns[role]) for role in _ROLE_ORDER}
     TK = traced_kernels()
-    lay = _layout(flight)
+    lay = _layout(flight, lanes)
     V, init_values, plain_vars = lay.V, lay.values, lay.plain
     est_dist, has_P = lay.est_dist, lay.has_P
     init_vals, scalars = lay.init, lay.scalars
     g = Graph()
-    em = Emitter(g)
+    em = Emitter(g, lanes)
     ec, cc, pc, rc, pv, tilt, err_max, dt_n = _configuration(g, flight)
+    W = lanes
+    if lanes:
+        nees_in_loop = True
 
     def seg(*names: str) -> list[Any]:
         g.new_segment()
         return [symbolic(g, V[n], init_values[n]) for n in names]
+
+    def lane(indent: str) -> str:
+        """Open a block's loop over the flights (lanes), the indent of its body."""
+        if not lanes:
+            return indent
+        em.line(f"for l in range({W}):", indent)
+        return indent + "    "
+
+    def mark(cond: str, code: str, indent: str) -> None:
+        """Lanes: the flight fails here (code) where cond holds and it had not failed before."""
+        em.line(f"fnew = ({cond}) & (fcode[l] == 0.0)", indent)
+        em.line("fstep[l] = select(fnew, 1.0 * n, fstep[l])", indent)
+        em.line(f"fcode[l] = select(fnew, 1.0 * {code}, fcode[l])", indent)
 
     def check_failures(indent: str) -> None:
         if g.failures:
             conds = list(g.failures)
             g.failures.clear()
             em.compute(conds, indent)
+            if lanes:
+                mark(" | ".join(f"({em.ref(cnd)})" for cnd in conds), str(FAIL_LINALG), indent)
+                return
             em.line("if " + " or ".join(em.ref(cnd) for cnd in conds) + ":", indent)
             em.line(f"    status[1] = {FAIL_LINALG}", indent)
             em.line("    return", indent)
+
+    def rs(name: str) -> str:  # a lane's value of this row, for the sums (lanes)
+        return f"rs[{ROW_VALUES.index(name) * W} + l]"
+
+    def acc(name: str) -> str:
+        return f"acc[{SUMS.index(name) * W} + l]"
 
     I1, I2 = " " * 8, " " * 12
     ce, se, ee = tm.control_every, tm.sample_every, tm.estimate_every
@@ -602,69 +659,95 @@ def _generate(flight: Any, nees_in_loop: bool = False) -> Generated:
     IE = I1 if ee == 1 else I2  # the estimator step's block (no test when every step is one)
     IC = I1 if ce == 1 else I2  # the control step's (one block with the estimator's if ce == ee)
     IS = IE if se == 1 else IE + "    "  # the sample's
+    m = inp.sensor_idx.size
     with Tracing(g):
+        if lanes:  # where row n falls in the sums (the same for every flight)
+            em.line("keep = n >= n0", I1)
+            em.line("win = (n - n0) // wlen", I1)
+            em.line("inwin = keep and win < nwin", I1)
+            em.line(f"wb = ({len(SUMS)} + min(max(win, 0), nwin - 1) * {WINDOW_SUMS}) * {W}", I1)
         # envelope (n > 0)
         X, rr = seg("X", "rr")
         code = g.wrap(TK["envelope_violation"](X, rr, tilt, err_max))
         em.line("if n > 0:", I1)
-        em.compute([code], I2)
-        em.line(f"if {em.ref(code)} != 0:", I2)
-        em.line(f"    status[1] = {em.ref(code)}", I2)
-        em.line("    return", I2)
+        L = lane(I2)
+        em.compute([code], L)
+        if lanes:
+            mark(f"{em.ref(code)} != 0", em.ref(code), L)
+        else:
+            em.line(f"if {em.ref(code)} != 0:", I2)
+            em.line(f"    status[1] = {em.ref(code)}", I2)
+            em.line("    return", I2)
         em.line("t = n * dt", I1)
         if ee > 1:
             em.line(f"if n % {ee} == 0:", I1)
         # predict (n > 0), on the input held over the period or its mean
         if mean_input:
+            if lanes:
+                em.line("n_mean = 0", IE)
+            L = lane(IE)
             for a, b in zip(V["uprev"].names, V["umean"].names, strict=True):
-                em.line(f"{a} = {b}", IE)
-                em.line(f"{b} = 0.0", IE)
-            em.line("n_mean = 0", IE)
+                em.line(f"{a} = {b}", L)
+                em.line(f"{b} = 0.0", L)
+            if not lanes:
+                em.line("n_mean = 0", IE)
         es, uest = seg("es", "uprev" if mean_input else "uest")
         em.line("if n > 0:", IE)
-        em.assign(V["es"], T["est_predict"](ec, es, uest), IE + "    ")
-        check_failures(IE + "    ")
+        L = lane(IE + "    ")
+        em.assign(V["es"], T["est_predict"](ec, es, uest), L)
+        check_failures(L)
         # measure and update
         if se > 1:
             em.line(f"if n % {se} == 0:", IE)
         em.line(f"k = n // {se}" if se > 1 else "k = n", IS)
+        L = lane(IS)
         X, es = seg("X", "es")
-        noise = np.array([g.sym(f"noise[k, {j}]", inp.sensor_noise[0, j] if inp.sensor_noise.size else 0.0)
-                          for j in range(inp.sensor_idx.size)], dtype=object)
+        noise = np.array([g.sym(f"noise[(k * {m} + {j}) * {W} + l]" if lanes else f"noise[k, {j}]",
+                                inp.sensor_noise[0, j] if inp.sensor_noise.size else 0.0)
+                          for j in range(m)], dtype=object)
         y = TK["measure"](X, inp.sensor_idx, noise)
         g.present.update(v.id for v in y)  # checked above: no sample is missing
         es_new, nu, nis, ok, present = T["est_update"](ec, es, y)
         outs = [g.wrap(v) for v in [*flatten(y), *flatten(nu), nis, ok, present]]
-        em.compute(outs, IS)
-        m = inp.sensor_idx.size
-        for j in range(m):
-            em.line(f"out.y[n, {j}] = {em.ref(outs[j])}", IS)
-            em.line(f"out.innovation[n, {j}] = {em.ref(outs[m + j])}", IS)
-        em.line(f"out.nis[n] = {em.ref(outs[2 * m])}", IS)
-        em.line(f"out.rejected[n] = (not {em.ref(outs[2 * m + 1])}) and {em.ref(outs[2 * m + 2])} > 0",
-                IS)
-        em.assign(V["es"], es_new, IS)
-        check_failures(IS)
+        em.compute(outs, L)
+        if lanes:
+            em.line(f"{rs('nis')} = {em.ref(outs[2 * m])}", L)
+            em.line(f"{rs('rejected')} = select({em.ref(outs[2 * m + 1])}, 0.0, "
+                    f"select({em.ref(outs[2 * m + 2])} > 0, 1.0, 0.0))", L)
+        else:
+            for j in range(m):
+                em.line(f"out.y[n, {j}] = {em.ref(outs[j])}", IS)
+                em.line(f"out.innovation[n, {j}] = {em.ref(outs[m + j])}", IS)
+            em.line(f"out.nis[n] = {em.ref(outs[2 * m])}", IS)
+            em.line(f"out.rejected[n] = (not {em.ref(outs[2 * m + 1])}) and "
+                    f"{em.ref(outs[2 * m + 2])} > 0", IS)
+        em.assign(V["es"], es_new, L)
+        check_failures(L)
         # output
+        L = lane(IE)
         es, X = seg("es", "X")
         xh, d_out, Pm = T["est_output"](ec, es, X)
-        em.assign(V["xh"], xh, IE)
+        em.assign(V["xh"], xh, L)
         if est_dist:
-            em.assign(V["dh"], d_out, IE)
+            em.assign(V["dh"], d_out, L)
         if has_P:
-            em.assign(V["Pm"], Pm, IE)
+            em.assign(V["Pm"], Pm, L)
             if not nees_in_loop:
                 for j, nm in enumerate(_unique(V["Pm"].names)):
                     em.line(f"ppack[n, {j}] = {nm}", IE)
             else:
+                if lanes:  # only the rows the sums keep
+                    em.line("if keep:", IE)
+                    L = lane(IE + "    ")
                 X, xh, Pm = seg("X", "xh", "Pm")
                 v = g.wrap(TK["nees"](X, xh, Pm))
-                em.compute([v], IE)
-                check_failures(IE)
-                em.line(f"out.nees[n] = {em.ref(v)}", IE)
+                em.compute([v], L)
+                check_failures(L)
+                em.line(f"{rs('nees')} = {em.ref(v)}" if lanes else f"out.nees[n] = {em.ref(v)}", L)
         # reference, controller, mixer
         if ce > 1 and ce != ee:
             em.line(f"if n % {ce} == 0:", I1)
+        L = lane(IC)
         xh, z, dh = seg("xh", "z", "dh")
         t = g.sym("t", 0.0)
         Rm = T["ref_step"](rc, t)
@@ -677,46 +760,56 @@ def _generate(flight: Any, nees_in_loop: bool = False) -> Generated:
             rrow[6 + 2 * i], rrow[7 + 2 * i] = att[i, 0], att[i, 1]
         em.assign_many([(V[name], val) for name, val in (
             ("ucmd", Ucmd), ("S", S), ("z", zn), ("lim", lim), ("w", w), ("sat", sat),
-            ("uest", ue), ("rr", rrow))], IC)
+            ("uest", ue), ("rr", rrow))], L)
         if mean_input:  # the input over [n, n + 1) into the period's running mean
             em.line("n_mean += 1", I1)
+            L = lane(I1)
             for a, b in zip(V["umean"].names, V["uest"].names, strict=True):
-                em.line(f"{a} = {a} + ({b} - {a}) / n_mean", I1)
+                em.line(f"{a} = {a} + ({b} - {a}) / n_mean", L)
         # plant
         X, w = seg("X", "w")
         em.line("if n == 0:", I1)
-        em.assign(V["sp"], T["plant_init"](pc, X, w), I2)
+        L = lane(I2)
+        em.assign(V["sp"], T["plant_init"](pc, X, w), L)
+        L = lane(I1)
         sp, w = seg("sp", "w")
         has_wind = inp.wind.shape[0] > 0
-        wind = np.array([g.sym(f"wind[n, {i}]", 0.0) if has_wind else g.const(0.0) for i in range(3)],
-                        dtype=object)
+        wind = np.array([(g.sym(f"wind[(n * 3 + {i}) * {W} + l]" if lanes else f"wind[n, {i}]", 0.0)
+                          if has_wind else g.const(0.0)) for i in range(3)], dtype=object)
         s_now, sp_new, U, D = T["plant_step"](pc, sp, w, t, wind, dt_n)
         rec = {"rotor_speeds": list(s_now[12:16]), "U": list(U), "disturbance": list(D)}
-        leaves = [g.wrap(v) for vals in rec.values() for v in vals]
-        em.compute(leaves, I1)
-        for key, vals in rec.items():
-            for i, v in enumerate(vals):
-                em.line(f"out.{key}[n, {i}] = {em.ref(g.wrap(v))}", I1)
-        for key, var in (("X", "X"), ("X_hat", "xh"), ("reference", "rr"), ("U_cmd", "ucmd"),
-                         ("S", "S")):
-            for i, nm in enumerate(V[var].names):
-                em.line(f"out.{key}[n, {i}] = {nm}", I1)
-        em.line("out.saturated[n] = sat", I1)
-        em.line("out.limited[n] = lim", I1)
-        if has_P:
-            for i in range(12):
-                em.line(f"out.P_diag[n, {i}] = {V['Pm'].names[i * 12 + i]}", I1)
-        if est_dist:
-            for i in range(6):
-                em.line(f"out.d_hat[n, {i}] = {V['dh'].names[i]}", I1)
-        em.assign(V["sp"], sp_new, I1)
+        if lanes:
+            speeds = [g.wrap(v) for v in rec["rotor_speeds"]]
+            em.compute(speeds, L)
+            _sum_lines(em, V, [em.ref(v) for v in speeds], acc, rs, L)
+        else:
+            leaves = [g.wrap(v) for vals in rec.values() for v in vals]
+            em.compute(leaves, I1)
+            for key, vals in rec.items():
+                for i, v in enumerate(vals):
+                    em.line(f"out.{key}[n, {i}] = {em.ref(g.wrap(v))}", I1)
+            for key, var in (("X", "X"), ("X_hat", "xh"), ("reference", "rr"), ("U_cmd", "ucmd"),
+                             ("S", "S")):
+                for i, nm in enumerate(V[var].names):
+                    em.line(f"out.{key}[n, {i}] = {nm}", I1)
+            em.line("out.saturated[n] = sat", I1)
+            em.line("out.limited[n] = lim", I1)
+            if has_P:
+                for i in range(12):
+                    em.line(f"out.P_diag[n, {i}] = {V['Pm'].names[i * 12 + i]}", I1)
+            if est_dist:
+                for i in range(6):
+                    em.line(f"out.d_hat[n, {i}] = {V['dh'].names[i]}", I1)
+        em.assign(V["sp"], sp_new, L)
         if inp.plant_noise.shape[0] > 0:
             for i in range(12):
                 nm = V["sp"].names[i]
-                em.line(f"{nm} = {nm} + plant_noise[n, {i}]", I1)
+                noise_at = f"plant_noise[(n * 12 + {i}) * {W} + l]" if lanes else f"plant_noise[n, {i}]"
+                em.line(f"{nm} = {nm} + {noise_at}", L)
         for a, b in zip(V["X"].names, V["sp"].names[:12], strict=True):
-            em.line(f"{a} = {b}", I1)
-        em.line("status[0] = n + 1", I1)
+            em.line(f"{a} = {b}", L)
+        if not lanes:
+            em.line("status[0] = n + 1", I1)
 
     if em.n_ops > MAX_OPS:
         raise TraceError(f"the traced step has {em.n_ops} statements, more than the {MAX_OPS} the "
@@ -725,20 +818,94 @@ def _generate(flight: Any, nees_in_loop: bool = False) -> Generated:
     if has_P and not nees_in_loop:
         after = _nees_after(g, plain_vars, init_values, tm.estimate_every)
     lines = ["import math", "", "from numba import njit", "", "",
-             "@njit(cache=True)", "def select(c, a, b):", "    return a if c else b", "", "",
-             "def kernel(params, init, noise, wind, plant_noise, dt, n_steps, out, ppack, status):",
-             "    st = init.copy()"]
-    lines += ["    " + line for line in scalars]
-    lines += em.prologue
-    lines += ["    t = 0.0", "    k = 0", "    n_mean = 0", "    status[0] = 0", "    status[1] = 0",
-              "    for n in range(n_steps):"]
-    lines += em.body
+             "@njit(cache=True)", "def select(c, a, b):", "    return a if c else b", "", ""]
+    if lanes:
+        lines += ["def kernel(params, st, bst, noise, wind, plant_noise, dt, n_steps, n0, wlen, nwin,",
+                  "           acc, rs, fcode, fstep, pro):",
+                  f"    for l in range({W}):"]
+        lines += ["    " + line for line in em.prologue]
+        lines += [f"        pro[{j * W} + l] = v{nid}" for nid, j in em.pro.items()]
+        if not em.prologue and not em.pro:
+            lines.append("        pass")
+        lines += ["    t = 0.0", "    k = 0", "    n_mean = 0", "    for n in range(n_steps):"]
+        lines += [_lane_entries(line, W) for line in em.body]
+    else:
+        lines += ["def kernel(params, init, noise, wind, plant_noise, dt, n_steps, out, ppack, status):",
+                  "    st = init.copy()"]
+        lines += ["    " + line for line in scalars]
+        lines += em.prologue
+        lines += ["    t = 0.0", "    k = 0", "    n_mean = 0", "    status[0] = 0", "    status[1] = 0",
+                  "    for n in range(n_steps):"]
+        lines += em.body
     lines += after
     source = "\n".join(lines) + "\n"
     digest = hashlib.sha256(source.encode()).hexdigest()[:16]
     return Generated(source, np.array(g.params, dtype=float), np.array(init_vals, dtype=float),
                      digest, em.n_ops, bool(after),
-                     len(_unique(V["Pm"].names)) if after else 0, tuple(g.guards))
+                     len(_unique(V["Pm"].names)) if after else 0, tuple(g.guards),
+                     lanes, np.array(lay.binit, dtype=bool), len(em.pro))
+
+
+_STATE_ENTRY = re.compile(r"(?<![\w.])(b?st)\[(\d+)\]")
+
+
+def _lane_entries(line: str, lanes: int) -> str:
+    """A loop line with its state entries st[i] / bst[i] as the flight l's (lanes)."""
+    return _STATE_ENTRY.sub(lambda mt: f"{mt.group(1)}[{int(mt.group(2)) * lanes} + l]", line)
+
+
+def _sum_lines(em: Emitter, V: dict[str, Var], speeds: list[str], acc: Callable[[str], str],
+               rs: Callable[[str], str], L: str) -> None:
+    """Lanes: row n into its flight's sums (metrics.SUMS, the metrics of flight_metrics without
+    the series), where the flight has not failed; and the row's values reset for the next."""
+    X, xh, rr, u, S = (V[k].names for k in ("X", "xh", "rr", "ucmd", "S"))
+    sat, lim = V["sat"].names[0], V["lim"].names[0]
+    out = [
+        "al = fcode[l] == 0.0",
+        "ak = al & keep",
+        f"ex = {X[0]} - {rr[0]}",
+        f"ey = {X[2]} - {rr[2]}",
+        f"ez = {X[4]} - {rr[4]}",
+        "q = ex * ex + ey * ey + ez * ez",
+        f"{acc('e2')} += select(ak, q, 0.0)",
+        f"{acc('ex2')} += select(ak, ex * ex, 0.0)",
+        f"{acc('ey2')} += select(ak, ey * ey, 0.0)",
+        f"{acc('ez2')} += select(ak, ez * ez, 0.0)",
+        f"{acc('e2max')} = select(ak, max({acc('e2max')}, q), {acc('e2max')})",
+        f"ya = ({X[6]} - {rr[6]} + math.pi) % (2.0 * math.pi) - math.pi",
+        f"{acc('yaw2')} += select(ak, ya * ya, 0.0)",
+        f"{acc('tq2')} += select(ak, {u[1]} * {u[1]} + {u[2]} * {u[2]} + {u[3]} * {u[3]}, 0.0)",
+    ]
+    for name, idx in (("ep2", (0, 2, 4)), ("ev2", (1, 3, 5)), ("ea2", (6, 8, 10)), ("er2", (7, 9, 11))):
+        terms = " + ".join(f"({xh[i]} - {X[i]}) * ({xh[i]} - {X[i]})" for i in idx)
+        out.append(f"{acc(name)} += select(ak, {terms}, 0.0)")
+    for name in ("nees", "nis"):
+        out += [f"ok = ak & math.isfinite({rs(name)})",
+                f"{acc(name)} += select(ok, {rs(name)}, 0.0)",
+                f"{acc(name + '_n')} += select(ok, 1.0, 0.0)"]
+    out += [
+        f"{acc('tv')} += select(al & (n > 0), abs({u[0]} - {acc('u_prev')}), 0.0)",
+        f"{acc('u_prev')} = {u[0]}",
+        f"{acc('sat')} += select(al & {sat}, 1.0, 0.0)",
+        f"{acc('lim')} += select(al & {lim}, 1.0, 0.0)",
+        f"{acc('rejected')} += select(al & ({rs('rejected')} != 0.0), 1.0, 0.0)",
+        f"c = math.cos({X[8]}) * math.cos({X[10]})",
+        f"{acc('cmin')} = select(al, min({acc('cmin')}, c), {acc('cmin')})",
+        f"wm = max(max({speeds[0]}, {speeds[1]}), max({speeds[2]}, {speeds[3]}))",
+        f"{acc('wmax')} = select(al, max({acc('wmax')}, wm), {acc('wmax')})",
+        "fin = " + " & ".join(f"math.isfinite({x})" for x in X),
+        f"{acc('finite')} = select(al & (not fin), 0.0, {acc('finite')})",
+        "aw = al & inwin",
+    ]
+    W = em.lanes
+    for j in range(6):
+        out.append(f"acc[wb + {j * W} + l] += select(aw, {S[j]} * {S[j]}, 0.0)")
+    out += [f"ok = aw & math.isfinite({rs('nees')})",
+            f"acc[wb + {6 * W} + l] += select(ok, {rs('nees')}, 0.0)",
+            f"acc[wb + {7 * W} + l] += select(ok, 1.0, 0.0)",
+            f"{rs('nees')} = math.nan", f"{rs('nis')} = math.nan", f"{rs('rejected')} = 0.0"]
+    for line in out:
+        em.line(line, L)
 
 
 _lock = threading.Lock()
@@ -772,19 +939,29 @@ def _trace_key(flight: Any) -> str:
     return structure_key(flight)[0]
 
 
-def program_for(flight: Any, nees_in_loop: bool = False) -> Generated:
+def lane_state(flight: Any, lanes: int) -> tuple[np.ndarray, np.ndarray]:
+    """A flight's first values of the batch kernel's st and bst (one flight's column)."""
+    lay = _layout(flight, lanes)
+    return np.array(lay.init, dtype=float), np.array(lay.binit, dtype=bool)
+
+
+def program_for(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Generated:
     """The generated program for a flight: a traced one of the same structure whose guards
     hold for this flight's values, with its parameters and initial state; else a new trace.
-    Raises TraceError if the flight cannot fly on the generated tier."""
+    lanes > 0: the batch kernel of that many flights of this structure (its init and binit
+    this flight's column). Raises TraceError if the flight cannot fly on the generated tier."""
     _check_flyable(flight)
     key, params, init = structure_key(flight)
-    key = f"{key}-{int(nees_in_loop)}"
+    binit = None
+    if lanes:
+        init, binit = lane_state(flight, lanes)
+    key = f"{key}-{int(nees_in_loop)}-{lanes}"
     with _lock:
         known = list(_programs.get(key, ()))
     for gen in known:
         if all(evaluate(node, params) == value for node, value in gen.guards):
-            return gen._replace(params=params, init=init)
-    gen = generate(flight, nees_in_loop)
+            return gen._replace(params=params, init=init, binit=binit)
+    gen = generate(flight, nees_in_loop, lanes)
     if structure_key(flight)[0] != _trace_key(flight) or not (
             np.array_equal(gen.params, params) and np.array_equal(gen.init, init, equal_nan=True)):
         raise RuntimeError("generated tier: the structure key's values differ from the trace's")

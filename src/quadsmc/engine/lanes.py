@@ -1,0 +1,115 @@
+"""Flights in lanes: up to LANES flights of one structure side by side in one generated kernel.
+
+The batch kernel (engine/generate.py, `generate(..., lanes=LANES)`) is the generated step with
+every variable one entry per flight, the flight innermost (structure of arrays: st[i LANES + l]),
+each block of the step a loop over the flights with no branch in it, and no records: per flight
+it adds each row into the sums of metrics.SUMS, from which metrics.metrics_from_sums gives the
+metrics of sim.finish. A flight that fails is marked (its failure code and step) and its sums
+stop there; the others fly on. A flight's numbers do not depend on the other flights of its
+block, nor on its lane.
+
+What it flies: what the generated tier flies (the components trace; no missing or late
+measurement, no IMU), metrics only (a batch that keeps series flies each flight on its own).
+A flight that fails at its first step has no row to take metrics from as sim.finish does (it
+takes the half-written first row): `fly_block` returns None for it, to be flown on its own.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from quadsmc.envelope import FAIL_NONE, failure_message
+from quadsmc.metrics import (
+    ROW_VALUES,
+    SUMS,
+    WINDOW_SUMS,
+    metrics_from_sums,
+    settle_row,
+    sums_start,
+    window_rows,
+)
+
+LANES = 64  # flights per block: 8 AVX-512 vectors of float64
+
+
+def block_key(flight: Any, gen: Any, settle_time: float) -> tuple:
+    """What flights of one block must share besides their program: the time base, the inputs'
+    shapes and the rows the metrics keep."""
+    tm, inp = flight.timing, flight.inputs
+    return (gen.digest, tm.n_steps, tm.dt, tm.control_every, inp.sensor_noise.shape,
+            inp.wind.shape, inp.plant_noise.shape, settle_time)
+
+
+def _column(blocks: np.ndarray, values: list[np.ndarray]) -> None:
+    for i, v in enumerate(values):
+        blocks[..., i] = v
+    for i in range(len(values), blocks.shape[-1]):  # unused lanes fly the first flight again
+        blocks[..., i] = values[0]
+
+
+def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time: float
+              ) -> list[dict[str, Any] | None]:
+    """Fly up to LANES flights of one block key on their batch kernel: each one's metrics as
+    sim.finish gives them (failed, failure_reason and failure_time_s included), or None for a
+    flight that failed at its first step."""
+    gen = programs[0]
+    W = gen.lanes
+    if not 0 < len(flights) <= W:
+        raise ValueError(f"a block holds 1 to {W} flights, got {len(flights)}")
+    f0 = flights[0]
+    tm, inp = f0.timing, f0.inputs
+    N, dt = tm.n_steps, tm.dt
+    params = np.empty((gen.params.size, W))
+    st = np.empty((gen.init.size, W))
+    bst = np.empty((gen.binit.size, W), dtype=bool)
+    _column(params, [p.params for p in programs])
+    _column(st, [p.init for p in programs])
+    _column(bst, [p.binit for p in programs])
+    m = max(inp.sensor_idx.size, 1)
+    noise = np.zeros((max(inp.sensor_noise.shape[0], 1), m, W))
+    if inp.sensor_noise.size:
+        _column(noise, [f.inputs.sensor_noise for f in flights])
+    wind = np.zeros((N if inp.wind.shape[0] else 1, 3, W))
+    if inp.wind.shape[0]:
+        _column(wind, [f.inputs.wind for f in flights])
+    plant_noise = np.zeros((N if inp.plant_noise.shape[0] else 1, 12, W))
+    if inp.plant_noise.shape[0]:
+        _column(plant_noise, [f.inputs.plant_noise for f in flights])
+    n0 = settle_row(N, dt, settle_time)
+    wlen = window_rows(dt)
+    nwin = max(1, (N - n0) // wlen)
+    acc = np.repeat(sums_start(nwin)[:, None], W, axis=1)
+    rs = np.full((len(ROW_VALUES), W), math.nan)
+    rs[ROW_VALUES.index("rejected")] = 0.0
+    fcode = np.zeros(W)
+    fstep = np.zeros(W)
+    pro = np.empty(max(gen.n_pro, 1) * W)
+    kernel(params.reshape(-1), st.reshape(-1), bst.reshape(-1), noise.reshape(-1),
+           wind.reshape(-1), plant_noise.reshape(-1), dt, N, n0, wlen, nwin, acc.reshape(-1),
+           rs.reshape(-1), fcode, fstep, pro)
+    assert acc.shape == (len(SUMS) + nwin * WINDOW_SUMS, W)
+    out: list[dict[str, Any] | None] = []
+    control_dt = dt * tm.control_every
+    for i, flight in enumerate(flights):
+        code = int(fcode[i])
+        rows = N if code == FAIL_NONE else int(fstep[i])
+        if rows < 1:
+            out.append(None)
+            continue
+        metrics = metrics_from_sums(acc[:, i], rows, N, dt, settle_time, control_dt)
+        failure = None
+        if code != FAIL_NONE:
+            from quadsmc.engine.generate import FAIL_LINALG
+
+            ftm = flight.timing
+            reason = ("LinAlgError: Matrix is not positive definite" if code == FAIL_LINALG
+                      else failure_message(code, ftm.envelope_tilt, ftm.envelope_error))
+            failure = (reason, rows * dt)
+        metrics["failed"] = failure is not None
+        metrics["failure_reason"] = failure[0] if failure else None
+        metrics["failure_time_s"] = failure[1] if failure else None
+        out.append(metrics)
+    return out
