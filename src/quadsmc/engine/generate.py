@@ -36,6 +36,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from quadsmc.engine import vmath
 from quadsmc.engine.trace import PARAM, SHIMS, Graph, Node, TraceError, Tracing, evaluate
 from quadsmc.metrics import ROW_VALUES, SUMS, WINDOW_SUMS
 
@@ -244,7 +245,8 @@ class Emitter:
         # lanes > 0: the body runs inside a loop over `lanes` vehicles (index l); parameters
         # and configuration-only values are per vehicle (params / pro, vehicle innermost)
         self.lanes = lanes
-        self.pro: dict[int, int] = {}  # configuration-only node -> its entry of pro
+        self.pro: dict[int, int] = {}  # configuration-only node -> its row of mem after pro_row
+        self.pro_row = 0
         self._in_prologue = False
         self.prologue: list[str] = []
         self.body: list[str] = []
@@ -262,7 +264,7 @@ class Emitter:
             return self._load(node.args[0])
         if self.lanes and not self._in_prologue and node.id in self._global_done:
             j = self.pro.setdefault(node.id, len(self.pro))
-            return f"pro[{j * self.lanes} + l]"
+            return f"mem[{(self.pro_row + j) * self.lanes} + l]"
         return f"v{node.id}"
 
     def _sync(self) -> None:
@@ -296,7 +298,8 @@ class Emitter:
             return f"select({self.ref(a[0])}, {self.ref(a[1])}, {self.ref(a[2])})"
         if op in ("min", "max"):
             return f"{op}({self.ref(a[0])}, {self.ref(a[1])})"
-        return f"{_CALLS[op]}({', '.join(self.ref(x) for x in a)})"
+        call = vmath.CALLS.get(op, _CALLS[op]) if self.lanes else _CALLS[op]
+        return f"{call}({', '.join(self.ref(x) for x in a)})"
 
     def compute(self, roots: list[Node], indent: str) -> None:
         """Emit every node the roots need (configuration-only ones into the prologue, once)."""
@@ -615,6 +618,8 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
     em = Emitter(g, lanes)
     ec, cc, pc, rc, pv, tilt, err_max, dt_n = _configuration(g, flight)
     W = lanes
+    rows = lane_rows(len(init_vals), len(lay.binit))
+    em.pro_row = rows["pro"]
     if lanes:
         nees_in_loop = True
 
@@ -631,9 +636,10 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
 
     def mark(cond: str, code: str, indent: str) -> None:
         """Lanes: the flight fails here (code) where cond holds and it had not failed before."""
-        em.line(f"fnew = ({cond}) & (fcode[l] == 0.0)", indent)
-        em.line("fstep[l] = select(fnew, 1.0 * n, fstep[l])", indent)
-        em.line(f"fcode[l] = select(fnew, 1.0 * {code}, fcode[l])", indent)
+        fcode, fstep = lane_row(rows["fcode"], W), lane_row(rows["fstep"], W)
+        em.line(f"fnew = ({cond}) & ({fcode} == 0.0)", indent)
+        em.line(f"{fstep} = select(fnew, 1.0 * n, {fstep})", indent)
+        em.line(f"{fcode} = select(fnew, 1.0 * {code}, {fcode})", indent)
 
     def check_failures(indent: str) -> None:
         if g.failures:
@@ -648,10 +654,10 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
             em.line("    return", indent)
 
     def rs(name: str) -> str:  # a lane's value of this row, for the sums (lanes)
-        return f"rs[{ROW_VALUES.index(name) * W} + l]"
+        return lane_row(rows["rs"] + ROW_VALUES.index(name), W)
 
     def acc(name: str) -> str:
-        return f"acc[{SUMS.index(name) * W} + l]"
+        return lane_row(rows["acc"] + SUMS.index(name), W)
 
     I1, I2 = " " * 8, " " * 12
     ce, se, ee = tm.control_every, tm.sample_every, tm.estimate_every
@@ -665,7 +671,8 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
             em.line("keep = n >= n0", I1)
             em.line("win = (n - n0) // wlen", I1)
             em.line("inwin = keep and win < nwin", I1)
-            em.line(f"wb = ({len(SUMS)} + min(max(win, 0), nwin - 1) * {WINDOW_SUMS}) * {W}", I1)
+            em.line(f"wb = min(max(win, 0), nwin - 1) * {WINDOW_SUMS * W}", I1)
+            em.line(f"wr = wacc[wb:wb + {WINDOW_SUMS * W}]", I1)
         # envelope (n > 0)
         X, rr = seg("X", "rr")
         code = g.wrap(TK["envelope_violation"](X, rr, tilt, err_max))
@@ -700,9 +707,11 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
         if se > 1:
             em.line(f"if n % {se} == 0:", IE)
         em.line(f"k = n // {se}" if se > 1 else "k = n", IS)
+        if lanes:  # this sample's rows as a view: mem[row lanes + l] style offsets, no wrap check
+            em.line(f"nz = noise[k * {m * W}:(k + 1) * {m * W}]", IS)
         L = lane(IS)
         X, es = seg("X", "es")
-        noise = np.array([g.sym(f"noise[(k * {m} + {j}) * {W} + l]" if lanes else f"noise[k, {j}]",
+        noise = np.array([g.sym(f"nz[{j * W} + l]" if lanes else f"noise[k, {j}]",
                                 inp.sensor_noise[0, j] if inp.sensor_noise.size else 0.0)
                           for j in range(m)], dtype=object)
         y = TK["measure"](X, inp.sensor_idx, noise)
@@ -771,17 +780,21 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
         em.line("if n == 0:", I1)
         L = lane(I2)
         em.assign(V["sp"], T["plant_init"](pc, X, w), L)
+        has_wind = inp.wind.shape[0] > 0
+        if lanes and has_wind:
+            em.line(f"wd = wind[n * {3 * W}:(n + 1) * {3 * W}]", I1)
+        if lanes and inp.plant_noise.shape[0] > 0:
+            em.line(f"pn = plant_noise[n * {12 * W}:(n + 1) * {12 * W}]", I1)
         L = lane(I1)
         sp, w = seg("sp", "w")
-        has_wind = inp.wind.shape[0] > 0
-        wind = np.array([(g.sym(f"wind[(n * 3 + {i}) * {W} + l]" if lanes else f"wind[n, {i}]", 0.0)
+        wind = np.array([(g.sym(f"wd[{i * W} + l]" if lanes else f"wind[n, {i}]", 0.0)
                           if has_wind else g.const(0.0)) for i in range(3)], dtype=object)
         s_now, sp_new, U, D = T["plant_step"](pc, sp, w, t, wind, dt_n)
         rec = {"rotor_speeds": list(s_now[12:16]), "U": list(U), "disturbance": list(D)}
         if lanes:
             speeds = [g.wrap(v) for v in rec["rotor_speeds"]]
             em.compute(speeds, L)
-            _sum_lines(em, V, [em.ref(v) for v in speeds], acc, rs, L)
+            _sum_lines(em, V, [em.ref(v) for v in speeds], acc, rs, lane_row(rows["fcode"], W), L)
         else:
             leaves = [g.wrap(v) for vals in rec.values() for v in vals]
             em.compute(leaves, I1)
@@ -804,7 +817,7 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
         if inp.plant_noise.shape[0] > 0:
             for i in range(12):
                 nm = V["sp"].names[i]
-                noise_at = f"plant_noise[(n * 12 + {i}) * {W} + l]" if lanes else f"plant_noise[n, {i}]"
+                noise_at = f"pn[{i * W} + l]" if lanes else f"plant_noise[n, {i}]"
                 em.line(f"{nm} = {nm} + {noise_at}", L)
         for a, b in zip(V["X"].names, V["sp"].names[:12], strict=True):
             em.line(f"{a} = {b}", L)
@@ -817,18 +830,20 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
     after: list[str] = []
     if has_P and not nees_in_loop:
         after = _nees_after(g, plain_vars, init_values, tm.estimate_every)
-    lines = ["import math", "", "from numba import njit", "", "",
-             "@njit(cache=True)", "def select(c, a, b):", "    return a if c else b", "", ""]
+    lines = ["import math", "", "from numba import njit", "", ""]
+    if not lanes:
+        lines += ["@njit(cache=True)", "def select(c, a, b):", "    return a if c else b", "", ""]
+    else:
+        lines += [vmath.source(), ""]
     if lanes:
-        lines += ["def kernel(params, st, bst, noise, wind, plant_noise, dt, n_steps, n0, wlen, nwin,",
-                  "           acc, rs, fcode, fstep, pro):",
+        lines += ["def kernel(params, mem, wacc, noise, wind, plant_noise, dt, n_steps, n0, wlen, nwin):",
                   f"    for l in range({W}):"]
         lines += ["    " + line for line in em.prologue]
-        lines += [f"        pro[{j * W} + l] = v{nid}" for nid, j in em.pro.items()]
+        lines += [f"        {lane_row(rows['pro'] + j, W)} = v{nid}" for nid, j in em.pro.items()]
         if not em.prologue and not em.pro:
             lines.append("        pass")
         lines += ["    t = 0.0", "    k = 0", "    n_mean = 0", "    for n in range(n_steps):"]
-        lines += [_lane_entries(line, W) for line in em.body]
+        lines += [_lane_entries(line, W, rows) for line in em.body]
     else:
         lines += ["def kernel(params, init, noise, wind, plant_noise, dt, n_steps, out, ppack, status):",
                   "    st = init.copy()"]
@@ -847,21 +862,53 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
 
 
 _STATE_ENTRY = re.compile(r"(?<![\w.])(b?st)\[(\d+)\]")
+_BOOL_STORE = re.compile(r"^(\s*)bst\[(\d+)\] = (.+)$")
 
 
-def _lane_entries(line: str, lanes: int) -> str:
-    """A loop line with its state entries st[i] / bst[i] as the flight l's (lanes)."""
-    return _STATE_ENTRY.sub(lambda mt: f"{mt.group(1)}[{int(mt.group(2)) * lanes} + l]", line)
+def lane_rows(n_state: int, n_bool: int) -> dict[str, int]:
+    """Where each part of a batch kernel's `mem` starts, in rows of one entry per flight: the
+    loop's state (st), its booleans as 0.0 / 1.0 (bst), a row's values for the sums (rs), the
+    failure code and step, the sums (metrics.SUMS), the configuration-only values (pro). One
+    array, so that LLVM sees every access as mem[row lanes + l] with a constant row, proves
+    them independent and vectorises each block's loop over the flights (in separate arrays
+    it needs a runtime check per pair and gives up)."""
+    rows = {"st": 0, "bst": n_state, "rs": n_state + n_bool}
+    rows["fcode"] = rows["rs"] + len(ROW_VALUES)
+    rows["fstep"] = rows["fcode"] + 1
+    rows["acc"] = rows["fstep"] + 1
+    rows["pro"] = rows["acc"] + len(SUMS)
+    return rows
+
+
+def lane_row(row: int, lanes: int) -> str:
+    return f"mem[{row * lanes} + l]"
+
+
+def _lane_entries(line: str, lanes: int, rows: dict[str, int]) -> str:
+    """A loop line with its state entries st[i] / bst[i] as flight l's entries of mem."""
+    store = _BOOL_STORE.match(line)
+    if store:
+        ind, i, rhs = store.groups()
+        value = _lane_entries(rhs, lanes, rows)
+        return f"{ind}{lane_row(rows['bst'] + int(i), lanes)} = select({value}, 1.0, 0.0)"
+
+    def entry(mt: re.Match) -> str:
+        i = int(mt.group(2))
+        if mt.group(1) == "st":
+            return lane_row(rows["st"] + i, lanes)
+        return f"({lane_row(rows['bst'] + i, lanes)} != 0.0)"
+
+    return _STATE_ENTRY.sub(entry, line)
 
 
 def _sum_lines(em: Emitter, V: dict[str, Var], speeds: list[str], acc: Callable[[str], str],
-               rs: Callable[[str], str], L: str) -> None:
+               rs: Callable[[str], str], fcode: str, L: str) -> None:
     """Lanes: row n into its flight's sums (metrics.SUMS, the metrics of flight_metrics without
     the series), where the flight has not failed; and the row's values reset for the next."""
     X, xh, rr, u, S = (V[k].names for k in ("X", "xh", "rr", "ucmd", "S"))
     sat, lim = V["sat"].names[0], V["lim"].names[0]
     out = [
-        "al = fcode[l] == 0.0",
+        f"al = {fcode} == 0.0",
         "ak = al & keep",
         f"ex = {X[0]} - {rr[0]}",
         f"ey = {X[2]} - {rr[2]}",
@@ -872,7 +919,9 @@ def _sum_lines(em: Emitter, V: dict[str, Var], speeds: list[str], acc: Callable[
         f"{acc('ey2')} += select(ak, ey * ey, 0.0)",
         f"{acc('ez2')} += select(ak, ez * ez, 0.0)",
         f"{acc('e2max')} = select(ak, max({acc('e2max')}, q), {acc('e2max')})",
-        f"ya = ({X[6]} - {rr[6]} + math.pi) % (2.0 * math.pi) - math.pi",
+        # metrics.wrap_angle, as numpy's remainder computes it (floor: no branch)
+        f"ya = {X[6]} - {rr[6]} + math.pi",
+        "ya = ya - 2.0 * math.pi * math.floor(ya / (2.0 * math.pi)) - math.pi",
         f"{acc('yaw2')} += select(ak, ya * ya, 0.0)",
         f"{acc('tq2')} += select(ak, {u[1]} * {u[1]} + {u[2]} * {u[2]} + {u[3]} * {u[3]}, 0.0)",
     ]
@@ -889,7 +938,7 @@ def _sum_lines(em: Emitter, V: dict[str, Var], speeds: list[str], acc: Callable[
         f"{acc('sat')} += select(al & {sat}, 1.0, 0.0)",
         f"{acc('lim')} += select(al & {lim}, 1.0, 0.0)",
         f"{acc('rejected')} += select(al & ({rs('rejected')} != 0.0), 1.0, 0.0)",
-        f"c = math.cos({X[8]}) * math.cos({X[10]})",
+        f"c = vcos({X[8]}) * vcos({X[10]})",
         f"{acc('cmin')} = select(al, min({acc('cmin')}, c), {acc('cmin')})",
         f"wm = max(max({speeds[0]}, {speeds[1]}), max({speeds[2]}, {speeds[3]}))",
         f"{acc('wmax')} = select(al, max({acc('wmax')}, wm), {acc('wmax')})",
@@ -899,10 +948,10 @@ def _sum_lines(em: Emitter, V: dict[str, Var], speeds: list[str], acc: Callable[
     ]
     W = em.lanes
     for j in range(6):
-        out.append(f"acc[wb + {j * W} + l] += select(aw, {S[j]} * {S[j]}, 0.0)")
+        out.append(f"wr[{j * W} + l] += select(aw, {S[j]} * {S[j]}, 0.0)")
     out += [f"ok = aw & math.isfinite({rs('nees')})",
-            f"acc[wb + {6 * W} + l] += select(ok, {rs('nees')}, 0.0)",
-            f"acc[wb + {7 * W} + l] += select(ok, 1.0, 0.0)",
+            f"wr[{6 * W} + l] += select(ok, {rs('nees')}, 0.0)",
+            f"wr[{7 * W} + l] += select(ok, 1.0, 0.0)",
             f"{rs('nees')} = math.nan", f"{rs('nis')} = math.nan", f"{rs('rejected')} = 0.0"]
     for line in out:
         em.line(line, L)
@@ -970,6 +1019,19 @@ def program_for(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Gene
     return gen
 
 
+@cache
+def _vectoriser_options() -> None:
+    """LLVM's loop-vectoriser limits raised (process-wide; they only allow more runtime checks
+    and dependences to be analysed): a batch kernel's blocks read a few inputs beside `mem`,
+    and by default LLVM gives up on a loop past 8 runtime memory checks or 100 dependences."""
+    import llvmlite.binding as llvm
+    import numba  # noqa: F401 - LLVM initialised by numba first
+
+    for option in ("-runtime-memory-check-threshold=100000", "-memory-check-merge-threshold=100000",
+                   "-max-dependences=100000"):
+        llvm.set_option("", option)
+
+
 def compile_generated(gen: Generated) -> tuple[Callable, Callable | None]:
     """The numba kernels (the loop, and `nees_after` or None) for generated source, written to
     the cache folder under its digest and compiled with numba's on-disk cache."""
@@ -993,6 +1055,9 @@ def compile_generated(gen: Generated) -> tuple[Callable, Callable | None]:
         mod = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
         sys.modules[name] = mod
         spec.loader.exec_module(mod)  # type: ignore[union-attr]
+        if gen.lanes:
+            _vectoriser_options()
+
         def make() -> tuple[Callable, Callable | None]:
             jit = numba.njit(cache=True, nogil=True, error_model="numpy")
             return jit(mod.kernel), jit(mod.nees_after) if hasattr(mod, "nees_after") else None

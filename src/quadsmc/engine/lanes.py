@@ -62,12 +62,19 @@ def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time:
     f0 = flights[0]
     tm, inp = f0.timing, f0.inputs
     N, dt = tm.n_steps, tm.dt
+    from quadsmc.engine.generate import lane_rows
+
+    rows_at = lane_rows(gen.init.size, gen.binit.size)
     params = np.empty((gen.params.size, W))
-    st = np.empty((gen.init.size, W))
-    bst = np.empty((gen.binit.size, W), dtype=bool)
     _column(params, [p.params for p in programs])
-    _column(st, [p.init for p in programs])
-    _column(bst, [p.binit for p in programs])
+    mem = np.empty((rows_at["pro"] + max(gen.n_pro, 1), W))
+    _column(mem[:rows_at["bst"]], [p.init for p in programs])
+    _column(mem[rows_at["bst"]:rows_at["rs"]], [p.binit.astype(float) for p in programs])
+    rs = mem[rows_at["rs"]:rows_at["fcode"]]
+    rs[:] = math.nan
+    rs[ROW_VALUES.index("rejected")] = 0.0
+    mem[rows_at["fcode"]] = 0.0
+    mem[rows_at["fstep"]] = 0.0
     m = max(inp.sensor_idx.size, 1)
     noise = np.zeros((max(inp.sensor_noise.shape[0], 1), m, W))
     if inp.sensor_noise.size:
@@ -81,16 +88,13 @@ def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time:
     n0 = settle_row(N, dt, settle_time)
     wlen = window_rows(dt)
     nwin = max(1, (N - n0) // wlen)
-    acc = np.repeat(sums_start(nwin)[:, None], W, axis=1)
-    rs = np.full((len(ROW_VALUES), W), math.nan)
-    rs[ROW_VALUES.index("rejected")] = 0.0
-    fcode = np.zeros(W)
-    fstep = np.zeros(W)
-    pro = np.empty(max(gen.n_pro, 1) * W)
-    kernel(params.reshape(-1), st.reshape(-1), bst.reshape(-1), noise.reshape(-1),
-           wind.reshape(-1), plant_noise.reshape(-1), dt, N, n0, wlen, nwin, acc.reshape(-1),
-           rs.reshape(-1), fcode, fstep, pro)
-    assert acc.shape == (len(SUMS) + nwin * WINDOW_SUMS, W)
+    start = sums_start(nwin)
+    mem[rows_at["acc"]:rows_at["pro"]] = start[:len(SUMS), None]
+    wacc = np.zeros((nwin * WINDOW_SUMS, W))
+    kernel(params.reshape(-1), mem.reshape(-1), wacc.reshape(-1), noise.reshape(-1),
+           wind.reshape(-1), plant_noise.reshape(-1), dt, N, n0, wlen, nwin)
+    acc = np.concatenate([mem[rows_at["acc"]:rows_at["pro"]], wacc])
+    fcode, fstep = mem[rows_at["fcode"]], mem[rows_at["fstep"]]
     out: list[dict[str, Any] | None] = []
     control_dt = dt * tm.control_every
     for i, flight in enumerate(flights):
