@@ -9,7 +9,9 @@ metrics rows, not with flights x steps. Decimated time series are kept only when
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+import re
+import time
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -25,6 +27,10 @@ from quadsmc.scenario import (
     validate_scenario,
 )
 from quadsmc.sim import build, finish
+
+# the batch kernel's arguments (engine/lanes.py fly_block): params, mem, wacc, noise, wind,
+# plant noise, dt, the steps it flies (first, last), n0, wlen, nwin
+_LANES_SIGNATURE = "void(" + ", ".join(["float64[::1]"] * 6 + ["float64"] + ["int64"] * 5) + ")"
 
 # what one validated scenario of a batch holds (measured with tracemalloc: 18.5 KB)
 SCENARIO_BYTES = 20_000
@@ -82,15 +88,96 @@ def _fly(scenario: Scenario, record_every: int, keys: Sequence[str] | None, tier
     return result.metrics, series, seconds, engine
 
 
+_SEED = re.compile(r"simulation\.seed=(\d{1,19})")
+
+
+def _seeded(base: Scenario, overrides: Sequence[str]) -> Scenario | None:
+    """The validated scenario for overrides that only set simulation.seed (a Monte Carlo's
+    flights): `base` with that seed, what validating base + override gives, at a thousandth
+    of its cost; None for anything else (validated in full)."""
+    if len(overrides) != 1:
+        return None
+    match = _SEED.fullmatch(overrides[0].strip())
+    if match is None or int(match.group(1)) > 2**63 - 1:
+        return None
+    return base.model_copy(update={"simulation": base.simulation.model_copy(
+        update={"seed": int(match.group(1))})})
+
+
+def _fly_one(scenario: Scenario, record_every: int, keys: Sequence[str] | None, tier: str
+             ) -> list[tuple[dict[str, Any], dict[str, np.ndarray] | None, float, str]]:
+    return [_fly(scenario, record_every, keys, tier)]
+
+
+def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], workers: int
+                 ) -> Iterator[tuple[list[int], list[Any], list[Any], Scenario]]:
+    """The flights of `todo` built and grouped into blocks of the batch kernel (engine/lanes.py
+    block_key), each as (indices, flights, programs, first scenario), a block as soon as it is
+    full (the rest at the end). A flight that does not trace is a block of its own, flown
+    on the generic tier (None for its program)."""
+    from quadsmc.engine.generate import program_for
+    from quadsmc.engine.jit import compiled
+    from quadsmc.engine.lanes import LANES, block_key
+    from quadsmc.engine.trace import TraceError
+
+    open_blocks: dict[tuple, tuple[list[int], list[Any], list[Any]]] = {}
+    for i in todo:
+        sc = scenarios[i]
+        flight = build(sc, compiled().filter_series)
+        try:
+            gen = program_for(flight, lanes=LANES)
+        except TraceError:  # this flight's draws do not trace (missing samples, say)
+            yield [i], [flight], [None], sc
+            continue
+        key = block_key(flight, gen, sc.metrics.settle_time)
+        idx, fl, progs = open_blocks.setdefault(key, ([], [], []))
+        idx.append(i)
+        fl.append(flight)
+        progs.append(gen)
+        if len(idx) == LANES:
+            del open_blocks[key]
+            yield idx, fl, progs, sc
+    for idx, fl, progs in open_blocks.values():
+        yield idx, fl, progs, scenarios[idx[0]]
+
+
+def _fly_lanes(indices: list[int], flights: list[Any], programs: list[Any], scenario: Scenario
+               ) -> list[tuple[dict[str, Any], None, float, str]]:
+    """A block of flights on its batch kernel (each flight's row, its share of the kernel's
+    time); a flight the kernel cannot finish as sim.finish would (no program, or a failure at
+    its first step) flies alone on the generic tier."""
+    from quadsmc.engine.generate import compile_generated
+    from quadsmc.engine.lanes import fly_block
+
+    if programs[0] is None:
+        rec, failure, engine, sec = fly_records(flights[0], "generic")
+        return [(finish(scenario, flights[0], rec, failure).metrics, None, sec, engine)]
+    kernel, _ = compile_generated(programs[0])
+    t0 = time.perf_counter()
+    metrics = fly_block(flights, programs, kernel, scenario.metrics.settle_time)
+    share = (time.perf_counter() - t0) / len(flights)
+    out = []
+    for flight, m in zip(flights, metrics, strict=True):
+        if m is None:
+            rec, failure, engine, sec = fly_records(flight, "generic")
+            m = finish(scenario, flight, rec, failure).metrics
+            out.append((m, None, sec, engine))
+        else:
+            out.append((m, None, share, "lanes"))
+    return out
+
+
 def choose_tiers(scenarios: Sequence[Scenario], tier: str = "auto", compile_now: bool = False,
-                 notice: Callable[[str], None] | None = None) -> list[str]:
+                 notice: Callable[[str], None] | None = None, lanes: bool = False) -> list[str]:
     """The engine tier of each flight of a batch, decided once per set of components from its
     first flight (engine.single.decide_tier, with the steps of all its flights planned):
     "generic", or the tier asked for ("auto": the generated kernel where one is compiled for
-    a flight's structure, compiled here for the first flight's). The user's components are
-    checked here, up front. compile_now: compile what was chosen (before the
-    threads, outside the flights' timing)."""
+    a flight's structure, compiled here for the first flight's). lanes (a batch that keeps
+    metrics only): "lanes" instead of a generated tier, the batch kernel (engine/lanes.py)
+    decided by the same rule. The user's components are checked here, up front. compile_now:
+    compile what was chosen (before the threads, outside the flights' timing)."""
     from quadsmc.engine.jit import compiled
+    from quadsmc.engine.lanes import LANES
 
     kinds = [(sc.controller.kind, sc.estimator.kind) for sc in scenarios]
     chosen: dict[tuple[str, str], str] = {}
@@ -101,12 +188,34 @@ def choose_tiers(scenarios: Sequence[Scenario], tier: str = "auto", compile_now:
         flight = build(sc, compiled().filter_series)
         flight.check(engine_wrap)
         planned = sum(s.n_steps for k, s in zip(kinds, scenarios, strict=True) if k == kind)
-        gen, _ = decide_tier(flight, tier, planned_steps=planned)
+        gen, _ = decide_tier(flight, tier, planned_steps=planned, lanes=LANES if lanes else 0)
+        if lanes and gen is not None:
+            chosen[kind] = "lanes"
+            if compile_now:
+                _compile_lanes(gen, notice)
+            continue
         chosen[kind] = "generic" if gen is None else ("auto" if tier == "auto" else tier)
         if compile_now:
             empty = replace(flight, timing=flight.timing._replace(n_steps=0))
             fly_records(empty, chosen[kind], planned_steps=planned, notice=notice)
     return [chosen[k] for k in kinds]
+
+
+def _compile_lanes(gen: Any, notice: Callable[[str], None] | None) -> Any:
+    """The batch kernel of a program, compiled (told first when it is not in the cache)."""
+    from quadsmc.engine.generate import compile_generated, is_compiled
+    from quadsmc.engine.single import compile_estimate, remember_compile
+
+    cold = not is_compiled(gen)
+    if notice is not None and cold:
+        notice(f"compiling the batch kernel of {gen.lanes} flights once ({gen.n_ops} statements, "
+               f"about {compile_estimate('lanes', gen.n_ops):.0f} s)")
+    t0 = time.perf_counter()
+    kernel, _ = compile_generated(gen)
+    kernel.compile(_LANES_SIGNATURE)
+    if cold:
+        remember_compile("lanes", time.perf_counter() - t0, gen.n_ops)
+    return kernel
 
 
 class BatchInterrupted(KeyboardInterrupt):
@@ -144,11 +253,13 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     done = done or {}
     check_budget(len(overrides))
     data = base.to_dict()
-    scenarios = [validate_scenario(apply_overrides(data, list(ov))) for ov in overrides]
+    scenarios = [_seeded(base, ov) or validate_scenario(apply_overrides(data, list(ov)))
+                 for ov in overrides]
     todo = [i for i in range(len(scenarios)) if i not in done]
     # the tier is decided from every flight of the batch, flown or not: a resumed batch flies
     # on the tier the whole batch would (and so the same numbers)
-    tiers = choose_tiers(scenarios, tier, compile_now=bool(todo), notice=notice) if scenarios else []
+    tiers = choose_tiers(scenarios, tier, compile_now=bool(todo), notice=notice,
+                         lanes=record_every == 0) if scenarios else []
     n = len(scenarios)
     workers = workers or min(os.cpu_count() or 1, max(len(todo), 1))
     rows: list[dict[str, Any] | None] = [None] * n
@@ -160,27 +271,46 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
             rows[i], seconds[i], engines[i] = row, sec, eng
     count = n - len(todo)
     pool = ThreadPoolExecutor(max_workers=workers)
-    futures = {pool.submit(_fly, scenarios[i], record_every, series_keys, tiers[i]): i for i in todo}
+    futures: dict[Any, list[int]] = {}  # a future -> the flights it lands
+    lane_todo = [i for i in todo if tiers[i] == "lanes"]
+    for i in todo:
+        if tiers[i] != "lanes":
+            futures[pool.submit(_fly_one, scenarios[i], record_every, series_keys, tiers[i])] = [i]
 
     def land(fut: Any) -> None:
         nonlocal count
-        i = futures[fut]
-        rows[i], series[i], seconds[i], engines[i] = fut.result()
-        count += 1
-        if on_row is not None:
-            on_row(i, rows[i], seconds[i], engines[i])  # type: ignore[arg-type]
-        if progress is not None:
-            progress(count, n)
+        for i, (row, ser, sec, eng) in zip(futures[fut], fut.result(), strict=True):
+            rows[i], series[i], seconds[i], engines[i] = row, ser, sec, eng
+            count += 1
+            if on_row is not None:
+                on_row(i, row, sec, eng)
+            if progress is not None:
+                progress(count, n)
+
+    def collect(wait: bool) -> None:
+        for fut in [f for f in futures if f.done() or wait]:
+            if fut in futures and rows[futures[fut][0]] is None:
+                land(fut)
 
     try:
+        if lane_todo:  # built here, flown in blocks in the pool while the next ones are built
+            pending: list[Any] = []
+            for block in _lane_blocks(scenarios, lane_todo, workers):
+                fut = pool.submit(_fly_lanes, *block)
+                futures[fut] = block[0]
+                pending.append(fut)
+                if len(pending) > 2 * workers:  # a block holds its flights' inputs: keep few
+                    pending.pop(0).result()
+                collect(wait=False)
         for fut in as_completed(futures):
-            land(fut)
+            if rows[futures[fut][0]] is None:
+                land(fut)
     except KeyboardInterrupt:
         for fut in futures:
             fut.cancel()  # those not started
-        pool.shutdown(wait=True)  # those in the air land (a flight's time)
+        pool.shutdown(wait=True)  # those in the air land (a flight's time, or a block's)
         for fut in futures:
-            if fut.done() and not fut.cancelled() and rows[futures[fut]] is None \
+            if fut.done() and not fut.cancelled() and rows[futures[fut][0]] is None \
                     and fut.exception() is None:
                 land(fut)
         raise BatchInterrupted(count, n) from None

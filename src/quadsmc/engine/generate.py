@@ -173,9 +173,19 @@ def make_var(value: Any, prefix: str) -> Var:
     """The loop variable for a (plain) value: square float matrices that are symmetric now are
     stored once per pair (a later value that is not symmetric is refused when assigned)."""
     template = _template(value)
-    symmetric = _all_symmetric(value)
-    names, bools = _leaf_names(template, prefix, symmetric)
-    return Var(template, names, bools)
+    return _var(repr(template), template, prefix, _all_symmetric(value))
+
+
+_vars: dict[tuple[str, str, bool], Var] = {}
+
+
+def _var(key: str, template: Any, prefix: str, symmetric: bool) -> Var:
+    """make_var's names, made once per structure (every flight of a batch asks again)."""
+    var = _vars.get((key, prefix, symmetric))
+    if var is None:
+        names, bools = _leaf_names(template, prefix, symmetric)
+        var = _vars[(key, prefix, symmetric)] = Var(template, names, bools)
+    return var
 
 
 def _all_symmetric(value: Any) -> bool:
@@ -539,10 +549,11 @@ def _config_values(value: Any, params: list[float], tokens: list[Any]) -> None:
             tokens.append(value.tolist())
             return
         src = value.reshape(-1)
-        baked = (src == 0.0) | ~np.isfinite(src)
-        if np.isin(src, (0.0, 1.0)).all():
-            baked |= src == 1.0
-        tokens += [repr(float(v)) if b else "p" for v, b in zip(src.tolist(), baked.tolist(), strict=True)]
+        zero, one = src == 0.0, src == 1.0
+        baked = zero | ~np.isfinite(src)
+        if (zero | one).all():
+            baked |= one
+        tokens += [repr(v) if b else "p" for v, b in zip(src.tolist(), baked.tolist(), strict=True)]
         params += src[~baked].tolist()
     elif isinstance(value, (bool, np.bool_, int, np.integer)):
         tokens.append((type(value).__name__, int(value)))
@@ -557,10 +568,24 @@ def _config_values(value: Any, params: list[float], tokens: list[Any]) -> None:
         raise TraceError(f"a configuration value of type {type(value).__name__}")
 
 
-def structure_key(flight: Any) -> tuple[str, np.ndarray, np.ndarray]:
-    """(a digest of what the generated code depends on, the parameter vector, st's first
-    values): flights with one key fly one kernel, if its guards hold (`program_for`)."""
+_digests: dict[Any, tuple[str, ...]] = {}
+
+
+def _digest_parts(fn: Callable) -> tuple[str, ...]:
+    """components.source_digest_parts, once per function of this process (a user's reads its
+    module's source)."""
     from quadsmc.components import source_digest_parts
+
+    parts = _digests.get(fn)
+    if parts is None:
+        parts = _digests[fn] = source_digest_parts(fn)
+    return parts
+
+
+def structure_key(flight: Any, lanes: int = 0) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
+    """(a digest of what the generated code depends on, the parameter vector, st's and bst's
+    first values): flights with one key fly one kernel, if its guards hold (`program_for`);
+    lanes: of the batch kernel of that many flights."""
 
     params: list[float] = []
     tokens: list[Any] = []
@@ -568,17 +593,18 @@ def structure_key(flight: Any) -> tuple[str, np.ndarray, np.ndarray]:
     for value in (flight.estimator.cfg, flight.controller.cfg, flight.plant.cfg,
                   flight.reference.cfg, flight.p, tm.envelope_tilt, tm.envelope_error, tm.dt):
         _config_values(value, params, tokens)
-    lay = _layout(flight)
+    lay = _layout(flight, lanes)
     inp = flight.inputs
     h = hashlib.sha256()
-    for part in (*tokens, tm.control_every, tm.sample_every, tm.estimate_every,
+    for part in (tokens, lanes, tm.control_every, tm.sample_every, tm.estimate_every,
                  inp.sensor_idx.tolist(),
                  inp.wind.shape[0] > 0, inp.plant_noise.shape[0] > 0, list(lay.slots),
                  [v.template for v in lay.V.values()],
-                 [source_digest_parts(fn) for fn in flight.functions().values()]):
+                 [_digest_parts(fn) for fn in flight.functions().values()]):
         h.update(repr(part).encode())
         h.update(b"\0")
-    return h.hexdigest()[:20], np.array(params, dtype=float), np.array(lay.init, dtype=float)
+    return (h.hexdigest()[:20], np.array(params, dtype=float), np.array(lay.init, dtype=float),
+            np.array(lay.binit, dtype=bool))
 
 
 def generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Generated:
@@ -708,7 +734,7 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
             em.line(f"if n % {se} == 0:", IE)
         em.line(f"k = n // {se}" if se > 1 else "k = n", IS)
         if lanes:  # this sample's rows as a view: mem[row lanes + l] style offsets, no wrap check
-            em.line(f"nz = noise[k * {m * W}:(k + 1) * {m * W}]", IS)
+            em.line(f"nz = noise[(k - k_first) * {m * W}:(k - k_first + 1) * {m * W}]", IS)
         L = lane(IS)
         X, es = seg("X", "es")
         noise = np.array([g.sym(f"nz[{j * W} + l]" if lanes else f"noise[k, {j}]",
@@ -771,7 +797,8 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
             ("ucmd", Ucmd), ("S", S), ("z", zn), ("lim", lim), ("w", w), ("sat", sat),
             ("uest", ue), ("rr", rrow))], L)
         if mean_input:  # the input over [n, n + 1) into the period's running mean
-            em.line("n_mean += 1", I1)
+            # lanes: the count from the step (a block may fly in segments of steps)
+            em.line(f"n_mean = n % {ee} + 1" if lanes else "n_mean += 1", I1)
             L = lane(I1)
             for a, b in zip(V["umean"].names, V["uest"].names, strict=True):
                 em.line(f"{a} = {a} + ({b} - {a}) / n_mean", L)
@@ -782,9 +809,9 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
         em.assign(V["sp"], T["plant_init"](pc, X, w), L)
         has_wind = inp.wind.shape[0] > 0
         if lanes and has_wind:
-            em.line(f"wd = wind[n * {3 * W}:(n + 1) * {3 * W}]", I1)
+            em.line(f"wd = wind[(n - n_first) * {3 * W}:(n - n_first + 1) * {3 * W}]", I1)
         if lanes and inp.plant_noise.shape[0] > 0:
-            em.line(f"pn = plant_noise[n * {12 * W}:(n + 1) * {12 * W}]", I1)
+            em.line(f"pn = plant_noise[(n - n_first) * {12 * W}:(n - n_first + 1) * {12 * W}]", I1)
         L = lane(I1)
         sp, w = seg("sp", "w")
         wind = np.array([(g.sym(f"wd[{i * W} + l]" if lanes else f"wind[n, {i}]", 0.0)
@@ -836,13 +863,15 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
     else:
         lines += [vmath.source(), ""]
     if lanes:
-        lines += ["def kernel(params, mem, wacc, noise, wind, plant_noise, dt, n_steps, n0, wlen, nwin):",
+        lines += ["def kernel(params, mem, wacc, noise, wind, plant_noise, dt, n_first, n_last, n0, wlen,",
+                  "           nwin):",
                   f"    for l in range({W}):"]
         lines += ["    " + line for line in em.prologue]
         lines += [f"        {lane_row(rows['pro'] + j, W)} = v{nid}" for nid, j in em.pro.items()]
         if not em.prologue and not em.pro:
             lines.append("        pass")
-        lines += ["    t = 0.0", "    k = 0", "    n_mean = 0", "    for n in range(n_steps):"]
+        lines += ["    t = 0.0", "    k = 0", "    n_mean = 0", f"    k_first = n_first // {se}",
+                  "    for n in range(n_first, n_last):"]
         lines += [_lane_entries(line, W, rows) for line in em.body]
     else:
         lines += ["def kernel(params, init, noise, wind, plant_noise, dt, n_steps, out, ppack, status):",
@@ -974,7 +1003,7 @@ def is_compiled(gen: Generated) -> bool:
 _programs: dict[str, list[Generated]] = {}
 
 
-def _trace_key(flight: Any) -> str:
+def _trace_key(flight: Any, lanes: int = 0) -> str:
     """The structure key from the tracer's own tokens (as_params): structure_key's check."""
     g = Graph()
     _configuration(g, flight)
@@ -985,13 +1014,7 @@ def _trace_key(flight: Any) -> str:
         _config_values(value, [], fast)
     if fast != g.tokens:
         raise RuntimeError("generated tier: the configuration's tokens differ from the trace's")
-    return structure_key(flight)[0]
-
-
-def lane_state(flight: Any, lanes: int) -> tuple[np.ndarray, np.ndarray]:
-    """A flight's first values of the batch kernel's st and bst (one flight's column)."""
-    lay = _layout(flight, lanes)
-    return np.array(lay.init, dtype=float), np.array(lay.binit, dtype=bool)
+    return structure_key(flight, lanes)[0]
 
 
 def program_for(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Generated:
@@ -1000,18 +1023,15 @@ def program_for(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Gene
     lanes > 0: the batch kernel of that many flights of this structure (its init and binit
     this flight's column). Raises TraceError if the flight cannot fly on the generated tier."""
     _check_flyable(flight)
-    key, params, init = structure_key(flight)
-    binit = None
-    if lanes:
-        init, binit = lane_state(flight, lanes)
-    key = f"{key}-{int(nees_in_loop)}-{lanes}"
+    key, params, init, binit = structure_key(flight, lanes)
+    key = f"{key}-{int(nees_in_loop)}"
     with _lock:
         known = list(_programs.get(key, ()))
     for gen in known:
         if all(evaluate(node, params) == value for node, value in gen.guards):
             return gen._replace(params=params, init=init, binit=binit)
     gen = generate(flight, nees_in_loop, lanes)
-    if structure_key(flight)[0] != _trace_key(flight) or not (
+    if structure_key(flight, lanes)[0] != _trace_key(flight, lanes) or not (
             np.array_equal(gen.params, params) and np.array_equal(gen.init, init, equal_nan=True)):
         raise RuntimeError("generated tier: the structure key's values differ from the trace's")
     with _lock:

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from quadsmc.engine.generate import FAIL_LINALG, lane_rows
 from quadsmc.envelope import FAIL_NONE, failure_message
 from quadsmc.metrics import (
     ROW_VALUES,
@@ -33,6 +34,9 @@ from quadsmc.metrics import (
 )
 
 LANES = 64  # flights per block: 8 AVX-512 vectors of float64
+# steps flown per call: a block's inputs for them are packed at once (64 flights x 8192 steps
+# of 6 measurements, 3 wind and 12 plant-noise entries: 88 MB), whatever the flight's length
+SEGMENT_STEPS = 8192
 
 
 def block_key(flight: Any, gen: Any, settle_time: float) -> tuple:
@@ -62,8 +66,6 @@ def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time:
     f0 = flights[0]
     tm, inp = f0.timing, f0.inputs
     N, dt = tm.n_steps, tm.dt
-    from quadsmc.engine.generate import lane_rows
-
     rows_at = lane_rows(gen.init.size, gen.binit.size)
     params = np.empty((gen.params.size, W))
     _column(params, [p.params for p in programs])
@@ -75,24 +77,30 @@ def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time:
     rs[ROW_VALUES.index("rejected")] = 0.0
     mem[rows_at["fcode"]] = 0.0
     mem[rows_at["fstep"]] = 0.0
-    m = max(inp.sensor_idx.size, 1)
-    noise = np.zeros((max(inp.sensor_noise.shape[0], 1), m, W))
-    if inp.sensor_noise.size:
-        _column(noise, [f.inputs.sensor_noise for f in flights])
-    wind = np.zeros((N if inp.wind.shape[0] else 1, 3, W))
-    if inp.wind.shape[0]:
-        _column(wind, [f.inputs.wind for f in flights])
-    plant_noise = np.zeros((N if inp.plant_noise.shape[0] else 1, 12, W))
-    if inp.plant_noise.shape[0]:
-        _column(plant_noise, [f.inputs.plant_noise for f in flights])
     n0 = settle_row(N, dt, settle_time)
     wlen = window_rows(dt)
     nwin = max(1, (N - n0) // wlen)
     start = sums_start(nwin)
     mem[rows_at["acc"]:rows_at["pro"]] = start[:len(SUMS), None]
     wacc = np.zeros((nwin * WINDOW_SUMS, W))
-    kernel(params.reshape(-1), mem.reshape(-1), wacc.reshape(-1), noise.reshape(-1),
-           wind.reshape(-1), plant_noise.reshape(-1), dt, N, n0, wlen, nwin)
+    se = tm.sample_every
+    m = max(inp.sensor_idx.size, 1)
+    seg = max(1, SEGMENT_STEPS // se) * se
+    args = (params.reshape(-1), mem.reshape(-1), wacc.reshape(-1))
+    for first in range(0, max(N, 1), seg):
+        last = min(first + seg, N)
+        k0, k1 = first // se, -(-last // se)
+        noise = np.zeros((max(k1 - k0, 1), m, W))
+        if inp.sensor_noise.size:
+            _column(noise, [f.inputs.sensor_noise[k0:k1] for f in flights])
+        wind = np.zeros((last - first if inp.wind.shape[0] else 1, 3, W))
+        if inp.wind.shape[0]:
+            _column(wind, [f.inputs.wind[first:last] for f in flights])
+        plant_noise = np.zeros((last - first if inp.plant_noise.shape[0] else 1, 12, W))
+        if inp.plant_noise.shape[0]:
+            _column(plant_noise, [f.inputs.plant_noise[first:last] for f in flights])
+        kernel(*args, noise.reshape(-1), wind.reshape(-1), plant_noise.reshape(-1), dt, first, last,
+               n0, wlen, nwin)
     acc = np.concatenate([mem[rows_at["acc"]:rows_at["pro"]], wacc])
     fcode, fstep = mem[rows_at["fcode"]], mem[rows_at["fstep"]]
     out: list[dict[str, Any] | None] = []
@@ -106,8 +114,6 @@ def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time:
         metrics = metrics_from_sums(acc[:, i], rows, N, dt, settle_time, control_dt)
         failure = None
         if code != FAIL_NONE:
-            from quadsmc.engine.generate import FAIL_LINALG
-
             ftm = flight.timing
             reason = ("LinAlgError: Matrix is not positive definite" if code == FAIL_LINALG
                       else failure_message(code, ftm.envelope_tilt, ftm.envelope_error))

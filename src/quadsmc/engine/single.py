@@ -52,10 +52,11 @@ def fly_compiled(flight: Flight, scenario: Scenario) -> Result:
 Notice = Callable[[str], None]
 
 
-def decide_tier(flight: Flight, tier: str = "auto", planned_steps: int | None = None
-                ) -> tuple[Any, str]:
+def decide_tier(flight: Flight, tier: str = "auto", planned_steps: int | None = None,
+                lanes: int = 0) -> tuple[Any, str]:
     """(the generated program to fly, or None; why not) by `fly_records`'s rule, compiling
-    nothing: what a batch and a cluster's client decide once for all their flights."""
+    nothing: what a batch and a cluster's client decide once for all their flights (lanes:
+    the rule for the batch kernel of that many flights, engine/lanes.py)."""
     if tier not in TIERS:
         raise ValueError(f"tier: must be one of {', '.join(TIERS)}, got {tier!r}")
     if tier == "generic":
@@ -64,7 +65,7 @@ def decide_tier(flight: Flight, tier: str = "auto", planned_steps: int | None = 
     from quadsmc.engine.trace import TraceError
 
     try:
-        gen = program_for(flight)
+        gen = program_for(flight, lanes=lanes)
     except TraceError as exc:
         if tier == "generated":
             raise
@@ -139,7 +140,8 @@ def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = 
 # loop for one set of components, and a generated kernel per statement. Each compile measured
 # here replaces the guess in compile_times.json beside the cache, so that "about N s" is this
 # machine's own figure.
-_COMPILE_GUESS = {"generic": 35.0, "generated": 20.0 / 4200}
+_COMPILE_GUESS = {"generic": 35.0, "generated": 20.0 / 4200, "lanes": 30.0 / 4200}
+_PER_STATEMENT = ("generated", "lanes")
 
 
 def _times_file() -> Any:
@@ -156,7 +158,7 @@ def compile_estimate(kind: str, n_ops: int = 1) -> float:
         rate = float(json.loads(_times_file().read_text())[kind])
     except (OSError, ValueError, KeyError, TypeError):
         pass
-    return max(1.0, rate * (n_ops if kind == "generated" else 1))
+    return max(1.0, rate * (n_ops if kind in _PER_STATEMENT else 1))
 
 
 def remember_compile(kind: str, seconds: float, n_ops: int = 1) -> None:
@@ -170,7 +172,7 @@ def remember_compile(kind: str, seconds: float, n_ops: int = 1) -> None:
         times = json.loads(path.read_text()) if path.is_file() else {}
         if not isinstance(times, dict):
             times = {}
-        times[kind] = seconds / (n_ops if kind == "generated" else 1)
+        times[kind] = seconds / (n_ops if kind in _PER_STATEMENT else 1)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         tmp.write_text(json.dumps(times))
