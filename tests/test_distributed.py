@@ -27,7 +27,7 @@ def test_a_cluster_gives_bitwise_the_rows_of_one_machine() -> None:
     assert far.rows == near.rows  # bitwise: the same floats, the same order
     tiers = [e.split(" ")[0] for e in far.engines]  # the reasons may be worded differently
     assert tiers == [e.split(" ")[0] for e in near.engines]
-    assert tiers == ["generated"] * 12 + ["generic"]
+    assert tiers == ["lanes"] * 12 + ["generic"]
 
 
 def test_the_cli_refuses_a_scheduler_and_a_local_cluster_at_once(tmp_path) -> None:

@@ -1,0 +1,145 @@
+"""The batch kernel (engine/lanes.py): flights in lanes against the one-flight generated kernel
+and sim.finish, a flight the same in any lane, block or segmentation, and the branch-free
+trigonometry it vectorises with."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from quadsmc.engine import vmath
+
+
+def test_branch_free_sin_cos_atan_are_within_two_ulp_of_libm() -> None:
+    rng = np.random.default_rng(3)
+    xs = np.concatenate([rng.uniform(-4.0, 4.0, 40000), rng.uniform(-200.0, 200.0, 20000),
+                         rng.normal(0.0, 1e-3, 10000), rng.uniform(-1e5, 1e5, 10000),
+                         [0.0, -0.0, 0.4375, 0.6875, 1.1875, 2.4375, math.pi / 4, -math.pi / 2]])
+    for ours, libm, bound in ((vmath.vsin, math.sin, 2), (vmath.vcos, math.cos, 2),
+                              (vmath.vatan, math.atan, 1)):
+        # relative to the result, but with an absolute floor near its zeros (cos(pi/2) =
+        # 6e-17 comes out 7 ulp = 4e-32 off: the reduction keeps no tail of pi/2)
+        worst = max(abs(ours(x) - libm(x)) / (math.ulp(libm(x)) + 2.0**-100) for x in xs.tolist())
+        assert worst <= bound, (ours.__name__, worst)
+
+
+def _flights(overrides: list[list[str]], duration: float = 2.0):
+    from quadsmc.engine.jit import compiled
+    from quadsmc.scenario import load_scenario
+    from quadsmc.sim import build
+
+    base = ["metrics.settle_time=0.5", f"simulation.duration={duration}"]
+    scs = [load_scenario("paper", [*base, *ov]) for ov in overrides]
+    return scs, [build(sc, compiled().filter_series) for sc in scs]
+
+
+def _block(flights):
+    from quadsmc.engine.generate import compile_generated, program_for
+    from quadsmc.engine.lanes import LANES, fly_block
+
+    progs = [program_for(f, lanes=LANES) for f in flights]
+    assert len({p.digest for p in progs}) == 1
+    kernel, _ = compile_generated(progs[0])
+    return fly_block(flights, progs, kernel, 0.5)
+
+
+def _close(a: dict, b: dict, rtol: float) -> None:
+    assert a.keys() == b.keys()
+    for k, v in b.items():
+        w = a[k]
+        if isinstance(v, list):
+            np.testing.assert_allclose(w, v, rtol=rtol, atol=0, err_msg=k)
+        elif isinstance(v, float) and not isinstance(v, bool):
+            assert isinstance(w, float), k
+            assert (math.isnan(v) and math.isnan(w)) or abs(w - v) <= rtol * abs(v), (k, w, v)
+        else:
+            assert w == v, (k, w, v)
+
+
+@pytest.mark.slow
+def test_a_block_gives_each_flight_the_metrics_of_its_own_flight() -> None:
+    """Eight flights of one structure side by side: six seeds, one that leaves its envelope
+    (the others fly on), one whose filter is overconfident (its NEES diverges from the first
+    window): every metric as sim.finish gives it from the one-flight kernel's records."""
+    from quadsmc.engine.generate import compile_generated, program_for, run_generated
+    from quadsmc.sim import finish
+
+    overrides = [[f"simulation.seed={s}"] for s in range(6)]
+    overrides.append(["simulation.seed=6", "simulation.envelope_error=0.002"])
+    overrides.append(["simulation.seed=7", "estimator.measurement_std.position=[3e-4, 3e-4, 3e-4]"])
+    scs, flights = _flights(overrides, duration=5.0)  # four divergence windows after settling
+    got = _block(flights)
+    for sc, flight, row in zip(scs, flights, got, strict=True):
+        gen = program_for(flight)
+        rec, failure = run_generated(flight, gen, compile_generated(gen))
+        _close(row, finish(sc, flight, rec, failure).metrics, 1e-11)
+    assert got[6]["failed"] and "envelope_error" in got[6]["failure_reason"]
+    assert not any(r["failed"] for r in got[:6] + got[7:])
+    assert got[7]["divergence_indicator"] == "NEES"
+
+
+@pytest.mark.slow
+def test_a_flight_is_the_same_in_any_lane_block_and_segmentation(monkeypatch) -> None:
+    import quadsmc.engine.lanes as lanes
+
+    _, flights = _flights([[f"simulation.seed={s}"] for s in range(5)], duration=1.0)
+    a = _block(flights[:3])
+    b = _block([flights[2], flights[4], flights[0]])
+    monkeypatch.setattr(lanes, "SEGMENT_STEPS", 137)
+    c = _block(flights[:1])
+    assert a[0] == b[2] == c[0]  # bitwise: the same floats
+    assert a[2] == b[0]
+
+
+@pytest.mark.slow
+def test_the_batch_kernel_allocates_nothing_per_step() -> None:
+    """numba's NRT statistics in a child process (switched on before numba is imported)."""
+    import os
+    import subprocess
+    import sys
+
+    code = """
+import numpy as np
+from numba.core.runtime import rtsys
+from quadsmc.engine.generate import compile_generated, lane_rows, program_for
+from quadsmc.engine.lanes import LANES
+from quadsmc.scenario import load_scenario
+from quadsmc.sim import build
+sc = load_scenario("paper", ["simulation.duration=1.0", "metrics.settle_time=0.5"])
+gen = program_for(build(sc), lanes=LANES)
+kernel, _ = compile_generated(gen)
+rows = lane_rows(gen.init.size, gen.binit.size)
+mem = np.zeros((rows["pro"] + gen.n_pro) * LANES)
+mem[:gen.init.size * LANES] = np.repeat(gen.init, LANES)
+params = np.repeat(gen.params, LANES)
+noise = np.zeros(1000 * 6 * LANES)
+one = np.zeros(1000 * 12 * LANES)
+def fly(steps):
+    kernel(params, mem.copy(), np.zeros(8 * LANES), noise, one, one, 1e-3, 0, steps, 0, 1000, 1)
+def allocations(steps):
+    before = rtsys.get_allocation_stats().alloc
+    fly(steps)
+    return rtsys.get_allocation_stats().alloc - before
+fly(1)  # the first call starts numba's runtime (and its statistics)
+print(allocations(10), allocations(1000))
+"""
+    env = {**os.environ, "NUMBA_NRT_STATS": "1"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    few, many = (int(v) for v in out.stdout.split())
+    assert few == many < 64, (few, many)  # per call: the arguments' boxing; per step: none
+
+
+def test_seed_overrides_skip_validation_and_give_the_validated_scenario() -> None:
+    from quadsmc.engine.batch import _seeded
+    from quadsmc.scenario import apply_overrides, load_scenario, validate_scenario
+
+    base = load_scenario("robust_rigid")
+    for ov in (["simulation.seed=17"], [f"simulation.seed={2**63 - 1}"]):
+        assert _seeded(base, ov) == validate_scenario(apply_overrides(base.to_dict(), ov))
+    for ov in (["simulation.seed=-1"], ["simulation.seed=1.5"], [f"simulation.seed={2**63}"],
+               ["simulation.seed=1", "vehicle.m=1.0"], ["vehicle.m=1.0"]):
+        assert _seeded(base, ov) is None  # validated in full (and refused there if bad)
