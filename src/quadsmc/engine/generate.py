@@ -493,33 +493,60 @@ def _layout(flight: Any, lanes: int = 0) -> Layout:
     tm = flight.timing
     local = {"xh", "Pm", "ucmd", "S", "w", "sat", "lim"} | ({"dh"} if est_dist else set()) \
         if tm.control_every == 1 and tm.estimate_every == 1 and not lanes else set()
+    plan = _slot_plan(plain_vars, frozenset(local), lanes)
+    flat = {key: flatten(values[key]) for key in plain_vars if key not in local}
+    init_vals = [float(flat[key][i]) for key, i in plan.floats]
+    binit = [bool(flat[key][i]) for key, i in plan.bools]
+    scalars = [f"{name} = {bool(flat[key][i])}" for key, i, name in plan.scalars]
+    return Layout(plan.V, plain_vars, values, init_vals, plan.slots, scalars, est_dist, has_P, binit)
+
+
+class _Plan(NamedTuple):
+    V: dict[str, Var]
+    slots: dict[str, int]
+    floats: list[tuple[str, int]]            # st's entries: (variable, leaf)
+    bools: list[tuple[str, int]]             # lanes: bst's entries
+    scalars: list[tuple[str, int, str]]      # boolean locals: (variable, leaf, name)
+
+
+_plans: dict[tuple, _Plan] = {}
+
+
+def _slot_plan(plain_vars: dict[str, Var], local: frozenset, lanes: int) -> _Plan:
+    """Where each loop variable's leaves live (st, bst, locals): the same for every flight of
+    a structure, so made once per structure (the variables are make_var's, one per structure)."""
+    key = (tuple((k, id(v)) for k, v in plain_vars.items()), local, lanes)
+    plan = _plans.get(key)
+    if plan is not None:
+        return plan
     V = dict(plain_vars)
     slots: dict[str, int] = {}
     bslots: dict[str, int] = {}
-    init_vals: list[float] = []
-    binit: list[bool] = []
-    scalars: list[str] = []
-    for key, var in plain_vars.items():
-        if key in local:
+    floats: list[tuple[str, int]] = []
+    bools: list[tuple[str, int]] = []
+    scalars: list[tuple[str, int, str]] = []
+    for k, var in plain_vars.items():
+        if k in local:
             continue
         names = []
-        for name, b, val in zip(var.names, var.booleans, flatten(values[key]), strict=True):
+        for i, (name, b) in enumerate(zip(var.names, var.booleans, strict=True)):
             if b and lanes:
                 if name not in bslots:
                     bslots[name] = len(bslots)
-                    binit.append(bool(val))
+                    bools.append((k, i))
                 names.append(f"bst[{bslots[name]}]")
                 continue
             if b:
-                scalars.append(f"{name} = {bool(val)}")
+                scalars.append((k, i, name))
                 names.append(name)
                 continue
             if name not in slots:
                 slots[name] = len(slots)
-                init_vals.append(float(val))
+                floats.append((k, i))
             names.append(f"st[{slots[name]}]")
-        V[key] = Var(var.template, names, var.booleans)
-    return Layout(V, plain_vars, values, init_vals, slots, scalars, est_dist, has_P, binit)
+        V[k] = Var(var.template, names, var.booleans)
+    plan = _plans[key] = _Plan(V, slots, floats, bools, scalars)
+    return plan
 
 
 def _configuration(g: Graph, flight: Any) -> tuple[Any, ...]:
