@@ -289,7 +289,9 @@ def fly_journaled(fly: Any, journal: Journal, base: Scenario, overrides: list[li
         say(f"resuming: {len(done)} of {runs} flights already flown in {journal.out} "
             "(--fresh flies them again)")
     engines = {e for _, _, e in done.values()}
-    tier = "auto" if not done else ("prefer" if engines == {"generated"} else "generic")
+    # a flight flown in lanes or on the generated kernel: the batch chose that tier (its other
+    # flights fall back to the generic tier by themselves, as they did)
+    tier = "auto" if not done else ("prefer" if engines & {"lanes", "generated"} else "generic")
     try:
         return fly(base, overrides, done=done, on_row=journal.append, tier=tier, **kw), len(done)
     finally:

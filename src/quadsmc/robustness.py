@@ -134,9 +134,18 @@ def cells_folder(markdown: Path) -> Path:
 
 
 def _engine_version() -> str:
+    """What a cell's numbers depend on besides its settings: the kernels' digest (the compiled
+    engine's cache folder) and the code that draws, flies in lanes and reduces the flights."""
+    import hashlib
+    from importlib import import_module
+
     from quadsmc.engine.jit import cache_dir
 
-    return cache_dir().name  # numba-<digest of numba's version and every kernel source>
+    h = hashlib.sha256(cache_dir().name.encode())  # numba-<digest of numba and every kernel>
+    for mod in ("quadsmc.sim", "quadsmc.metrics", "quadsmc.engine.generate", "quadsmc.engine.lower",
+                "quadsmc.engine.trace", "quadsmc.engine.lanes", "quadsmc.engine.vmath"):
+        h.update(Path(import_module(mod).__file__).read_bytes())
+    return f"{cache_dir().name}+{h.hexdigest()[:12]}"
 
 
 def cache_folder() -> Path:

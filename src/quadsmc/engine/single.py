@@ -37,11 +37,14 @@ TIERS = ("auto", "generated", "generic", "prefer", "soonest")
 # saves, as in a test suite or a sweep over switching kinds or loop rates.)
 COMPILE_AT_STEPS = 1_000_000
 SAVED_PER_STEP_S = 10e-6
+LANES_SAVED_PER_STEP_S = 15e-6  # robust_rigid: 16 us/step generic, 1.3 us per flight-step in lanes
 
 
-def worth_compiling(n_ops: int, steps: int) -> bool:
-    """Whether `steps` to fly pay for compiling a generated kernel of `n_ops` statements."""
-    return steps >= COMPILE_AT_STEPS and steps * SAVED_PER_STEP_S >= compile_estimate("generated", n_ops)
+def worth_compiling(n_ops: int, steps: int, kind: str = "generated") -> bool:
+    """Whether `steps` to fly pay for compiling a generated kernel of `n_ops` statements (kind
+    "lanes": the batch kernel, which saves about the generic loop's whole step)."""
+    saved = SAVED_PER_STEP_S if kind == "generated" else LANES_SAVED_PER_STEP_S
+    return steps >= COMPILE_AT_STEPS and steps * saved >= compile_estimate(kind, n_ops)
 
 
 def fly_compiled(flight: Flight, scenario: Scenario) -> Result:
@@ -79,7 +82,7 @@ def decide_tier(flight: Flight, tier: str = "auto", planned_steps: int | None = 
         return gen, "generated"  # compiles in about half the generic loop's time
     if tier == "auto" and not is_compiled(gen):
         steps = flight.n_steps if planned_steps is None else planned_steps
-        if not worth_compiling(gen.n_ops, steps):
+        if not worth_compiling(gen.n_ops, steps, "lanes" if lanes else "generated"):
             return None, ("generic (the generated kernel of this structure is not compiled, "
                           "and too few steps are planned to pay for compiling it)")
     return gen, "generated"
