@@ -48,10 +48,11 @@ def block_key(flight: Any, gen: Any, settle_time: float) -> tuple:
 
 
 def _column(blocks: np.ndarray, values: list[np.ndarray]) -> None:
-    for i, v in enumerate(values):
-        blocks[..., i] = v
-    for i in range(len(values), blocks.shape[-1]):  # unused lanes fly the first flight again
-        blocks[..., i] = values[0]
+    """blocks[..., i] = values[i], and the first flight's values in the lanes no flight fills."""
+    n = len(values)
+    blocks[..., :n] = np.stack(values, axis=-1)  # one transposing copy, not n strided ones
+    if n < blocks.shape[-1]:  # unused lanes fly the first flight again
+        blocks[..., n:] = blocks[..., :1]
 
 
 def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time: float
