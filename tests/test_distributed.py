@@ -21,8 +21,15 @@ def test_a_cluster_gives_bitwise_the_rows_of_one_machine() -> None:
     try:
         assert len(client.scheduler_info()["workers"]) == 2
         far = simulate_distributed(base, overrides, client, chunk=3, tier="prefer")
+        # resumed: the flights already flown are taken as they are, the others journaled
+        landed: list[int] = []
+        done = {i: (far.rows[i], far.seconds[i], far.engines[i]) for i in (0, 1, 2, 7)}
+        again = simulate_distributed(base, overrides, client, chunk=3, tier="prefer", done=done,
+                                     on_row=lambda i, row, sec, eng: landed.append(i))
     finally:
         close_client(client)
+    assert sorted(landed) == [i for i in range(13) if i not in done]
+    assert again.rows == far.rows
     near = simulate_batch(base, overrides, workers=2, tier="prefer")
     assert far.rows == near.rows  # bitwise: the same floats, the same order
     tiers = [e.split(" ")[0] for e in far.engines]  # the reasons may be worded differently

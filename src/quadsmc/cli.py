@@ -128,8 +128,8 @@ def _batches(threads: int | None, workers: int | None, scheduler: str | None) ->
     err.print(f"flying on {scheduler or 'a local cluster'} ({n} workers)", markup=False,
               highlight=False)
 
-    def fly(base: Any, overrides: Any, progress: Any = None, notice: Any = None) -> Any:
-        return simulate_distributed(base, overrides, client, progress=progress)
+    def fly(base: Any, overrides: Any, progress: Any = None, notice: Any = None, **kw: Any) -> Any:
+        return simulate_distributed(base, overrides, client, progress=progress, **kw)
 
     try:
         yield fly
@@ -349,11 +349,9 @@ def montecarlo(
         notice = _Compiling()
         bar = _LazyProgress(f"{runs} flights of {base.name}", compiling=notice)
         try:
-            if scheduler is None and workers is None:
-                batch, resumed = mc.fly_journaled(fly_batch, journal, base, overrides, fresh,
-                                                  say=_say, progress=bar, notice=notice)
-            else:  # a cluster's rows arrive at the end: nothing to journal as they land
-                batch, resumed = fly_batch(base, overrides, progress=bar, notice=notice), 0
+            # here or on a cluster: each flight journaled as it (or its chunk) lands
+            batch, resumed = mc.fly_journaled(fly_batch, journal, base, overrides, fresh,
+                                              say=_say, progress=bar, notice=notice)
         finally:
             bar.close()
     elapsed = time.perf_counter() - t0
@@ -528,7 +526,6 @@ def compare(
 
     n = len(ctrl) * len(est)
     _one_cluster(workers, scheduler)  # before anything is written
-    local = scheduler is None and workers is None  # a cluster's rows arrive only at the end
 
     def journal(label: str, digest: str) -> Any:
         return mc.Journal(target, digest, name=label)
@@ -540,7 +537,7 @@ def compare(
         try:
             result = cmp.run_compare(base, ctrl, est, runs, variations, progress=bar,
                                      notice=notice, batch=fly_batch,
-                                     journal=journal if local else None, fresh=fresh, say=_say)
+                                     journal=journal, fresh=fresh, say=_say)
         finally:
             bar.close()
     elapsed = time.perf_counter() - t0

@@ -19,7 +19,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from quadsmc.engine.batch import BatchResult, choose_tiers, simulate_batch
+from quadsmc.engine.batch import BatchInterrupted, BatchResult, choose_tiers, simulate_batch
 from quadsmc.scenario import Scenario, apply_overrides, validate_scenario
 
 
@@ -63,43 +63,63 @@ def _chunk(base: dict, overrides: list[list[str]], tier: str, record_every: int,
 def simulate_distributed(base: Scenario, overrides: Sequence[Sequence[str]], client: Any,
                          record_every: int = 0, series_keys: Sequence[str] | None = None,
                          tier: str = "auto", chunk: int | None = None,
-                         progress: Callable[[int, int], None] | None = None) -> BatchResult:
+                         progress: Callable[[int, int], None] | None = None,
+                         done: dict[int, tuple[dict[str, Any], float, str]] | None = None,
+                         on_row: Callable[[int, dict[str, Any], float, str], None] | None = None,
+                         ) -> BatchResult:
     """`simulate_batch` on a cluster (see the module docstring). chunk: flights per task
-    (default: about four tasks per worker, at most 200 flights each)."""
+    (default: about four tasks per worker, at most 200 flights each). `done` and `on_row` as in
+    simulate_batch: the flights already flown are taken as they are, and each landed chunk's
+    flights are given to `on_row` (to journal them) as the chunk lands; Ctrl-C cancels the
+    chunks not landed and raises BatchInterrupted."""
+    done = done or {}
     data = base.to_dict()
     scenarios = [validate_scenario(apply_overrides(data, list(ov))) for ov in overrides]
-    tiers = ["prefer" if t != "generic" else t for t in choose_tiers(scenarios, tier)]
+    tiers = ["prefer" if t != "generic" else t for t in
+             choose_tiers(scenarios, tier, lanes=record_every == 0)]
     n = len(scenarios)
-    n_workers = max(1, len(client.scheduler_info().get("workers", {})))
-    size = chunk or max(1, min(200, -(-n // (4 * n_workers))))
-    tasks = []  # (first index, count, future); a chunk holds flights of one tier
-    i = 0
-    while i < n:
-        j = i + 1
-        while j < n and j - i < size and tiers[j] == tiers[i]:
-            j += 1
-        fut = client.submit(_chunk, data, [list(o) for o in overrides[i:j]], tiers[i], record_every,
-                            series_keys, pure=False)
-        tasks.append((i, j - i, fut))
-        i = j
-    from dask.distributed import as_completed
-
-    by_future = {fut: (start, count) for start, count, fut in tasks}
     rows: list[Any] = [None] * n
     series: list[Any] = [None] * n
     seconds = [0.0] * n
     engines = [""] * n
-    done = 0
-    for fut in as_completed(list(by_future)):
-        start, count = by_future[fut]
-        part: BatchResult = fut.result()
-        rows[start:start + count] = part.rows
-        if part.series is not None:
-            series[start:start + count] = part.series
-        seconds[start:start + count] = part.seconds
-        engines[start:start + count] = part.engines
-        done += count
-        if progress is not None:
-            progress(done, n)
+    for i, (row, sec, eng) in done.items():
+        if 0 <= i < n:
+            rows[i], seconds[i], engines[i] = row, sec, eng
+    todo = [i for i in range(n) if rows[i] is None]
+    n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+    size = chunk or max(1, min(200, -(-len(todo) // (4 * n_workers))))
+    tasks = []  # (the flights' indices, future); a chunk holds consecutive flights of one tier
+    k = 0
+    while k < len(todo):
+        m = k + 1
+        while m < len(todo) and m - k < size and tiers[todo[m]] == tiers[todo[k]] \
+                and todo[m] == todo[m - 1] + 1:
+            m += 1
+        idx = todo[k:m]
+        fut = client.submit(_chunk, data, [list(overrides[i]) for i in idx], tiers[idx[0]],
+                            record_every, series_keys, pure=False)
+        tasks.append((idx, fut))
+        k = m
+    from dask.distributed import as_completed
+
+    by_future = dict((fut, idx) for idx, fut in tasks)
+    count = n - len(todo)
+    try:
+        for fut in as_completed(list(by_future)):
+            idx = by_future[fut]
+            part: BatchResult = fut.result()
+            for j, i in enumerate(idx):
+                rows[i], seconds[i], engines[i] = part.rows[j], part.seconds[j], part.engines[j]
+                if part.series is not None:
+                    series[i] = part.series[j]
+                if on_row is not None:
+                    on_row(i, rows[i], seconds[i], engines[i])
+            count += len(idx)
+            if progress is not None:
+                progress(count, n)
+    except KeyboardInterrupt:
+        for fut in by_future:
+            fut.cancel()
+        raise BatchInterrupted(count, n) from None
     return BatchResult(rows=rows, series=series if record_every > 0 else None,
                        overrides=[list(o) for o in overrides], seconds=seconds, engines=engines)
