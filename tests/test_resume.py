@@ -29,7 +29,8 @@ def test_draws_depend_on_seed_flight_and_field_only():
 
 ARGS = ["montecarlo", "paper", "--runs", "80", "--set", "simulation.duration=3",
         "--set", "metrics.settle_time=1", "--vary", "vehicle.m=uniform(0.45,0.6)",
-        "--vary", "controller.k.0=choice(0.2,1)"]
+        "--vary", "controller.k.0=choice(0.2,1)",
+        "--tier", "generic"]  # a flight at a time, whatever the cache holds (lanes land 64 at once)
 
 
 def _start(out, cwd):

@@ -318,6 +318,11 @@ def montecarlo(
     figure_formats: FigureFormatOpt = "png",
     fresh: FreshOpt = False,
     force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
+    tier: Annotated[str, typer.Option(
+        "--tier", metavar="TIER",
+        help="Engine tier: auto (the generated kernel, flights in lanes, where its compile "
+        "pays), generated (wherever the flights trace, compiled if need be), generic (the "
+        "compiled loop.py).")] = "auto",
 ) -> None:
     """Fly N variations on the compiled engine; write runs.csv, summary.json and figures (the
     metrics' distributions, and each metric against each --vary field).
@@ -328,6 +333,8 @@ def montecarlo(
     from quadsmc.plots import parse_figure_formats
     from quadsmc.scenario import ScenarioError, load_scenario
 
+    if tier not in ("auto", "generated", "generic"):
+        fail(f"--tier: must be auto, generated or generic, got {tier!r}")
     try:
         base = load_scenario(scenario, set_ or [], seed)
         variations = [mc.parse_variation(v) for v in vary or []]
@@ -351,7 +358,8 @@ def montecarlo(
         try:
             # here or on a cluster: each flight journaled as it (or its chunk) lands
             batch, resumed = mc.fly_journaled(fly_batch, journal, base, overrides, fresh,
-                                              say=_say, progress=bar, notice=notice)
+                                              say=_say, progress=bar, notice=notice,
+                                              tier={"generated": "prefer"}.get(tier, tier))
         finally:
             bar.close()
     elapsed = time.perf_counter() - t0

@@ -277,11 +277,12 @@ class Journal:
 
 
 def fly_journaled(fly: Any, journal: Journal, base: Scenario, overrides: list[list[str]],
-                  fresh: bool = False, say: Any = None, **kw: Any) -> Any:
+                  fresh: bool = False, say: Any = None, tier: str = "auto", **kw: Any) -> Any:
     """`fly(base, overrides, done=, on_row=, tier=, **kw)` (simulate_batch's signature) with
     the flights `journal` already holds taken as flown (unless `fresh`) and each new one
     appended as it lands. A resumed batch flies on the tier its journaled flights flew, so that
-    every row is the one an uninterrupted run gives. `say(line)` is told what is resumed."""
+    every row is the one an uninterrupted run gives (`tier`: a new batch's, "auto", "prefer"
+    or "generic"). `say(line)` is told what is resumed."""
     runs = len(overrides)
     done = {} if fresh else {i: v for i, v in journal.load().items() if i < runs}
     journal.open(keep=bool(done))
@@ -291,7 +292,8 @@ def fly_journaled(fly: Any, journal: Journal, base: Scenario, overrides: list[li
     engines = {e for _, _, e in done.values()}
     # a flight flown in lanes or on the generated kernel: the batch chose that tier (its other
     # flights fall back to the generic tier by themselves, as they did)
-    tier = "auto" if not done else ("prefer" if engines & {"lanes", "generated"} else "generic")
+    if done:
+        tier = "prefer" if engines & {"lanes", "generated"} else "generic"
     try:
         return fly(base, overrides, done=done, on_row=journal.append, tier=tier, **kw), len(done)
     finally:

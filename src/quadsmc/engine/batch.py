@@ -109,24 +109,36 @@ def _fly_one(scenario: Scenario, record_every: int, keys: Sequence[str] | None, 
     return [_fly(scenario, record_every, keys, tier)]
 
 
-def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], workers: int
+def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
+                 notice: Callable[[str], None] | None
                  ) -> Iterator[tuple[list[int], list[Any], list[Any], Scenario]]:
     """The flights of `todo` built and grouped into blocks of the batch kernel (engine/lanes.py
     block_key), each as (indices, flights, programs, first scenario), a block as soon as it is
     full (the rest at the end). A flight that does not trace is a block of its own, flown
-    on the generic tier (None for its program)."""
-    from quadsmc.engine.generate import program_for
+    on the generic tier (None for its program), and so is one whose structure's batch kernel
+    is not compiled when `tier` is "auto" (choose_tiers compiled the first flight's; a
+    structure a few flights of a sweep have would cost more to compile than it saves); other
+    tiers compile each new structure's kernel here, before its first block flies."""
+    from quadsmc.engine.generate import is_compiled, program_for
     from quadsmc.engine.jit import compiled
     from quadsmc.engine.lanes import LANES, block_key
     from quadsmc.engine.trace import TraceError
 
     open_blocks: dict[tuple, tuple[list[int], list[Any], list[Any]]] = {}
+    ready: dict[str, bool] = {}  # a program's digest -> whether its blocks fly in lanes
     for i in todo:
         sc = scenarios[i]
         flight = build(sc, compiled().filter_series)
         try:
             gen = program_for(flight, lanes=LANES)
         except TraceError:  # this flight's draws do not trace (missing samples, say)
+            yield [i], [flight], [None], sc
+            continue
+        if gen.digest not in ready:
+            ready[gen.digest] = tier != "auto" or is_compiled(gen)
+            if ready[gen.digest]:
+                _compile_lanes(gen, notice)
+        if not ready[gen.digest]:
             yield [i], [flight], [None], sc
             continue
         key = block_key(flight, gen, sc.metrics.settle_time)
@@ -295,7 +307,7 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     try:
         if lane_todo:  # built here, flown in blocks in the pool while the next ones are built
             pending: list[Any] = []
-            for block in _lane_blocks(scenarios, lane_todo, workers):
+            for block in _lane_blocks(scenarios, lane_todo, tier, notice):
                 fut = pool.submit(_fly_lanes, *block)
                 futures[fut] = block[0]
                 pending.append(fut)
