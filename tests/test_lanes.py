@@ -143,3 +143,24 @@ def test_seed_overrides_skip_validation_and_give_the_validated_scenario() -> Non
     for ov in (["simulation.seed=-1"], ["simulation.seed=1.5"], [f"simulation.seed={2**63}"],
                ["simulation.seed=1", "vehicle.m=1.0"], ["vehicle.m=1.0"]):
         assert _seeded(base, ov) is None  # validated in full (and refused there if bad)
+
+
+@pytest.mark.slow
+def test_flights_that_differ_only_in_their_seed_share_a_program_and_give_the_same_rows() -> None:
+    """A batch of seeds flies the base's program for each (only the draws differ); a draw with
+    a missing sample (dropouts at 1e-4: about one flight in five has one) flies alone on the
+    generic tier. The rows are bitwise those of the same flights each traced on its own (a
+    no-op override makes a flight's scenario not the base's)."""
+    from quadsmc.engine import flight_seeds, simulate_batch
+    from quadsmc.scenario import load_scenario
+
+    base = load_scenario("paper", ["simulation.duration=1.0", "metrics.settle_time=0.5",
+                                   "sensors.faults.dropout_fraction=1e-4"])
+    seeds = flight_seeds(11, 24)
+    shared = simulate_batch(base, [[f"simulation.seed={s}"] for s in seeds], tier="prefer")
+    alone = simulate_batch(base, [[f"simulation.seed={s}", f"vehicle.m={base.vehicle.m}"]
+                                  for s in seeds], tier="prefer")
+    assert shared.rows == alone.rows
+    tiers = [e.split(" ")[0] for e in shared.engines]
+    assert tiers == [e.split(" ")[0] for e in alone.engines]
+    assert 0 < tiers.count("generic") < tiers.count("lanes")

@@ -110,7 +110,7 @@ def _fly_one(scenario: Scenario, record_every: int, keys: Sequence[str] | None, 
 
 
 def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
-                 notice: Callable[[str], None] | None
+                 notice: Callable[[str], None] | None, like_base: Sequence[bool] = ()
                  ) -> Iterator[tuple[list[int], list[Any], list[Any], Scenario]]:
     """The flights of `todo` built and grouped into blocks of the batch kernel (engine/lanes.py
     block_key), each as (indices, flights, programs, first scenario), a block as soon as it is
@@ -118,19 +118,29 @@ def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
     on the generic tier (None for its program), and so is one whose structure's batch kernel
     is not compiled when `tier` is "auto" (choose_tiers compiled the first flight's; a
     structure a few flights of a sweep have would cost more to compile than it saves); other
-    tiers compile each new structure's kernel here, before its first block flies."""
-    from quadsmc.engine.generate import is_compiled, program_for
+    tiers compile each new structure's kernel here, before its first block flies. The
+    flights marked in `like_base` share one program (its parameters and first state too: they
+    differ from the batch's base only in draws their components do not see), each checked to
+    be flyable by it (a draw with a missing sample is not)."""
+    from quadsmc.engine.generate import _check_flyable, is_compiled, program_for
     from quadsmc.engine.jit import compiled
     from quadsmc.engine.lanes import LANES, block_key
     from quadsmc.engine.trace import TraceError
 
     open_blocks: dict[tuple, tuple[list[int], list[Any], list[Any]]] = {}
     ready: dict[str, bool] = {}  # a program's digest -> whether its blocks fly in lanes
+    shared = None  # the program of the flights like the base
     for i in todo:
         sc = scenarios[i]
         flight = build(sc, compiled().filter_series)
+        same = i < len(like_base) and like_base[i]
         try:
-            gen = program_for(flight, lanes=LANES)
+            if same and shared is not None:
+                _check_flyable(flight)
+                gen = shared
+            else:
+                gen = program_for(flight, lanes=LANES)
+                shared = gen if same else shared
         except TraceError:  # this flight's draws do not trace (missing samples, say)
             yield [i], [flight], [None], sc
             continue
@@ -265,8 +275,12 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     done = done or {}
     check_budget(len(overrides))
     data = base.to_dict()
-    scenarios = [_seeded(base, ov) or validate_scenario(apply_overrides(data, list(ov)))
-                 for ov in overrides]
+    seeded = [_seeded(base, ov) for ov in overrides]
+    scenarios = [sc or validate_scenario(apply_overrides(data, list(ov)))
+                 for sc, ov in zip(seeded, overrides, strict=True)]
+    # a flight that differs from `base` only in its seed, and whose seed draws nothing its
+    # components are built from, flies `base`'s program (only its inputs are its own)
+    like_base = [sc is not None and not base.estimator.sample_initial_error for sc in seeded]
     todo = [i for i in range(len(scenarios)) if i not in done]
     # the tier is decided from every flight of the batch, flown or not: a resumed batch flies
     # on the tier the whole batch would (and so the same numbers)
@@ -307,7 +321,7 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     try:
         if lane_todo:  # built here, flown in blocks in the pool while the next ones are built
             pending: list[Any] = []
-            for block in _lane_blocks(scenarios, lane_todo, tier, notice):
+            for block in _lane_blocks(scenarios, lane_todo, tier, notice, like_base):
                 fut = pool.submit(_fly_lanes, *block)
                 futures[fut] = block[0]
                 pending.append(fut)
