@@ -103,6 +103,13 @@ def test_bad_command_lines(tmp_path, args, field):
     assert not (tmp_path / "out").exists()
 
 
+def test_montecarlo_refuses_an_unknown_tier(tmp_path):
+    r = cli("montecarlo", "paper", "--runs", "2", "--tier", "fast", "--out", "out", cwd=tmp_path)
+    assert r.returncode == 2 and "--tier" in r.stderr and "generated" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.mark.slow
 def test_run_writes_results_and_scenario_reproduces(tmp_path):
     r = cli("run", "paper", "--set", "simulation.duration=3.0", "--out", "a", "--python",
