@@ -313,9 +313,9 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
             if progress is not None:
                 progress(count, n)
 
-    def collect(wait: bool) -> None:
-        for fut in [f for f in futures if f.done() or wait]:
-            if fut in futures and rows[futures[fut][0]] is None:
+    def land_finished() -> None:  # the blocks that landed while the next ones were built
+        for fut in [f for f in futures if f.done()]:
+            if rows[futures[fut][0]] is None:
                 land(fut)
 
     try:
@@ -327,7 +327,7 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
                 pending.append(fut)
                 if len(pending) > 2 * workers:  # a block holds its flights' inputs: keep few
                     pending.pop(0).result()
-                collect(wait=False)
+                land_finished()
         for fut in as_completed(futures):
             if rows[futures[fut][0]] is None:
                 land(fut)
