@@ -172,21 +172,19 @@ def _fly_lanes(indices: list[int], flights: list[Any], programs: list[Any], scen
     from quadsmc.engine.lanes import fly_block
 
     if programs[0] is None:
-        rec, failure, engine, sec = fly_records(flights[0], "generic")
-        return [(finish(scenario, flights[0], rec, failure).metrics, None, sec, engine)]
+        return [_fly_alone(scenario, flights[0])]
     kernel, _ = compile_generated(programs[0])
     t0 = time.perf_counter()
     metrics = fly_block(flights, programs, kernel, scenario.metrics.settle_time)
     share = (time.perf_counter() - t0) / len(flights)
-    out = []
-    for flight, m in zip(flights, metrics, strict=True):
-        if m is None:
-            rec, failure, engine, sec = fly_records(flight, "generic")
-            m = finish(scenario, flight, rec, failure).metrics
-            out.append((m, None, sec, engine))
-        else:
-            out.append((m, None, share, "lanes"))
-    return out
+    return [_fly_alone(scenario, flight) if m is None else (m, None, share, "lanes")
+            for flight, m in zip(flights, metrics, strict=True)]
+
+
+def _fly_alone(scenario: Scenario, flight: Any) -> tuple[dict[str, Any], None, float, str]:
+    """A built flight on the generic tier: its row, loop time and tier (the block's fallback)."""
+    rec, failure, engine, sec = fly_records(flight, "generic")
+    return finish(scenario, flight, rec, failure).metrics, None, sec, engine
 
 
 def choose_tiers(scenarios: Sequence[Scenario], tier: str = "auto", compile_now: bool = False,
