@@ -31,7 +31,11 @@ def test_user_controller_flies_the_same_on_both_paths_and_in_a_batch():
     fast, slow = simulate_fast(sc), quadsmc.simulate(sc)
     assert_same(fast, slow)
     assert not fast.metrics["failed"] and fast.metrics["position_rmse_m"] < 0.1
-    batch = simulate_batch(sc, [["simulation.seed=1"], ["simulation.seed=2"]])
+    # the generic tier, pinned: in "auto" the batch flies in lanes when a test before this one
+    # compiled that kernel, and lanes' metrics are sums in another order (equal to 1e-11,
+    # tests/test_lanes.py), not these floats
+    batch = simulate_batch(sc, [["simulation.seed=1"], ["simulation.seed=2"]], tier="generic")
+    assert batch.engines == ["generic", "generic"]
     single = simulate_fast(load_scenario("paper", [*SHORT, f"controller={{kind='{PD}', "
                                                    "kp=[3,3,3,90,90,90]}", "simulation.seed=2"]))
     assert batch.rows[1] == single.metrics
