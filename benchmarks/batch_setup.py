@@ -31,7 +31,7 @@ simulate_batch(sc, ov[:2], tier="generated")  # compile (or load) outside the ti
 times = []
 for _ in range(30):
     t = time.perf_counter()
-    build(sc, compiled().filter_series)
+    build(sc, compiled())
     times.append(time.perf_counter() - t)
 t = time.perf_counter()
 b = simulate_batch(sc, ov, tier="generated")

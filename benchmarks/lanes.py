@@ -28,7 +28,7 @@ def kernel_alone(blocks: int, threads: int) -> float:
     from quadsmc.sim import build
 
     base = ["simulation.duration=2", "metrics.settle_time=0.5"]
-    flights = [build(load_scenario("paper", [*base, f"simulation.seed={i}"]), compiled().filter_series)
+    flights = [build(load_scenario("paper", [*base, f"simulation.seed={i}"]), compiled())
                for i in range(LANES)]
     progs = [program_for(f, lanes=LANES) for f in flights]
     kernel, _ = compile_generated(progs[0])

@@ -59,7 +59,7 @@ def single(repeats: int) -> dict:
     from quadsmc.sim import build, new_records, run, simulate
 
     sc = load_scenario("paper")
-    fl = build(sc, compiled().filter_series)
+    fl = build(sc, compiled())
     tm, inp = fl.timing, fl.inputs
     n = tm.n_steps
     out: dict[str, float] = {"steps": n}

@@ -48,10 +48,15 @@ VARIANTS = [
 
 def worst_error(a, b) -> float:
     """The largest disagreement: per recorded column, relative to that column's scale; per
-    metric, relative."""
+    metric, relative. Rotor speeds are compared squared, as the mixer computes them (rotor
+    forces): a speed is the square root of its force, and near zero speed the root turns a
+    rounding of the force into a much larger one of the speed (a rotor at 5.6 of 264 rad/s
+    in a saturating gust: 1.3e-12 in speed for 6e-14 in force)."""
     worst = 0.0
     for key, ref in b.arrays.items():
         got = a.arrays[key]
+        if key == "rotor_speeds":
+            got, ref = got**2, ref**2
         assert got.shape == ref.shape, key
         if ref.dtype == bool:
             assert np.array_equal(got, ref), key

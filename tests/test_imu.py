@@ -13,6 +13,7 @@ import pytest
 
 import quadsmc
 from quadsmc.estimation.ins import ins_step, ins_step_jacobian
+from quadsmc.noise import Draws
 from quadsmc.rigid_body import rotation_matrix
 from quadsmc.scenario import ScenarioError
 from quadsmc.sensors import Imu, imu_errors, imu_truth
@@ -62,7 +63,7 @@ def test_noise_and_bias_walk_have_the_datasheet_densities():
               gyro_bias=(0.01, 0.0, -0.02))
     T = 0.002
     n = 200_000
-    e = imu_errors(imu, n, T, np.random.default_rng(3))
+    e = imu_errors(imu, n, T, Draws(3))
     np.testing.assert_allclose(e[0, 0:3] - [0.1, -0.2, 0.3], 0.0, atol=6 * 2e-3 / np.sqrt(T))
     # the white part: the difference of consecutive samples has variance 2 N^2 / T + K^2 T
     d = np.diff(e, axis=0)
@@ -71,7 +72,7 @@ def test_noise_and_bias_walk_have_the_datasheet_densities():
     # the walk: the mean over long windows drifts as K sqrt(t)
     imu_walk = Imu(enabled=True, accel_noise_density=0.0, gyro_noise_density=0.0,
                    accel_random_walk=5e-3, gyro_random_walk=3e-4)
-    w = imu_errors(imu_walk, n, T, np.random.default_rng(4))
+    w = imu_errors(imu_walk, n, T, Draws(4))
     steps = np.diff(w, axis=0)
     np.testing.assert_allclose(steps.std(axis=0), [5e-3 * np.sqrt(T)] * 3 + [3e-4 * np.sqrt(T)] * 3,
                                rtol=0.01)

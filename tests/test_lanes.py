@@ -25,14 +25,16 @@ def test_branch_free_sin_cos_atan_are_within_two_ulp_of_libm() -> None:
         assert worst <= bound, (ours.__name__, worst)
 
 
-def _flights(overrides: list[list[str]], duration: float = 2.0):
+def _flights(overrides: list[list[str]], duration: float = 2.0, in_kernel: bool = True):
+    """Paper flights built for the batch kernel: its noise drawn by the kernel (in_kernel), or
+    drawn here and packed into its inputs."""
     from quadsmc.engine.jit import compiled
     from quadsmc.scenario import load_scenario
     from quadsmc.sim import build
 
     base = ["metrics.settle_time=0.5", f"simulation.duration={duration}"]
     scs = [load_scenario("paper", [*base, *ov]) for ov in overrides]
-    return scs, [build(sc, compiled().filter_series) for sc in scs]
+    return scs, [build(sc, compiled(), draw_in_kernel=in_kernel) for sc in scs]
 
 
 def _block(flights):
@@ -64,14 +66,17 @@ def test_a_block_gives_each_flight_the_metrics_of_its_own_flight() -> None:
     (the others fly on), one whose filter is overconfident (its NEES diverges from the first
     window): every metric as sim.finish gives it from the one-flight kernel's records."""
     from quadsmc.engine.generate import compile_generated, program_for, run_generated
-    from quadsmc.sim import finish
+    from quadsmc.engine.jit import compiled
+    from quadsmc.sim import build, finish
 
     overrides = [[f"simulation.seed={s}"] for s in range(6)]
     overrides.append(["simulation.seed=6", "simulation.envelope_error=0.002"])
-    overrides.append(["simulation.seed=7", "estimator.measurement_std.position=[3e-4, 3e-4, 3e-4]"])
+    # ten times overconfident: its NEES diverges, the flight holds (thirty times tips half the seeds over)
+    overrides.append(["simulation.seed=7", "estimator.measurement_std.position=[1e-3, 1e-3, 1e-3]"])
     scs, flights = _flights(overrides, duration=5.0)  # four divergence windows after settling
     got = _block(flights)
-    for sc, flight, row in zip(scs, flights, got, strict=True):
+    for sc, row in zip(scs, got, strict=True):
+        flight = build(sc, compiled())  # its noise drawn before the flight
         gen = program_for(flight)
         rec, failure = run_generated(flight, gen, compile_generated(gen))
         _close(row, finish(sc, flight, rec, failure).metrics, 1e-11)
@@ -81,16 +86,25 @@ def test_a_block_gives_each_flight_the_metrics_of_its_own_flight() -> None:
 
 
 @pytest.mark.slow
-def test_a_flight_is_the_same_in_any_lane_block_and_segmentation(monkeypatch) -> None:
+def test_a_flight_is_the_same_in_any_lane_block_and_segmentation_and_draws_its_own_noise(
+        monkeypatch) -> None:
+    """With plant noise too: the kernel's own draws (quadsmc.noise in the loop over flights)
+    are bitwise the arrays sim.build draws for every other tier."""
     import quadsmc.engine.lanes as lanes
 
-    _, flights = _flights([[f"simulation.seed={s}"] for s in range(5)], duration=1.0)
+    ov = [[f"simulation.seed={s}", "plant_noise.accel_noise_density=[0.2, 0.2, 0.2, 0.5, 0.5, 0.5]"]
+          for s in (0, 1, 2, 3, 2**63 - 1)]
+    _, flights = _flights(ov, duration=1.0)
     a = _block(flights[:3])
     b = _block([flights[2], flights[4], flights[0]])
     monkeypatch.setattr(lanes, "SEGMENT_STEPS", 137)
     c = _block(flights[:1])
     assert a[0] == b[2] == c[0]  # bitwise: the same floats
     assert a[2] == b[0]
+    _, drawn = _flights(ov, duration=1.0, in_kernel=False)
+    assert drawn[0].inputs.plant_noise.shape == (1000, 12) and drawn[0].draws is None
+    assert _block([drawn[2], drawn[4], drawn[0]]) == b
+    assert len({r["position_rmse_m"] for r in b}) == 3
 
 
 @pytest.mark.slow

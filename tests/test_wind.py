@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
+from quadsmc.noise import Draws
 from quadsmc.wind import Dryden, Wind, WindGust, discretize, dryden_series, dryden_state_space, wind_series
 
 
@@ -45,8 +46,7 @@ def test_dryden_variance_and_spectrum_match_the_model(fast_filter, h):
     spec = Dryden(enabled=True, sigma=(1.5, 1.0, 0.5), length=(5.0, 5.0, 2.5))
     V = 5.0
     n = int(round(2000.0 / h))
-    rng = np.random.default_rng(11)
-    series = np.vstack([dryden_series(spec, V, h, n, rng, fast_filter) for _ in range(4)])
+    series = np.vstack([dryden_series(spec, V, h, n, Draws(11 + i), fast_filter) for i in range(4)])
     for axis, kind in enumerate("uvw"):
         x = series[:, axis]
         # variance within 10%: 8000 s of data over correlation times of at most 1 s leave the
@@ -64,14 +64,14 @@ def test_dryden_variance_and_spectrum_match_the_model(fast_filter, h):
 
 def test_python_and_compiled_filters_agree(fast_filter):
     spec = Dryden(enabled=True)
-    a = dryden_series(spec, 3.0, 0.01, 3000, np.random.default_rng(2))
-    b = dryden_series(spec, 3.0, 0.01, 3000, np.random.default_rng(2), fast_filter)
+    a = dryden_series(spec, 3.0, 0.01, 3000, Draws(2))
+    b = dryden_series(spec, 3.0, 0.01, 3000, Draws(2), fast_filter)
     np.testing.assert_array_equal(a, b)
 
 
 def test_mean_and_gust():
     spec = Wind(mean=(3.0, 0.0, 0.0), gusts=[WindGust(start=1.0, duration=2.0, amplitude=(0.0, 2.0, 0.0))])
-    w = wind_series(spec, 500, 0.01, np.random.default_rng(0))
+    w = wind_series(spec, 500, 0.01, Draws(0))
     np.testing.assert_allclose(w[:, 0], 3.0)
     assert w[100, 1] == 0.0 and w[200, 1] == pytest.approx(2.0) and w[150, 1] == pytest.approx(1.0)
     assert not Wind().active and spec.active

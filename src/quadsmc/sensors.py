@@ -22,6 +22,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from quadsmc.model import euler_rate_terms
+from quadsmc.noise import Draws
 from quadsmc.rigid_body import rotation_matrix
 
 LAYOUTS: dict[str, tuple[int, ...]] = {
@@ -132,34 +133,35 @@ class Sensors(BaseModel):
         return self.noise.state_std()[self.indices]
 
 
-def measurement_errors(sensors: Sensors, n_samples: int, rng: np.random.Generator,
-                       fault_rng: np.random.Generator) -> np.ndarray:
+def measurement_errors(sensors: Sensors, n_samples: int, draws: Draws) -> np.ndarray:
     """All that is added to the measured states, one row per sample: Gaussian noise, bias,
-    outliers, and NaN for dropouts and for position entries between their (lower-rate) samples."""
+    outliers, and NaN for dropouts and for position entries between their (lower-rate) samples.
+    The noise is stream "sensor" (row: the sample, column: the measured entry) times each
+    entry's std, plus its bias, in that order: the batch kernel draws it so (engine/lanes.py)."""
     idx = sensors.indices
-    err = rng.standard_normal((n_samples, idx.size)) * sensors.std()
+    err = draws.normals("sensor", n_samples, idx.size) * sensors.std()
     fl = sensors.faults
     err += np.asarray(fl.bias)[idx]
     pos = np.array([j for j, i in enumerate(idx) if i in (0, 2, 4)], dtype=np.int64)
     if fl.outlier_fraction > 0.0 and pos.size:
-        hit = fault_rng.random(n_samples) < fl.outlier_fraction
-        d = fault_rng.standard_normal((n_samples, pos.size))
+        hit = draws.uniforms("outlier_hit", n_samples) < fl.outlier_fraction
+        d = draws.normals("outlier_direction", n_samples, pos.size)
         d *= fl.outlier_magnitude / np.linalg.norm(d, axis=1, keepdims=True)
         err[np.ix_(hit, pos)] += d[hit]
     if fl.dropout_fraction > 0.0:
-        err[fault_rng.random(n_samples) < fl.dropout_fraction] = np.nan
+        err[draws.uniforms("dropout", n_samples) < fl.dropout_fraction] = np.nan
     if fl.position_every > 1 and pos.size:
         late = (np.arange(n_samples) % fl.position_every) != 0
         err[np.ix_(late, pos)] = np.nan
     return err
 
 
-def imu_errors(imu: Imu, n_samples: int, period: float, rng: np.random.Generator) -> np.ndarray:
+def imu_errors(imu: Imu, n_samples: int, period: float, draws: Draws) -> np.ndarray:
     """What is added to each IMU sample (n_samples, 6: accelerometer x, y, z, then gyro): white
     noise of std N / sqrt(period) and the bias, which starts at its turn-on value and steps by
     K sqrt(period) per sample (module docstring)."""
-    white = rng.standard_normal((n_samples, 6))
-    steps = rng.standard_normal((n_samples, 6))
+    white = draws.normals("imu_white", n_samples, 6)
+    steps = draws.normals("imu_walk", n_samples, 6)
     N = np.array([imu.accel_noise_density] * 3 + [imu.gyro_noise_density] * 3)
     K = np.array([imu.accel_random_walk] * 3 + [imu.gyro_random_walk] * 3)
     bias = np.concatenate([imu.accel_bias, imu.gyro_bias])

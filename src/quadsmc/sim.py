@@ -16,7 +16,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -35,6 +35,7 @@ from quadsmc.envelope import FAIL_NONE, failure_message
 from quadsmc.loop import Inputs, Records, Timing, bind
 from quadsmc.metrics import flight_metrics
 from quadsmc.model import N_STATE
+from quadsmc.noise import Draws
 from quadsmc.plant import PLANTS, PlantConfig
 from quadsmc.references import ReferenceConfig, Trajectory
 from quadsmc.results import Result
@@ -43,6 +44,17 @@ from quadsmc.sensors import imu_errors, measurement_errors
 from quadsmc.wind import filter_series, wind_series
 
 ProgressFn = Callable[[int, int], None]
+
+
+class DrawSpec(NamedTuple):
+    """What a kernel needs to draw a flight's sensor and plant noise itself (sim.build's
+    draw_in_kernel): the seed, each measured entry's std and bias (noise = z std + bias), and
+    pair_noise_factors ((0, 4) without plant noise)."""
+
+    seed: int
+    sensor_std: np.ndarray
+    sensor_bias: np.ndarray
+    plant_factors: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -57,6 +69,7 @@ class Flight:
     p: np.ndarray
     timing: Timing
     inputs: Inputs
+    draws: DrawSpec | None = None
 
     @property
     def n_steps(self) -> int:
@@ -79,17 +92,24 @@ class Flight:
         check_controller(self.controller, X0, plain(self.reference.step)(self.reference.cfg, 0.0), wrap)
 
 
-def _pair_noise(rng: np.random.Generator, density: np.ndarray, h: float, n: int) -> np.ndarray:
+def _pair_noise(draws: Draws, density: np.ndarray, h: float, n: int) -> np.ndarray:
     """n draws of the discrete white-acceleration noise (model.white_accel_covariance), by the
-    closed-form Cholesky factor of each 2 x 2 block: s [[sqrt(h^3/3), 0], [sqrt(3h)/2, sqrt(h)/2]]."""
-    z = rng.standard_normal((n, 12))
+    closed-form Cholesky factor of each 2 x 2 block: s [[sqrt(h^3/3), 0], [sqrt(3h)/2, sqrt(h)/2]]
+    on columns 2i, 2i + 1 of stream "plant" (row: the step). pair_noise_factors gives the
+    factors; the batch kernel draws the same entries with the same arithmetic."""
+    z = draws.normals("plant", n, 12)
     w = np.empty((n, 12))
-    a, b, c = math.sqrt(h**3 / 3.0), math.sqrt(3.0 * h) / 2.0, math.sqrt(h) / 2.0
+    f = pair_noise_factors(density, h)
     for i in range(6):
-        s = density[i]
-        w[:, 2 * i] = s * a * z[:, 2 * i]
-        w[:, 2 * i + 1] = s * (b * z[:, 2 * i] + c * z[:, 2 * i + 1])
+        w[:, 2 * i] = f[i, 0] * z[:, 2 * i]
+        w[:, 2 * i + 1] = f[i, 1] * (f[i, 2] * z[:, 2 * i] + f[i, 3] * z[:, 2 * i + 1])
     return w
+
+
+def pair_noise_factors(density: np.ndarray, h: float) -> np.ndarray:
+    """(6, 4): per (value, rate) pair, s a, s, b, c of _pair_noise."""
+    a, b, c = math.sqrt(h**3 / 3.0), math.sqrt(3.0 * h) / 2.0, math.sqrt(h) / 2.0
+    return np.array([[s * a, s, b, c] for s in map(float, density)])
 
 
 def context(scenario: Scenario, x0_hat: np.ndarray) -> BuildContext:
@@ -138,35 +158,37 @@ def build_reference(scenario: Scenario) -> Built:
     return Built("trajectory", {"step": Trajectory.step}, ReferenceConfig(pk, pp, yk, yp))
 
 
-def build(scenario: Scenario, filter_run: Callable | None = None, controller: Any = None,
-          estimator: Any = None) -> Flight:
+def build(scenario: Scenario, kernels: Any = None, controller: Any = None,
+          estimator: Any = None, draw_in_kernel: bool = False) -> Flight:
     """Build a flight from a scenario: components, inputs and every random draw.
 
-    Six independent streams are spawned from simulation.seed: sensor noise, plant noise, the
-    initial estimation error, turbulence, sensor faults and the IMU's errors, so changing one
-    setting does not reshuffle the others (the sixth was added after the first five: spawned
-    children do not depend on how many are spawned, so the first five are as they were).
-    `filter_run` is the turbulence filter recursion (the engine passes its compiled twin; the
-    numbers are the same). `controller` / `estimator` replace the
-    scenario's with your own component classes (or Built components).
+    Every draw is quadsmc.noise's counter-based generator keyed by simulation.seed, one stream
+    per use (sensor noise, plant noise, the initial estimation error, turbulence, sensor
+    faults, the IMU's errors: noise.STREAMS), so changing one setting does not reshuffle the
+    others and a flight draws the same numbers alone or in any batch. `kernels`: the engine's
+    compiled twins (its `filter_series` and noise fillers; the numbers are the same without
+    them). `controller` / `estimator` replace the scenario's with your own component classes
+    (or Built components). draw_in_kernel: leave the sensor and plant noise undrawn (empty
+    arrays; Inputs.draws says what they are), for a kernel that draws them itself.
     """
     sim = scenario.simulation
     X0 = initial_state(scenario)
     n_steps = scenario.n_steps
-    rng_sensor, rng_plant, rng_init, rng_wind, rng_fault, rng_imu = (
-        np.random.default_rng(s) for s in np.random.SeedSequence(sim.seed).spawn(6))
+    draws = Draws(sim.seed, *((kernels.fill_normals, kernels.fill_uniforms) if kernels else ()))
     sens = scenario.sensors
     n_samples = -(-n_steps // sens.sample_every)
-    sensor_noise = measurement_errors(sens, n_samples, rng_sensor, rng_fault)
-    wind = (wind_series(scenario.wind, n_steps, sim.dt, rng_wind, filter_run or filter_series)
+    sensor_noise = (np.zeros((0, sens.indices.size)) if draw_in_kernel
+                    else measurement_errors(sens, n_samples, draws))
+    wind = (wind_series(scenario.wind, n_steps, sim.dt, draws,
+                        kernels.filter_series if kernels else filter_series)
             if scenario.wind.active else np.zeros((0, 3)))
     density = np.array(scenario.plant_noise.accel_noise_density)
-    plant_noise = _pair_noise(rng_plant, density, sim.dt, n_steps) if density.any() \
-        else np.zeros((0, N_STATE))
+    plant_noise = (np.zeros((0, N_STATE)) if draw_in_kernel or not density.any()
+                   else _pair_noise(draws, density, sim.dt, n_steps))
     est = scenario.estimator
     x0_hat = X0 + np.array(est.initial_offset)
     if est.sample_initial_error:
-        x0_hat = x0_hat + rng_init.standard_normal(N_STATE) * np.array(est.p0_std)
+        x0_hat = x0_hat + draws.normals("initial", 1, N_STATE)[0] * np.array(est.p0_std)
     ctx = context(scenario, x0_hat)
     ctrl = _user_component("controller", controller, scenario.controller, ctx) \
         or build_component("controller", scenario.controller, ctx)
@@ -175,12 +197,23 @@ def build(scenario: Scenario, filter_run: Callable | None = None, controller: An
     ee = sim.estimator_period
     imu = sens.imu
     imu_every = imu.every if imu.enabled else 0
-    imu_noise = (imu_errors(imu, n_steps // imu.every, sim.dt * imu.every, rng_imu)
+    imu_noise = (imu_errors(imu, n_steps // imu.every, sim.dt * imu.every, draws)
                  if imu.enabled else np.zeros((0, 6)))
     timing = Timing(sim.dt, sim.control_every, sens.sample_every, n_steps, sim.envelope_tilt,
                     sim.envelope_error, sens.delay // ee, sens.compensate_delay, ee, imu_every)
     inputs = Inputs(X0, sens.indices, sensor_noise, plant_noise, wind, imu_noise)
-    return Flight(ctrl, estm, build_plant(scenario), build_reference(scenario), ctx.p, timing, inputs)
+    spec = DrawSpec(sim.seed, sens.std(), np.asarray(sens.faults.bias, dtype=float)[sens.indices],
+                    pair_noise_factors(density, sim.dt) if density.any() else np.zeros((0, 4))
+                    ) if draw_in_kernel else None
+    return Flight(ctrl, estm, build_plant(scenario), build_reference(scenario), ctx.p, timing,
+                  inputs, spec)
+
+
+def draws_in_kernel(scenario: Scenario) -> bool:
+    """Whether a kernel can draw this flight's sensor noise itself: Gaussian noise and bias
+    only (no outliers, no dropouts, every sample present)."""
+    fl = scenario.sensors.faults
+    return fl.outlier_fraction == 0.0 and fl.dropout_fraction == 0.0 and fl.position_every == 1
 
 
 def _user_component(group: str, given: Any, spec: Any, ctx: BuildContext) -> Built | None:

@@ -25,6 +25,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.linalg import cholesky, expm, solve_discrete_lyapunov
 
+from quadsmc.noise import Draws
+
 Vec3 = tuple[float, float, float]
 Speed = Annotated[float, Field(ge=-100.0, le=100.0)]
 Speed3 = tuple[Speed, Speed, Speed]  # m/s: a gale is 25
@@ -114,18 +116,23 @@ def filter_series(Ad: np.ndarray, C: np.ndarray, x0: np.ndarray, z: np.ndarray) 
     return y
 
 
-def dryden_series(spec: Dryden, V: float, h: float, n: int, rng: np.random.Generator,
+def dryden_series(spec: Dryden, V: float, h: float, n: int, draws: Draws,
                   run=filter_series) -> np.ndarray:
     """n samples (n x 3) of Dryden turbulence (u, v, w) at step h, stationary from the start.
 
-    `run` is `filter_series` or its compiled twin (the engine passes it): same arithmetic.
+    Axis a's filter (one or two states) is driven by columns 2a, 2a + 1 of stream "wind" (row:
+    the step) and started from those of stream "wind_initial". `run` is `filter_series` or its
+    compiled twin (the engine passes it): same arithmetic.
     """
     out = np.zeros((n, 3))
+    z_all = draws.normals("wind", n, 6)
+    x0_all = draws.normals("wind_initial", 1, 6)[0]
     for axis, kind in enumerate("uvw"):
         Ad, C, Lp, Lq = _dryden_axis(float(spec.sigma[axis]), float(spec.length[axis]), float(V),
                                      kind, float(h))
-        x0 = Lp @ rng.standard_normal(Ad.shape[0])
-        z = rng.standard_normal((n, Ad.shape[0])) @ Lq.T
+        m = Ad.shape[0]
+        x0 = Lp @ x0_all[2 * axis:2 * axis + m]
+        z = z_all[:, 2 * axis:2 * axis + m] @ Lq.T
         out[:, axis] = run(Ad, C, x0, z)
     return out
 
@@ -142,7 +149,7 @@ def _dryden_axis(sigma: float, L: float, V: float, kind: str, h: float
     return Ad, C, cholesky(0.5 * (P + P.T), lower=True), cholesky(Qd, lower=True)
 
 
-def wind_series(spec: Wind, n: int, h: float, rng: np.random.Generator,
+def wind_series(spec: Wind, n: int, h: float, draws: Draws,
                 run=filter_series) -> np.ndarray:
     """The wind velocity (n x 3, world frame) at t = k h: mean + gusts + turbulence."""
     t = np.arange(n) * h
@@ -153,5 +160,5 @@ def wind_series(spec: Wind, n: int, h: float, rng: np.random.Generator,
         w += shape[:, None] * np.asarray(g.amplitude)
     if spec.dryden.enabled:
         V = spec.dryden.airspeed or max(float(np.linalg.norm(spec.mean)), 1.0)
-        w += dryden_series(spec.dryden, V, h, n, rng, run)
+        w += dryden_series(spec.dryden, V, h, n, draws, run)
     return w

@@ -26,7 +26,7 @@ from quadsmc.scenario import (
     available_memory,
     validate_scenario,
 )
-from quadsmc.sim import build, finish
+from quadsmc.sim import build, draws_in_kernel, finish
 
 # the batch kernel's arguments (engine/lanes.py fly_block): params, mem, wacc, noise, wind,
 # plant noise, dt, the steps it flies (first, last), n0, wlen, nwin
@@ -76,7 +76,7 @@ def _fly(scenario: Scenario, record_every: int, keys: Sequence[str] | None, tier
          ) -> tuple[dict[str, Any], dict[str, np.ndarray] | None, float, str]:
     from quadsmc.engine.jit import compiled
 
-    flight = build(scenario, compiled().filter_series)
+    flight = build(scenario, compiled())
     # seconds: the loop alone, the compute time a flight step costs
     # planned 0: a structure whose kernel the batch did not compile up front flies generic
     rec, failure, engine, seconds = fly_records(flight, tier, planned_steps=0)
@@ -132,7 +132,8 @@ def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
     shared = None  # the program of the flights like the base
     for i in todo:
         sc = scenarios[i]
-        flight = build(sc, compiled().filter_series)
+        # the batch kernel draws the sensor and plant noise itself: not drawn here
+        flight = build(sc, compiled(), draw_in_kernel=draws_in_kernel(sc))
         same = i < len(like_base) and like_base[i]
         try:
             if same and shared is not None:
@@ -182,7 +183,12 @@ def _fly_lanes(indices: list[int], flights: list[Any], programs: list[Any], scen
 
 
 def _fly_alone(scenario: Scenario, flight: Any) -> tuple[dict[str, Any], None, float, str]:
-    """A built flight on the generic tier: its row, loop time and tier (the block's fallback)."""
+    """A built flight on the generic tier: its row, loop time and tier (the block's fallback;
+    a flight built for the kernel to draw its noise is built again with the noise drawn)."""
+    if flight.draws is not None:
+        from quadsmc.engine.jit import compiled
+
+        flight = build(scenario, compiled())
     rec, failure, engine, sec = fly_records(flight, "generic")
     return finish(scenario, flight, rec, failure).metrics, None, sec, engine
 
@@ -205,7 +211,7 @@ def choose_tiers(scenarios: Sequence[Scenario], tier: str = "auto", compile_now:
     for k, sc in zip(kinds, scenarios, strict=True):
         first.setdefault(k, sc)
     for kind, sc in first.items():
-        flight = build(sc, compiled().filter_series)
+        flight = build(sc, compiled(), draw_in_kernel=lanes and draws_in_kernel(sc))
         flight.check(engine_wrap)
         planned = sum(s.n_steps for k, s in zip(kinds, scenarios, strict=True) if k == kind)
         gen, _ = decide_tier(flight, tier, planned_steps=planned, lanes=LANES if lanes else 0)

@@ -39,6 +39,8 @@ import numpy as np
 from quadsmc.engine import vmath
 from quadsmc.engine.trace import PARAM, SHIMS, Graph, Node, TraceError, Tracing, evaluate
 from quadsmc.metrics import ROW_VALUES, SUMS, WINDOW_SUMS
+from quadsmc.noise import STREAMS as NOISE_STREAMS
+from quadsmc.noise import source as noise_source
 
 FAIL_LINALG = -1  # status code: a Cholesky factor failed (the compiled kernels raise LinAlgError)
 # numba compiles about 300 statements a second; past this a step takes over 40 s to compile
@@ -439,6 +441,24 @@ def _check_flyable(flight: Any) -> None:
         raise TraceError("an IMU (sensors.imu): the generic tier samples it")
 
 
+def has_plant_noise(flight: Any) -> bool:
+    """Whether plant noise is added to the state: drawn before the flight, or by the kernel."""
+    d = flight.draws
+    return flight.inputs.plant_noise.shape[0] > 0 or (d is not None and d.plant_factors.shape[0] > 0)
+
+
+def draw_rows(m: int) -> int:
+    """Lanes, the kernel drawing its own noise: the rows of each flight's draw parameters in
+    the `noise` argument (the key's two words, each measured entry's std, then its bias)."""
+    return 2 + 2 * m
+
+
+def _draw_key(W: int, indent: str, em: Any) -> None:
+    """Lanes: this flight's Philox key words (noise.key) as dk0, dk1."""
+    em.line("dk0 = np.uint64(noise[l])", indent)
+    em.line(f"dk1 = np.uint64(noise[{W} + l])", indent)
+
+
 def _mean_input(tm: Any) -> bool:
     """Whether the input may change within an estimator period (loop.py's mean_input)."""
     return tm.control_every % tm.estimate_every != 0
@@ -625,7 +645,8 @@ def structure_key(flight: Any, lanes: int = 0) -> tuple[str, np.ndarray, np.ndar
     h = hashlib.sha256()
     for part in (tokens, lanes, tm.control_every, tm.sample_every, tm.estimate_every,
                  inp.sensor_idx.tolist(),
-                 inp.wind.shape[0] > 0, inp.plant_noise.shape[0] > 0, list(lay.slots),
+                 inp.wind.shape[0] > 0, has_plant_noise(flight), flight.draws is not None,
+                 list(lay.slots),
                  [v.template for v in lay.V.values()],
                  [_digest_parts(fn) for fn in flight.functions().values()]):
         h.update(repr(part).encode())
@@ -675,6 +696,10 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
     em.pro_row = rows["pro"]
     if lanes:
         nees_in_loop = True
+    # lanes: the kernel draws the sensor and plant noise (quadsmc.noise) where the flight was
+    # built for it (sim.build's draw_in_kernel); `noise` and `plant_noise` are then each
+    # flight's draw parameters (draw_rows; pair_noise_factors), not drawn arrays
+    in_kernel = bool(lanes) and flight.draws is not None
 
     def seg(*names: str) -> list[Any]:
         g.new_segment()
@@ -760,11 +785,21 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
         if se > 1:
             em.line(f"if n % {se} == 0:", IE)
         em.line(f"k = n // {se}" if se > 1 else "k = n", IS)
-        if lanes:  # this sample's rows as a view: mem[row lanes + l] style offsets, no wrap check
+        if lanes and not in_kernel:  # this sample's rows as a view, no wrap check
             em.line(f"nz = noise[(k - k_first) * {m * W}:(k - k_first + 1) * {m * W}]", IS)
         L = lane(IS)
+        if in_kernel:  # quadsmc.noise's stream "sensor", as measurement_errors draws it
+            STREAM = NOISE_STREAMS["sensor"]
+            _draw_key(W, L, em)
+            for p in range((m + 1) // 2):
+                em.line(f"za{p}, zb{p} = normal_pair(dk0, dk1, np.uint64(k), np.uint64({p}), "
+                        f"np.uint64({STREAM}))", L)
+            for j in range(m):
+                em.line(f"dz{j} = z{'ab'[j % 2]}{j // 2} * noise[{(2 + j) * W} + l] + "
+                        f"noise[{(2 + m + j) * W} + l]", L)
         X, es = seg("X", "es")
-        noise = np.array([g.sym(f"nz[{j * W} + l]" if lanes else f"noise[k, {j}]",
+        noise = np.array([g.sym(f"dz{j}" if in_kernel else f"nz[{j * W} + l]" if lanes
+                                else f"noise[k, {j}]",
                                 inp.sensor_noise[0, j] if inp.sensor_noise.size else 0.0)
                           for j in range(m)], dtype=object)
         y = TK["measure"](X, inp.sensor_idx, noise)
@@ -839,6 +874,7 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
             em.line(f"wd = wind[(n - n_first) * {3 * W}:(n - n_first + 1) * {3 * W}]", I1)
         if lanes and inp.plant_noise.shape[0] > 0:
             em.line(f"pn = plant_noise[(n - n_first) * {12 * W}:(n - n_first + 1) * {12 * W}]", I1)
+        plant_noise = has_plant_noise(flight)
         L = lane(I1)
         sp, w = seg("sp", "w")
         wind = np.array([(g.sym(f"wd[{i * W} + l]" if lanes else f"wind[n, {i}]", 0.0)
@@ -868,10 +904,20 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
                 for i in range(6):
                     em.line(f"out.d_hat[n, {i}] = {V['dh'].names[i]}", I1)
         em.assign(V["sp"], sp_new, L)
-        if inp.plant_noise.shape[0] > 0:
+        if plant_noise and in_kernel:  # stream "plant", as sim._pair_noise draws it
+            STREAM = NOISE_STREAMS["plant"]
+            _draw_key(W, L, em)
+            for i in range(6):
+                f = [f"plant_noise[{(4 * i + c) * W} + l]" for c in range(4)]
+                em.line(f"pa{i}, pb{i} = normal_pair(dk0, dk1, np.uint64(n), np.uint64({i}), "
+                        f"np.uint64({STREAM}))", L)
+                em.line(f"pw{2 * i} = {f[0]} * pa{i}", L)
+                em.line(f"pw{2 * i + 1} = {f[1]} * ({f[2]} * pa{i} + {f[3]} * pb{i})", L)
+        if plant_noise:
             for i in range(12):
                 nm = V["sp"].names[i]
-                noise_at = f"pn[{i * W} + l]" if lanes else f"plant_noise[n, {i}]"
+                noise_at = (f"pw{i}" if in_kernel else f"pn[{i * W} + l]" if lanes
+                            else f"plant_noise[n, {i}]")
                 em.line(f"{nm} = {nm} + {noise_at}", L)
         for a, b in zip(V["X"].names, V["sp"].names[:12], strict=True):
             em.line(f"{a} = {b}", L)
@@ -884,11 +930,13 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
     after: list[str] = []
     if has_P and not nees_in_loop:
         after = _nees_after(g, plain_vars, init_values, tm.estimate_every)
-    lines = ["import math", "", "from numba import njit", "", ""]
+    lines = ["import math", "", "import numpy as np", "from numba import njit", "", ""]
     if not lanes:
         lines += ["@njit(cache=True)", "def select(c, a, b):", "    return a if c else b", "", ""]
     else:
         lines += [vmath.source(), ""]
+        if in_kernel:
+            lines += ["sqrt = vsqrt", noise_source(), ""]
     if lanes:
         lines += ["def kernel(params, mem, wacc, noise, wind, plant_noise, dt, n_first, n_last, n0, wlen,",
                   "           nwin):",

@@ -49,6 +49,8 @@ KERNELS: dict[str, tuple[str, ...]] = {
     "quadsmc.sensors": ("measure", "imu_truth"),
     "quadsmc.envelope": ("envelope_violation",),
     "quadsmc.wind": ("filter_series",),
+    "quadsmc.noise": ("philox", "_log_unit", "_sin_kernel", "_cos_kernel", "normal_pair", "uniform",
+                      "fill_normals", "fill_uniforms"),
     "quadsmc.rigid_body": ("rotation_matrix", "rigid_body_derivative", "rigid_body_rk4_step"),
     "quadsmc.estimation.ekf": ("symmetrize", "covariance_predict", "joseph_update", "ekf_update"),
     "quadsmc.estimation.quadrotor": ("nees", "finite_difference_update", "ekf_process",

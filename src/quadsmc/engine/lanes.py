@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from quadsmc.engine.generate import FAIL_LINALG, lane_rows
+from quadsmc.engine.generate import FAIL_LINALG, draw_rows, lane_rows
 from quadsmc.envelope import FAIL_NONE, failure_message
 from quadsmc.metrics import (
     ROW_VALUES,
@@ -32,6 +32,7 @@ from quadsmc.metrics import (
     sums_start,
     window_rows,
 )
+from quadsmc.noise import key
 
 LANES = 64  # flights per block: 8 AVX-512 vectors of float64
 # steps flown per call: a block's inputs for them are packed at once (64 flights x 8192 steps
@@ -53,6 +54,13 @@ def _column(blocks: np.ndarray, values: list[np.ndarray]) -> None:
     blocks[..., :n] = np.stack(values, axis=-1)  # one transposing copy, not n strided ones
     if n < blocks.shape[-1]:  # unused lanes fly the first flight again
         blocks[..., n:] = blocks[..., :1]
+
+
+def _draw_parameters(d: Any) -> np.ndarray:
+    """A flight's draw parameters as the kernel reads them (generate.draw_rows): its Philox
+    key's two words (exact in a double), each measured entry's std, then its bias."""
+    k0, k1 = key(d.seed)
+    return np.concatenate([[float(k0), float(k1)], d.sensor_std, d.sensor_bias])
 
 
 def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time: float
@@ -88,18 +96,27 @@ def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time:
     m = max(inp.sensor_idx.size, 1)
     seg = max(1, SEGMENT_STEPS // se) * se
     args = (params.reshape(-1), mem.reshape(-1), wacc.reshape(-1))
+    drawn = f0.draws is not None  # the kernel draws the sensor and plant noise (noise.py)
+    if drawn:
+        noise = np.empty((draw_rows(inp.sensor_idx.size), W))
+        _column(noise, [_draw_parameters(f.draws) for f in flights])
+        plant_noise = np.zeros((24, W))
+        if f0.draws.plant_factors.shape[0]:
+            _column(plant_noise, [f.draws.plant_factors.reshape(-1) for f in flights])
     for first in range(0, max(N, 1), seg):
         last = min(first + seg, N)
         k0, k1 = first // se, -(-last // se)
-        noise = np.zeros((max(k1 - k0, 1), m, W))
-        if inp.sensor_noise.size:
-            _column(noise, [f.inputs.sensor_noise[k0:k1] for f in flights])
+        if not drawn:
+            noise = np.zeros((max(k1 - k0, 1), m, W))
+            if inp.sensor_noise.size:
+                _column(noise, [f.inputs.sensor_noise[k0:k1] for f in flights])
         wind = np.zeros((last - first if inp.wind.shape[0] else 1, 3, W))
         if inp.wind.shape[0]:
             _column(wind, [f.inputs.wind[first:last] for f in flights])
-        plant_noise = np.zeros((last - first if inp.plant_noise.shape[0] else 1, 12, W))
-        if inp.plant_noise.shape[0]:
-            _column(plant_noise, [f.inputs.plant_noise[first:last] for f in flights])
+        if not drawn:
+            plant_noise = np.zeros((last - first if inp.plant_noise.shape[0] else 1, 12, W))
+            if inp.plant_noise.shape[0]:
+                _column(plant_noise, [f.inputs.plant_noise[first:last] for f in flights])
         kernel(*args, noise.reshape(-1), wind.reshape(-1), plant_noise.reshape(-1), dt, first, last,
                n0, wlen, nwin)
     acc = np.concatenate([mem[rows_at["acc"]:rows_at["pro"]], wacc])

@@ -193,7 +193,7 @@ def simulate_fast(scenario: Scenario, controller: Any = None, estimator: Any = N
     `fly_records` (by default the generated kernel where the components trace); the Result's
     `engine` says which flew; `notice(message)` is told before anything is compiled.
     """
-    flight = build(scenario, compiled().filter_series, controller, estimator)
+    flight = build(scenario, compiled(), controller, estimator)
     flight.check(engine_wrap)
     rec, failure, engine, _ = fly_records(flight, tier, notice=notice)
     return replace(finish(scenario, flight, rec, failure), engine=engine)
