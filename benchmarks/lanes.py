@@ -8,7 +8,8 @@ Default scenario (`paper`, EKF on), flights of 2 s at 1 kHz, metrics only:
 - end to end (`simulate_batch`, scenario building and noise included) at N = 1000 and 10000;
 - the same batch on the per-flight generated kernel (the batch before lanes) and on the
   generic compiled loop, at N = 1000;
-- the kernel's state per flight (bytes) and the inputs it packs per block.
+- the kernel's state per flight (bytes) and the inputs it packs per block (the kernel draws
+  the sensor and plant noise itself: quadsmc.noise).
 Compilation is excluded (a warm-up batch first). Not part of the test suite.
 """
 
@@ -28,8 +29,8 @@ def kernel_alone(blocks: int, threads: int) -> float:
     from quadsmc.sim import build
 
     base = ["simulation.duration=2", "metrics.settle_time=0.5"]
-    flights = [build(load_scenario("paper", [*base, f"simulation.seed={i}"]), compiled())
-               for i in range(LANES)]
+    flights = [build(load_scenario("paper", [*base, f"simulation.seed={i}"]), compiled(),
+                     draw_in_kernel=True) for i in range(LANES)]
     progs = [program_for(f, lanes=LANES) for f in flights]
     kernel, _ = compile_generated(progs[0])
     fly_block(flights, progs, kernel, 0.5)
@@ -65,13 +66,16 @@ def state_bytes() -> dict:
     from quadsmc.sim import build
 
     sc = load_scenario("paper", ["simulation.duration=2", "metrics.settle_time=0.5"])
-    gen = program_for(build(sc), lanes=LANES)
+    flight = build(sc, draw_in_kernel=True)  # as a batch builds it: the kernel draws the noise
+    gen = program_for(flight, lanes=LANES)
     rows = lane_rows(gen.init.size, gen.binit.size)
     n = sc.n_steps
     windows = max(1, (n - settle_row(n, sc.simulation.dt, 0.5)) // window_rows(sc.simulation.dt))
     per_flight = 8 * (rows["pro"] + gen.n_pro + gen.params.size + windows * WINDOW_SUMS)
     steps = min(n, SEGMENT_STEPS)
-    inputs = 8 * steps * (6 + 3 + 12)
+    inp = flight.inputs  # what is packed per segment: only what the kernel does not draw
+    inputs = 8 * steps * (inp.sensor_noise.shape[1] * (inp.sensor_noise.shape[0] > 0)
+                          + 3 * (inp.wind.shape[0] > 0) + 12 * (inp.plant_noise.shape[0] > 0))
     return {"state_bytes_per_flight": per_flight, "of_which_state_st": 8 * gen.init.size,
             "of_which_configuration": 8 * (gen.n_pro + gen.params.size),
             "inputs_bytes_per_flight_per_segment": inputs, "statements": gen.n_ops}

@@ -37,11 +37,11 @@ def _flights(overrides: list[list[str]], duration: float = 2.0, in_kernel: bool 
     return scs, [build(sc, compiled(), draw_in_kernel=in_kernel) for sc in scs]
 
 
-def _block(flights):
+def _block(flights, shared: bool = False):
     from quadsmc.engine.generate import compile_generated, program_for
     from quadsmc.engine.lanes import LANES, fly_block
 
-    progs = [program_for(f, lanes=LANES) for f in flights]
+    progs = [program_for(f, lanes=LANES, shared=shared) for f in flights]
     assert len({p.digest for p in progs}) == 1
     kernel, _ = compile_generated(progs[0])
     return fly_block(flights, progs, kernel, 0.5)
@@ -104,6 +104,8 @@ def test_a_flight_is_the_same_in_any_lane_block_and_segmentation_and_draws_its_o
     _, drawn = _flights(ov, duration=1.0, in_kernel=False)
     assert drawn[0].inputs.plant_noise.shape == (1000, 12) and drawn[0].draws is None
     assert _block([drawn[2], drawn[4], drawn[0]]) == b
+    # a seed sweep's block: one configuration, computed once for all its flights
+    assert _block([flights[2], flights[4], flights[0]], shared=True) == b
     assert len({r["position_rmse_m"] for r in b}) == 3
 
 

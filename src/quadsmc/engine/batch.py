@@ -139,8 +139,8 @@ def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
             if same and shared is not None:
                 _check_flyable(flight)
                 gen = shared
-            else:
-                gen = program_for(flight, lanes=LANES)
+            else:  # the flights like the base fly its configuration once, not per lane
+                gen = program_for(flight, lanes=LANES, shared=same)
                 shared = gen if same else shared
         except TraceError:  # this flight's draws do not trace (missing samples, say)
             yield [i], [flight], [None], sc
@@ -194,27 +194,32 @@ def _fly_alone(scenario: Scenario, flight: Any) -> tuple[dict[str, Any], None, f
 
 
 def choose_tiers(scenarios: Sequence[Scenario], tier: str = "auto", compile_now: bool = False,
-                 notice: Callable[[str], None] | None = None, lanes: bool = False) -> list[str]:
+                 notice: Callable[[str], None] | None = None, lanes: bool = False,
+                 like_base: Sequence[bool] = ()) -> list[str]:
     """The engine tier of each flight of a batch, decided once per set of components from its
     first flight (engine.single.decide_tier, with the steps of all its flights planned):
     "generic", or the tier asked for ("auto": the generated kernel where one is compiled for
     a flight's structure, compiled here for the first flight's). lanes (a batch that keeps
     metrics only): "lanes" instead of a generated tier, the batch kernel (engine/lanes.py)
     decided by the same rule. The user's components are checked here, up front. compile_now:
-    compile what was chosen (before the threads, outside the flights' timing)."""
+    compile what was chosen (before the threads, outside the flights' timing). like_base:
+    the flights that fly the base's configuration (simulate_batch), whose batch kernel is the
+    shared-configuration one."""
     from quadsmc.engine.jit import compiled
     from quadsmc.engine.lanes import LANES
 
     kinds = [(sc.controller.kind, sc.estimator.kind) for sc in scenarios]
     chosen: dict[tuple[str, str], str] = {}
-    first: dict[tuple[str, str], Scenario] = {}
-    for k, sc in zip(kinds, scenarios, strict=True):
-        first.setdefault(k, sc)
-    for kind, sc in first.items():
+    first: dict[tuple[str, str], int] = {}
+    for i, k in enumerate(kinds):
+        first.setdefault(k, i)
+    for kind, i in first.items():
+        sc = scenarios[i]
         flight = build(sc, compiled(), draw_in_kernel=lanes and draws_in_kernel(sc))
         flight.check(engine_wrap)
         planned = sum(s.n_steps for k, s in zip(kinds, scenarios, strict=True) if k == kind)
-        gen, _ = decide_tier(flight, tier, planned_steps=planned, lanes=LANES if lanes else 0)
+        gen, _ = decide_tier(flight, tier, planned_steps=planned, lanes=LANES if lanes else 0,
+                             shared=i < len(like_base) and like_base[i])
         if lanes and gen is not None:
             chosen[kind] = "lanes"
             if compile_now:
@@ -289,7 +294,7 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     # the tier is decided from every flight of the batch, flown or not: a resumed batch flies
     # on the tier the whole batch would (and so the same numbers)
     tiers = choose_tiers(scenarios, tier, compile_now=bool(todo), notice=notice,
-                         lanes=record_every == 0) if scenarios else []
+                         lanes=record_every == 0, like_base=like_base) if scenarios else []
     n = len(scenarios)
     workers = workers or min(os.cpu_count() or 1, max(len(todo), 1))
     rows: list[dict[str, Any] | None] = [None] * n

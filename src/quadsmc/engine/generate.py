@@ -252,11 +252,13 @@ _CALLS = {"sin": "math.sin", "cos": "math.cos", "tan": "math.tan", "atan": "math
 class Emitter:
     """Generated source: a prologue (configuration-only values) and the loop body."""
 
-    def __init__(self, g: Graph, lanes: int = 0) -> None:
+    def __init__(self, g: Graph, lanes: int = 0, shared: bool = False) -> None:
         self.g = g
         # lanes > 0: the body runs inside a loop over `lanes` vehicles (index l); parameters
-        # and configuration-only values are per vehicle (params / pro, vehicle innermost)
+        # and configuration-only values are per vehicle (params / pro, vehicle innermost), or
+        # `shared` by all of them (one value, computed once per call: a seed sweep's block)
         self.lanes = lanes
+        self.shared = shared
         self.pro: dict[int, int] = {}  # configuration-only node -> its row of mem after pro_row
         self.pro_row = 0
         self._in_prologue = False
@@ -274,7 +276,7 @@ class Emitter:
             return _lit(node.val)
         if node.op == "sym":
             return self._load(node.args[0])
-        if self.lanes and not self._in_prologue and node.id in self._global_done:
+        if self.lanes and not self.shared and not self._in_prologue and node.id in self._global_done:
             j = self.pro.setdefault(node.id, len(self.pro))
             return f"mem[{(self.pro_row + j) * self.lanes} + l]"
         return f"v{node.id}"
@@ -299,7 +301,9 @@ class Emitter:
     def _expr(self, node: Node) -> str:
         op, a = node.op, node.args
         if op == "param":
-            return f"params[{a[0] * self.lanes} + l]" if self.lanes else f"params[{a[0]}]"
+            if self.lanes and not self.shared:
+                return f"params[{a[0] * self.lanes} + l]"
+            return f"params[{a[0]}]"
         if op in _INFIX:
             return f"{self.ref(a[0])} {_INFIX[op]} {self.ref(a[1])}"
         if op == "neg":
@@ -422,6 +426,7 @@ class Generated(NamedTuple):
     lanes: int = 0            # > 0: the batch kernel of that many flights (no records, sums)
     binit: Any = None         # lanes: the boolean state's first values
     n_pro: int = 0            # lanes: configuration-only values kept per flight (pro)
+    shared: bool = False      # lanes: one configuration for all flights (params not per lane)
 
 
 def _plain(fn: Callable) -> Callable:
@@ -513,6 +518,8 @@ def _layout(flight: Any, lanes: int = 0) -> Layout:
     tm = flight.timing
     local = {"xh", "Pm", "ucmd", "S", "w", "sat", "lim"} | ({"dh"} if est_dist else set()) \
         if tm.control_every == 1 and tm.estimate_every == 1 and not lanes else set()
+    if lanes and has_P:  # read by the NEES only, in the loop that writes it
+        local = {"Pm"}
     plan = _slot_plan(plain_vars, frozenset(local), lanes)
     flat = {key: flatten(values[key]) for key in plain_vars if key not in local}
     init_vals = [float(flat[key][i]) for key, i in plan.floats]
@@ -629,10 +636,11 @@ def _digest_parts(fn: Callable) -> tuple[str, ...]:
     return parts
 
 
-def structure_key(flight: Any, lanes: int = 0) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
+def structure_key(flight: Any, lanes: int = 0, shared: bool = False
+                  ) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
     """(a digest of what the generated code depends on, the parameter vector, st's and bst's
     first values): flights with one key fly one kernel, if its guards hold (`program_for`);
-    lanes: of the batch kernel of that many flights."""
+    lanes: of the batch kernel of that many flights (shared: all with one configuration)."""
 
     params: list[float] = []
     tokens: list[Any] = []
@@ -643,7 +651,7 @@ def structure_key(flight: Any, lanes: int = 0) -> tuple[str, np.ndarray, np.ndar
     lay = _layout(flight, lanes)
     inp = flight.inputs
     h = hashlib.sha256()
-    for part in (tokens, lanes, tm.control_every, tm.sample_every, tm.estimate_every,
+    for part in (tokens, lanes, bool(lanes) and shared, tm.control_every, tm.sample_every, tm.estimate_every,
                  inp.sensor_idx.tolist(),
                  inp.wind.shape[0] > 0, has_plant_noise(flight), flight.draws is not None,
                  list(lay.slots),
@@ -655,19 +663,21 @@ def structure_key(flight: Any, lanes: int = 0) -> tuple[str, np.ndarray, np.ndar
             np.array(lay.binit, dtype=bool))
 
 
-def generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Generated:
+def generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
+             shared: bool = False) -> Generated:
     """Trace `flight` (a sim.Flight) into the source of its generated loop (see `_generate`);
     a kernel the tracer cannot run (a function of `math` imported by name, say) raises
     TraceError, like a branch on the state."""
     try:
-        return _generate(flight, nees_in_loop, lanes)
+        return _generate(flight, nees_in_loop, lanes, shared)
     except TraceError:
         raise
     except (TypeError, ValueError, AttributeError, IndexError, KeyError) as exc:
         raise TraceError(f"could not trace the step: {type(exc).__name__}: {exc}") from exc
 
 
-def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Generated:
+def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
+              shared: bool = False) -> Generated:
     """Trace `flight` (a sim.Flight) into the source of its generated loop.
 
     nees_in_loop False (the default) records P once per pair at each estimator step and computes
@@ -678,7 +688,9 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
     side, every variable of the loop one entry per flight with the flight innermost (st[i W +
     l]), each block of the step a loop over the flights with no branch in it (a failure marks
     its flight instead of returning), and no records: the sums of metrics.SUMS accumulated per
-    flight instead, the NEES in the loop over the rows they keep."""
+    flight instead, the NEES in the loop over the rows they keep. shared: the block's flights
+    share one configuration (params one value each, the configuration-only values computed
+    once per call, not per flight: a seed sweep's flights differ in their draws only)."""
     inp, tm = flight.inputs, flight.timing
     _check_flyable(flight)
     fns = flight.functions()
@@ -689,7 +701,8 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
     est_dist, has_P = lay.est_dist, lay.has_P
     init_vals, scalars = lay.init, lay.scalars
     g = Graph()
-    em = Emitter(g, lanes)
+    shared = bool(lanes) and shared
+    em = Emitter(g, lanes, shared)
     ec, cc, pc, rc, pv, tilt, err_max, dt_n = _configuration(g, flight)
     W = lanes
     rows = lane_rows(len(init_vals), len(lay.binit))
@@ -719,13 +732,15 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
         em.line(f"{fstep} = select(fnew, 1.0 * n, {fstep})", indent)
         em.line(f"{fcode} = select(fnew, 1.0 * {code}, {fcode})", indent)
 
-    def check_failures(indent: str) -> None:
+    def check_failures(indent: str, when: str = "") -> None:
+        """A failed factorisation fails the flight (lanes: where `when` holds too)."""
         if g.failures:
             conds = list(g.failures)
             g.failures.clear()
             em.compute(conds, indent)
             if lanes:
-                mark(" | ".join(f"({em.ref(cnd)})" for cnd in conds), str(FAIL_LINALG), indent)
+                cond = " | ".join(f"({em.ref(cnd)})" for cnd in conds)
+                mark(f"({cond}) & {when}" if when else cond, str(FAIL_LINALG), indent)
                 return
             em.line("if " + " or ".join(em.ref(cnd) for cnd in conds) + ":", indent)
             em.line(f"    status[1] = {FAIL_LINALG}", indent)
@@ -833,13 +848,13 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
                 for j, nm in enumerate(_unique(V["Pm"].names)):
                     em.line(f"ppack[n, {j}] = {nm}", IE)
             else:
-                if lanes:  # only the rows the sums keep
-                    em.line("if keep:", IE)
-                    L = lane(IE + "    ")
+                # lanes: in the output's loop over flights (P is not stored: a local), on
+                # every row, a failure counted only on the rows the sums keep (as loop.py,
+                # whose NEES before settling is not a diagnostic's)
                 X, xh, Pm = seg("X", "xh", "Pm")
                 v = g.wrap(TK["nees"](X, xh, Pm))
                 em.compute([v], L)
-                check_failures(L)
+                check_failures(L, "keep" if lanes else "")
                 em.line(f"{rs('nees')} = {em.ref(v)}" if lanes else f"out.nees[n] = {em.ref(v)}", L)
         # reference, controller, mixer
         if ce > 1 and ce != ee:
@@ -939,12 +954,15 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
             lines += ["sqrt = vsqrt", noise_source(), ""]
     if lanes:
         lines += ["def kernel(params, mem, wacc, noise, wind, plant_noise, dt, n_first, n_last, n0, wlen,",
-                  "           nwin):",
-                  f"    for l in range({W}):"]
-        lines += ["    " + line for line in em.prologue]
-        lines += [f"        {lane_row(rows['pro'] + j, W)} = v{nid}" for nid, j in em.pro.items()]
-        if not em.prologue and not em.pro:
-            lines.append("        pass")
+                  "           nwin):"]
+        if shared:  # loop-invariant scalars: LLVM broadcasts them into the lanes' loops
+            lines += em.prologue
+        else:
+            lines.append(f"    for l in range({W}):")
+            lines += ["    " + line for line in em.prologue]
+            lines += [f"        {lane_row(rows['pro'] + j, W)} = v{nid}" for nid, j in em.pro.items()]
+            if not em.prologue and not em.pro:
+                lines.append("        pass")
         lines += ["    t = 0.0", "    k = 0", "    n_mean = 0", f"    k_first = n_first // {se}",
                   "    for n in range(n_first, n_last):"]
         lines += [_lane_entries(line, W, rows) for line in em.body]
@@ -962,7 +980,7 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Genera
     return Generated(source, np.array(g.params, dtype=float), np.array(init_vals, dtype=float),
                      digest, em.n_ops, bool(after),
                      len(_unique(V["Pm"].names)) if after else 0, tuple(g.guards),
-                     lanes, np.array(lay.binit, dtype=bool), len(em.pro))
+                     lanes, np.array(lay.binit, dtype=bool), len(em.pro), shared)
 
 
 _STATE_ENTRY = re.compile(r"(?<![\w.])(b?st)\[(\d+)\]")
@@ -1078,7 +1096,7 @@ def is_compiled(gen: Generated) -> bool:
 _programs: dict[str, list[Generated]] = {}
 
 
-def _trace_key(flight: Any, lanes: int = 0) -> str:
+def _trace_key(flight: Any, lanes: int = 0, shared: bool = False) -> str:
     """The structure key from the tracer's own tokens (as_params): structure_key's check."""
     g = Graph()
     _configuration(g, flight)
@@ -1089,24 +1107,26 @@ def _trace_key(flight: Any, lanes: int = 0) -> str:
         _config_values(value, [], fast)
     if fast != g.tokens:
         raise RuntimeError("generated tier: the configuration's tokens differ from the trace's")
-    return structure_key(flight, lanes)[0]
+    return structure_key(flight, lanes, shared)[0]
 
 
-def program_for(flight: Any, nees_in_loop: bool = False, lanes: int = 0) -> Generated:
+def program_for(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
+                shared: bool = False) -> Generated:
     """The generated program for a flight: a traced one of the same structure whose guards
     hold for this flight's values, with its parameters and initial state; else a new trace.
     lanes > 0: the batch kernel of that many flights of this structure (its init and binit
-    this flight's column). Raises TraceError if the flight cannot fly on the generated tier."""
+    this flight's column; shared: of flights that all have this flight's configuration).
+    Raises TraceError if the flight cannot fly on the generated tier."""
     _check_flyable(flight)
-    key, params, init, binit = structure_key(flight, lanes)
+    key, params, init, binit = structure_key(flight, lanes, shared)
     key = f"{key}-{int(nees_in_loop)}"
     with _lock:
         known = list(_programs.get(key, ()))
     for gen in known:
         if all(evaluate(node, params) == value for node, value in gen.guards):
             return gen._replace(params=params, init=init, binit=binit)
-    gen = generate(flight, nees_in_loop, lanes)
-    if structure_key(flight, lanes)[0] != _trace_key(flight, lanes) or not (
+    gen = generate(flight, nees_in_loop, lanes, shared)
+    if structure_key(flight, lanes, shared)[0] != _trace_key(flight, lanes, shared) or not (
             np.array_equal(gen.params, params) and np.array_equal(gen.init, init, equal_nan=True)):
         raise RuntimeError("generated tier: the structure key's values differ from the trace's")
     with _lock:

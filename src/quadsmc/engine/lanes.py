@@ -34,9 +34,13 @@ from quadsmc.metrics import (
 )
 from quadsmc.noise import key
 
-LANES = 64  # flights per block: 8 AVX-512 vectors of float64
-# steps flown per call: a block's inputs for them are packed at once (64 flights x 8192 steps
-# of 6 measurements, 3 wind and 12 plant-noise entries: 88 MB), whatever the flight's length
+# flights per block: 4 AVX-512 vectors of float64. 32 flew 1.25-1.35x the vehicle-steps of 64
+# and 1.15x those of 16 (benchmarks/lanes.py --lanes, interleaved in one process): a block's
+# rows stream through the caches once per step, and 64 flights' did not stay close enough
+LANES = 32
+# steps flown per call: a block's inputs for them are packed at once (32 flights x 8192 steps
+# of 3 wind entries, and where the kernel does not draw them 6 measurements and 12 plant-noise
+# entries: 6-44 MB), whatever the flight's length
 SEGMENT_STEPS = 8192
 
 
@@ -76,8 +80,13 @@ def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time:
     tm, inp = f0.timing, f0.inputs
     N, dt = tm.n_steps, tm.dt
     rows_at = lane_rows(gen.init.size, gen.binit.size)
-    params = np.empty((gen.params.size, W))
-    _column(params, [p.params for p in programs])
+    if gen.shared:  # one configuration for the block: its values once, not per flight
+        if any(p.digest != gen.digest or not np.array_equal(p.params, gen.params) for p in programs):
+            raise ValueError("a shared-configuration block's flights must have one configuration")
+        params = np.array(gen.params, dtype=float)
+    else:
+        params = np.empty((gen.params.size, W))
+        _column(params, [p.params for p in programs])
     mem = np.empty((rows_at["pro"] + max(gen.n_pro, 1), W))
     _column(mem[:rows_at["bst"]], [p.init for p in programs])
     _column(mem[rows_at["bst"]:rows_at["rs"]], [p.binit.astype(float) for p in programs])

@@ -56,10 +56,11 @@ Notice = Callable[[str], None]
 
 
 def decide_tier(flight: Flight, tier: str = "auto", planned_steps: int | None = None,
-                lanes: int = 0) -> tuple[Any, str]:
+                lanes: int = 0, shared: bool = False) -> tuple[Any, str]:
     """(the generated program to fly, or None; why not) by `fly_records`'s rule, compiling
     nothing: what a batch and a cluster's client decide once for all their flights (lanes:
-    the rule for the batch kernel of that many flights, engine/lanes.py)."""
+    the rule for the batch kernel of that many flights, engine/lanes.py; shared: flights
+    with this flight's configuration)."""
     if tier not in TIERS:
         raise ValueError(f"tier: must be one of {', '.join(TIERS)}, got {tier!r}")
     if tier == "generic":
@@ -68,7 +69,7 @@ def decide_tier(flight: Flight, tier: str = "auto", planned_steps: int | None = 
     from quadsmc.engine.trace import TraceError
 
     try:
-        gen = program_for(flight, lanes=lanes)
+        gen = program_for(flight, lanes=lanes, shared=shared)
     except TraceError as exc:
         if tier == "generated":
             raise
