@@ -1,12 +1,18 @@
 """Flights in lanes: up to LANES flights of one structure side by side in one generated kernel.
 
 The batch kernel (engine/generate.py, `generate(..., lanes=LANES)`) is the generated step with
-every variable one entry per flight, the flight innermost (structure of arrays: st[i LANES + l]),
-each block of the step a loop over the flights with no branch in it, and no records: per flight
-it adds each row into the sums of metrics.SUMS, from which metrics.metrics_from_sums gives the
-metrics of sim.finish. A flight that fails is marked (its failure code and step) and its sums
-stop there; the others fly on. A flight's numbers do not depend on the other flights of its
-block, nor on its lane.
+every variable one entry per flight, the flight innermost (structure of arrays: row r of `mem`
+holds flight l's entry at mem[r LANES + l]), each block of the step a loop over the flights
+with no branch in it, and no records: per flight it adds each row into the sums of
+metrics.SUMS, from which metrics.metrics_from_sums gives the metrics of sim.finish. A flight
+that fails is marked (its failure code and step) and its sums stop there; the others fly on.
+A flight's numbers do not depend on the other flights of its block, nor on its lane.
+
+The kernel draws each flight's sensor and plant noise itself (quadsmc.noise, from the
+flight's seed) when the flight was built for it (sim.build's draw_in_kernel: `noise` and
+`plant_noise` are then each flight's draw parameters); otherwise they are packed per
+segment from the flight's arrays, the same numbers. A seed sweep's block (generate's shared)
+holds its one configuration once, not per flight.
 
 What it flies: what the generated tier flies (the components trace; no missing or late
 measurement, no IMU), metrics only (a batch that keeps series flies each flight on its own).
