@@ -21,7 +21,7 @@ CHILD = """
 import json, statistics, time
 from quadsmc import robustness as rb
 from quadsmc.engine import flight_seeds, simulate_batch
-from quadsmc.engine.jit import compiled
+from quadsmc.engine.fill import kernels as engine_kernels
 from quadsmc.sim import build
 
 row = ("rigid_body", "sat", True, "rotated_thrust")
@@ -31,7 +31,7 @@ simulate_batch(sc, ov[:2], tier="generated")  # compile (or load) outside the ti
 times = []
 for _ in range(30):
     t = time.perf_counter()
-    build(sc, compiled())
+    build(sc, engine_kernels())
     times.append(time.perf_counter() - t)
 t = time.perf_counter()
 b = simulate_batch(sc, ov, tier="generated")

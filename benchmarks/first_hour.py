@@ -56,8 +56,8 @@ def main() -> None:
     code = ("import time; from quadsmc.scenario import load_scenario; "
             "from quadsmc.engine import simulate_fast; sc = load_scenario('paper'); "
             "simulate_fast(sc, tier='generated'); import quadsmc.engine.single as s; "
-            "from quadsmc.engine.jit import compiled; from quadsmc.sim import build; "
-            "f = build(sc, compiled(), None, None); "
+            "from quadsmc.engine.fill import kernels as engine_kernels; from quadsmc.sim import build; "
+            "f = build(sc, engine_kernels(), None, None); "
             "print(min(s.fly_records(f, 'generated')[3] for _ in range(5)) / sc.n_steps * 1e6)")
     cal = subprocess.run([*py, "-c", code], env=env, cwd=work, capture_output=True, text=True)
     print(f"source: {a.src}\n")

@@ -22,20 +22,20 @@ from concurrent.futures import ThreadPoolExecutor
 
 
 def kernel_alone(blocks: int, threads: int) -> float:
+    from quadsmc.engine.fill import kernels as engine_kernels
     from quadsmc.engine.generate import compile_generated, program_for
-    from quadsmc.engine.jit import compiled
     from quadsmc.engine.lanes import LANES, fly_block
     from quadsmc.scenario import load_scenario
     from quadsmc.sim import build
 
     base = ["simulation.duration=2", "metrics.settle_time=0.5"]
-    flights = [build(load_scenario("paper", [*base, f"simulation.seed={i}"]), compiled(),
+    flights = [build(load_scenario("paper", [*base, f"simulation.seed={i}"]), engine_kernels(),
                      draw_in_kernel=True) for i in range(LANES)]
-    progs = [program_for(f, lanes=LANES) for f in flights]
+    progs = [program_for(flights[0], lanes=LANES, shared=True)] * LANES  # a seed sweep's block
     kernel, _ = compile_generated(progs[0])
     fly_block(flights, progs, kernel, 0.5)
     best = 0.0
-    for _ in range(3):
+    for _ in range(5):
         t0 = time.perf_counter()
         with ThreadPoolExecutor(threads) as pool:
             list(pool.map(lambda _: fly_block(flights, progs, kernel, 0.5), range(blocks)))
@@ -67,17 +67,17 @@ def state_bytes() -> dict:
 
     sc = load_scenario("paper", ["simulation.duration=2", "metrics.settle_time=0.5"])
     flight = build(sc, draw_in_kernel=True)  # as a batch builds it: the kernel draws the noise
-    gen = program_for(flight, lanes=LANES)
+    gen = program_for(flight, lanes=LANES, shared=True)  # a seed sweep: one configuration
     rows = lane_rows(gen.init.size, gen.binit.size)
     n = sc.n_steps
     windows = max(1, (n - settle_row(n, sc.simulation.dt, 0.5)) // window_rows(sc.simulation.dt))
-    per_flight = 8 * (rows["pro"] + gen.n_pro + gen.params.size + windows * WINDOW_SUMS)
+    per_flight = 8 * (rows["pro"] + gen.n_pro + windows * WINDOW_SUMS)  # params: once a block
     steps = min(n, SEGMENT_STEPS)
     inp = flight.inputs  # what is packed per segment: only what the kernel does not draw
     inputs = 8 * steps * (inp.sensor_noise.shape[1] * (inp.sensor_noise.shape[0] > 0)
                           + 3 * (inp.wind.shape[0] > 0) + 12 * (inp.plant_noise.shape[0] > 0))
     return {"state_bytes_per_flight": per_flight, "of_which_state_st": 8 * gen.init.size,
-            "of_which_configuration": 8 * (gen.n_pro + gen.params.size),
+            "configuration_per_block": 8 * (gen.n_pro + gen.params.size),
             "inputs_bytes_per_flight_per_segment": inputs, "statements": gen.n_ops}
 
 
@@ -85,7 +85,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
-    out: dict = {"kernel_1_thread": kernel_alone(8, 1), "kernel_2_threads": kernel_alone(16, 2)}
+    out: dict = {"kernel_1_thread": kernel_alone(16, 1), "kernel_2_threads": kernel_alone(32, 2)}
     print(json.dumps(out), flush=True)
     for n in (1000,) if args.quick else (1000, 10000):
         out[f"lanes_{n}"] = end_to_end(n, "prefer")

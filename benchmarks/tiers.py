@@ -52,14 +52,15 @@ def _cpu(fn) -> float:  # noqa: ANN001
 
 
 def single(repeats: int) -> dict:
+    from quadsmc.engine.fill import kernels as engine_kernels
     from quadsmc.engine.generate import compile_generated, generate
-    from quadsmc.engine.jit import compiled, compiled_loop
+    from quadsmc.engine.jit import compiled_loop
     from quadsmc.loop import Records
     from quadsmc.scenario import load_scenario
     from quadsmc.sim import build, new_records, run, simulate
 
     sc = load_scenario("paper")
-    fl = build(sc, compiled())
+    fl = build(sc, engine_kernels())
     tm, inp = fl.timing, fl.inputs
     n = tm.n_steps
     out: dict[str, float] = {"steps": n}

@@ -28,13 +28,13 @@ def test_branch_free_sin_cos_atan_are_within_two_ulp_of_libm() -> None:
 def _flights(overrides: list[list[str]], duration: float = 2.0, in_kernel: bool = True):
     """Paper flights built for the batch kernel: its noise drawn by the kernel (in_kernel), or
     drawn here and packed into its inputs."""
-    from quadsmc.engine.jit import compiled
+    from quadsmc.engine.fill import kernels as engine_kernels
     from quadsmc.scenario import load_scenario
     from quadsmc.sim import build
 
     base = ["metrics.settle_time=0.5", f"simulation.duration={duration}"]
     scs = [load_scenario("paper", [*base, *ov]) for ov in overrides]
-    return scs, [build(sc, compiled(), draw_in_kernel=in_kernel) for sc in scs]
+    return scs, [build(sc, engine_kernels(), draw_in_kernel=in_kernel) for sc in scs]
 
 
 def _block(flights, shared: bool = False):
@@ -65,8 +65,8 @@ def test_a_block_gives_each_flight_the_metrics_of_its_own_flight() -> None:
     """Eight flights of one structure side by side: six seeds, one that leaves its envelope
     (the others fly on), one whose filter is overconfident (its NEES diverges from the first
     window): every metric as sim.finish gives it from the one-flight kernel's records."""
+    from quadsmc.engine.fill import kernels as engine_kernels
     from quadsmc.engine.generate import compile_generated, program_for, run_generated
-    from quadsmc.engine.jit import compiled
     from quadsmc.sim import build, finish
 
     overrides = [[f"simulation.seed={s}"] for s in range(6)]
@@ -76,7 +76,7 @@ def test_a_block_gives_each_flight_the_metrics_of_its_own_flight() -> None:
     scs, flights = _flights(overrides, duration=5.0)  # four divergence windows after settling
     got = _block(flights)
     for sc, row in zip(scs, got, strict=True):
-        flight = build(sc, compiled())  # its noise drawn before the flight
+        flight = build(sc, engine_kernels())  # its noise drawn before the flight
         gen = program_for(flight)
         rec, failure = run_generated(flight, gen, compile_generated(gen))
         _close(row, finish(sc, flight, rec, failure).metrics, 1e-11)

@@ -98,18 +98,23 @@ def test_a_draw_depends_on_its_seed_stream_row_and_column_only() -> None:
 
 
 def test_the_compiled_fillers_draw_the_arrays_bitwise() -> None:
+    """numba's twin of fill_normals (scalar) and the engine's vectorised fillers."""
+    from quadsmc.engine import fill
     from quadsmc.engine.jit import compiled
 
     K = compiled()
-    for seed, rows, cols in ((0, 1000, 7), (2**63 - 1, 257, 12), (31337, 3, 1)):
-        d, c = noise.Draws(seed), noise.Draws(seed, K.fill_normals, K.fill_uniforms)
-        np.testing.assert_array_equal(c.normals("wind", rows, cols), d.normals("wind", rows, cols))
-        np.testing.assert_array_equal(c.uniforms("outlier_hit", rows), d.uniforms("outlier_hit", rows))
+    for seed, rows, cols in ((0, 1000, 7), (2**63 - 1, 257, 12), (31337, 3, 1), (8, 4099, 6)):
+        d = noise.Draws(seed)
+        for c in (noise.Draws(seed, K.fill_normals, K.fill_uniforms),
+                  noise.Draws(seed, fill.fill_normals, fill.fill_uniforms)):
+            np.testing.assert_array_equal(c.normals("wind", rows, cols), d.normals("wind", rows, cols))
+            np.testing.assert_array_equal(c.uniforms("outlier_hit", rows),
+                                          d.uniforms("outlier_hit", rows))
 
 
 def test_a_flight_draws_the_same_on_the_python_path_and_the_engine() -> None:
     """Every stream of a flight, with faults, wind, plant noise and a sampled initial error."""
-    from quadsmc.engine.jit import compiled
+    from quadsmc.engine.fill import kernels
     from quadsmc.scenario import load_scenario
     from quadsmc.sim import build
 
@@ -119,7 +124,7 @@ def test_a_flight_draws_the_same_on_the_python_path_and_the_engine() -> None:
         "sensors.faults.outlier_fraction=0.1", "sensors.faults.dropout_fraction=0.05",
         "plant_noise.accel_noise_density=[0.1, 0.1, 0.1, 0.2, 0.2, 0.2]",
         "wind={mean=[1.0, 0.0, 0.0], dryden={enabled=true}}"])
-    a, b = build(sc), build(sc, compiled())
+    a, b = build(sc), build(sc, kernels())
     for name in ("sensor_noise", "plant_noise", "wind"):
         x, y = getattr(a.inputs, name), getattr(b.inputs, name)
         assert x.size > 0 and np.isnan(x).any() == (name == "sensor_noise")

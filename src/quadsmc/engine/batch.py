@@ -74,9 +74,9 @@ def flight_seeds(base_seed: int, n: int) -> list[int]:
 
 def _fly(scenario: Scenario, record_every: int, keys: Sequence[str] | None, tier: str
          ) -> tuple[dict[str, Any], dict[str, np.ndarray] | None, float, str]:
-    from quadsmc.engine.jit import compiled
+    from quadsmc.engine.fill import kernels as engine_kernels
 
-    flight = build(scenario, compiled())
+    flight = build(scenario, engine_kernels())
     # seconds: the loop alone, the compute time a flight step costs
     # planned 0: a structure whose kernel the batch did not compile up front flies generic
     rec, failure, engine, seconds = fly_records(flight, tier, planned_steps=0)
@@ -122,8 +122,8 @@ def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
     flights marked in `like_base` share one program (its parameters and first state too: they
     differ from the batch's base only in draws their components do not see), each checked to
     be flyable by it (a draw with a missing sample is not)."""
+    from quadsmc.engine.fill import kernels as engine_kernels
     from quadsmc.engine.generate import _check_flyable, is_compiled, program_for
-    from quadsmc.engine.jit import compiled
     from quadsmc.engine.lanes import LANES, block_key
     from quadsmc.engine.trace import TraceError
 
@@ -133,7 +133,7 @@ def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
     for i in todo:
         sc = scenarios[i]
         # the batch kernel draws the sensor and plant noise itself: not drawn here
-        flight = build(sc, compiled(), draw_in_kernel=draws_in_kernel(sc))
+        flight = build(sc, engine_kernels(), draw_in_kernel=draws_in_kernel(sc))
         same = i < len(like_base) and like_base[i]
         try:
             if same and shared is not None:
@@ -186,9 +186,9 @@ def _fly_alone(scenario: Scenario, flight: Any) -> tuple[dict[str, Any], None, f
     """A built flight on the generic tier: its row, loop time and tier (the block's fallback;
     a flight built for the kernel to draw its noise is built again with the noise drawn)."""
     if flight.draws is not None:
-        from quadsmc.engine.jit import compiled
+        from quadsmc.engine.fill import kernels as engine_kernels
 
-        flight = build(scenario, compiled())
+        flight = build(scenario, engine_kernels())
     rec, failure, engine, sec = fly_records(flight, "generic")
     return finish(scenario, flight, rec, failure).metrics, None, sec, engine
 
@@ -205,7 +205,7 @@ def choose_tiers(scenarios: Sequence[Scenario], tier: str = "auto", compile_now:
     compile what was chosen (before the threads, outside the flights' timing). like_base:
     the flights that fly the base's configuration (simulate_batch), whose batch kernel is the
     shared-configuration one."""
-    from quadsmc.engine.jit import compiled
+    from quadsmc.engine.fill import kernels as engine_kernels
     from quadsmc.engine.lanes import LANES
 
     kinds = [(sc.controller.kind, sc.estimator.kind) for sc in scenarios]
@@ -215,7 +215,7 @@ def choose_tiers(scenarios: Sequence[Scenario], tier: str = "auto", compile_now:
         first.setdefault(k, i)
     for kind, i in first.items():
         sc = scenarios[i]
-        flight = build(sc, compiled(), draw_in_kernel=lanes and draws_in_kernel(sc))
+        flight = build(sc, engine_kernels(), draw_in_kernel=lanes and draws_in_kernel(sc))
         flight.check(engine_wrap)
         planned = sum(s.n_steps for k, s in zip(kinds, scenarios, strict=True) if k == kind)
         gen, _ = decide_tier(flight, tier, planned_steps=planned, lanes=LANES if lanes else 0,

@@ -10,7 +10,8 @@ from typing import Any
 import numpy as np
 
 from quadsmc.components import is_user_function, plain
-from quadsmc.engine.jit import cache_dir, compiled, compiled_loop, jit_function, loop_is_compiled
+from quadsmc.engine.fill import kernels as engine_kernels
+from quadsmc.engine.jit import cache_dir, compiled_loop, jit_function, loop_is_compiled
 from quadsmc.results import Result
 from quadsmc.scenario import Scenario
 from quadsmc.sim import Flight, build, finish, run
@@ -194,7 +195,7 @@ def simulate_fast(scenario: Scenario, controller: Any = None, estimator: Any = N
     `fly_records` (by default the generated kernel where the components trace); the Result's
     `engine` says which flew; `notice(message)` is told before anything is compiled.
     """
-    flight = build(scenario, compiled(), controller, estimator)
+    flight = build(scenario, engine_kernels(), controller, estimator)
     flight.check(engine_wrap)
     rec, failure, engine, _ = fly_records(flight, tier, notice=notice)
     return replace(finish(scenario, flight, rec, failure), engine=engine)

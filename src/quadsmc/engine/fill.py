@@ -1,0 +1,104 @@
+"""The engine's noise fillers: quadsmc.noise's draw functions in loops LLVM vectorises.
+
+`noise.fill_normals` compiled as it is (engine/jit.py's twin) is a scalar loop: its `select`
+is a branch and its `sqrt` a libm call, and 12,000 normals of a 2 s flight took 0.64 ms. Here
+the same functions' source (noise.source(): select and sqrt bound to engine/vmath.py's
+intrinsics, as in the batch kernel) is compiled with a loop over rows innermost, written
+column by column into a (columns, rows) buffer: the numbers are the same, bit for bit
+(tests/test_noise.py), a few times faster. `build` gets them from `kernels()`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import inspect
+import sys
+import threading
+import types
+from functools import cache
+from typing import Any
+
+import numpy as np
+
+from quadsmc import noise
+from quadsmc.engine import vmath
+
+_LOOPS = '''
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def normals_by_column(out, k0, k1, stream, first_row):
+    """out[2 p + h, i]: column 2 p + h of the stream's row first_row + i."""
+    for p in range(out.shape[0] // 2):
+        pp = np.uint64(p)
+        for i in range(out.shape[1]):
+            z0, z1 = normal_pair(k0, k1, np.uint64(first_row + i), pp, stream)
+            out[2 * p, i] = z0
+            out[2 * p + 1, i] = z1
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def uniforms_by_row(out, k0, k1, stream):
+    for i in range(out.shape[0]):
+        out[i] = uniform(k0, k1, np.uint64(i), _ZERO, stream)
+'''
+
+
+def _source() -> str:
+    uniform = "@njit(cache=True, inline='always')\n" + inspect.getsource(noise.uniform)
+    return "\n".join(["import math", "", "import numpy as np", "from numba import njit", "",
+                      vmath.source(), "sqrt = vsqrt", noise.source(), uniform, _LOOPS])
+
+
+_lock = threading.Lock()
+
+
+@cache
+def _module() -> types.ModuleType:
+    """The fillers' module, written to the cache folder under its digest and imported."""
+    from quadsmc.engine.generate import _vectoriser_options
+    from quadsmc.engine.jit import cache_dir
+
+    source = _source()
+    digest = hashlib.sha256(source.encode()).hexdigest()[:16]
+    folder = cache_dir() / "generated"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"fill_{digest}.py"
+    if not path.exists() or path.read_text() != source:
+        tmp = path.with_suffix(f".{threading.get_ident()}.tmp")
+        tmp.write_text(source)
+        tmp.replace(path)
+    name = f"quadsmc_fill_{digest}"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+    sys.modules[name] = mod
+    _vectoriser_options()
+    from quadsmc.engine.jit import _with_cache_dir
+
+    _with_cache_dir(lambda: spec.loader.exec_module(mod))  # type: ignore[union-attr]
+    return mod
+
+
+def fill_normals(out: np.ndarray, k0: Any, k1: Any, stream: Any, first_row: int) -> None:
+    """noise.fill_normals' contract: out[i, j] = column j of stream's row first_row + i."""
+    rows, cols = out.shape
+    with _lock:
+        mod = _module()
+    buf = np.empty((2 * ((cols + 1) // 2), rows))
+    mod.normals_by_column(buf, k0, k1, stream, first_row)
+    out[:] = buf[:cols].T
+
+
+def fill_uniforms(out: np.ndarray, k0: Any, k1: Any, stream: Any) -> None:
+    """noise.fill_uniforms' contract: out[i] = stream's uniform of row i."""
+    with _lock:
+        mod = _module()
+    mod.uniforms_by_row(out, k0, k1, stream)
+
+
+def kernels() -> types.SimpleNamespace:
+    """What the engine passes to sim.build: the compiled turbulence filter and these fillers."""
+    from quadsmc.engine.jit import compiled
+
+    return types.SimpleNamespace(filter_series=compiled().filter_series, fill_normals=fill_normals,
+                                 fill_uniforms=fill_uniforms)
