@@ -182,6 +182,20 @@ def _cached_cell(settings: list[str], runs: int, duration: float, seed: int, fre
     return cell, False
 
 
+def _compile_first(settings: list[list[str]], runs: int, duration: float, seed: int, fresh: bool,
+                   folder: Path | None, progress: Callable[[str], None] | None) -> None:
+    """The batch kernels of the cells still to fly, compiled before the first flies, on every
+    core (engine.batch.compile_seed_sweeps): their compiles are most of a run's time."""
+    from quadsmc.engine.batch import compile_seed_sweeps
+
+    folder = cache_folder() if folder is None else folder
+    todo = {tuple(s) for s in settings
+            if fresh or not (folder / f"{_cell_digest(s, runs, duration, seed)}.json").exists()}
+    if todo:
+        compile_seed_sweeps([cell_scenario(list(s), duration) for s in sorted(todo)], runs,
+                            notice=progress)
+
+
 def table_configs() -> list[tuple[CellKey, list[str]]]:
     """Every cell of the tables, (factor, level, *row), with its settings; the nominal point
     appears once per sweep, with the same settings each time."""
@@ -204,6 +218,8 @@ def tables(runs: int, duration: float, seed: int = 0,
     cells: dict[CellKey, Cell] = {}
     done: dict[tuple[str, ...], Cell | None] = {}
     total = len({tuple(settings) for _, settings in configs})
+    if fly and batch is None:
+        _compile_first([s for _, s in configs], runs, duration, seed, fresh, folder, progress)
     # the paper's EKF first: the rows the tables exist for are done first if a long run stops
     for key, settings in sorted(configs, key=lambda ks: ks[0][5] != "paper"):
         if tuple(settings) not in done:
@@ -271,6 +287,8 @@ def ablation(runs: int, duration: float, seed: int = 0, progress: Callable[[str]
     for a cell not stored yet when `fly` is off."""
     configs = ablation_configs()
     out = []
+    if fly and batch is None:
+        _compile_first([s for _, s in configs], runs, duration, seed, fresh, folder, progress)
     for k, (label, settings) in enumerate(configs, 1):
         cell, cached = _cached_cell(settings, runs, duration, seed, fresh, folder, fly, batch)
         if progress is not None:

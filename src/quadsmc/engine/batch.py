@@ -249,6 +249,82 @@ def _compile_lanes(gen: Any, notice: Callable[[str], None] | None) -> Any:
     return kernel
 
 
+def _sweep_program(base: Scenario) -> Any:
+    """The batch kernel's program a seed sweep of `base` flies (simulate_batch with seed-only
+    overrides: the shared-configuration kernel unless each seed draws the filter's start), or
+    None for flights that do not trace."""
+    from quadsmc.engine.fill import kernels as engine_kernels
+    from quadsmc.engine.generate import program_for
+    from quadsmc.engine.lanes import LANES
+    from quadsmc.engine.trace import TraceError
+
+    flight = build(base, engine_kernels(), draw_in_kernel=draws_in_kernel(base))
+    try:
+        return program_for(flight, lanes=LANES, shared=not base.estimator.sample_initial_error)
+    except TraceError:
+        return None
+
+
+def _compile_sweep_main() -> None:
+    """A compiling process of compile_seed_sweeps: the scenario (JSON) on stdin."""
+    import json
+    import sys
+
+    gen = _sweep_program(validate_scenario(json.loads(sys.stdin.read())))
+    if gen is not None:
+        _compile_lanes(gen, None)
+
+
+def compile_seed_sweeps(bases: Sequence[Scenario], runs: int, processes: int | None = None,
+                        notice: Callable[[str], None] | None = None) -> int:
+    """Compile the batch kernels that seed sweeps of `runs` flights of each of `bases` will fly
+    (where "auto" would compile them: engine.single.worth_compiling), each new structure once,
+    `processes` at a time (default: one per core): numba compiles one kernel at a time per
+    process, so a run of many batches of new structures (robustness, limits) waits for them on
+    one core otherwise. Each compiles in a child interpreter (`python -c`, not multiprocessing:
+    no main module to re-import) into the shared on-disk cache; one that fails is left to the
+    batch, which compiles it as before. Returns how many were compiled; with fewer than two
+    new structures nothing is."""
+    import json
+    import subprocess
+    import sys
+
+    from quadsmc.engine.generate import is_compiled
+    from quadsmc.engine.single import compile_estimate, worth_compiling
+
+    pending: dict[str, tuple[Scenario, int]] = {}
+    for base in bases:
+        gen = _sweep_program(base)
+        if gen is not None and gen.digest not in pending and not is_compiled(gen) \
+                and worth_compiling(gen.n_ops, runs * base.n_steps, "lanes"):
+            pending[gen.digest] = (base, gen.n_ops)
+    if len(pending) < 2:
+        return 0
+    n = min(processes or os.cpu_count() or 1, len(pending))
+    if notice is not None:
+        est = sum(compile_estimate("lanes", ops) for _, ops in pending.values()) / n
+        notice(f"compiling the batch kernels of {len(pending)} structures, {n} at a time "
+               f"(about {est:.0f} s)")
+    code = "from quadsmc.engine.batch import _compile_sweep_main; _compile_sweep_main()"
+    queue = [json.dumps(b.to_dict()) for b, _ in pending.values()]
+    running: list[subprocess.Popen] = []
+    try:
+        while queue or running:
+            while queue and len(running) < n:
+                p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                     text=True)
+                p.stdin.write(queue.pop(0))  # type: ignore[union-attr]
+                p.stdin.close()  # type: ignore[union-attr]
+                running.append(p)
+            running[0].wait()
+            running = [p for p in running if p.poll() is None]
+    finally:
+        for p in running:
+            p.kill()
+    return len(pending)
+
+
 class BatchInterrupted(KeyboardInterrupt):
     """Ctrl-C during a batch: the flights still queued were dropped, those in the air landed;
     `done` is how many flights of the batch are finished (each was given to `on_row`)."""
