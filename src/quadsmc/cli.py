@@ -131,6 +131,7 @@ def _batches(threads: int | None, workers: int | None, scheduler: str | None) ->
     def fly(base: Any, overrides: Any, progress: Any = None, notice: Any = None, **kw: Any) -> Any:
         return simulate_distributed(base, overrides, client, progress=progress, **kw)
 
+    fly.remote = True  # type: ignore[attr-defined] - the runs that compile ahead skip it
     try:
         yield fly
     finally:

@@ -218,7 +218,7 @@ def tables(runs: int, duration: float, seed: int = 0,
     cells: dict[CellKey, Cell] = {}
     done: dict[tuple[str, ...], Cell | None] = {}
     total = len({tuple(settings) for _, settings in configs})
-    if fly and batch is None:
+    if fly and not getattr(batch, "remote", False):  # a cluster's workers compile their own
         _compile_first([s for _, s in configs], runs, duration, seed, fresh, folder, progress)
     # the paper's EKF first: the rows the tables exist for are done first if a long run stops
     for key, settings in sorted(configs, key=lambda ks: ks[0][5] != "paper"):
@@ -287,7 +287,7 @@ def ablation(runs: int, duration: float, seed: int = 0, progress: Callable[[str]
     for a cell not stored yet when `fly` is off."""
     configs = ablation_configs()
     out = []
-    if fly and batch is None:
+    if fly and not getattr(batch, "remote", False):  # a cluster's workers compile their own
         _compile_first([s for _, s in configs], runs, duration, seed, fresh, folder, progress)
     for k, (label, settings) in enumerate(configs, 1):
         cell, cached = _cached_cell(settings, runs, duration, seed, fresh, folder, fly, batch)
