@@ -278,7 +278,8 @@ def _compile_sweep_main() -> None:
 def compile_seed_sweeps(bases: Sequence[Scenario], runs: int, processes: int | None = None,
                         notice: Callable[[str], None] | None = None) -> int:
     """Compile the batch kernels that seed sweeps of `runs` flights of each of `bases` will fly
-    (where "auto" would compile them: engine.single.worth_compiling), each new structure once,
+    (where the steps all the sweeps of a structure fly pay for its compile, by "auto"'s rule:
+    engine.single.worth_compiling; a batch alone sees only its own), each new structure once,
     `processes` at a time (default: one per core): numba compiles one kernel at a time per
     process, so a run of many batches of new structures (robustness, limits) waits for them on
     one core otherwise. Each compiles in a child interpreter (`python -c`, not multiprocessing:
@@ -292,12 +293,14 @@ def compile_seed_sweeps(bases: Sequence[Scenario], runs: int, processes: int | N
     from quadsmc.engine.generate import is_compiled
     from quadsmc.engine.single import compile_estimate, worth_compiling
 
-    pending: dict[str, tuple[Scenario, int]] = {}
+    structures: dict[str, tuple[Scenario, int]] = {}
+    steps: dict[str, int] = {}  # what each structure will fly, over all the sweeps
     for base in bases:
         gen = _sweep_program(base)
-        if gen is not None and gen.digest not in pending and not is_compiled(gen) \
-                and worth_compiling(gen.n_ops, runs * base.n_steps, "lanes"):
-            pending[gen.digest] = (base, gen.n_ops)
+        if gen is not None and not is_compiled(gen):
+            structures.setdefault(gen.digest, (base, gen.n_ops))
+            steps[gen.digest] = steps.get(gen.digest, 0) + runs * base.n_steps
+    pending = {d: v for d, v in structures.items() if worth_compiling(v[1], steps[d], "lanes")}
     if len(pending) < 2:
         return 0
     n = min(processes or os.cpu_count() or 1, len(pending))
