@@ -241,11 +241,14 @@ def _compile_lanes(gen: Any, notice: Callable[[str], None] | None) -> Any:
     if notice is not None and cold:
         notice(f"compiling the batch kernel of {gen.lanes} flights once ({gen.n_ops} statements, "
                f"about {compile_estimate('lanes', gen.n_ops):.0f} s)")
-    t0 = time.perf_counter()
+    # the compiling thread's CPU time: numba compiles in it, and the wall time of a compile
+    # beside other work (the other core's compile, a test run) made the next decisions think
+    # compiles 2-3x dearer than they are (a structure's cells then flew the generic loop)
+    t0 = time.thread_time()
     kernel, _ = compile_generated(gen)
     kernel.compile(_LANES_SIGNATURE)
     if cold:
-        remember_compile("lanes", time.perf_counter() - t0, gen.n_ops)
+        remember_compile("lanes", time.thread_time() - t0, gen.n_ops)
     return kernel
 
 
