@@ -250,3 +250,66 @@ def test_failures_section_lists_the_ablation_and_findings_cover_each_sweep(small
                     if ln.startswith(f"- {label.split(' [')[0].capitalize()} {levels[0]:g} -> "
                                      f"{levels[-1]:g}") and ", rigid_body, sat:" in ln)
         assert f"DE on {a.p50_cm:.2f} -> {b.p50_cm:.2f} cm" in line
+
+
+def test_an_interrupted_cell_keeps_its_landed_flights_and_resumes_to_the_same_cell(flown, tmp_path):
+    from dataclasses import asdict
+
+    from quadsmc.engine import simulate_batch
+    from quadsmc.engine.batch import BatchInterrupted
+
+    settings = next(iter(dict(rb.table_configs()).values()))
+    landed = []
+
+    def interrupted(base, overrides, on_row=None, **kw):  # Ctrl-C as the third flight lands
+        def row(i, *rest):
+            on_row(i, *rest)
+            landed.append(i)
+            if len(landed) == 3:
+                raise KeyboardInterrupt
+        return simulate_batch(base, overrides, on_row=row, workers=1, **kw)
+
+    part = tmp_path / "part"
+    with pytest.raises(BatchInterrupted):
+        rb._cached_cell(settings, 6, 1.0, 7, False, part, True, interrupted)
+    digest = rb._cell_digest(settings, 6, 1.0, 7)
+    assert not (part / f"{digest}.json").exists()
+    journaled = (part / ".journal" / digest / "flights.jsonl").read_text().splitlines()
+    assert 3 <= len(journaled) < 6
+    said = []
+    flew = []
+
+    def counting(base, overrides, done=None, **kw):
+        flew.extend(i for i in range(len(overrides)) if i not in done)
+        return simulate_batch(base, overrides, done=done, **kw)
+
+    resumed, cached = rb._cached_cell(settings, 6, 1.0, 7, False, part, True, counting,
+                                      say=said.append)
+    assert not cached and len(flew) == 6 - len(journaled)
+    assert said and said[0].startswith(f"resuming: {len(journaled)} of 6 flights")
+    whole, _ = rb._cached_cell(settings, 6, 1.0, 7, False, tmp_path / "whole")
+    assert {**asdict(resumed), "seconds": 0} == {**asdict(whole), "seconds": 0}
+    assert not (part / ".journal").exists()  # the journal goes once its cell is stored
+    # a killed run's leftovers are pruned with the cells no run uses
+    (part / ".journal" / "0123456789abcdef01234567").mkdir(parents=True)
+    (part / f".{digest}.json.tmp").write_text("{")
+    removed = rb.remove_stale(part, {digest})
+    assert len(removed) == 2 and not (part / ".journal").exists()
+    assert (part / f"{digest}.json").exists()
+
+
+def test_ctrl_c_in_a_cells_run_says_what_is_kept_and_exits_130(tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    from quadsmc.cli import app
+    from quadsmc.engine.batch import BatchInterrupted
+
+    def stop(*args, **kw):
+        raise BatchInterrupted(12, 40)
+
+    monkeypatch.setattr(rb, "tables", stop)
+    res = CliRunner().invoke(app, ["robustness", "--runs", "40", "--out", str(tmp_path / "r.md")])
+    assert res.exit_code == 130
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and "12 of 40 flights of the cell in flight are kept" in lines[0]
+    assert not (tmp_path / "r.md").exists()

@@ -104,6 +104,23 @@ def _journaled(target: Path) -> Iterator[None]:
         fail(f"--out {target}: cannot write: {exc.strerror or exc}", code=1)
 
 
+@contextlib.contextmanager
+def _cells_kept(folder: Path) -> Iterator[None]:
+    """Around a run of stored cells (robustness, limits): Ctrl-C keeps every finished cell and
+    every landed flight of the cell in flight (its journal) and says how to resume (exit 130)."""
+    from quadsmc.engine.batch import BatchInterrupted
+
+    try:
+        yield
+    except BatchInterrupted as stop:
+        fail(f"interrupted: the finished cells and {stop.done} of {stop.total} flights of the cell "
+             f"in flight are kept in {folder}; run the same command again to fly the rest",
+             code=130)
+    except KeyboardInterrupt:
+        fail(f"interrupted: the finished cells are kept in {folder}; run the same command again "
+             "to fly the rest", code=130)
+
+
 def _one_cluster(workers: int | None, scheduler: str | None) -> None:
     if scheduler is not None and workers is not None:
         fail("--scheduler, --workers: give one (a running scheduler, or a local cluster of N workers)")
@@ -412,7 +429,7 @@ def robustness(
         fail("--fresh and --no-fly: choose one (--fresh flies every cell, --no-fly none)")
     folder = rb.cells_folder(out_file)
     flying = contextlib.nullcontext(None) if no_fly else _batches(threads, workers, scheduler)
-    with flying as fly_batch:  # no cluster for a run that flies nothing
+    with _cells_kept(folder), flying as fly_batch:  # no cluster for a run that flies nothing
         cells = rb.tables(runs, duration, seed, fresh=fresh, progress=say, folder=folder,
                           fly=not no_fly, batch=fly_batch)
         steps = rb.ablation(runs, duration, seed, fresh=fresh, progress=say, folder=folder,
@@ -462,7 +479,7 @@ def limits(
 
     folder = rb.cells_folder(out_file)
     flying = contextlib.nullcontext(None) if no_fly else _batches(threads, workers, scheduler)
-    with flying as fly_batch:
+    with _cells_kept(folder), flying as fly_batch:
         cells = lm.long_cells(lm.cell_function(runs, seed, folder, fresh=fresh, fly=not no_fly,
                                                batch=fly_batch, progress=say))
         edges = lm.boundaries(lm.cell_function(boundary_runs, seed, folder, fresh=fresh,

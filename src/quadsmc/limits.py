@@ -152,9 +152,9 @@ def cell_function(runs: int, seed: int, folder: Path, fresh: bool = False, fly: 
     count = [0]
 
     def cell(settings: list[str], label: str, tracked: bool = False) -> rb.Cell | None:
-        c, cached = rb._cached_cell(settings, runs, 6.0, seed, fresh, folder, fly, batch)
+        c, cached = rb._cached_cell(settings, runs, 6.0, seed, fresh, folder, fly, batch, progress)
         if tracked and c is not None and not c.tracking:
-            c, cached = rb._cached_cell(settings, runs, 6.0, seed, True, folder, fly, batch)
+            c, cached = rb._cached_cell(settings, runs, 6.0, seed, True, folder, fly, batch, progress)
         count[0] += 1
         if progress is not None:
             what = "not flown" if c is None else f"{100 * c.success:.1f}% ok, p50 {c.p50_cm:.2f} cm"
@@ -293,7 +293,4 @@ def keep(cells_dir: Path, runs: int, seed: int, edges: dict[tuple[str, Row], Bou
     b_runs = runs if boundary_runs is None else boundary_runs
     names = {rb._cell_digest(s, runs, 6.0, seed) for s in long}
     names |= {rb._cell_digest(s, b_runs, 6.0, seed) for s in edge}
-    stale = [p for p in cells_dir.glob("*.json") if p.stem not in names]
-    for p in stale:
-        p.unlink()
-    return stale
+    return rb.remove_stale(cells_dir, names)

@@ -226,8 +226,10 @@ class Journal:
     was writing, which is ignored on reading). A rerun of the same plan reads it back and flies
     only what is missing; a different plan starts a new journal."""
 
-    def __init__(self, out: Path, digest: str, name: str = "") -> None:
-        self.out, self.digest = Path(out), digest
+    def __init__(self, out: Path, digest: str, name: str = "", marker: bool = True) -> None:
+        # marker: mark `out` as a quadsmc results folder (not for a document's cells folder,
+        # which quadsmc never replaces as a whole)
+        self.out, self.digest, self.marker = Path(out), digest, marker
         # one journal per batch of a command (compare flies one batch per combination)
         self.folder = self.out / JOURNAL / re.sub(r"[^A-Za-z0-9_.-]+", "_", name) if name \
             else self.out / JOURNAL
@@ -257,7 +259,8 @@ class Journal:
         from quadsmc.results import MARKER
 
         self.folder.mkdir(parents=True, exist_ok=True)
-        (self.out / MARKER).write_text("a quadsmc results folder: quadsmc may replace it\n")
+        if self.marker:
+            (self.out / MARKER).write_text("a quadsmc results folder: quadsmc may replace it\n")
         if not keep:
             (self.folder / "flights.jsonl").unlink(missing_ok=True)
         tmp = self.folder / f".plan.{os.getpid()}.tmp"

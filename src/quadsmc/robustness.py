@@ -22,9 +22,11 @@ flies everything again. After a complete run the folder holds exactly that run's
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
+import shutil
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -35,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from quadsmc.engine import flight_seeds, simulate_batch
+from quadsmc.montecarlo import JOURNAL, Journal, fly_journaled
 from quadsmc.scenario import Scenario, load_scenario
 
 FACTORS: dict[str, tuple[str, list[float], Callable[[float], list[str]]]] = {
@@ -161,12 +164,18 @@ def _cell_digest(settings: list[str], runs: int, duration: float, seed: int) -> 
 
 
 def _cached_cell(settings: list[str], runs: int, duration: float, seed: int, fresh: bool,
-                 folder: Path | None = None, fly: bool = True, batch: BatchFn | None = None
-                 ) -> tuple[Cell | None, bool]:
+                 folder: Path | None = None, fly: bool = True, batch: BatchFn | None = None,
+                 say: Callable[[str], None] | None = None) -> tuple[Cell | None, bool]:
     """The cell from `folder` (default `cache_folder()`) if it is there and `fresh` is off,
-    else flown and stored there (or None if `fly` is off)."""
+    else flown and stored there (or None if `fly` is off).
+
+    A cell in flight journals each flight as it lands (montecarlo.Journal, in
+    `folder/.journal/DIGEST`), so an interrupted or killed run loses no finished flight: the
+    next run flies only the cell's missing flights, on the tier the journaled ones flew, and
+    stores the same cell an uninterrupted run does. `say` is told when a cell resumes."""
     folder = cache_folder() if folder is None else folder
-    path = folder / f"{_cell_digest(settings, runs, duration, seed)}.json"
+    digest = _cell_digest(settings, runs, duration, seed)
+    path = folder / f"{digest}.json"
     if not fresh and path.exists():
         try:
             return Cell(**json.loads(path.read_text())), True
@@ -174,12 +183,38 @@ def _cached_cell(settings: list[str], runs: int, duration: float, seed: int, fre
             pass  # a torn or foreign file: fly the cell again
     if not fly:
         return None, False
-    cell = run_cell(settings, runs, duration, seed, batch)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    journal = Journal(folder, digest, name=digest, marker=False)
+
+    def journaled(base: Scenario, overrides: list[list[str]], **kw: Any) -> Any:
+        return fly_journaled(batch or simulate_batch, journal, base, overrides, fresh=fresh,
+                             say=say, **kw)[0]
+
+    cell = run_cell(settings, runs, duration, seed, journaled)
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(json.dumps(asdict(cell), allow_nan=True))
     tmp.replace(path)
+    shutil.rmtree(journal.folder, ignore_errors=True)
+    with contextlib.suppress(OSError):
+        journal.folder.parent.rmdir()  # .journal, when no other cell is part-flown
     return cell, False
+
+
+def remove_stale(folder: Path, keep: set[str]) -> list[Path]:
+    """Remove the cells in `folder` whose digests are not in `keep` (cells of older kernels,
+    flight counts or seeds), their part-flown journals, and the temporary files of killed
+    writes; returns what was removed."""
+    stale = [p for p in folder.glob("*.json") if p.stem not in keep]
+    stale += list(folder.glob(".*.json.tmp"))
+    journals = folder / JOURNAL
+    stale += [p for p in journals.iterdir() if p.name not in keep] if journals.is_dir() else []
+    for p in stale:
+        if p.is_dir():
+            shutil.rmtree(p, ignore_errors=True)
+        else:
+            p.unlink(missing_ok=True)
+    with contextlib.suppress(OSError):
+        journals.rmdir()
+    return stale
 
 
 def _compile_first(settings: list[list[str]], runs: int, duration: float, seed: int, fresh: bool,
@@ -223,7 +258,8 @@ def tables(runs: int, duration: float, seed: int = 0,
     # the paper's EKF first: the rows the tables exist for are done first if a long run stops
     for key, settings in sorted(configs, key=lambda ks: ks[0][5] != "paper"):
         if tuple(settings) not in done:
-            c, cached = _cached_cell(settings, runs, duration, seed, fresh, folder, fly, batch)
+            c, cached = _cached_cell(settings, runs, duration, seed, fresh, folder, fly, batch,
+                                     say=progress)
             done[tuple(settings)] = c
             if progress is not None:
                 factor, level, *row = key
@@ -241,10 +277,7 @@ def prune(folder: Path, runs: int, duration: float, seed: int) -> list[Path]:
     use (cells of older kernels, flight counts or seeds); returns what was removed."""
     keep = {_cell_digest(settings, runs, duration, seed)
             for settings in [*(s for _, s in table_configs()), *(s for _, s in ablation_configs())]}
-    stale = [p for p in folder.glob("*.json") if p.stem not in keep]
-    for p in stale:
-        p.unlink()
-    return stale
+    return remove_stale(folder, keep)
 
 
 # What robust_rigid changes from the paper scenario's estimator and controller, and the settings
@@ -290,7 +323,8 @@ def ablation(runs: int, duration: float, seed: int = 0, progress: Callable[[str]
     if fly and not getattr(batch, "remote", False):  # a cluster's workers compile their own
         _compile_first([s for _, s in configs], runs, duration, seed, fresh, folder, progress)
     for k, (label, settings) in enumerate(configs, 1):
-        cell, cached = _cached_cell(settings, runs, duration, seed, fresh, folder, fly, batch)
+        cell, cached = _cached_cell(settings, runs, duration, seed, fresh, folder, fly, batch,
+                                    say=progress)
         if progress is not None:
             head = f"[ablation {k}/{len(configs)}] {label}: "
             progress(head + "not flown" if cell is None else
