@@ -326,3 +326,30 @@ def test_version_fields_show_and_the_default_out(tmp_path):
     # the folder is named after the file, not after the name inside it (paper)
     assert (tmp_path / "results" / "my_flight" / "metrics.json").is_file()
     assert not (tmp_path / "results" / "paper").exists()
+
+
+@pytest.mark.parametrize("command", ["run", "montecarlo"])
+def test_an_error_validation_did_not_foresee_is_one_line_and_writes_nothing(command, tmp_path,
+                                                                            monkeypatch):
+    from typer.testing import CliRunner
+
+    import quadsmc.engine
+    from quadsmc.cli import app
+
+    def broken(*args, **kw):  # what a build step that validation missed would raise
+        return 1 / 0
+
+    monkeypatch.setattr(quadsmc.engine, "simulate_fast", broken)
+    monkeypatch.setattr(quadsmc.engine, "simulate_batch", broken)
+    out = tmp_path / "out"
+    args = [command, "paper", "--out", str(out), *(["--runs", "3"] if command == "montecarlo" else [])]
+    monkeypatch.delenv("QUADSMC_DEBUG", raising=False)
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 2
+    assert res.output.strip().splitlines() == [
+        "error: the flight cannot be flown: ZeroDivisionError: division by zero "
+        "(QUADSMC_DEBUG=1 shows where)"]
+    assert not out.exists()
+    monkeypatch.setenv("QUADSMC_DEBUG", "1")
+    res = CliRunner().invoke(app, args)
+    assert isinstance(res.exception, ZeroDivisionError)  # the traceback, for a bug report

@@ -90,18 +90,39 @@ def _journaled(target: Path) -> Iterator[None]:
     from quadsmc.scenario import ScenarioError
 
     created = not target.exists()
-    try:
-        yield
-    except (ScenarioError, ComponentError) as exc:
+
+    def forget() -> None:  # what a batch that stopped with an error leaves, if no flight landed
         kept = sum(f.read_text().count("\n") for f in (target / JOURNAL).rglob("flights.jsonl"))
         if not kept:
             shutil.rmtree(target if created else target / JOURNAL, ignore_errors=True)
+
+    try:
+        yield
+    except (ScenarioError, ComponentError) as exc:
+        forget()
         fail(str(exc))
     except BatchInterrupted as stop:
         fail(f"interrupted: {stop.done} of {stop.total} flights of this batch are kept in "
              f"{target}; run the same command again to fly the rest", code=130)
     except OSError as exc:
         fail(f"--out {target}: cannot write: {exc.strerror or exc}", code=1)
+    except (typer.Exit, KeyboardInterrupt):
+        raise
+    except Exception as exc:
+        forget()
+        unexpected(exc)
+
+
+def unexpected(exc: Exception) -> None:
+    """An error the scenario's validation did not foresee, raised while a flight was built or
+    flown: one line (exit 2) like any other bad input; QUADSMC_DEBUG=1 re-raises it, for the
+    traceback of what is then a quadsmc bug."""
+    from quadsmc.components import first_line
+
+    if os.environ.get("QUADSMC_DEBUG"):
+        raise exc
+    fail(f"the flight cannot be flown: {first_line(exc)} "
+         "(QUADSMC_DEBUG=1 shows where)")
 
 
 @contextlib.contextmanager
@@ -284,6 +305,10 @@ def run(
                 bar.close()
     except ComponentError as exc:
         fail(str(exc))
+    except (typer.Exit, KeyboardInterrupt):
+        raise
+    except Exception as exc:
+        unexpected(exc)
 
     def _figs(folder: Path) -> None:
         if figures:  # two processes: matplotlib's drawing is Python, one figure per core
