@@ -98,18 +98,14 @@ def test_a_draw_depends_on_its_seed_stream_row_and_column_only() -> None:
 
 
 def test_the_compiled_fillers_draw_the_arrays_bitwise() -> None:
-    """numba's twin of fill_normals (scalar) and the engine's vectorised fillers."""
+    """The engine's vectorised fillers (engine/fill.py) and the numpy array path."""
     from quadsmc.engine import fill
-    from quadsmc.engine.jit import compiled
 
-    K = compiled()
     for seed, rows, cols in ((0, 1000, 7), (2**63 - 1, 257, 12), (31337, 3, 1), (8, 4099, 6)):
         d = noise.Draws(seed)
-        for c in (noise.Draws(seed, K.fill_normals, K.fill_uniforms),
-                  noise.Draws(seed, fill.fill_normals, fill.fill_uniforms)):
-            np.testing.assert_array_equal(c.normals("wind", rows, cols), d.normals("wind", rows, cols))
-            np.testing.assert_array_equal(c.uniforms("outlier_hit", rows),
-                                          d.uniforms("outlier_hit", rows))
+        c = noise.Draws(seed, fill.fill_normals, fill.fill_uniforms)
+        np.testing.assert_array_equal(c.normals("wind", rows, cols), d.normals("wind", rows, cols))
+        np.testing.assert_array_equal(c.uniforms("outlier_hit", rows), d.uniforms("outlier_hit", rows))
 
 
 def test_a_flight_draws_the_same_on_the_python_path_and_the_engine() -> None:

@@ -112,7 +112,7 @@ def _log_unit(x):  # noqa: ANN001, ANN202
 
 
 def _sin_kernel(r):  # noqa: ANN001, ANN202
-    """sin on [-pi/4, pi/4] (fdlibm __kernel_sin, no tail; engine/vmath.py's polynomial)."""
+    """sin on [-pi/4, pi/4] (fdlibm __kernel_sin, no tail; engine/vmath.py's sin and cos use it)."""
     z = r * r
     v = z * r
     p = 8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * (
@@ -121,7 +121,7 @@ def _sin_kernel(r):  # noqa: ANN001, ANN202
 
 
 def _cos_kernel(r):  # noqa: ANN001, ANN202
-    """cos on [-pi/4, pi/4] (fdlibm __kernel_cos, no tail; engine/vmath.py's polynomial)."""
+    """cos on [-pi/4, pi/4] (fdlibm __kernel_cos, no tail; engine/vmath.py's sin and cos use it)."""
     z = r * r
     w = z * z
     p = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03
@@ -158,25 +158,6 @@ def uniform(k0, k1, row, pair, stream):  # noqa: ANN001, ANN201
     return ((x0 >> _S5) * _2P26 + (x1 >> _S6)) * _2M53
 
 
-def fill_normals(out, k0, k1, stream, first_row):  # noqa: ANN001, ANN201 - compiled by the engine
-    """out[i, j] = column j of stream's row first_row + i (a loop over normal_pair: what
-    numba compiles for `build`; `normals` without it runs the same functions on arrays)."""
-    rows, cols = out.shape
-    for i in range(rows):
-        r = np.uint64(first_row + i)
-        for p in range((cols + 1) // 2):
-            z0, z1 = normal_pair(k0, k1, r, np.uint64(p), stream)
-            out[i, 2 * p] = z0
-            if 2 * p + 1 < cols:
-                out[i, 2 * p + 1] = z1
-
-
-def fill_uniforms(out, k0, k1, stream):  # noqa: ANN001, ANN201 - compiled by the engine
-    """out[i] = stream's uniform of row i."""
-    for i in range(out.shape[0]):
-        out[i] = uniform(k0, k1, np.uint64(i), np.uint64(0), stream)
-
-
 def _on_arrays() -> dict[str, types.FunctionType]:
     """The draw functions re-bound to numpy's select and sqrt: the same code, on arrays."""
     g = dict(globals(), select=np.where, sqrt=np.sqrt)
@@ -199,8 +180,9 @@ def key(seed: int) -> tuple[np.uint64, np.uint64]:
 def normals(seed: int, stream: str, rows: int, cols: int, first_row: int = 0,
             fill: Any = None) -> np.ndarray:
     """Standard normals (rows, cols) of a stream: entry (i, j) is the draw of row
-    first_row + i, column j (module docstring). fill: fill_normals' compiled twin (the
-    engine's), else the same functions run on numpy arrays; the numbers are the same."""
+    first_row + i, column j (module docstring). fill(out, k0, k1, stream, first_row): the
+    engine's compiled filler (engine/fill.py), else the same functions run on numpy arrays;
+    the numbers are the same."""
     k0, k1 = key(seed)
     if fill is not None:
         out = np.empty((rows, cols))
@@ -218,7 +200,8 @@ def normals(seed: int, stream: str, rows: int, cols: int, first_row: int = 0,
 
 
 def uniforms(seed: int, stream: str, rows: int, fill: Any = None) -> np.ndarray:
-    """Uniforms in [0, 1), one per row of a stream (fill: fill_uniforms' compiled twin)."""
+    """Uniforms in [0, 1), one per row of a stream (fill(out, k0, k1, stream): the engine's
+    compiled filler)."""
     k0, k1 = key(seed)
     if fill is not None:
         out = np.empty(rows)
@@ -229,12 +212,13 @@ def uniforms(seed: int, stream: str, rows: int, fill: Any = None) -> np.ndarray:
 
 def source() -> str:
     """The draw functions' source for a batch kernel's module, inlined into its loops over
-    flights (select and sqrt bound there to engine/vmath.py's intrinsics)."""
+    flights (select and sqrt bound there to engine/vmath.py's intrinsics). The module holds
+    engine/vmath.py's source before it, which brings the sin and cos kernels."""
     consts = [f"{k} = np.uint64({int(v)})" if isinstance(v, np.uint64) else f"{k} = {v!r}"
               for k, v in globals().items() if k.startswith("_") and k[1:].isupper()
               and isinstance(v, (float, np.uint64))]
     parts = ["\n".join(consts)]
-    for fn in (philox, _log_unit, _sin_kernel, _cos_kernel, normal_pair):
+    for fn in (philox, _log_unit, normal_pair):
         parts.append("@njit(cache=True, inline='always')\n" + inspect.getsource(fn))
     return "\n\n".join(parts) + "\n"
 

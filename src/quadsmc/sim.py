@@ -311,7 +311,10 @@ def simulate(scenario: Scenario, progress: ProgressFn | None = None, controller:
             progress(n, N)  # type: ignore[misc]
             last[0] = now
 
-    rec, failure = run(flight, loop, tick if progress is not None else None)
+    # a diverging flight overflows before the envelope check that ends it sees the inf: the
+    # engine computes the same IEEE values silently, and the failure is reported either way
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        rec, failure = run(flight, loop, tick if progress is not None else None)
     if progress is not None:
         progress(N, N)
     return finish(scenario, flight, rec, failure)

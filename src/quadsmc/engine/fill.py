@@ -1,7 +1,7 @@
 """The engine's noise fillers: quadsmc.noise's draw functions in loops LLVM vectorises.
 
-`noise.fill_normals` compiled as it is (engine/jit.py's twin) is a scalar loop: its `select`
-is a branch and its `sqrt` a libm call, and 12,000 normals of a 2 s flight took 0.64 ms. Here
+A loop over noise.normal_pair compiled as it is would be scalar: its `select` is a branch
+and its `sqrt` a libm call, and 12,000 normals of a 2 s flight took 0.64 ms. Here
 the same functions' source (noise.source(): select and sqrt bound to engine/vmath.py's
 intrinsics, as in the batch kernel) is compiled with a loop over rows innermost, written
 column by column into a (columns, rows) buffer: the numbers are the same, bit for bit
@@ -11,9 +11,7 @@ column by column into a (columns, rows) buffer: the numbers are the same, bit fo
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import inspect
-import sys
 import threading
 import types
 from functools import cache
@@ -56,31 +54,15 @@ _lock = threading.Lock()
 @cache
 def _module() -> types.ModuleType:
     """The fillers' module, written to the cache folder under its digest and imported."""
-    from quadsmc.engine.generate import _vectoriser_options
-    from quadsmc.engine.jit import cache_dir
+    from quadsmc.engine.generate import _vectoriser_options, load_module
 
     source = _source()
-    digest = hashlib.sha256(source.encode()).hexdigest()[:16]
-    folder = cache_dir() / "generated"
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"fill_{digest}.py"
-    if not path.exists() or path.read_text() != source:
-        tmp = path.with_suffix(f".{threading.get_ident()}.tmp")
-        tmp.write_text(source)
-        tmp.replace(path)
-    name = f"quadsmc_fill_{digest}"
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
-    sys.modules[name] = mod
     _vectoriser_options()
-    from quadsmc.engine.jit import _with_cache_dir
-
-    _with_cache_dir(lambda: spec.loader.exec_module(mod))  # type: ignore[union-attr]
-    return mod
+    return load_module(source, "fill", hashlib.sha256(source.encode()).hexdigest()[:16])
 
 
 def fill_normals(out: np.ndarray, k0: Any, k1: Any, stream: Any, first_row: int) -> None:
-    """noise.fill_normals' contract: out[i, j] = column j of stream's row first_row + i."""
+    """out[i, j] = column j of stream's row first_row + i (noise.normals' `fill`)."""
     rows, cols = out.shape
     with _lock:
         mod = _module()
@@ -90,7 +72,7 @@ def fill_normals(out: np.ndarray, k0: Any, k1: Any, stream: Any, first_row: int)
 
 
 def fill_uniforms(out: np.ndarray, k0: Any, k1: Any, stream: Any) -> None:
-    """noise.fill_uniforms' contract: out[i] = stream's uniform of row i."""
+    """out[i] = stream's uniform of row i (noise.uniforms' `fill`)."""
     with _lock:
         mod = _module()
     mod.uniforms_by_row(out, k0, k1, stream)

@@ -1147,29 +1147,39 @@ def _vectoriser_options() -> None:
         llvm.set_option("", option)
 
 
+def load_module(source: str, prefix: str, digest: str) -> Any:
+    """Generated source as a module: written to the cache folder as PREFIX_DIGEST.py (a file,
+    so that numba's on-disk cache can key the module's functions by it) and imported; its
+    njit(cache=True) functions compile from (or load into) the kernels' cache folder."""
+    from quadsmc.engine.jit import _with_cache_dir, cache_dir
+
+    folder = cache_dir() / "generated"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{prefix}_{digest}.py"
+    if not path.exists() or path.read_text() != source:
+        tmp = path.with_suffix(f".{threading.get_ident()}.tmp")
+        tmp.write_text(source)
+        tmp.replace(path)
+    name = f"quadsmc_{prefix}_{digest}"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+    sys.modules[name] = mod
+    _with_cache_dir(lambda: spec.loader.exec_module(mod))  # type: ignore[union-attr]
+    return mod
+
+
 def compile_generated(gen: Generated) -> tuple[Callable, Callable | None]:
     """The numba kernels (the loop, and `nees_after` or None) for generated source, written to
     the cache folder under its digest and compiled with numba's on-disk cache."""
     import numba
 
-    from quadsmc.engine.jit import _with_cache_dir, cache_dir
+    from quadsmc.engine.jit import _with_cache_dir
 
     with _lock:
         fn = _kernels.get(gen.digest)
         if fn is not None:
             return fn
-        folder = cache_dir() / "generated"
-        folder.mkdir(parents=True, exist_ok=True)
-        path = folder / f"gen_{gen.digest}.py"
-        if not path.exists() or path.read_text() != gen.source:
-            tmp = path.with_suffix(f".{threading.get_ident()}.tmp")
-            tmp.write_text(gen.source)
-            tmp.replace(path)
-        name = f"quadsmc_generated_{gen.digest}"
-        spec = importlib.util.spec_from_file_location(name, path)
-        mod = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)  # type: ignore[union-attr]
+        mod = load_module(gen.source, "gen", gen.digest)
         if gen.lanes:
             _vectoriser_options()
 

@@ -6,6 +6,8 @@ selects only (fdlibm's polynomial kernels, after a Cody-Waite reduction for sin 
 fdlibm's five-interval reduction for atan), so a loop that calls them vectorises once they
 are inlined. Accuracy: within 2 ulp of libm for |x| < 2^20 (tests/test_lanes.py checks a
 million points); beyond, the reduction loses digits (the flights' angles stay far below).
+The two polynomial kernels are quadsmc.noise's (its Box-Muller needs them too, and the noise
+module sits below the engine).
 
 The functions are plain Python (the test runs them as they are); engine/generate.py writes
 their source into each batch kernel's module, so the kernel's digest covers them.
@@ -15,6 +17,8 @@ from __future__ import annotations
 
 import inspect
 import math
+
+from quadsmc.noise import _cos_kernel, _sin_kernel
 
 # pi/2 in three parts (fdlibm's pio2_1, pio2_2, pio2_3: 33 + 33 + 53 bits)
 _PIO2_1 = 1.57079632673412561417e+00
@@ -27,28 +31,6 @@ def _select(c, a, b):  # noqa: ANN001, ANN202 - typed by numba where it is compi
     return a if c else b
 
 
-def _sin_poly(r: float) -> float:
-    """sin on [-pi/4, pi/4] (fdlibm __kernel_sin, no tail)."""
-    z = r * r
-    v = z * r
-    p = 8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * (
-        2.75573137070700676789e-06 + z * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)))
-    return r + v * (-1.66666666666666324348e-01 + z * p)
-
-
-def _cos_poly(r: float) -> float:
-    """cos on [-pi/4, pi/4] (fdlibm __kernel_cos, no tail)."""
-    z = r * r
-    w = z * z
-    p = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03
-                                              + z * 2.48015872894767294178e-05)) \
-        + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09
-                                                      + z * -1.13596475577881948265e-11))
-    hz = 0.5 * z
-    w = 1.0 - hz
-    return w + (((1.0 - w) - hz) + z * p)
-
-
 def _reduce(x: float) -> tuple[float, float]:
     """(r, quadrant): x = r + quadrant pi/2, |r| <= pi/4, quadrant in 0..3 as a float."""
     k = math.floor(x * _INV_PIO2 + 0.5)
@@ -59,7 +41,7 @@ def _reduce(x: float) -> tuple[float, float]:
 def vsin(x: float) -> float:
     """sin(x), branch-free."""
     r, q = _reduce(x)
-    s, c = _sin_poly(r), _cos_poly(r)
+    s, c = _sin_kernel(r), _cos_kernel(r)
     odd = (q == 1.0) | (q == 3.0)
     v = _select(odd, c, s)
     return _select(q >= 2.0, -v, v)
@@ -68,7 +50,7 @@ def vsin(x: float) -> float:
 def vcos(x: float) -> float:
     """cos(x), branch-free."""
     r, q = _reduce(x)
-    s, c = _sin_poly(r), _cos_poly(r)
+    s, c = _sin_kernel(r), _cos_kernel(r)
     odd = (q == 1.0) | (q == 3.0)
     v = _select(odd, s, c)
     return _select((q == 1.0) | (q == 2.0), -v, v)
@@ -101,7 +83,7 @@ def vatan(x: float) -> float:
     return _select(x < 0.0, -v, v)
 
 
-FUNCTIONS = (_select, _sin_poly, _cos_poly, _reduce, vsin, vcos, vatan)
+FUNCTIONS = (_select, _sin_kernel, _cos_kernel, _reduce, vsin, vcos, vatan)
 # the batch kernel's names for the calls the tracer emits
 CALLS = {"sin": "vsin", "cos": "vcos", "atan": "vatan", "sqrt": "vsqrt"}
 
