@@ -196,3 +196,42 @@ def test_sweeps_compile_ahead_only_what_auto_would_compile() -> None:
     gen = _sweep_program(bases[0])
     assert gen.shared and not worth_compiling(gen.n_ops, 2 * bases[0].n_steps, "lanes")
     assert worth_compiling(gen.n_ops, 1000 * 6000, "lanes")
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_the_blocks_in_the_air_at_their_next_segment() -> None:
+    """A block of 32 two-minute flights takes seconds to land; Ctrl-C must not wait for it:
+    the block stops at its next segment (lanes.SEGMENT_STEPS steps) and its flights are not
+    landed (a resumed batch flies them), while the blocks that landed are kept."""
+    import os
+    import signal
+    import threading
+    import time
+
+    from quadsmc.engine import flight_seeds, simulate_batch
+    from quadsmc.engine.batch import BatchInterrupted
+    from quadsmc.scenario import load_scenario
+
+    base = load_scenario("paper", ["simulation.duration=120.0", "metrics.settle_time=1.0"])
+    ov = [[f"simulation.seed={s}"] for s in flight_seeds(5, 96)]
+    simulate_batch(base, ov[:1], tier="prefer")  # compiled (or loaded) outside the timing
+    t = time.perf_counter()
+    simulate_batch(base, ov[:32], tier="prefer", workers=1)
+    block = time.perf_counter() - t
+    landed: list[int] = []
+    sent: list[float] = []
+
+    def interrupt() -> None:
+        sent.append(time.perf_counter())
+        os.kill(os.getpid(), signal.SIGINT)
+
+    def on_row(i, *rest) -> None:
+        landed.append(i)
+        if len(landed) == 32:  # the first block is in: Ctrl-C a third into the next one's flight
+            threading.Timer(block / 3, interrupt).start()
+
+    with pytest.raises(BatchInterrupted) as stop:
+        simulate_batch(base, ov, tier="prefer", workers=1, on_row=on_row)
+    answer = time.perf_counter() - sent[0]
+    assert stop.value.done == len(landed) == 32 and stop.value.total == 96
+    assert answer < 0.3 * block, (answer, block)  # a segment is 8192 of the block's 120,000 steps

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import re
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
@@ -164,17 +165,29 @@ def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
         yield idx, fl, progs, scenarios[idx[0]]
 
 
-def _fly_lanes(indices: list[int], flights: list[Any], programs: list[Any], scenario: Scenario
-               ) -> list[tuple[dict[str, Any], None, float, str]]:
+class _AbandonedError(Exception):
+    """A block stopped between two of its segments (Ctrl-C): none of its flights landed."""
+
+
+def _fly_lanes(indices: list[int], flights: list[Any], programs: list[Any], scenario: Scenario,
+               stop: threading.Event | None = None) -> list[tuple[dict[str, Any], None, float, str]]:
     """A block of flights on its batch kernel (each flight's row, its share of the kernel's
     time); a flight the kernel cannot finish as sim.finish would (no program, or a failure at
-    its first step) flies alone on the generic tier."""
+    its first step) flies alone on the generic tier. `stop` set: the block is abandoned at its
+    next segment (lanes.SEGMENT_STEPS steps, a fraction of a second), so that Ctrl-C does not
+    wait for a block of long flights to land."""
     from quadsmc.engine.generate import compile_generated
     from quadsmc.engine.lanes import fly_block
 
     if programs[0] is None:
         return [_fly_alone(scenario, flights[0])]
-    kernel, _ = compile_generated(programs[0])
+    compiled, _ = compile_generated(programs[0])
+
+    def kernel(*args: Any) -> None:  # fly_block calls it once per segment
+        if stop is not None and stop.is_set():
+            raise _AbandonedError
+        compiled(*args)
+
     t0 = time.perf_counter()
     metrics = fly_block(flights, programs, kernel, scenario.metrics.settle_time)
     share = (time.perf_counter() - t0) / len(flights)
@@ -360,8 +373,9 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     Resuming: `done` maps the index of a flight already flown to its (row, seconds, engine),
     which are taken as they are; the others fly. `on_row(index, row, seconds, engine)` is
     called in this thread as each flight lands (to journal it). Ctrl-C drops the flights not
-    started, lets those in the air land (each is given to `on_row`) and raises
-    BatchInterrupted: within a flight's time, not the batch's.
+    started, lets those flying alone land (each is given to `on_row`), stops the blocks in
+    lanes at their next segment (their flights fly again on resuming) and raises
+    BatchInterrupted: within a flight's or a segment's time, not the batch's.
     """
     done = done or {}
     check_budget(len(overrides))
@@ -388,6 +402,7 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
             rows[i], seconds[i], engines[i] = row, sec, eng
     count = n - len(todo)
     pool = ThreadPoolExecutor(max_workers=workers)
+    stop = threading.Event()  # Ctrl-C: blocks in the air stop at their next segment
     futures: dict[Any, list[int]] = {}  # a future -> the flights it lands
     lane_todo = [i for i in todo if tiers[i] == "lanes"]
     for i in todo:
@@ -413,7 +428,7 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
         if lane_todo:  # built here, flown in blocks in the pool while the next ones are built
             pending: list[Any] = []
             for block in _lane_blocks(scenarios, lane_todo, tier, notice, like_base):
-                fut = pool.submit(_fly_lanes, *block)
+                fut = pool.submit(_fly_lanes, *block, stop)
                 futures[fut] = block[0]
                 pending.append(fut)
                 if len(pending) > 2 * workers:  # a block holds its flights' inputs: keep few
@@ -423,9 +438,10 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
             if rows[futures[fut][0]] is None:
                 land(fut)
     except KeyboardInterrupt:
+        stop.set()
         for fut in futures:
             fut.cancel()  # those not started
-        pool.shutdown(wait=True)  # those in the air land (a flight's time, or a block's)
+        pool.shutdown(wait=True)  # those in the air land (a flight's time, or a segment's)
         for fut in futures:
             if fut.done() and not fut.cancelled() and rows[futures[fut][0]] is None \
                     and fut.exception() is None:
