@@ -87,11 +87,12 @@ def test_killed_and_interrupted_runs_resume_to_the_same_runs_csv(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_bad_draw_leaves_nothing_behind(tmp_path):
+@pytest.mark.parametrize("out", [["--out", "o"], ["--out", "a/b/c"], []])  # [] is results/...
+def test_a_bad_draw_leaves_nothing_behind(tmp_path, out):
     r = subprocess.run([sys.executable, "-m", "quadsmc", "montecarlo", "paper", "--runs", "20",
                         "--set", "simulation.duration=1", "--set", "metrics.settle_time=0.5",
                         "--vary", "vehicle.m=uniform(0.5,200)",
-                        "--out", "o"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+                        *out], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1 and "vehicle.m" in lines[0], r.stderr
     assert list(tmp_path.iterdir()) == []

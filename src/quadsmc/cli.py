@@ -90,11 +90,14 @@ def _journaled(target: Path) -> Iterator[None]:
     from quadsmc.scenario import ScenarioError
 
     created = not target.exists()
+    top = target  # the outermost folder this run makes (results/ too, if it is new)
+    while not top.parent.exists():
+        top = top.parent
 
     def forget() -> None:  # what a batch that stopped with an error leaves, if no flight landed
         kept = sum(f.read_text().count("\n") for f in (target / JOURNAL).rglob("flights.jsonl"))
         if not kept:
-            shutil.rmtree(target if created else target / JOURNAL, ignore_errors=True)
+            shutil.rmtree(top if created else target / JOURNAL, ignore_errors=True)
 
     try:
         yield
