@@ -145,6 +145,34 @@ def _cells_kept(folder: Path) -> Iterator[None]:
              "to fly the rest", code=130)
 
 
+@contextlib.contextmanager
+def _cells_run(out_file: Path, fresh: bool, no_fly: bool, threads: int | None,
+               workers: int | None, scheduler: str | None) -> Iterator[tuple[Path, Any]]:
+    """A document of stored cells (robustness, limits): its options checked, then its cells
+    folder and how to fly a batch (None with --no-fly: no cluster for a run that flies
+    nothing), with Ctrl-C keeping what landed (_cells_kept)."""
+    from quadsmc import robustness as rb
+
+    if out_file.suffix != ".md":
+        fail(f"--out: expected a .md file, got {str(out_file)!r}")
+    if fresh and no_fly:
+        fail("--fresh and --no-fly: choose one (--fresh flies every cell, --no-fly none)")
+    folder = rb.cells_folder(out_file)
+    flying = contextlib.nullcontext(None) if no_fly else _batches(threads, workers, scheduler)
+    with _cells_kept(folder), flying as fly_batch:
+        yield folder, fly_batch
+
+
+def _write_document(out_file: Path, elapsed: float, write: Any) -> None:
+    """`write()` (the markdown and its figures: the paths written), then a line saying so."""
+    try:
+        written = write()
+    except OSError as exc:
+        fail(f"--out {out_file}: cannot write: {exc.strerror or exc}", code=1)
+    out.print(f"wrote {', '.join(map(str, written))} ({elapsed / 60:.1f} min)", markup=False,
+              highlight=False)
+
+
 def _one_cluster(workers: int | None, scheduler: str | None) -> None:
     if scheduler is not None and workers is not None:
         fail("--scheduler, --workers: give one (a running scheduler, or a local cluster of N workers)")
@@ -447,31 +475,18 @@ def robustness(
     """Monte Carlo robustness tables and figures (wind, mass error, outliers x switching x DE x plant)."""
     from quadsmc import robustness as rb
 
-    if out_file.suffix != ".md":
-        fail(f"--out: expected a .md file, got {str(out_file)!r}")
     t0 = time.perf_counter()
-    def say(line: str) -> None:
-        err.print(line, markup=False, highlight=False)
-
-    if fresh and no_fly:
-        fail("--fresh and --no-fly: choose one (--fresh flies every cell, --no-fly none)")
-    folder = rb.cells_folder(out_file)
-    flying = contextlib.nullcontext(None) if no_fly else _batches(threads, workers, scheduler)
-    with _cells_kept(folder), flying as fly_batch:  # no cluster for a run that flies nothing
-        cells = rb.tables(runs, duration, seed, fresh=fresh, progress=say, folder=folder,
+    with _cells_run(out_file, fresh, no_fly, threads, workers, scheduler) as (folder, fly_batch):
+        cells = rb.tables(runs, duration, seed, fresh=fresh, progress=_say, folder=folder,
                           fly=not no_fly, batch=fly_batch)
-        steps = rb.ablation(runs, duration, seed, fresh=fresh, progress=say, folder=folder,
+        steps = rb.ablation(runs, duration, seed, fresh=fresh, progress=_say, folder=folder,
                             fly=not no_fly, batch=fly_batch)
     elapsed = time.perf_counter() - t0
     command = f"quadsmc robustness --runs {runs} --duration {duration:g} --seed {seed} --out {out_file}"
-    try:
-        written = rb.write_markdown(out_file, cells, runs, duration, seed, command, elapsed, steps)
-    except OSError as exc:
-        fail(f"--out {out_file}: cannot write: {exc.strerror or exc}", code=1)
+    _write_document(out_file, elapsed, lambda: rb.write_markdown(
+        out_file, cells, runs, duration, seed, command, elapsed, steps))
     if not no_fly:  # a complete run: the folder keeps exactly its cells
         rb.prune(folder, runs, duration, seed)
-    out.print(f"wrote {', '.join(map(str, written))} ({elapsed / 60:.1f} min)", markup=False,
-              highlight=False)
 
 
 @app.command()
@@ -494,36 +509,20 @@ def limits(
     """Where the envelope ends: flight length, held yaw and control rate, and the failure boundary
     of wind, mass error and outlier rate (bisection over Monte Carlo cells)."""
     from quadsmc import limits as lm
-    from quadsmc import robustness as rb
 
-    if out_file.suffix != ".md":
-        fail(f"--out: expected a .md file, got {str(out_file)!r}")
-    if fresh and no_fly:
-        fail("--fresh and --no-fly: choose one (--fresh flies every cell, --no-fly none)")
     t0 = time.perf_counter()
-
-    def say(line: str) -> None:
-        err.print(line, markup=False, highlight=False)
-
-    folder = rb.cells_folder(out_file)
-    flying = contextlib.nullcontext(None) if no_fly else _batches(threads, workers, scheduler)
-    with _cells_kept(folder), flying as fly_batch:
+    with _cells_run(out_file, fresh, no_fly, threads, workers, scheduler) as (folder, fly_batch):
         cells = lm.long_cells(lm.cell_function(runs, seed, folder, fresh=fresh, fly=not no_fly,
-                                               batch=fly_batch, progress=say))
+                                               batch=fly_batch, progress=_say))
         edges = lm.boundaries(lm.cell_function(boundary_runs, seed, folder, fresh=fresh,
-                                               fly=not no_fly, batch=fly_batch, progress=say))
+                                               fly=not no_fly, batch=fly_batch, progress=_say))
     elapsed = time.perf_counter() - t0
     command = (f"quadsmc limits --runs {runs} --boundary-runs {boundary_runs} --seed {seed} "
                f"--out {out_file}")
-    try:
-        written = lm.write_markdown(out_file, cells, edges, runs, seed, command, elapsed,
-                                    boundary_runs)
-    except OSError as exc:
-        fail(f"--out {out_file}: cannot write: {exc.strerror or exc}", code=1)
+    _write_document(out_file, elapsed, lambda: lm.write_markdown(
+        out_file, cells, edges, runs, seed, command, elapsed, boundary_runs))
     if not no_fly:
         lm.keep(folder, runs, seed, edges, boundary_runs)
-    out.print(f"wrote {', '.join(map(str, written))} ({elapsed / 60:.1f} min)", markup=False,
-              highlight=False)
 
 
 @app.command()
