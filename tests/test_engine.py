@@ -156,3 +156,18 @@ def test_auto_compiles_a_generated_kernel_only_when_its_steps_pay_for_it(monkeyp
     monkeypatch.setattr(single, "compile_estimate", lambda kind, n_ops=1: 2.0)
     assert not single.worth_compiling(7000, 500_000)  # never below COMPILE_AT_STEPS
     assert single.worth_compiling(7000, single.COMPILE_AT_STEPS)
+
+
+def test_compiles_are_remembered_and_logged_where_asked(tmp_path, monkeypatch):
+    from quadsmc.engine import single
+
+    monkeypatch.setenv("QUADSMC_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("QUADSMC_COMPILE_LOG", str(tmp_path / "log.jsonl"))
+    single.remember_compile("generated", 12.0, 3000, "abc123")
+    single.remember_compile("generic", 30.0, what="smc+ekf")
+    assert single.compile_estimate("generated", 6000) == pytest.approx(24.0)
+    assert single.compile_estimate("generic") == pytest.approx(30.0)
+    lines = [json.loads(x) for x in (tmp_path / "log.jsonl").read_text().splitlines()]
+    assert [(x["kind"], x["what"], x["seconds"]) for x in lines] == [
+        ("generated", "abc123", 12.0), ("generic", "smc+ekf", 30.0)]
+    assert "test_compiles_are_remembered" in lines[0]["test"]

@@ -261,7 +261,7 @@ def _compile_lanes(gen: Any, notice: Callable[[str], None] | None) -> Any:
     kernel, _ = compile_generated(gen)
     kernel.compile(_LANES_SIGNATURE)
     if cold:
-        remember_compile("lanes", time.thread_time() - t0, gen.n_ops)
+        remember_compile("lanes", time.thread_time() - t0, gen.n_ops, gen.digest)
     return kernel
 
 

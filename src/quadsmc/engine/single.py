@@ -126,7 +126,7 @@ def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = 
             rec, failure = run_generated(flight, gen, kernels)  # numba compiles on the first call
             seconds = time.perf_counter() - t0
             if cold:
-                remember_compile("generated", seconds, gen.n_ops)
+                remember_compile("generated", seconds, gen.n_ops, gen.digest)
             return rec, failure, "generated", seconds
     cold = not loop_is_compiled(flight.functions())
     if notice is not None and cold:
@@ -137,7 +137,7 @@ def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = 
     rec, failure = run(flight, loop)
     seconds = time.perf_counter() - t0
     if cold:
-        remember_compile("generic", seconds)
+        remember_compile("generic", seconds, what=f"{flight.controller.kind}+{flight.estimator.kind}")
     return rec, failure, reason, seconds
 
 
@@ -166,12 +166,24 @@ def compile_estimate(kind: str, n_ops: int = 1) -> float:
     return max(1.0, rate * (n_ops if kind in _PER_STATEMENT else 1))
 
 
-def remember_compile(kind: str, seconds: float, n_ops: int = 1) -> None:
+def remember_compile(kind: str, seconds: float, n_ops: int = 1, what: str = "") -> None:
     """Keep a measured compile time for compile_estimate (best effort: a read-only cache
-    folder or a concurrent writer only loses the measurement)."""
+    folder or a concurrent writer only loses the measurement). With QUADSMC_COMPILE_LOG set,
+    each compile is also appended to that file as a JSON line (kind, what was compiled,
+    seconds, process, and the test that asked when under pytest): to see where a test
+    suite's or a study's time goes, and whether two processes compiled the same kernel."""
     import json
     import os
 
+    log = os.environ.get("QUADSMC_COMPILE_LOG")
+    if log:
+        try:
+            with open(log, "a") as fh:
+                fh.write(json.dumps({"kind": kind, "what": what, "seconds": round(seconds, 2),
+                                     "n_ops": n_ops, "pid": os.getpid(),
+                                     "test": os.environ.get("PYTEST_CURRENT_TEST", "")}) + "\n")
+        except OSError:
+            pass
     path = _times_file()
     try:
         times = json.loads(path.read_text()) if path.is_file() else {}
