@@ -61,6 +61,36 @@ def test_each_cell_is_the_scenario_it_says():
         lm.boundary_settings("mass", 20.0, row), lm.long_settings("duration", 6.0, row),
         lm.long_settings("rate", 1000.0, row))]
     assert len(set(same)) == 1
+    # the delay's boundary points are the delay table's cells (10 ms, 50 ms) where they meet
+    assert lm.boundary_settings("delay", 50.0, row) == lm.long_settings("delay", 50.0, row)
+    sc = rb.cell_scenario(lm.boundary_settings("delay", 72.0, row), 6.0)
+    assert sc.sensors.delay == 72 and sc.sensors.sample_every == 10 and sc.sensors.compensate_delay
+    assert all(float(v).is_integer() for v in lm.DELAY_BRACKET)  # every midpoint a whole ms
+
+
+def test_the_delay_boundary_is_searched_and_its_cells_kept_at_the_tables_count(tmp_path):
+    flown = []
+
+    def cell(settings, label, tracked):  # success falls past 41 ms
+        sc = rb.cell_scenario(settings, 6.0)
+        flown.append(sc.sensors.delay)
+        share = 1.0 if sc.sensors.delay <= 41 else 0.5
+        return rb.Cell(runs=10, success=share, rmse_cm={}, rejected=0.0, failures={}, seconds=1.0,
+                       tracking={str(lm.TRACK_CM): share})
+
+    edges = lm.boundaries(cell, ("delay",))
+    assert set(edges) == {("delay", row) for row in lm.BOUNDARY_ROWS}
+    b = edges[("delay", lm.BOUNDARY_ROWS[0])]
+    assert (b.inside, b.outside) == (40.0, 44.0) and b.complete
+    assert flown[:3] == [8, 136, 72]
+    # keep(): a delay point's cell is the one flown with the tables' count, not the boundary's
+    for s in {tuple(lm.boundary_settings("delay", v, row)) for (_, row), e in edges.items()
+              for v, _ in e.points}:
+        (tmp_path / f"{rb._cell_digest(list(s), 10, 6.0, 0)}.json").write_text("{}")
+    at_40 = lm.boundary_settings("delay", 40.0, lm.BOUNDARY_ROWS[0])
+    stray = tmp_path / f"{rb._cell_digest(at_40, 99, 6.0, 0)}.json"  # the boundary's count
+    stray.write_text("{}")
+    assert lm.keep(tmp_path, 10, 0, edges, boundary_runs=99) == [stray]
 
 
 def _cell(success: float, p50: float) -> rb.Cell:
@@ -128,7 +158,7 @@ def test_no_fly_renders_the_document_from_nothing_stored(tmp_path):
     r = _cli("--no-fly", "--out", str(tmp_path / "limits.md"))
     assert r.returncode == 0, r.stderr
     text = (tmp_path / "limits.md").read_text()
-    boundaries = len(lm.BOUNDARY_ROWS) * len(lm.BRACKETS)
+    boundaries = len(lm.BOUNDARY_ROWS) * len(lm.BOUNDARY_LABELS)  # wind, mass, outliers, delay
     cells = sum(len(levels) for _, levels, _ in lm.LONG_FACTORS.values())
     assert cells == 3 + 3 + 4 + 4 + 3 + 3
     assert text.count("not flown") == len(lm.ROWS) * cells + 2 * boundaries

@@ -492,7 +492,8 @@ def robustness(
 @app.command()
 def limits(
     runs: Annotated[int, typer.Option("--runs", "-n", metavar="N", min=1,
-                                      help="Flights per cell of the long-flight tables.")] = 200,
+                                      help="Flights per cell of the long-flight tables (and per "
+                                           "point of the delay's boundary).")] = 200,
     boundary_runs: Annotated[int, typer.Option(
         "--boundary-runs", metavar="N", min=1,
         help="Flights per point of the failure-boundary search.")] = 1000,
@@ -506,8 +507,9 @@ def limits(
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
 ) -> None:
-    """Where the envelope ends: flight length, held yaw and control rate, and the failure boundary
-    of wind, mass error and outlier rate (bisection over Monte Carlo cells)."""
+    """Where the envelope ends: flight length, held yaw, loop rates and a late sensor, and the
+    failure boundary of wind, mass error, outlier rate and sensor delay (bisection over Monte
+    Carlo cells)."""
     from quadsmc import limits as lm
 
     t0 = time.perf_counter()
@@ -516,6 +518,8 @@ def limits(
                                                batch=fly_batch, progress=_say))
         edges = lm.boundaries(lm.cell_function(boundary_runs, seed, folder, fresh=fresh,
                                                fly=not no_fly, batch=fly_batch, progress=_say))
+        edges |= lm.boundaries(lm.cell_function(runs, seed, folder, fresh=fresh, fly=not no_fly,
+                                                batch=fly_batch, progress=_say), ("delay",))
     elapsed = time.perf_counter() - t0
     command = (f"quadsmc limits --runs {runs} --boundary-runs {boundary_runs} --seed {seed} "
                f"--out {out_file}")

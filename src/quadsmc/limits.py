@@ -11,10 +11,8 @@ stays under 0.6 rad. This study looks where those tables cannot:
 - the position loop alone at 25 / 50 / 100 / 1000 Hz (multirate: the attitude loop, the
   estimator and the sensors stay at 1 kHz);
 - a late pose sensor (100 Hz, 0 / 10 / 50 ms), fused at its time of validity and, the naive
-  filter, on arrival as if it were current. Its failure boundary is not searched: the delayed
-  filter re-predicts the delay's steps after every fusion, about 40 us each with the disturbance
-  states, so that 1000 flights of a 64 ms cell take hours on two cores (measured, 2026-12-13);
-- the failure boundary of wind, mass error and outlier rate: the largest level at which at
+  filter, on arrival as if it were current;
+- the failure boundary of wind, mass error, outlier rate and the pose's delay: the largest level at which at
   least `THRESHOLD` of a cell's flights succeed, found by bisection between the nominal level
   (inside) and a level past the edge. A success here is a flight that stays in the envelope
   *and* tracks within `TRACK_CM` (position RMSE): the envelope alone (50 m, 1.3 rad) counts a
@@ -83,6 +81,19 @@ BOUNDARY_ROWS: tuple[Row, ...] = (("paper", "sat", True, "paper"),
                                   ("rigid_body", "sat", True, "rotated_thrust"))
 THRESHOLD = 0.99
 STEPS = 5  # bisection steps: the boundary to 1/32 of its bracket
+# The delay's boundary, for the delay tables' sensor (100 Hz pose, fused at its time of
+# validity): every level a whole millisecond (4 ms apart at the end). Its points are flown with
+# the tables' flight count, not the boundary's: a late flight flies the generic loop and the
+# delayed filter predicts again over the delay after every fusion, so that a 50 ms cell of 200
+# flights takes about 2 minutes (2026-12-21) and 1000 flights per point would take hours.
+DELAY_BRACKET = (8.0, 136.0)
+BOUNDARY_LABELS = {**{f: rb.FACTORS[f][0] for f in BRACKETS},
+                   "delay": "pose sensor delay [ms] (100 Hz, fused at its time of validity)"}
+
+
+def bracket(factor: str) -> tuple[float, float]:
+    """The bisection's bracket of a boundary factor (BRACKETS, or DELAY_BRACKET)."""
+    return DELAY_BRACKET if factor == "delay" else BRACKETS[factor]
 
 
 def long_settings(factor: str, level: float, row: Row) -> list[str]:
@@ -91,7 +102,10 @@ def long_settings(factor: str, level: float, row: Row) -> list[str]:
 
 
 def boundary_settings(factor: str, level: float, row: Row) -> list[str]:
-    """A boundary cell: the nominal perturbation with one factor (of robustness.FACTORS) at `level`."""
+    """A boundary cell: the nominal perturbation with one factor (of robustness.FACTORS) at
+    `level`; for "delay", the delay table's cell at that many milliseconds."""
+    if factor == "delay":
+        return long_settings("delay", level, row)
     return [*rb.point_settings({**rb.NOMINAL, factor: level}), *rb._config_overrides(*row)]
 
 
@@ -180,17 +194,19 @@ def long_cells(cell: CellFn) -> dict[LongKey, rb.Cell]:
     return out
 
 
-def boundaries(cell: CellFn) -> dict[tuple[str, Row], Boundary]:
-    """The failure boundary of each factor of BRACKETS for each row of BOUNDARY_ROWS."""
+def boundaries(cell: CellFn, factors: tuple[str, ...] = tuple(BRACKETS)
+               ) -> dict[tuple[str, Row], Boundary]:
+    """The failure boundary of each of `factors` (of BRACKETS, or "delay") for each row of
+    BOUNDARY_ROWS."""
     out = {}
     for row in BOUNDARY_ROWS:
-        for factor, (lo, hi) in BRACKETS.items():
+        for factor in factors:
             def success(v: float, factor: str = factor, row: Row = row) -> float | None:
                 c = cell(boundary_settings(factor, v, row),
                          f"boundary {factor}={v:.4g}, {_row_label(row)}", True)
                 return None if c is None else c.tracking[str(TRACK_CM)]
 
-            out[(factor, row)] = bisect(success, lo, hi)
+            out[(factor, row)] = bisect(success, *bracket(factor))
     return out
 
 
@@ -203,7 +219,7 @@ def _row_label(row: Row) -> str:
 def _level(factor: str, v: float | None) -> str:
     if v is None:
         return "-"
-    unit = rb.FACTORS[factor][0]
+    unit = BOUNDARY_LABELS[factor]
     unit = unit[unit.index("[") + 1:unit.index("]")].split(" of")[0]
     return f"{v:.3g} {unit}"
 
@@ -221,7 +237,8 @@ def write_markdown(path: Path, cells: dict[LongKey, rb.Cell], edges: dict[tuple[
     figures = [factor_figure(fig_dir, f, label, levels, ("paper", "rigid_body"), ROWS, cells, runs,
                              rb._save_atomically)
                for f, (label, levels, _) in LONG_FACTORS.items()]
-    labels = {f: rb.FACTORS[f][0] for f in BRACKETS}
+    labels = {**{f: BOUNDARY_LABELS[f] for f in BRACKETS},
+              "delay": f"pose sensor delay [ms]\n(100 Hz; {runs} flights per point)"}
     figures.append(boundary_figure(fig_dir, edges, labels, BOUNDARY_ROWS, THRESHOLD, b_runs,
                                    rb._save_atomically, TRACK_CM))
     flown = {id(c): c for c in cells.values()}
@@ -235,7 +252,7 @@ def write_markdown(path: Path, cells: dict[LongKey, rb.Cell], edges: dict[tuple[
         "scenario without its scripted gust at the nominal perturbation (3 m/s mean wind with "
         "Dryden turbulence, 20% mass error, 1% of position fixes 1 m off), 6 s, 1 kHz, position "
         f"RMSE after 2 s; **{runs} flights** per cell of the tables and **{b_runs}** per point of "
-        f"the boundary search, base seed {seed}. The rows are the sat SMC "
+        f"the boundary search ({runs} for the delay's), base seed {seed}. The rows are the sat SMC "
         "with disturbance estimation: on the paper's plant with the paper's EKF (eq. 14, exact "
         "there), and on the rigid body with the paper's yaw-blind EKF and with the rotated-thrust "
         "one, which `estimator.process_model = \"auto\"` (the default) picks on the rigid body. "
@@ -263,7 +280,11 @@ def write_markdown(path: Path, cells: dict[LongKey, rb.Cell], edges: dict[tuple[
         f"its position RMSE is at most {TRACK_CM} cm (the envelope alone counts a vehicle too "
         "heavy to hover, sinking 15 m in 6 s, as a success). With "
         f"{b_runs} flights a cell at {100 * THRESHOLD:g}% has a binomial standard error of "
-        f"{100 * math.sqrt(THRESHOLD * (1 - THRESHOLD) / b_runs):.2g} points.",
+        f"{100 * math.sqrt(THRESHOLD * (1 - THRESHOLD) / b_runs):.2g} points. The pose sensor's "
+        f"delay (the delay table's 100 Hz pose, fused at its time of validity) is searched "
+        f"between {DELAY_BRACKET[0]:g} and {DELAY_BRACKET[1]:g} ms with {runs} flights per point "
+        f"(standard error {100 * math.sqrt(THRESHOLD * (1 - THRESHOLD) / runs):.2g} points): a "
+        "late flight flies the generic loop, predicting again over the delay after each fusion.",
         "",
         f"![boundaries]({fig_dir.name}/{figures[-1].name})",
         "",
@@ -271,13 +292,13 @@ def write_markdown(path: Path, cells: dict[LongKey, rb.Cell], edges: dict[tuple[
         "|---|---|---|---|---|---|",
     ]
     for (factor, row), b in edges.items():
-        lo, hi = BRACKETS[factor]
+        lo, hi = bracket(factor)
         inside = _level(factor, b.inside) if b.inside is not None else (
             "below the nominal level" if b.complete else "not flown yet")
         outside = _level(factor, b.outside) if b.outside is not None else (
             f"beyond {_level(factor, hi)}" if b.complete else "not flown yet")
         pts = ", ".join(f"{v:.4g}: {100 * s:.1f}%" for v, s in sorted(b.points))
-        lines.append(f"| {_row_label(row)} | {rb.FACTORS[factor][0].split(' [')[0]} | {inside} | "
+        lines.append(f"| {_row_label(row)} | {BOUNDARY_LABELS[factor].split(' [')[0]} | {inside} | "
                      f"{outside} | {lo:g} - {hi:g} | {pts} |")
     lines.append("")
     rb.write_lines(path, lines)
@@ -289,8 +310,8 @@ def keep(cells_dir: Path, runs: int, seed: int, edges: dict[tuple[str, Row], Bou
     """Remove the cell files this run did not use; returns what was removed."""
     long = [long_settings(f, v, row) for f, (_, levels, _) in LONG_FACTORS.items()
             for row in ROWS for v in levels]
-    edge = [boundary_settings(f, v, row) for (f, row), b in edges.items() for v, _ in b.points]
     b_runs = runs if boundary_runs is None else boundary_runs
     names = {rb._cell_digest(s, runs, 6.0, seed) for s in long}
-    names |= {rb._cell_digest(s, b_runs, 6.0, seed) for s in edge}
+    names |= {rb._cell_digest(boundary_settings(f, v, row), runs if f == "delay" else b_runs, 6.0,
+                              seed) for (f, row), b in edges.items() for v, _ in b.points}
     return rb.remove_stale(cells_dir, names)

@@ -136,7 +136,9 @@ def boundary_figure(folder: Path, edges: dict[Any, Any], labels: dict[str, str],
     if names:
         fig.legend(handles, names, loc="upper center", ncol=len(names), bbox_to_anchor=(0.5, 0.9),
                    frameon=False, fontsize=8)
-    fig.suptitle(f"Failure boundary per factor (others nominal, {runs} flights per point; a "
+    counted = any("flights per point" in label for label in labels.values())
+    fig.suptitle(f"Failure boundary per factor (others nominal, {runs} flights per point"
+                 + (" unless the axis says otherwise" if counted else "") + "; a "
                  f"success: in the envelope, RMSE <= {track_cm:g} cm): the levels the bisection "
                  f"flew;\nshaded, between the last level with >= {100 * threshold:g}% and the "
                  "first below", fontsize=9.5)
