@@ -12,11 +12,16 @@ from quadsmc.scenario import load_scenario  # noqa: E402
 
 
 @pytest.mark.slow
-def test_a_cluster_gives_bitwise_the_rows_of_one_machine() -> None:
+def test_a_cluster_gives_bitwise_the_rows_of_one_machine(tmp_path, monkeypatch) -> None:
+    import json
+    import os
+
     base = load_scenario("paper", ["simulation.duration=0.5", "metrics.settle_time=0.1"])
     overrides = [[f"simulation.seed={s}", f"vehicle.m={0.5 + 0.01 * i}"]
                  for i, s in enumerate(flight_seeds(7, 12))]
     overrides.append(["simulation.seed=3", "sensors.faults.dropout_fraction=0.3"])  # generic
+    log = tmp_path / "compiles.jsonl"
+    monkeypatch.setenv("QUADSMC_COMPILE_LOG", str(log))  # the workers inherit it
     client = connect(workers=2)
     try:
         assert len(client.scheduler_info()["workers"]) == 2
@@ -35,6 +40,10 @@ def test_a_cluster_gives_bitwise_the_rows_of_one_machine() -> None:
     tiers = [e.split(" ")[0] for e in far.engines]  # the reasons may be worded differently
     assert tiers == [e.split(" ")[0] for e in near.engines]
     assert tiers == ["lanes"] * 12 + ["generic"]
+    # a local cluster's batch kernel is compiled by the client, not by each worker at once (a
+    # flight that falls back to the generic loop, the dropout one, compiles where it flies)
+    compiles = [json.loads(x) for x in log.read_text().splitlines()] if log.exists() else []
+    assert all(c["pid"] == os.getpid() for c in compiles if c["kind"] == "lanes"), compiles
 
 
 def test_the_cli_refuses_a_scheduler_and_a_local_cluster_at_once(tmp_path) -> None:

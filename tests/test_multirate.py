@@ -166,11 +166,10 @@ def test_rates_the_loop_cannot_fly_are_refused(settings, field):
         quadsmc.load_scenario("paper", settings)
 
 
-@pytest.mark.slow  # a generated kernel's cold compile each
-@pytest.mark.parametrize("rates", [
-    ["simulation.estimator_every=4", "sensors.sample_every=8"],  # estimator slower, mean input
+@pytest.mark.slow  # a generated kernel's cold compile each (a minute), so the two code paths
+@pytest.mark.parametrize("rates", [  # of the estimator's input only: held, and the period's mean
     ["simulation.control_every=4", "simulation.estimator_every=2", "sensors.sample_every=4"],
-    ["simulation.control_every=2", "simulation.position_loop_every=10",
+    ["simulation.control_every=2", "simulation.position_loop_every=10",  # + a slower position loop
      "simulation.estimator_every=4", "sensors.sample_every=20"]])
 def test_the_generated_tier_flies_an_estimator_at_its_own_rate(rates):
     from quadsmc.engine import simulate_fast

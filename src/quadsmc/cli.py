@@ -198,7 +198,8 @@ def _batches(threads: int | None, workers: int | None, scheduler: str | None) ->
               highlight=False)
 
     def fly(base: Any, overrides: Any, progress: Any = None, notice: Any = None, **kw: Any) -> Any:
-        return simulate_distributed(base, overrides, client, progress=progress, **kw)
+        return simulate_distributed(base, overrides, client, progress=progress, notice=notice,
+                                    **kw)
 
     fly.remote = True  # type: ignore[attr-defined] - the runs that compile ahead skip it
     try:

@@ -105,6 +105,18 @@ def _seeded(base: Scenario, overrides: Sequence[str]) -> Scenario | None:
         update={"seed": int(match.group(1))})})
 
 
+def batch_scenarios(base: Scenario, overrides: Sequence[Sequence[str]]
+                    ) -> tuple[list[Scenario], list[bool]]:
+    """Each flight's validated scenario (a seed-only override: _seeded), and whether the flight
+    flies `base`'s program (`like_base`: it differs from base only in its seed, and its seed
+    draws nothing its components are built from), for the shared-configuration kernel."""
+    data = base.to_dict()
+    seeded = [_seeded(base, ov) for ov in overrides]
+    scenarios = [sc or validate_scenario(apply_overrides(data, list(ov)))
+                 for sc, ov in zip(seeded, overrides, strict=True)]
+    return scenarios, [sc is not None and not base.estimator.sample_initial_error for sc in seeded]
+
+
 def _fly_one(scenario: Scenario, record_every: int, keys: Sequence[str] | None, tier: str
              ) -> list[tuple[dict[str, Any], dict[str, np.ndarray] | None, float, str]]:
     return [_fly(scenario, record_every, keys, tier)]
@@ -379,13 +391,7 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     """
     done = done or {}
     check_budget(len(overrides))
-    data = base.to_dict()
-    seeded = [_seeded(base, ov) for ov in overrides]
-    scenarios = [sc or validate_scenario(apply_overrides(data, list(ov)))
-                 for sc, ov in zip(seeded, overrides, strict=True)]
-    # a flight that differs from `base` only in its seed, and whose seed draws nothing its
-    # components are built from, flies `base`'s program (only its inputs are its own)
-    like_base = [sc is not None and not base.estimator.sample_initial_error for sc in seeded]
+    scenarios, like_base = batch_scenarios(base, overrides)
     todo = [i for i in range(len(scenarios)) if i not in done]
     # the tier is decided from every flight of the batch, flown or not: a resumed batch flies
     # on the tier the whole batch would (and so the same numbers)

@@ -19,8 +19,14 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from quadsmc.engine.batch import BatchInterrupted, BatchResult, choose_tiers, simulate_batch
-from quadsmc.scenario import Scenario, apply_overrides, validate_scenario
+from quadsmc.engine.batch import (
+    BatchInterrupted,
+    BatchResult,
+    batch_scenarios,
+    choose_tiers,
+    simulate_batch,
+)
+from quadsmc.scenario import Scenario, validate_scenario
 
 
 class ClusterError(Exception):
@@ -64,6 +70,7 @@ def simulate_distributed(base: Scenario, overrides: Sequence[Sequence[str]], cli
                          record_every: int = 0, series_keys: Sequence[str] | None = None,
                          tier: str = "auto", chunk: int | None = None,
                          progress: Callable[[int, int], None] | None = None,
+                         notice: Callable[[str], None] | None = None,
                          done: dict[int, tuple[dict[str, Any], float, str]] | None = None,
                          on_row: Callable[[int, dict[str, Any], float, str], None] | None = None,
                          ) -> BatchResult:
@@ -71,12 +78,17 @@ def simulate_distributed(base: Scenario, overrides: Sequence[Sequence[str]], cli
     (default: about four tasks per worker, at most 200 flights each). `done` and `on_row` as in
     simulate_batch: the flights already flown are taken as they are, and each landed chunk's
     flights are given to `on_row` (to journal them) as the chunk lands; Ctrl-C cancels the
-    chunks not landed and raises BatchInterrupted."""
+    chunks not landed and raises BatchInterrupted. On a LocalCluster the kernels are compiled
+    here first (`notice` is told), so that its workers load them from the cache."""
     done = done or {}
     data = base.to_dict()
-    scenarios = [validate_scenario(apply_overrides(data, list(ov))) for ov in overrides]
+    scenarios, like_base = batch_scenarios(base, overrides)
+    # a local cluster's workers share this machine's kernel cache: what they fly is compiled
+    # here, once, instead of in every worker at the same time (a remote worker compiles its own)
+    local = getattr(client, "_quadsmc_cluster", None) is not None
     tiers = ["prefer" if t != "generic" else t for t in
-             choose_tiers(scenarios, tier, lanes=record_every == 0)]
+             choose_tiers(scenarios, tier, lanes=record_every == 0, like_base=like_base,
+                          compile_now=local and len(done) < len(scenarios), notice=notice)]
     n = len(scenarios)
     rows: list[Any] = [None] * n
     series: list[Any] = [None] * n
