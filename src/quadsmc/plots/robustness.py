@@ -89,8 +89,10 @@ def factor_figure(folder: Path, factor: str, label: str, levels: Sequence[float]
         success = f"every flight of the {flown} points flown stayed in the envelope"
     else:
         success = "red: the share of flights that stayed in the envelope, where below 100%"
-    fig.suptitle(f"{label}: {runs} flights per point (others nominal); {success}"
-                 + (f"; {missing} points not flown yet" if missing else ""), fontsize=9.5)
+    title = f"{runs} flights per point (others nominal); {success}" + (
+        f"; {missing} points not flown yet" if missing else "")
+    # the factor's name too where the line holds it (the x axis names it anyway)
+    fig.suptitle(title if len(label) + len(title) > 146 else f"{label}: {title}", fontsize=9.5)
     height = 1.5 + 2.75 * len(des)
     fig.subplots_adjust(left=0.09, right=0.985, top=1 - 1.0 / height, bottom=0.56 / height,
                         hspace=0.3, wspace=0.15)
@@ -137,11 +139,10 @@ def boundary_figure(folder: Path, edges: dict[Any, Any], labels: dict[str, str],
         fig.legend(handles, names, loc="upper center", ncol=len(names), bbox_to_anchor=(0.5, 0.9),
                    frameon=False, fontsize=8)
     counted = any("flights per point" in label for label in labels.values())
-    fig.suptitle(f"Failure boundary per factor (others nominal, {runs} flights per point"
-                 + (" unless the axis says otherwise" if counted else "") + "; a "
-                 f"success: in the envelope, RMSE <= {track_cm:g} cm): the levels the bisection "
-                 f"flew;\nshaded, between the last level with >= {100 * threshold:g}% and the "
-                 "first below", fontsize=9.5)
+    fig.suptitle(f"Failure boundary per factor (others nominal; a success: in the envelope, RMSE "
+                 f"<= {track_cm:g} cm): the levels the bisection flew,\n{runs} flights per point"
+                 + (" unless the axis says otherwise" if counted else "") + "; shaded, between "
+                 f"the last level with >= {100 * threshold:g}% and the first below", fontsize=9.5)
     fig.subplots_adjust(left=0.07, right=0.985, top=0.74, bottom=0.15, wspace=0.25)
     path = folder / "boundaries.png"
     save(fig, path)
