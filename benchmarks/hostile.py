@@ -44,9 +44,12 @@ CASES: list[tuple[str, list[str], dict[str, str], tuple[int, ...]]] = [
                                    "plant_noise.accel_noise_density=[1e200,0,0,0,0,0]"], {}, (2,)),
     ("disturbance density 1e200", ["run", "--set",
                                    "estimator.disturbance_density=[1e200,1,1,1,1,1]"], {}, (2,)),
-    ("20,000 disturbances", ["run", "s.toml"], {"s.toml": "name = 'x'\n" + "[[disturbances]]\n"
-                                                "kind = 'gust'\nstart = 1.0\nduration = 0.5\n"
-                                                "force = [0.1, 0.0, 0.0]\n" * 20000}, (2,)),
+    ("20,000 disturbances (a 1.6 MB file)", ["run", "s.toml"], {"s.toml": "name = 'x'\n" + (
+        "[[disturbances]]\nkind = 'gust'\nstart = 1.0\nduration = 0.5\n"
+        "force = [0.1, 0.0, 0.0]\n") * 20000}, (2,)),
+    ("101 disturbances (the count's limit)", ["run", "s.toml"], {"s.toml": "name = 'x'\n" + (
+        "[[disturbances]]\nkind = 'gust'\nstart = 1.0\nduration = 0.5\n"
+        "force = [0.1, 0.0, 0.0]\n") * 101}, (2,)),
     ("a 10-hour flight", ["run", "--set", "simulation.duration=36000"], {}, (2,)),
     ("a million flights", ["montecarlo", "paper", "--runs", "1000000"], {}, (2,)),
     ("a number in quotes", ["run", "--set", "simulation.duration='1.5'"], {}, (2,)),

@@ -41,7 +41,9 @@ def test_a_cluster_gives_bitwise_the_rows_of_one_machine(tmp_path, monkeypatch) 
     assert tiers == [e.split(" ")[0] for e in near.engines]
     assert tiers == ["lanes"] * 12 + ["generic"]
     # a local cluster's batch kernel is compiled by the client, not by each worker at once (a
-    # flight that falls back to the generic loop, the dropout one, compiles where it flies)
+    # flight that falls back to the generic loop, the dropout one, compiles where it flies);
+    # this bites when the kernel is not cached yet, as on CI's empty cache, where before the
+    # change both workers logged its compile
     compiles = [json.loads(x) for x in log.read_text().splitlines()] if log.exists() else []
     assert all(c["pid"] == os.getpid() for c in compiles if c["kind"] == "lanes"), compiles
 
