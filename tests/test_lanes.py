@@ -88,13 +88,20 @@ def test_a_block_gives_each_flight_the_metrics_of_its_own_flight() -> None:
 @pytest.mark.slow
 def test_a_flight_is_the_same_in_any_lane_block_and_segmentation_and_draws_its_own_noise(
         monkeypatch) -> None:
-    """With plant noise too: the kernel's own draws (quadsmc.noise in the loop over flights)
-    are bitwise the arrays sim.build draws for every other tier."""
+    """With plant noise, outliers (one fix in ten: about ten a flight) and Dryden turbulence:
+    the kernel's own draws (quadsmc.noise in the loop over flights) and its own wind (the
+    Dryden filters stepped in the kernel) are bitwise the arrays sim.build draws for every
+    other tier."""
     import quadsmc.engine.lanes as lanes
 
-    ov = [[f"simulation.seed={s}", "plant_noise.accel_noise_density=[0.2, 0.2, 0.2, 0.5, 0.5, 0.5]"]
+    ov = [[f"simulation.seed={s}", "plant_noise.accel_noise_density=[0.2, 0.2, 0.2, 0.5, 0.5, 0.5]",
+           "sensors.faults.outlier_fraction=0.01", "sensors.faults.outlier_magnitude=0.5",
+           "estimator.gate_probability=0.999", "wind.mean=[3.0, -1.0, 0.0]",
+           "wind.dryden.enabled=true"]
           for s in (0, 1, 2, 3, 2**63 - 1)]
     _, flights = _flights(ov, duration=1.0)
+    d = flights[0].draws
+    assert d.outliers.size == 2 and d.dryden.size == 21 and flights[0].inputs.wind.shape == (0, 3)
     a = _block(flights[:3])
     b = _block([flights[2], flights[4], flights[0]])
     monkeypatch.setattr(lanes, "SEGMENT_STEPS", 137)
@@ -103,7 +110,13 @@ def test_a_flight_is_the_same_in_any_lane_block_and_segmentation_and_draws_its_o
     assert a[2] == b[0]
     _, drawn = _flights(ov, duration=1.0, in_kernel=False)
     assert drawn[0].inputs.plant_noise.shape == (1000, 12) and drawn[0].draws is None
+    assert drawn[0].inputs.wind.shape == (1000, 3)
     assert _block([drawn[2], drawn[4], drawn[0]]) == b
+    # the outliers hit where the arrays say: the gate rejects each (50 sigma off) and the odd
+    # fix of plain noise (one in a thousand)
+    for f, row in zip(drawn[:3], a, strict=True):
+        hits = np.count_nonzero(np.abs(f.inputs.sensor_noise[:, :3]).max(axis=1) > 0.3)
+        assert 0 < hits <= row["measurements_rejected"] <= hits + 4, (hits, row["measurements_rejected"])
     # a seed sweep's block: one configuration, computed once for all its flights
     assert _block([flights[2], flights[4], flights[0]], shared=True) == b
     assert len({r["position_rmse_m"] for r in b}) == 3

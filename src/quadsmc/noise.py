@@ -218,7 +218,7 @@ def source() -> str:
               for k, v in globals().items() if k.startswith("_") and k[1:].isupper()
               and isinstance(v, (float, np.uint64))]
     parts = ["\n".join(consts)]
-    for fn in (philox, _log_unit, normal_pair):
+    for fn in (philox, _log_unit, normal_pair, uniform):
         parts.append("@njit(cache=True, inline='always')\n" + inspect.getsource(fn))
     return "\n\n".join(parts) + "\n"
 

@@ -137,7 +137,8 @@ def measurement_errors(sensors: Sensors, n_samples: int, draws: Draws) -> np.nda
     """All that is added to the measured states, one row per sample: Gaussian noise, bias,
     outliers, and NaN for dropouts and for position entries between their (lower-rate) samples.
     The noise is stream "sensor" (row: the sample, column: the measured entry) times each
-    entry's std, plus its bias, in that order: the batch kernel draws it so (engine/lanes.py)."""
+    entry's std, plus its bias, in that order, then an outlier added where one hits: the batch
+    kernel draws them so (engine/generate.py)."""
     idx = sensors.indices
     err = draws.normals("sensor", n_samples, idx.size) * sensors.std()
     fl = sensors.faults
@@ -146,7 +147,12 @@ def measurement_errors(sensors: Sensors, n_samples: int, draws: Draws) -> np.nda
     if fl.outlier_fraction > 0.0 and pos.size:
         hit = draws.uniforms("outlier_hit", n_samples) < fl.outlier_fraction
         d = draws.normals("outlier_direction", n_samples, pos.size)
-        d *= fl.outlier_magnitude / np.linalg.norm(d, axis=1, keepdims=True)
+        # |d| summed in column order (a norm's reduction order is numpy's to choose): the
+        # batch kernel draws the same outliers with this arithmetic, to the bit
+        ss = d[:, 0] * d[:, 0]
+        for j in range(1, pos.size):
+            ss = ss + d[:, j] * d[:, j]
+        d *= (fl.outlier_magnitude / np.sqrt(ss))[:, None]
         err[np.ix_(hit, pos)] += d[hit]
     if fl.dropout_fraction > 0.0:
         err[draws.uniforms("dropout", n_samples) < fl.dropout_fraction] = np.nan

@@ -41,20 +41,31 @@ from quadsmc.references import ReferenceConfig, Trajectory
 from quadsmc.results import Result
 from quadsmc.scenario import Scenario
 from quadsmc.sensors import imu_errors, measurement_errors
-from quadsmc.wind import filter_series, wind_series
+from quadsmc.wind import airspeed as wind_airspeed
+from quadsmc.wind import drawn_in_kernel as wind_drawn_in_kernel
+from quadsmc.wind import dryden_factors, dryden_start, filter_series, wind_series
 
 ProgressFn = Callable[[int, int], None]
 
 
 class DrawSpec(NamedTuple):
-    """What a kernel needs to draw a flight's sensor and plant noise itself (sim.build's
-    draw_in_kernel): the seed, each measured entry's std and bias (noise = z std + bias), and
-    pair_noise_factors ((0, 4) without plant noise)."""
+    """What a kernel needs to draw a flight's noise and wind itself (sim.build's
+    draw_in_kernel): the seed, each measured entry's std and bias (noise = z std + bias),
+    pair_noise_factors ((0, 4) without plant noise), the outliers (fraction, magnitude and the
+    measured entries they move: sensors.measurement_errors; empty without), and the wind it
+    makes (wind.drawn_in_kernel): its mean (3, empty without wind), the Dryden filters'
+    factors (wind.dryden_factors, empty without turbulence) and their first state
+    (wind.dryden_start)."""
 
     seed: int
     sensor_std: np.ndarray
     sensor_bias: np.ndarray
     plant_factors: np.ndarray
+    outliers: np.ndarray = np.zeros(0)
+    outlier_columns: tuple[int, ...] = ()
+    wind_mean: np.ndarray = np.zeros(0)
+    dryden: np.ndarray = np.zeros(0)
+    dryden_start: np.ndarray = np.zeros(0)
 
 
 @dataclass(frozen=True)
@@ -179,9 +190,10 @@ def build(scenario: Scenario, kernels: Any = None, controller: Any = None,
     n_samples = -(-n_steps // sens.sample_every)
     sensor_noise = (np.zeros((0, sens.indices.size)) if draw_in_kernel
                     else measurement_errors(sens, n_samples, draws))
+    wind_in_kernel = draw_in_kernel and wind_drawn_in_kernel(scenario.wind)
     wind = (wind_series(scenario.wind, n_steps, sim.dt, draws,
                         kernels.filter_series if kernels else filter_series)
-            if scenario.wind.active else np.zeros((0, 3)))
+            if scenario.wind.active and not wind_in_kernel else np.zeros((0, 3)))
     density = np.array(scenario.plant_noise.accel_noise_density)
     plant_noise = (np.zeros((0, N_STATE)) if draw_in_kernel or not density.any()
                    else _pair_noise(draws, density, sim.dt, n_steps))
@@ -202,18 +214,34 @@ def build(scenario: Scenario, kernels: Any = None, controller: Any = None,
     timing = Timing(sim.dt, sim.control_every, sens.sample_every, n_steps, sim.envelope_tilt,
                     sim.envelope_error, sens.delay // ee, sens.compensate_delay, ee, imu_every)
     inputs = Inputs(X0, sens.indices, sensor_noise, plant_noise, wind, imu_noise)
-    spec = DrawSpec(sim.seed, sens.std(), np.asarray(sens.faults.bias, dtype=float)[sens.indices],
-                    pair_noise_factors(density, sim.dt) if density.any() else np.zeros((0, 4))
-                    ) if draw_in_kernel else None
+    spec = _draw_spec(scenario, draws, wind_in_kernel) if draw_in_kernel else None
     return Flight(ctrl, estm, build_plant(scenario), build_reference(scenario), ctx.p, timing,
                   inputs, spec)
 
 
+def _draw_spec(scenario: Scenario, draws: Draws, wind_in_kernel: bool) -> DrawSpec:
+    sim, sens, wind = scenario.simulation, scenario.sensors, scenario.wind
+    density = np.array(scenario.plant_noise.accel_noise_density)
+    fl = sens.faults
+    columns = tuple(j for j, i in enumerate(sens.indices.tolist()) if i in (0, 2, 4))
+    outliers = fl.outlier_fraction > 0.0 and bool(columns)
+    turbulence = wind_in_kernel and wind.dryden.enabled
+    V = wind_airspeed(wind)
+    return DrawSpec(
+        sim.seed, sens.std(), np.asarray(fl.bias, dtype=float)[sens.indices],
+        pair_noise_factors(density, sim.dt) if density.any() else np.zeros((0, 4)),
+        np.array([fl.outlier_fraction, fl.outlier_magnitude]) if outliers else np.zeros(0),
+        columns if outliers else (),
+        np.asarray(wind.mean, dtype=float) if wind_in_kernel else np.zeros(0),
+        dryden_factors(wind.dryden, V, sim.dt) if turbulence else np.zeros(0),
+        dryden_start(wind.dryden, V, sim.dt, draws) if turbulence else np.zeros(0))
+
+
 def draws_in_kernel(scenario: Scenario) -> bool:
-    """Whether a kernel can draw this flight's sensor noise itself: Gaussian noise and bias
-    only (no outliers, no dropouts, every sample present)."""
+    """Whether a kernel can draw this flight's sensor noise itself: Gaussian noise, bias and
+    outliers (no dropouts, every sample present). Its wind too, unless it has gusts."""
     fl = scenario.sensors.faults
-    return fl.outlier_fraction == 0.0 and fl.dropout_fraction == 0.0 and fl.position_every == 1
+    return fl.dropout_fraction == 0.0 and fl.position_every == 1
 
 
 def _user_component(group: str, given: Any, spec: Any, ctx: BuildContext) -> Built | None:

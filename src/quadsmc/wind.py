@@ -121,20 +121,65 @@ def dryden_series(spec: Dryden, V: float, h: float, n: int, draws: Draws,
     """n samples (n x 3) of Dryden turbulence (u, v, w) at step h, stationary from the start.
 
     Axis a's filter (one or two states) is driven by columns 2a, 2a + 1 of stream "wind" (row:
-    the step) and started from those of stream "wind_initial". `run` is `filter_series` or its
-    compiled twin (the engine passes it): same arithmetic.
+    the step), times the Cholesky factor of its step's covariance, and started from
+    `dryden_start`. `run` is `filter_series` or its compiled twin (the engine passes it): same
+    arithmetic. The batch kernel steps the same filters with the same arithmetic
+    (engine/generate.py), so its wind is bitwise this.
     """
     out = np.zeros((n, 3))
     z_all = draws.normals("wind", n, 6)
-    x0_all = draws.normals("wind_initial", 1, 6)[0]
+    x0 = dryden_start(spec, V, h, draws)
     for axis, kind in enumerate("uvw"):
-        Ad, C, Lp, Lq = _dryden_axis(float(spec.sigma[axis]), float(spec.length[axis]), float(V),
-                                     kind, float(h))
-        m = Ad.shape[0]
-        x0 = Lp @ x0_all[2 * axis:2 * axis + m]
-        z = z_all[:, 2 * axis:2 * axis + m] @ Lq.T
-        out[:, axis] = run(Ad, C, x0, z)
+        Ad, C, _, Lq = _dryden_axis(float(spec.sigma[axis]), float(spec.length[axis]), float(V),
+                                    kind, float(h))
+        za, zb = z_all[:, 2 * axis], z_all[:, 2 * axis + 1]
+        # element by element, not z @ Lq.T: a matrix product may fuse its multiply-adds, and
+        # the kernel's wind is these numbers to the bit (Lq is lower triangular)
+        z = (za * Lq[0, 0])[:, None] if Ad.shape[0] == 1 else \
+            np.stack([za * Lq[0, 0], za * Lq[1, 0] + zb * Lq[1, 1]], axis=1)
+        first = _AXIS_STATES[axis]
+        out[:, axis] = run(Ad, C, x0[first:first + Ad.shape[0]], z)
     return out
+
+
+# where each axis's filter states start among the five (u: 1, v: 2, w: 2)
+_AXIS_STATES = (0, 1, 3)
+DRYDEN_STATES = 5
+
+
+def dryden_start(spec: Dryden, V: float, h: float, draws: Draws) -> np.ndarray:
+    """The five filter states at t = 0 (u, then v's two, then w's two), drawn from their
+    stationary distribution: the Cholesky factor of its covariance times columns 2a, 2a + 1 of
+    stream "wind_initial" (row 0)."""
+    x0_all = draws.normals("wind_initial", 1, 6)[0]
+    x0 = np.empty(DRYDEN_STATES)
+    for axis, kind in enumerate("uvw"):
+        _, _, Lp, _ = _dryden_axis(float(spec.sigma[axis]), float(spec.length[axis]), float(V),
+                                   kind, float(h))
+        m = Lp.shape[0]
+        x0[_AXIS_STATES[axis]:_AXIS_STATES[axis] + m] = Lp @ x0_all[2 * axis:2 * axis + m]
+    return x0
+
+
+def dryden_factors(spec: Dryden, V: float, h: float) -> np.ndarray:
+    """What a kernel needs to step the three filters (21 values): per axis Ad (row-major), C,
+    and Lq's lower triangle (u: 1 + 1 + 1; v, w: 4 + 2 + 3 each), as dryden_series uses them."""
+    parts = []
+    for axis, kind in enumerate("uvw"):
+        Ad, C, _, Lq = _dryden_axis(float(spec.sigma[axis]), float(spec.length[axis]), float(V),
+                                    kind, float(h))
+        parts += [Ad.reshape(-1), C.reshape(-1), Lq[np.tril_indices(Ad.shape[0])]]
+    return np.concatenate(parts)
+
+
+def airspeed(spec: Wind) -> float:
+    """The airspeed V of the Dryden filters: dryden.airspeed, else |mean wind|, at least 1."""
+    return spec.dryden.airspeed or max(float(np.linalg.norm(spec.mean)), 1.0)
+
+
+def drawn_in_kernel(spec: Wind) -> bool:
+    """Whether a batch kernel can make this wind itself (mean and turbulence; not gusts)."""
+    return spec.active and not spec.gusts
 
 
 @lru_cache(maxsize=256)
@@ -159,6 +204,5 @@ def wind_series(spec: Wind, n: int, h: float, draws: Draws,
         shape = np.where(on, 0.5 * (1.0 - np.cos(2.0 * np.pi * (t - g.start) / g.duration)), 0.0)
         w += shape[:, None] * np.asarray(g.amplitude)
     if spec.dryden.enabled:
-        V = spec.dryden.airspeed or max(float(np.linalg.norm(spec.mean)), 1.0)
-        w += dryden_series(spec.dryden, V, h, n, draws, run)
+        w += dryden_series(spec.dryden, airspeed(spec), h, n, draws, run)
     return w

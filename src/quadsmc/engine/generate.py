@@ -40,6 +40,7 @@ from quadsmc.engine import vmath
 from quadsmc.engine.trace import PARAM, SHIMS, Graph, Node, TraceError, Tracing, evaluate
 from quadsmc.metrics import ROW_VALUES, SUMS, WINDOW_SUMS
 from quadsmc.noise import STREAMS as NOISE_STREAMS
+from quadsmc.noise import key as noise_key
 from quadsmc.noise import source as noise_source
 
 FAIL_LINALG = -1  # status code: a Cholesky factor failed (the compiled kernels raise LinAlgError)
@@ -452,16 +453,109 @@ def has_plant_noise(flight: Any) -> bool:
     return flight.inputs.plant_noise.shape[0] > 0 or (d is not None and d.plant_factors.shape[0] > 0)
 
 
-def draw_rows(m: int) -> int:
-    """Lanes, the kernel drawing its own noise: the rows of each flight's draw parameters in
-    the `noise` argument (the key's two words, each measured entry's std, then its bias)."""
-    return 2 + 2 * m
+_DRAW_PARTS = ("sensor_std", "sensor_bias", "outliers", "wind_mean", "dryden", "dryden_start")
+
+
+def draw_rows(d: Any) -> dict[str, int]:
+    """Lanes, the kernel drawing its own noise (a sim.DrawSpec d): where each part of a
+    flight's draw parameters starts in the `noise` argument (in rows of one entry per flight:
+    the key's two words, each measured entry's std, its bias, then the outliers' fraction and
+    magnitude, the mean wind and the Dryden filters' factors and first state where the kernel
+    makes them), and "rows", their count."""
+    rows = {"key": 0}
+    at = 2
+    for part in _DRAW_PARTS:
+        rows[part] = at
+        at += int(np.asarray(getattr(d, part)).size)
+    rows["rows"] = at
+    return rows
+
+
+def draw_parameters(d: Any) -> np.ndarray:
+    """A flight's draw parameters as the kernel reads them (draw_rows): its Philox key's two
+    words (exact in a double), then the parts of its DrawSpec."""
+    k0, k1 = noise_key(d.seed)
+    return np.concatenate([[float(k0), float(k1)], *(np.asarray(getattr(d, part), dtype=float)
+                                                     for part in _DRAW_PARTS)])
+
+
+def _draw_structure(d: Any) -> tuple:
+    """What of a DrawSpec the kernel's code depends on (its sizes; not its values)."""
+    return None if d is None else (*(np.asarray(getattr(d, part)).size for part in _DRAW_PARTS),
+                                   d.plant_factors.shape, tuple(d.outlier_columns))
 
 
 def _draw_key(W: int, indent: str, em: Any) -> None:
     """Lanes: this flight's Philox key words (noise.key) as dk0, dk1."""
     em.line("dk0 = np.uint64(noise[l])", indent)
     em.line(f"dk1 = np.uint64(noise[{W} + l])", indent)
+
+
+def _outlier_lines(em: Any, columns: tuple[int, ...], drawn: Callable[[str, int], str],
+                   L: str) -> None:
+    """Lanes: sample k's outlier (streams "outlier_hit", "outlier_direction") added to the
+    position entries dz{c} where it hits, as sensors.measurement_errors adds it."""
+    hit, direction = NOISE_STREAMS["outlier_hit"], NOISE_STREAMS["outlier_direction"]
+    em.line(f"ohit = uniform(dk0, dk1, np.uint64(k), np.uint64(0), np.uint64({hit})) < "
+            f"{drawn('outliers', 0)}", L)
+    for p in range((len(columns) + 1) // 2):
+        em.line(f"oa{p}, ob{p} = normal_pair(dk0, dk1, np.uint64(k), np.uint64({p}), "
+                f"np.uint64({direction}))", L)
+    d = [f"o{'ab'[j % 2]}{j // 2}" for j in range(len(columns))]
+    em.line(f"oss = {d[0]} * {d[0]}", L)
+    for dj in d[1:]:
+        em.line(f"oss = oss + {dj} * {dj}", L)
+    em.line(f"oq = {drawn('outliers', 1)} / sqrt(oss)", L)
+    for c, dj in zip(columns, d, strict=True):
+        em.line(f"dz{c} = select(ohit, dz{c} + {dj} * oq, dz{c})", L)
+
+
+# the Dryden filters among the five states (wind.py _AXIS_STATES): (first state, order) per axis
+_DRYDEN_AXES = ((0, 1), (1, 2), (3, 2))
+
+
+def _dryden_offsets() -> list[tuple[int, int, int]]:
+    """Per axis, where its Ad, C and Lq start in wind.dryden_factors."""
+    out, at = [], 0
+    for _, order in _DRYDEN_AXES:
+        out.append((at, at + order * order, at + order * order + order))
+        at += order * order + order + order * (order + 1) // 2
+    return out
+
+
+def _wind_lines(em: Any, wx: list[str] | None, drawn: Callable[[str, int], str], L: str) -> None:
+    """Lanes: the wind at step n as wv0..wv2, its mean plus the Dryden filters' output C x
+    (wx: their state; None without turbulence), in wind.filter_series's order of operations."""
+    for axis in range(3):
+        if wx is None:
+            em.line(f"wv{axis} = {drawn('wind_mean', axis)}", L)
+            continue
+        (first, order), (_, c, _) = _DRYDEN_AXES[axis], _dryden_offsets()[axis]
+        terms = "0.0"
+        for i in range(order):
+            terms = f"({terms} + {drawn('dryden', c + i)} * {wx[first + i]})"
+        em.line(f"wv{axis} = {drawn('wind_mean', axis)} + {terms}", L)
+
+
+def _dryden_step_lines(em: Any, wx: list[str], drawn: Callable[[str, int], str], L: str) -> None:
+    """Lanes: x <- Ad x + Lq z_n per axis, z_n columns 2a, 2a + 1 of stream "wind"'s row n, in
+    wind.dryden_series's and filter_series's order of operations."""
+    stream = NOISE_STREAMS["wind"]
+    for axis, ((first, order), (a, _, q)) in enumerate(zip(_DRYDEN_AXES, _dryden_offsets(), strict=True)):
+        em.line(f"wa{axis}, wb{axis} = normal_pair(dk0, dk1, np.uint64(n), np.uint64({axis}), "
+                f"np.uint64({stream}))", L)
+        if order == 1:
+            zs = [f"wa{axis} * {drawn('dryden', q)}"]
+        else:
+            zs = [f"wa{axis} * {drawn('dryden', q)}",
+                  f"wa{axis} * {drawn('dryden', q + 1)} + wb{axis} * {drawn('dryden', q + 2)}"]
+        for i in range(order):
+            acc = f"({zs[i]})"
+            for j in range(order):
+                acc = f"({acc} + {drawn('dryden', a + i * order + j)} * {wx[first + j]})"
+            em.line(f"wn{axis}_{i} = {acc}", L)
+        for i in range(order):
+            em.line(f"{wx[first + i]} = wn{axis}_{i}", L)
 
 
 def _mean_input(tm: Any) -> bool:
@@ -509,6 +603,10 @@ def _layout(flight: Any, lanes: int = 0) -> Layout:
               "lim": False, "sp": sp0, "dh": np.zeros(6)}
     if _mean_input(flight.timing):  # the mean input over the estimator's period (loop.py)
         values.update({"uprev": np.zeros(4), "umean": np.zeros(4)})
+    if lanes and flight.draws is not None and flight.draws.dryden_start.size:
+        # the Dryden filters' state (wind.py), set from the draw parameters at step 0: zeros
+        # here, so that the flights of a seed sweep share their first state
+        values["wx"] = np.zeros(flight.draws.dryden_start.size)
     shapes = {"ucmd": U0, "S": S0, "w": w0, "sat": bool(sat0), "lim": bool(lim0)}
     plain_vars = {k: make_var(shapes.get(k, v), k) for k, v in values.items()}
     # The floats the loop carries from step to step live in one array, st: numba's SSA pass
@@ -653,7 +751,7 @@ def structure_key(flight: Any, lanes: int = 0, shared: bool = False
     h = hashlib.sha256()
     for part in (tokens, lanes, bool(lanes) and shared, tm.control_every, tm.sample_every, tm.estimate_every,
                  inp.sensor_idx.tolist(),
-                 inp.wind.shape[0] > 0, has_plant_noise(flight), flight.draws is not None,
+                 inp.wind.shape[0] > 0, has_plant_noise(flight), _draw_structure(flight.draws),
                  list(lay.slots),
                  [v.template for v in lay.V.values()],
                  [_digest_parts(fn) for fn in flight.functions().values()]):
@@ -713,6 +811,10 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
     # built for it (sim.build's draw_in_kernel); `noise` and `plant_noise` are then each
     # flight's draw parameters (draw_rows; pair_noise_factors), not drawn arrays
     in_kernel = bool(lanes) and flight.draws is not None
+    drow = draw_rows(flight.draws) if in_kernel else {}
+
+    def drawn(part: str, i: int = 0) -> str:  # flight l's draw parameter `part`[i]
+        return f"noise[{(drow[part] + i) * W} + l]"
 
     def seg(*names: str) -> list[Any]:
         g.new_segment()
@@ -810,8 +912,10 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
                 em.line(f"za{p}, zb{p} = normal_pair(dk0, dk1, np.uint64(k), np.uint64({p}), "
                         f"np.uint64({STREAM}))", L)
             for j in range(m):
-                em.line(f"dz{j} = z{'ab'[j % 2]}{j // 2} * noise[{(2 + j) * W} + l] + "
-                        f"noise[{(2 + m + j) * W} + l]", L)
+                em.line(f"dz{j} = z{'ab'[j % 2]}{j // 2} * {drawn('sensor_std', j)} + "
+                        f"{drawn('sensor_bias', j)}", L)
+            if flight.draws.outliers.size:
+                _outlier_lines(em, flight.draws.outlier_columns, drawn, L)
         X, es = seg("X", "es")
         noise = np.array([g.sym(f"dz{j}" if in_kernel else f"nz[{j * W} + l]" if lanes
                                 else f"noise[k, {j}]",
@@ -884,6 +988,11 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
         em.line("if n == 0:", I1)
         L = lane(I2)
         em.assign(V["sp"], T["plant_init"](pc, X, w), L)
+        kernel_wind = in_kernel and flight.draws.wind_mean.size > 0
+        turbulence = kernel_wind and flight.draws.dryden.size > 0
+        if turbulence:  # the Dryden filters start from this flight's draw (wind.dryden_start)
+            for i, nm in enumerate(V["wx"].names):
+                em.line(f"{nm} = {drawn('dryden_start', i)}", L)
         has_wind = inp.wind.shape[0] > 0
         if lanes and has_wind:
             em.line(f"wd = wind[(n - n_first) * {3 * W}:(n - n_first + 1) * {3 * W}]", I1)
@@ -891,8 +1000,11 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
             em.line(f"pn = plant_noise[(n - n_first) * {12 * W}:(n - n_first + 1) * {12 * W}]", I1)
         plant_noise = has_plant_noise(flight)
         L = lane(I1)
+        if kernel_wind:  # the mean wind plus the Dryden filters' output (wind.wind_series)
+            _wind_lines(em, V["wx"].names if turbulence else None, drawn, L)
         sp, w = seg("sp", "w")
-        wind = np.array([(g.sym(f"wd[{i * W} + l]" if lanes else f"wind[n, {i}]", 0.0)
+        wind = np.array([(g.sym(f"wv{i}", 0.0) if kernel_wind else
+                          g.sym(f"wd[{i * W} + l]" if lanes else f"wind[n, {i}]", 0.0)
                           if has_wind else g.const(0.0)) for i in range(3)], dtype=object)
         s_now, sp_new, U, D = T["plant_step"](pc, sp, w, t, wind, dt_n)
         rec = {"rotor_speeds": list(s_now[12:16]), "U": list(U), "disturbance": list(D)}
@@ -928,6 +1040,9 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
                         f"np.uint64({STREAM}))", L)
                 em.line(f"pw{2 * i} = {f[0]} * pa{i}", L)
                 em.line(f"pw{2 * i + 1} = {f[1]} * ({f[2]} * pa{i} + {f[3]} * pb{i})", L)
+        if turbulence:  # the filters' step, on stream "wind" (wind.dryden_series)
+            _draw_key(W, L, em)
+            _dryden_step_lines(em, V["wx"].names, drawn, L)
         if plant_noise:
             for i in range(12):
                 nm = V["sp"].names[i]

@@ -8,10 +8,11 @@ metrics.SUMS, from which metrics.metrics_from_sums gives the metrics of sim.fini
 that fails is marked (its failure code and step) and its sums stop there; the others fly on.
 A flight's numbers do not depend on the other flights of its block, nor on its lane.
 
-The kernel draws each flight's sensor and plant noise itself (quadsmc.noise, from the
-flight's seed) when the flight was built for it (sim.build's draw_in_kernel: `noise` and
-`plant_noise` are then each flight's draw parameters); otherwise they are packed per
-segment from the flight's arrays, the same numbers. A seed sweep's block (generate's shared)
+The kernel draws each flight's sensor noise (outliers included) and plant noise and makes
+its wind (mean and Dryden turbulence) itself (quadsmc.noise, from the flight's seed) when the
+flight was built for it (sim.build's draw_in_kernel: `noise` and `plant_noise` are then each
+flight's draw parameters); otherwise they are packed per segment from the flight's arrays,
+the same numbers. A seed sweep's block (generate's shared)
 holds its one configuration once, not per flight.
 
 What it flies: what the generated tier flies (the components trace; no missing or late
@@ -27,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from quadsmc.engine.generate import FAIL_LINALG, draw_rows, lane_rows
+from quadsmc.engine.generate import FAIL_LINALG, draw_parameters, draw_rows, lane_rows
 from quadsmc.envelope import FAIL_NONE, failure_message
 from quadsmc.metrics import (
     ROW_VALUES,
@@ -38,7 +39,6 @@ from quadsmc.metrics import (
     sums_start,
     window_rows,
 )
-from quadsmc.noise import key
 
 # flights per block: 4 AVX-512 vectors of float64. 32 flew 1.25-1.35x the vehicle-steps of 64
 # and 1.15x those of 16 (benchmarks/lanes.py --lanes, interleaved in one process): a block's
@@ -64,13 +64,6 @@ def _column(blocks: np.ndarray, values: list[np.ndarray]) -> None:
     blocks[..., :n] = np.stack(values, axis=-1)  # one transposing copy, not n strided ones
     if n < blocks.shape[-1]:  # unused lanes fly the first flight again
         blocks[..., n:] = blocks[..., :1]
-
-
-def _draw_parameters(d: Any) -> np.ndarray:
-    """A flight's draw parameters as the kernel reads them (generate.draw_rows): its Philox
-    key's two words (exact in a double), each measured entry's std, then its bias."""
-    k0, k1 = key(d.seed)
-    return np.concatenate([[float(k0), float(k1)], d.sensor_std, d.sensor_bias])
 
 
 def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time: float
@@ -113,8 +106,8 @@ def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time:
     args = (params.reshape(-1), mem.reshape(-1), wacc.reshape(-1))
     drawn = f0.draws is not None  # the kernel draws the sensor and plant noise (noise.py)
     if drawn:
-        noise = np.empty((draw_rows(inp.sensor_idx.size), W))
-        _column(noise, [_draw_parameters(f.draws) for f in flights])
+        noise = np.empty((draw_rows(f0.draws)["rows"], W))
+        _column(noise, [draw_parameters(f.draws) for f in flights])
         plant_noise = np.zeros((24, W))
         if f0.draws.plant_factors.shape[0]:
             _column(plant_noise, [f.draws.plant_factors.reshape(-1) for f in flights])
