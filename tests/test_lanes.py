@@ -64,7 +64,8 @@ def _close(a: dict, b: dict, rtol: float) -> None:
 def test_a_block_gives_each_flight_the_metrics_of_its_own_flight() -> None:
     """Eight flights of one structure side by side: six seeds, one that leaves its envelope
     (the others fly on), one whose filter is overconfident (its NEES diverges from the first
-    window): every metric as sim.finish gives it from the one-flight kernel's records."""
+    window): every metric as sim.finish gives it from the one-flight kernel's records. A mean
+    wind, which the batch kernel makes itself and the one-flight kernel reads from its array."""
     from quadsmc.engine.fill import kernels as engine_kernels
     from quadsmc.engine.generate import compile_generated, program_for, run_generated
     from quadsmc.sim import build, finish
@@ -73,7 +74,9 @@ def test_a_block_gives_each_flight_the_metrics_of_its_own_flight() -> None:
     overrides.append(["simulation.seed=6", "simulation.envelope_error=0.002"])
     # ten times overconfident: its NEES diverges, the flight holds (thirty times tips half the seeds over)
     overrides.append(["simulation.seed=7", "estimator.measurement_std.position=[1e-3, 1e-3, 1e-3]"])
+    overrides = [[*ov, "wind.mean=[2.0, -1.0, 0.5]"] for ov in overrides]
     scs, flights = _flights(overrides, duration=5.0)  # four divergence windows after settling
+    assert flights[0].draws.wind_mean.size == 3 and flights[0].inputs.wind.shape == (0, 3)
     got = _block(flights)
     for sc, row in zip(scs, got, strict=True):
         flight = build(sc, engine_kernels())  # its noise drawn before the flight
