@@ -44,9 +44,10 @@ from quadsmc.noise import key as noise_key
 from quadsmc.noise import source as noise_source
 
 FAIL_LINALG = -1  # status code: a Cholesky factor failed (the compiled kernels raise LinAlgError)
-# numba compiles about 300 statements a second; past this a step takes over 40 s to compile
-# (the UKF's 25 sigma points through RK4 make 23,500: its flights stay on the generic loop)
-MAX_OPS = 12000
+# numba compiles about 300 statements a second; past this a step takes over 45 s to compile
+# (the UKF's 25 sigma points through RK4 make 23,500: its flights stay on the generic loop;
+# the disturbance EKF with a late sensor, which predicts in two places, makes 12,008)
+MAX_OPS = 14000
 
 _ROLE_ORDER = ("ctrl_init", "ctrl_step", "est_init", "est_predict", "est_update", "est_output",
                "plant_init", "plant_step", "ref_step")
@@ -428,6 +429,7 @@ class Generated(NamedTuple):
     binit: Any = None         # lanes: the boolean state's first values
     n_pro: int = 0            # lanes: configuration-only values kept per flight (pro)
     shared: bool = False      # lanes: one configuration for all flights (params not per lane)
+    ring_rows: int = 0        # lanes: rows of mem holding the late measurements' rings
 
 
 def _plain(fn: Callable) -> Callable:
@@ -440,9 +442,6 @@ def _check_flyable(flight: Any) -> None:
     inp = flight.inputs
     if inp.sensor_noise.size and np.isnan(inp.sensor_noise).any():
         raise TraceError("missing measurements (NaN samples): the generic tier fuses them")
-    if flight.timing.delay:
-        raise TraceError("late measurements (sensors.delay): the generic tier fuses them at "
-                         "their time of validity")
     if flight.timing.imu_every:
         raise TraceError("an IMU (sensors.imu): the generic tier samples it")
 
@@ -603,6 +602,8 @@ def _layout(flight: Any, lanes: int = 0) -> Layout:
               "lim": False, "sp": sp0, "dh": np.zeros(6)}
     if _mean_input(flight.timing):  # the mean input over the estimator's period (loop.py)
         values.update({"uprev": np.zeros(4), "umean": np.zeros(4)})
+    if flight.timing.delay and flight.timing.compensate:  # the delayed filter propagated to now
+        values["now"] = es0
     if lanes and flight.draws is not None and flight.draws.dryden_start.size:
         # the Dryden filters' state (wind.py), set from the draw parameters at step 0: zeros
         # here, so that the flights of a seed sweep share their first state
@@ -750,6 +751,7 @@ def structure_key(flight: Any, lanes: int = 0, shared: bool = False
     inp = flight.inputs
     h = hashlib.sha256()
     for part in (tokens, lanes, bool(lanes) and shared, tm.control_every, tm.sample_every, tm.estimate_every,
+                 tm.delay, tm.compensate,
                  inp.sensor_idx.tolist(),
                  inp.wind.shape[0] > 0, has_plant_noise(flight), _draw_structure(flight.draws),
                  list(lay.slots),
@@ -803,7 +805,11 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
     em = Emitter(g, lanes, shared)
     ec, cc, pc, rc, pv, tilt, err_max, dt_n = _configuration(g, flight)
     W = lanes
-    rows = lane_rows(len(init_vals), len(lay.binit))
+    lag = tm.delay  # estimator steps from a sample's time of validity to its arrival
+    late = lag > 0 and tm.compensate
+    LR = lag + 1  # the rings' slots (loop.py's X_ring, U_ring)
+    n_in = len(V["uest"].names)
+    rows = lane_rows(len(init_vals), len(lay.binit), LR * (12 + n_in) if lag and lanes else 0)
     em.pro_row = rows["pro"]
     if lanes:
         nees_in_loop = True
@@ -812,6 +818,21 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
     # flight's draw parameters (draw_rows; pair_noise_factors), not drawn arrays
     in_kernel = bool(lanes) and flight.draws is not None
     drow = draw_rows(flight.draws) if in_kernel else {}
+    if lag and lanes and not in_kernel:  # a late sample's noise row may precede the segment's
+        raise TraceError("late measurements in lanes: the kernel draws their noise itself")
+
+    def ring(kind: str, slot: str, j: int) -> str:
+        """Entry j of a ring's slot (kind "x": the true state, "u": the estimator's input)."""
+        if not lanes:
+            return f"{kind}ring[{slot}, {j}]"
+        base, width = (rows["ring"], 12) if kind == "x" else (rows["ring"] + 12 * LR, n_in)
+        return f"mem[{(base + j) * W} + {slot} * {width * W} + l]"
+
+    def ring_input(slot: str, indent: str) -> np.ndarray:
+        """The estimator's input of a ring slot as symbols ur0.. (loaded in the lanes' loop)."""
+        for j in range(n_in):
+            em.line(f"ur{j} = {ring('u', slot, j)}", indent)
+        return np.array([g.sym(f"ur{j}", 0.0) for j in range(n_in)], dtype=object)
 
     def drawn(part: str, i: int = 0) -> str:  # flight l's draw parameter `part`[i]
         return f"noise[{(drow[part] + i) * W} + l]"
@@ -893,15 +914,43 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
                 em.line(f"{b} = 0.0", L)
             if not lanes:
                 em.line("n_mean = 0", IE)
-        es, uest = seg("es", "uprev" if mean_input else "uest")
-        em.line("if n > 0:", IE)
-        L = lane(IE + "    ")
-        em.assign(V["es"], T["est_predict"](ec, es, uest), L)
+        uin = "uprev" if mean_input else "uest"
+        if lag:  # the rings: this step's true state, and the input of the period that ended
+            em.line(f"cst = n // {ee}" if ee > 1 else "cst = n", IE)
+            em.line(f"ni = n - {lag * ee}", IE)  # the time of validity of the sample arriving
+            em.line(f"fused = ni >= 0 and ni % {se} == 0" if se > 1 else "fused = ni >= 0", IE)
+            em.line(f"rsc = cst % {LR}", IE)
+            L = lane(IE)
+            for j, nm in enumerate(V["X"].names):
+                em.line(f"{ring('x', 'rsc', j)} = {nm}", L)
+            em.line("if cst > 0:", IE)
+            em.line(f"rsu = (cst - 1) % {LR}", IE + "    ")
+            L = lane(IE + "    ")
+            for j, nm in enumerate(V[uin].names):
+                em.line(f"{ring('u', 'rsu', j)} = {nm}", L)
+        if late:  # the delayed filter steps to the arriving sample's time, on the input then
+            em.line(f"if cst > {lag}:", IE)
+            em.line(f"rsp = (cst - {lag + 1}) % {LR}", IE + "    ")
+            L = lane(IE + "    ")
+            es = seg("es")[0]
+            em.assign(V["es"], T["est_predict"](ec, es, ring_input("rsp", L)), L)
+        else:  # on time, or the naive filter, which takes a late sample as current
+            es, uest = seg("es", uin)
+            em.line("if n > 0:", IE)
+            L = lane(IE + "    ")
+            em.assign(V["es"], T["est_predict"](ec, es, uest), L)
         check_failures(L)
         # measure and update
-        if se > 1:
-            em.line(f"if n % {se} == 0:", IE)
-        em.line(f"k = n // {se}" if se > 1 else "k = n", IS)
+        row = "ni" if lag else "n"  # the sample's row (its time of validity)
+        if lag:
+            IS = IE + "    "
+            em.line("if fused:", IE)
+            em.line(f"k = ni // {se}" if se > 1 else "k = ni", IS)
+            em.line(f"rsx = (ni // {ee}) % {LR}" if ee > 1 else f"rsx = ni % {LR}", IS)
+        else:
+            if se > 1:
+                em.line(f"if n % {se} == 0:", IE)
+            em.line(f"k = n // {se}" if se > 1 else "k = n", IS)
         if lanes and not in_kernel:  # this sample's rows as a view, no wrap check
             em.line(f"nz = noise[(k - k_first) * {m * W}:(k - k_first + 1) * {m * W}]", IS)
         L = lane(IS)
@@ -917,6 +966,12 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
             if flight.draws.outliers.size:
                 _outlier_lines(em, flight.draws.outlier_columns, drawn, L)
         X, es = seg("X", "es")
+        if lag:  # the true state at the sample's time of validity
+            measured = set(inp.sensor_idx.tolist())
+            for j in sorted(measured):
+                em.line(f"xr{j} = {ring('x', 'rsx', j)}", L)
+            X = np.array([g.sym(f"xr{j}", 0.0) if j in measured else g.const(0.0)
+                          for j in range(12)], dtype=object)
         noise = np.array([g.sym(f"dz{j}" if in_kernel else f"nz[{j * W} + l]" if lanes
                                 else f"noise[k, {j}]",
                                 inp.sensor_noise[0, j] if inp.sensor_noise.size else 0.0)
@@ -927,21 +982,43 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
         outs = [g.wrap(v) for v in [*flatten(y), *flatten(nu), nis, ok, present]]
         em.compute(outs, L)
         if lanes:
-            em.line(f"{rs('nis')} = {em.ref(outs[2 * m])}", L)
+            if not lag:
+                em.line(f"{rs('nis')} = {em.ref(outs[2 * m])}", L)
             em.line(f"{rs('rejected')} = select({em.ref(outs[2 * m + 1])}, 0.0, "
                     f"select({em.ref(outs[2 * m + 2])} > 0, 1.0, 0.0))", L)
         else:
             for j in range(m):
-                em.line(f"out.y[n, {j}] = {em.ref(outs[j])}", IS)
-                em.line(f"out.innovation[n, {j}] = {em.ref(outs[m + j])}", IS)
-            em.line(f"out.nis[n] = {em.ref(outs[2 * m])}", IS)
-            em.line(f"out.rejected[n] = (not {em.ref(outs[2 * m + 1])}) and "
+                em.line(f"out.y[{row}, {j}] = {em.ref(outs[j])}", IS)
+                em.line(f"out.innovation[{row}, {j}] = {em.ref(outs[m + j])}", IS)
+            em.line(f"out.nis[{row}] = {em.ref(outs[2 * m])}", IS)
+            em.line(f"out.rejected[{row}] = (not {em.ref(outs[2 * m + 1])}) and "
                     f"{em.ref(outs[2 * m + 2])} > 0", IS)
+        if lanes and lag:  # a late sample's NIS counts where its row is kept (metrics), if
+            nis_ref = em.ref(outs[2 * m])  # the flight had not failed when it arrived
+            em.line(f"nisv = {nis_ref}", L)
         em.assign(V["es"], es_new, L)
         check_failures(L)
+        if lanes and lag:
+            em.line(f"okn = ({lane_row(rows['fcode'], W)} == 0.0) & (ni >= n0) & math.isfinite(nisv)", L)
+            em.line(f"{acc('nis')} += select(okn, nisv, 0.0)", L)
+            em.line(f"{acc('nis_n')} += select(okn, 1.0, 0.0)", L)
+        if late:  # the estimate now: the delayed filter propagated over the inputs since
+            em.line("if fused:", IE)
+            L = lane(IE + "    ")
+            for a, b in zip(_unique(V["now"].names), _unique(V["es"].names), strict=True):
+                em.line(f"{a} = {b}", L)
+            em.line(f"m0 = ni // {ee}" if ee > 1 else "m0 = ni", IE + "    ")
+            em.line("else:", IE)  # nothing fused: the same predictions, one more than last step
+            em.line("m0 = cst - 1 if cst > 0 else cst", IE + "    ")
+            em.line("for mst in range(m0, cst):", IE)
+            em.line(f"rsm = mst % {LR}", IE + "    ")
+            L = lane(IE + "    ")
+            now = seg("now")[0]
+            em.assign(V["now"], T["est_predict"](ec, now, ring_input("rsm", L)), L)
+            check_failures(L)
         # output
         L = lane(IE)
-        es, X = seg("es", "X")
+        es, X = seg("now" if late else "es", "X")
         xh, d_out, Pm = T["est_output"](ec, es, X)
         em.assign(V["xh"], xh, L)
         if est_dist:
@@ -1084,6 +1161,8 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
     else:
         lines += ["def kernel(params, init, noise, wind, plant_noise, dt, n_steps, out, ppack, status):",
                   "    st = init.copy()"]
+        if lag:
+            lines += [f"    xring = np.zeros(({LR}, 12))", f"    uring = np.zeros(({LR}, {n_in}))"]
         lines += ["    " + line for line in scalars]
         lines += em.prologue
         lines += ["    t = 0.0", "    k = 0", "    n_mean = 0", "    status[0] = 0", "    status[1] = 0",
@@ -1095,17 +1174,20 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
     return Generated(source, np.array(g.params, dtype=float), np.array(init_vals, dtype=float),
                      digest, em.n_ops, bool(after),
                      len(_unique(V["Pm"].names)) if after else 0, tuple(g.guards),
-                     lanes, np.array(lay.binit, dtype=bool), len(em.pro), shared)
+                     lanes, np.array(lay.binit, dtype=bool), len(em.pro), shared,
+                     rows["pro"] - rows["ring"])
 
 
 _STATE_ENTRY = re.compile(r"(?<![\w.])(b?st)\[(\d+)\]")
 _BOOL_STORE = re.compile(r"^(\s*)bst\[(\d+)\] = (.+)$")
 
 
-def lane_rows(n_state: int, n_bool: int) -> dict[str, int]:
+def lane_rows(n_state: int, n_bool: int, n_ring: int = 0) -> dict[str, int]:
     """Where each part of a batch kernel's `mem` starts, in rows of one entry per flight: the
     loop's state (st), its booleans as 0.0 / 1.0 (bst), a row's values for the sums (rs), the
-    failure code and step, the sums (metrics.SUMS), the configuration-only values (pro). One
+    failure code and step, the sums (metrics.SUMS), the late measurements' rings (the true
+    states and the inputs of the last delay + 1 estimator steps), the configuration-only
+    values (pro). One
     array, so that LLVM sees every access as mem[row lanes + l] with a constant row, proves
     them independent and vectorises each block's loop over the flights (in separate arrays
     it needs a runtime check per pair and gives up)."""
@@ -1113,7 +1195,8 @@ def lane_rows(n_state: int, n_bool: int) -> dict[str, int]:
     rows["fcode"] = rows["rs"] + len(ROW_VALUES)
     rows["fstep"] = rows["fcode"] + 1
     rows["acc"] = rows["fstep"] + 1
-    rows["pro"] = rows["acc"] + len(SUMS)
+    rows["ring"] = rows["acc"] + len(SUMS)
+    rows["pro"] = rows["ring"] + n_ring
     return rows
 
 

@@ -78,7 +78,7 @@ def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time:
     f0 = flights[0]
     tm, inp = f0.timing, f0.inputs
     N, dt = tm.n_steps, tm.dt
-    rows_at = lane_rows(gen.init.size, gen.binit.size)
+    rows_at = lane_rows(gen.init.size, gen.binit.size, gen.ring_rows)
     if gen.shared:  # one configuration for the block: its values once, not per flight
         if any(p.digest != gen.digest or not np.array_equal(p.params, gen.params) for p in programs):
             raise ValueError("a shared-configuration block's flights must have one configuration")
@@ -94,11 +94,12 @@ def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time:
     rs[ROW_VALUES.index("rejected")] = 0.0
     mem[rows_at["fcode"]] = 0.0
     mem[rows_at["fstep"]] = 0.0
+    mem[rows_at["ring"]:rows_at["pro"]] = 0.0
     n0 = settle_row(N, dt, settle_time)
     wlen = window_rows(dt)
     nwin = max(1, (N - n0) // wlen)
     start = sums_start(nwin)
-    mem[rows_at["acc"]:rows_at["pro"]] = start[:len(SUMS), None]
+    mem[rows_at["acc"]:rows_at["ring"]] = start[:len(SUMS), None]
     wacc = np.zeros((nwin * WINDOW_SUMS, W))
     se = tm.sample_every
     m = max(inp.sensor_idx.size, 1)
@@ -127,7 +128,7 @@ def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time:
                 _column(plant_noise, [f.inputs.plant_noise[first:last] for f in flights])
         kernel(*args, noise.reshape(-1), wind.reshape(-1), plant_noise.reshape(-1), dt, first, last,
                n0, wlen, nwin)
-    acc = np.concatenate([mem[rows_at["acc"]:rows_at["pro"]], wacc])
+    acc = np.concatenate([mem[rows_at["acc"]:rows_at["ring"]], wacc])
     fcode, fstep = mem[rows_at["fcode"]], mem[rows_at["fstep"]]
     out: list[dict[str, Any] | None] = []
     control_dt = dt * tm.control_every
