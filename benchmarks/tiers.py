@@ -74,7 +74,7 @@ def single(repeats: int) -> dict:
             status = np.zeros(2, dtype=np.int64)
             best_loop = min(best_loop, _cpu(lambda loop=loop, gen=gen, rec=rec, pp=pp, status=status: loop(
                 gen.params, gen.init, inp.sensor_noise, np.zeros((1, 3)), np.zeros((1, 12)), tm.dt,
-                n, Records(**rec), pp, status)))
+                n, Records(**rec), pp, status, 0)))
             if after is not None:
                 best_after = min(best_after, _cpu(lambda: after(pp, rec["X"], rec["X_hat"],  # noqa: B023
                                                                 rec["nees"], n)))  # noqa: B023

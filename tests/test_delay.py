@@ -73,18 +73,23 @@ def test_the_naive_filter_fuses_a_late_sample_as_if_it_were_current():
     assert r.metrics["nees_mean"] > simulate(_late(5)).metrics["nees_mean"]
 
 
-def test_the_engine_flies_late_measurements_on_the_generic_loop_as_the_python_path():
+@pytest.mark.parametrize("compensate", ["true", "false"])
+def test_the_engine_flies_late_measurements_on_both_tiers_as_the_python_path(compensate):
+    """The generated tier's rings and re-propagation (engine/generate.py) and the generic
+    loop's (loop.py) against the Python path: the delayed filter and the naive one."""
     from quadsmc.engine import simulate_fast
-    from quadsmc.engine.trace import TraceError
 
-    sc = _late(4, ("simulation.control_every=2", "sensors.sample_every=2"))
-    fast = simulate_fast(sc)
-    assert fast.engine.startswith("generic (late measurements")
+    sc = _late(4, ("simulation.control_every=2", "sensors.sample_every=2",
+                   f"sensors.compensate_delay={compensate}"))
     slow = simulate(sc)
-    for k in ("X", "X_hat", "P_diag"):
-        np.testing.assert_allclose(fast.arrays[k], slow.arrays[k], rtol=1e-12, atol=1e-12)
-    with pytest.raises(TraceError, match="sensors.delay"):
-        simulate_fast(sc, tier="generated")
+    for tier in ("generated", "generic"):
+        fast = simulate_fast(sc, tier=tier)
+        assert fast.engine == tier
+        for k in ("X", "X_hat", "P_diag", "y", "nis"):
+            np.testing.assert_allclose(fast.arrays[k], slow.arrays[k], rtol=1e-12, atol=1e-12,
+                                       err_msg=f"{tier} {k}")
+        assert fast.metrics["measurements_rejected"] == slow.metrics["measurements_rejected"]
+    assert np.isnan(slow.arrays["y"][-4:]).all()  # the samples still on their way at the end
 
 
 @pytest.mark.parametrize(("setting", "field"), [

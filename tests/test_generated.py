@@ -30,7 +30,7 @@ VARIANTS = [
     ("climb", []),
     ("lemniscate", []),
     ("robust_rigid", []),
-    ("autopilot", ["sensors.delay=0"]),  # its rates (a late sensor flies on the generic tier)
+    ("autopilot", []),  # its rates, and its late sensor fused at its time of validity
     # each option once, combined so that each combination is one compiled kernel
     ("paper", ["controller={kind='pid'}", "estimator.kind='true_state'"]),
     ("paper", ["controller={kind='lqr'}", "estimator.kind='finite_difference'"]),
@@ -40,7 +40,8 @@ VARIANTS = [
     ("paper", ["controller={kind='sta'}", "estimator.gate_probability=0.99",
                "sensors.faults.outlier_fraction=0.05"]),
     ("paper", ["controller.switching='tanh'", "simulation.control_every=4", "sensors.sample_every=8",
-               "plant_noise.accel_noise_density=[0.2,0.2,0.2,0.5,0.5,0.5]"]),
+               "plant_noise.accel_noise_density=[0.2,0.2,0.2,0.5,0.5,0.5]", "sensors.delay=8",
+               "sensors.compensate_delay=false"]),
     ("robust_rigid", ["controller.yaw_compensation=false"]),
     ("paper", ["controller={kind='examples/pd_controller.py:PD'}"]),  # a user's component
 ]
@@ -187,7 +188,7 @@ def fly(n):
     rec = new_records(n, 6, fl.timing.dt)
     pp = np.empty((n, gen.n_packed)); st = np.zeros(2, np.int64)
     loop(gen.params, gen.init, fl.inputs.sensor_noise, np.zeros((1, 3)), np.zeros((1, 12)),
-         fl.timing.dt, n, Records(**rec), pp, st)
+         fl.timing.dt, n, Records(**rec), pp, st, 0)
     return st
 fly(10)  # the first call starts numba's runtime (and its statistics)
 counts = []

@@ -126,6 +126,37 @@ def test_a_flight_is_the_same_in_any_lane_block_and_segmentation_and_draws_its_o
 
 
 @pytest.mark.slow
+def test_late_measurements_fly_in_lanes_as_on_their_own() -> None:
+    """A 100 Hz pose 20 ms late, fused at its time of validity (the rings of true states and
+    inputs in the block's memory, the delayed filter propagated over the 20 steps since after
+    each fusion), flown in segments of 130 steps (the rings carry over): every metric as the one-flight
+    kernel's records give it, the late samples' NIS counted on the rows they are valid for."""
+    import quadsmc.engine.lanes as lanes
+    from quadsmc.engine.fill import kernels as engine_kernels
+    from quadsmc.engine.generate import compile_generated, program_for, run_generated
+    from quadsmc.sim import build, finish
+
+    late = ["sensors.sample_every=10", "sensors.delay=20", "sensors.faults.outlier_fraction=0.02",
+            "estimator.gate_probability=0.999"]
+    scs, flights = _flights([[f"simulation.seed={s}", *late] for s in range(4)], duration=1.5)
+    assert flights[0].timing.delay == 20
+    lanes_before = lanes.SEGMENT_STEPS
+    try:
+        lanes.SEGMENT_STEPS = 130  # the rings carry over from one segment to the next
+        got = _block(flights)
+    finally:
+        lanes.SEGMENT_STEPS = lanes_before
+    for sc, row in zip(scs, got, strict=True):
+        flight = build(sc, engine_kernels())
+        gen = program_for(flight)
+        rec, failure = run_generated(flight, gen, compile_generated(gen))
+        ref = finish(sc, flight, rec, failure).metrics
+        _close(row, ref, 1e-11)
+        assert ref["measurements_rejected"] > 0 and not ref["failed"]
+    assert _block(flights[1:3]) == got[1:3]  # the same in other lanes
+
+
+@pytest.mark.slow
 def test_the_batch_kernel_allocates_nothing_per_step() -> None:
     """numba's NRT statistics in a child process (switched on before numba is imported)."""
     import os
@@ -149,7 +180,7 @@ params = np.repeat(gen.params, LANES)
 noise = np.zeros(1000 * 6 * LANES)
 one = np.zeros(1000 * 12 * LANES)
 def fly(steps):
-    kernel(params, mem.copy(), np.zeros(8 * LANES), noise, one, one, 1e-3, 0, steps, 0, 1000, 1)
+    kernel(params, mem.copy(), np.zeros(8 * LANES), noise, one, one, 1e-3, 0, steps, 0, 1000, 1, 0)
 def allocations(steps):
     before = rtsys.get_allocation_stats().alloc
     fly(steps)

@@ -68,7 +68,7 @@ def test_each_cell_is_the_scenario_it_says():
     assert all(float(v).is_integer() for v in lm.DELAY_BRACKET)  # every midpoint a whole ms
 
 
-def test_the_delay_boundary_is_searched_and_its_cells_kept_at_the_tables_count(tmp_path):
+def test_the_delay_boundary_is_searched_to_4_ms_and_its_cells_kept(tmp_path):
     flown = []
 
     def cell(settings, label, tracked):  # success falls past 41 ms
@@ -82,13 +82,13 @@ def test_the_delay_boundary_is_searched_and_its_cells_kept_at_the_tables_count(t
     assert set(edges) == {("delay", row) for row in lm.BOUNDARY_ROWS}
     b = edges[("delay", lm.BOUNDARY_ROWS[0])]
     assert (b.inside, b.outside) == (40.0, 44.0) and b.complete
-    assert flown[:3] == [8, 136, 72]
-    # keep(): a delay point's cell is the one flown with the tables' count, not the boundary's
+    assert flown[:4] == [8, 1032, 520, 264] and len(b.points) == 2 + lm.DELAY_STEPS
+    # keep(): a delay point's cell is the one flown with the boundary's count
     for s in {tuple(lm.boundary_settings("delay", v, row)) for (_, row), e in edges.items()
               for v, _ in e.points}:
-        (tmp_path / f"{rb._cell_digest(list(s), 10, 6.0, 0)}.json").write_text("{}")
+        (tmp_path / f"{rb._cell_digest(list(s), 99, 6.0, 0)}.json").write_text("{}")
     at_40 = lm.boundary_settings("delay", 40.0, lm.BOUNDARY_ROWS[0])
-    stray = tmp_path / f"{rb._cell_digest(at_40, 99, 6.0, 0)}.json"  # the boundary's count
+    stray = tmp_path / f"{rb._cell_digest(at_40, 10, 6.0, 0)}.json"  # the tables' count
     stray.write_text("{}")
     assert lm.keep(tmp_path, 10, 0, edges, boundary_runs=99) == [stray]
 

@@ -493,8 +493,7 @@ def robustness(
 @app.command()
 def limits(
     runs: Annotated[int, typer.Option("--runs", "-n", metavar="N", min=1,
-                                      help="Flights per cell of the long-flight tables (and per "
-                                           "point of the delay's boundary).")] = 200,
+                                      help="Flights per cell of the long-flight tables.")] = 200,
     boundary_runs: Annotated[int, typer.Option(
         "--boundary-runs", metavar="N", min=1,
         help="Flights per point of the failure-boundary search.")] = 1000,
@@ -519,8 +518,6 @@ def limits(
                                                batch=fly_batch, progress=_say))
         edges = lm.boundaries(lm.cell_function(boundary_runs, seed, folder, fresh=fresh,
                                                fly=not no_fly, batch=fly_batch, progress=_say))
-        edges |= lm.boundaries(lm.cell_function(runs, seed, folder, fresh=fresh, fly=not no_fly,
-                                                batch=fly_batch, progress=_say), ("delay",))
     elapsed = time.perf_counter() - t0
     command = (f"quadsmc limits --runs {runs} --boundary-runs {boundary_runs} --seed {seed} "
                f"--out {out_file}")

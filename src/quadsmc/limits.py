@@ -82,11 +82,12 @@ BOUNDARY_ROWS: tuple[Row, ...] = (("paper", "sat", True, "paper"),
 THRESHOLD = 0.99
 STEPS = 5  # bisection steps: the boundary to 1/32 of its bracket
 # The delay's boundary, for the delay tables' sensor (100 Hz pose, fused at its time of
-# validity): every level a whole millisecond (4 ms apart at the end). Its points are flown with
-# the tables' flight count, not the boundary's: a late flight flies the generic loop and the
-# delayed filter predicts again over the delay after every fusion, so that a 50 ms cell of 200
-# flights takes about 2 minutes (2026-12-21) and 1000 flights per point would take hours.
-DELAY_BRACKET = (8.0, 136.0)
+# validity): every level a whole millisecond, 4 ms apart at the end (DELAY_STEPS). A late
+# flight flies in lanes with its delay an argument of the kernel (one compile for every
+# level), but the delayed filter predicts again over the delay after every fusion: a cell at
+# 1 s costs about 50 times one without delay.
+DELAY_BRACKET = (8.0, 1032.0)
+DELAY_STEPS = 8
 BOUNDARY_LABELS = {**{f: rb.FACTORS[f][0] for f in BRACKETS},
                    "delay": "pose sensor delay [ms] (100 Hz, fused at its time of validity)"}
 
@@ -94,6 +95,11 @@ BOUNDARY_LABELS = {**{f: rb.FACTORS[f][0] for f in BRACKETS},
 def bracket(factor: str) -> tuple[float, float]:
     """The bisection's bracket of a boundary factor (BRACKETS, or DELAY_BRACKET)."""
     return DELAY_BRACKET if factor == "delay" else BRACKETS[factor]
+
+
+def steps(factor: str) -> int:
+    """The bisection's steps of a boundary factor."""
+    return DELAY_STEPS if factor == "delay" else STEPS
 
 
 def long_settings(factor: str, level: float, row: Row) -> list[str]:
@@ -194,7 +200,7 @@ def long_cells(cell: CellFn) -> dict[LongKey, rb.Cell]:
     return out
 
 
-def boundaries(cell: CellFn, factors: tuple[str, ...] = tuple(BRACKETS)
+def boundaries(cell: CellFn, factors: tuple[str, ...] = (*BRACKETS, "delay")
                ) -> dict[tuple[str, Row], Boundary]:
     """The failure boundary of each of `factors` (of BRACKETS, or "delay") for each row of
     BOUNDARY_ROWS."""
@@ -206,7 +212,7 @@ def boundaries(cell: CellFn, factors: tuple[str, ...] = tuple(BRACKETS)
                          f"boundary {factor}={v:.4g}, {_row_label(row)}", True)
                 return None if c is None else c.tracking[str(TRACK_CM)]
 
-            out[(factor, row)] = bisect(success, *bracket(factor))
+            out[(factor, row)] = bisect(success, *bracket(factor), steps=steps(factor))
     return out
 
 
@@ -238,7 +244,7 @@ def write_markdown(path: Path, cells: dict[LongKey, rb.Cell], edges: dict[tuple[
                              rb._save_atomically)
                for f, (label, levels, _) in LONG_FACTORS.items()]
     labels = {**{f: BOUNDARY_LABELS[f] for f in BRACKETS},
-              "delay": f"pose sensor delay [ms]\n(100 Hz; {runs} flights per point)"}
+              "delay": "pose sensor delay [ms]\n(100 Hz, fused at its time of validity)"}
     figures.append(boundary_figure(fig_dir, edges, labels, BOUNDARY_ROWS, THRESHOLD, b_runs,
                                    rb._save_atomically, TRACK_CM))
     flown = {id(c): c for c in cells.values()}
@@ -252,7 +258,7 @@ def write_markdown(path: Path, cells: dict[LongKey, rb.Cell], edges: dict[tuple[
         "scenario without its scripted gust at the nominal perturbation (3 m/s mean wind with "
         "Dryden turbulence, 20% mass error, 1% of position fixes 1 m off), 6 s, 1 kHz, position "
         f"RMSE after 2 s; **{runs} flights** per cell of the tables and **{b_runs}** per point of "
-        f"the boundary search ({runs} for the delay's), base seed {seed}. The rows are the sat SMC "
+        f"the boundary search, base seed {seed}. The rows are the sat SMC "
         "with disturbance estimation: on the paper's plant with the paper's EKF (eq. 14, exact "
         "there), and on the rigid body with the paper's yaw-blind EKF and with the rotated-thrust "
         "one, which `estimator.process_model = \"auto\"` (the default) picks on the rigid body. "
@@ -275,16 +281,15 @@ def write_markdown(path: Path, cells: dict[LongKey, rb.Cell], edges: dict[tuple[
         "## Failure boundaries",
         "",
         f"The largest level of each factor (the others nominal, 6 s flights) at which at least "
-        f"{100 * THRESHOLD:g}% of {b_runs} flights succeed, by bisection ({STEPS} steps) between the "
+        f"{100 * THRESHOLD:g}% of {b_runs} flights succeed, by bisection ({STEPS} steps; the delay's "
+        f"{DELAY_STEPS}) between the "
         f"nominal level and the bracket's end. A success: the flight stays in the envelope and "
         f"its position RMSE is at most {TRACK_CM} cm (the envelope alone counts a vehicle too "
         "heavy to hover, sinking 15 m in 6 s, as a success). With "
         f"{b_runs} flights a cell at {100 * THRESHOLD:g}% has a binomial standard error of "
         f"{100 * math.sqrt(THRESHOLD * (1 - THRESHOLD) / b_runs):.2g} points. The pose sensor's "
         f"delay (the delay table's 100 Hz pose, fused at its time of validity) is searched "
-        f"between {DELAY_BRACKET[0]:g} and {DELAY_BRACKET[1]:g} ms with {runs} flights per point "
-        f"(standard error {100 * math.sqrt(THRESHOLD * (1 - THRESHOLD) / runs):.2g} points): a "
-        "late flight flies the generic loop, predicting again over the delay after each fusion.",
+        f"between {DELAY_BRACKET[0]:g} and {DELAY_BRACKET[1]:g} ms, to whole milliseconds.",
         "",
         f"![boundaries]({fig_dir.name}/{figures[-1].name})",
         "",
@@ -312,6 +317,6 @@ def keep(cells_dir: Path, runs: int, seed: int, edges: dict[tuple[str, Row], Bou
             for row in ROWS for v in levels]
     b_runs = runs if boundary_runs is None else boundary_runs
     names = {rb._cell_digest(s, runs, 6.0, seed) for s in long}
-    names |= {rb._cell_digest(boundary_settings(f, v, row), runs if f == "delay" else b_runs, 6.0,
-                              seed) for (f, row), b in edges.items() for v, _ in b.points}
+    names |= {rb._cell_digest(boundary_settings(f, v, row), b_runs, 6.0, seed)
+              for (f, row), b in edges.items() for v, _ in b.points}
     return rb.remove_stale(cells_dir, names)

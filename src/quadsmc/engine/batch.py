@@ -30,8 +30,8 @@ from quadsmc.scenario import (
 from quadsmc.sim import build, draws_in_kernel, finish
 
 # the batch kernel's arguments (engine/lanes.py fly_block): params, mem, wacc, noise, wind,
-# plant noise, dt, the steps it flies (first, last), n0, wlen, nwin
-_LANES_SIGNATURE = "void(" + ", ".join(["float64[::1]"] * 6 + ["float64"] + ["int64"] * 5) + ")"
+# plant noise, dt, the steps it flies (first, last), n0, wlen, nwin, the sensor delay (lag)
+_LANES_SIGNATURE = "void(" + ", ".join(["float64[::1]"] * 6 + ["float64"] + ["int64"] * 6) + ")"
 
 # what one validated scenario of a batch holds (measured with tracemalloc: 18.5 KB)
 SCENARIO_BYTES = 20_000

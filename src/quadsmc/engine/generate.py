@@ -429,7 +429,7 @@ class Generated(NamedTuple):
     binit: Any = None         # lanes: the boolean state's first values
     n_pro: int = 0            # lanes: configuration-only values kept per flight (pro)
     shared: bool = False      # lanes: one configuration for all flights (params not per lane)
-    ring_rows: int = 0        # lanes: rows of mem holding the late measurements' rings
+    ring_width: int = 0       # late measurements: a ring slot's entries (true state, input)
 
 
 def _plain(fn: Callable) -> Callable:
@@ -751,7 +751,7 @@ def structure_key(flight: Any, lanes: int = 0, shared: bool = False
     inp = flight.inputs
     h = hashlib.sha256()
     for part in (tokens, lanes, bool(lanes) and shared, tm.control_every, tm.sample_every, tm.estimate_every,
-                 tm.delay, tm.compensate,
+                 tm.delay > 0, tm.compensate,
                  inp.sensor_idx.tolist(),
                  inp.wind.shape[0] > 0, has_plant_noise(flight), _draw_structure(flight.draws),
                  list(lay.slots),
@@ -805,11 +805,15 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
     em = Emitter(g, lanes, shared)
     ec, cc, pc, rc, pv, tilt, err_max, dt_n = _configuration(g, flight)
     W = lanes
-    lag = tm.delay  # estimator steps from a sample's time of validity to its arrival
-    late = lag > 0 and tm.compensate
-    LR = lag + 1  # the rings' slots (loop.py's X_ring, U_ring)
+    # late measurements: the delay (`lag`, estimator steps) is the kernel's argument, not its
+    # code, so that every delay flies one kernel; the rings (loop.py's X_ring, U_ring) have LR
+    # = lag + 1 slots. Lanes: they follow the configuration-only rows of mem, and a slot read
+    # is staged into constant rows first (LLVM cannot tell a slot's entries from the state's)
+    lag = tm.delay > 0
+    late = lag and tm.compensate
     n_in = len(V["uest"].names)
-    rows = lane_rows(len(init_vals), len(lay.binit), LR * (12 + n_in) if lag and lanes else 0)
+    ring_width = 12 + n_in if lag else 0
+    rows = lane_rows(len(init_vals), len(lay.binit), ring_width if lanes else 0)
     em.pro_row = rows["pro"]
     if lanes:
         nees_in_loop = True
@@ -825,14 +829,27 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
         """Entry j of a ring's slot (kind "x": the true state, "u": the estimator's input)."""
         if not lanes:
             return f"{kind}ring[{slot}, {j}]"
-        base, width = (rows["ring"], 12) if kind == "x" else (rows["ring"] + 12 * LR, n_in)
-        return f"mem[{(base + j) * W} + {slot} * {width * W} + l]"
+        return f"mem[r{kind} + {j * W} + {slot} * {(12 if kind == 'x' else n_in) * W} + l]"
 
-    def ring_input(slot: str, indent: str) -> np.ndarray:
-        """The estimator's input of a ring slot as symbols ur0.. (loaded in the lanes' loop)."""
-        for j in range(n_in):
-            em.line(f"ur{j} = {ring('u', slot, j)}", indent)
-        return np.array([g.sym(f"ur{j}", 0.0) for j in range(n_in)], dtype=object)
+    def from_ring(kind: str, slot: str, entries: list[int], indent: str) -> dict[int, Any]:
+        """Entries of a ring's slot as symbols: loaded into locals (one flight), or staged
+        into mem's constant rows by a loop of their own (lanes; `indent`: outside the lanes'
+        loop that reads them)."""
+        if not lanes:
+            names = {j: f"{kind}r{j}" for j in entries}
+            return {j: (names[j], f"{names[j]} = {ring(kind, slot, j)}") for j in entries}
+        at = rows["stage"] + (0 if kind == "x" else 12)
+        body = lane(indent)
+        for j in entries:
+            em.line(f"{lane_row(at + j, W)} = {ring(kind, slot, j)}", body)
+        return {j: (lane_row(at + j, W), None) for j in entries}
+
+    def symbols(staged: dict[int, Any], size: int, L: str) -> np.ndarray:
+        for _, load in staged.values():
+            if load is not None:
+                em.line(load, L)
+        return np.array([g.sym(staged[j][0], 0.0) if j in staged else g.const(0.0)
+                         for j in range(size)], dtype=object)
 
     def drawn(part: str, i: int = 0) -> str:  # flight l's draw parameter `part`[i]
         return f"noise[{(drow[part] + i) * W} + l]"
@@ -917,23 +934,25 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
         uin = "uprev" if mean_input else "uest"
         if lag:  # the rings: this step's true state, and the input of the period that ended
             em.line(f"cst = n // {ee}" if ee > 1 else "cst = n", IE)
-            em.line(f"ni = n - {lag * ee}", IE)  # the time of validity of the sample arriving
+            # the time of validity of the sample arriving now
+            em.line(f"ni = n - lag * {ee}" if ee > 1 else "ni = n - lag", IE)
             em.line(f"fused = ni >= 0 and ni % {se} == 0" if se > 1 else "fused = ni >= 0", IE)
-            em.line(f"rsc = cst % {LR}", IE)
+            em.line("rsc = cst % LR", IE)
             L = lane(IE)
             for j, nm in enumerate(V["X"].names):
                 em.line(f"{ring('x', 'rsc', j)} = {nm}", L)
             em.line("if cst > 0:", IE)
-            em.line(f"rsu = (cst - 1) % {LR}", IE + "    ")
+            em.line("rsu = (cst - 1) % LR", IE + "    ")
             L = lane(IE + "    ")
             for j, nm in enumerate(V[uin].names):
                 em.line(f"{ring('u', 'rsu', j)} = {nm}", L)
         if late:  # the delayed filter steps to the arriving sample's time, on the input then
-            em.line(f"if cst > {lag}:", IE)
-            em.line(f"rsp = (cst - {lag + 1}) % {LR}", IE + "    ")
+            em.line("if cst > lag:", IE)
+            em.line("rsp = (cst - lag - 1) % LR", IE + "    ")
+            staged = from_ring("u", "rsp", list(range(n_in)), IE + "    ")
             L = lane(IE + "    ")
             es = seg("es")[0]
-            em.assign(V["es"], T["est_predict"](ec, es, ring_input("rsp", L)), L)
+            em.assign(V["es"], T["est_predict"](ec, es, symbols(staged, n_in, L)), L)
         else:  # on time, or the naive filter, which takes a late sample as current
             es, uest = seg("es", uin)
             em.line("if n > 0:", IE)
@@ -946,7 +965,8 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
             IS = IE + "    "
             em.line("if fused:", IE)
             em.line(f"k = ni // {se}" if se > 1 else "k = ni", IS)
-            em.line(f"rsx = (ni // {ee}) % {LR}" if ee > 1 else f"rsx = ni % {LR}", IS)
+            em.line(f"rsx = (ni // {ee}) % LR" if ee > 1 else "rsx = ni % LR", IS)
+            staged_x = from_ring("x", "rsx", sorted(set(inp.sensor_idx.tolist())), IS)
         else:
             if se > 1:
                 em.line(f"if n % {se} == 0:", IE)
@@ -967,11 +987,7 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
                 _outlier_lines(em, flight.draws.outlier_columns, drawn, L)
         X, es = seg("X", "es")
         if lag:  # the true state at the sample's time of validity
-            measured = set(inp.sensor_idx.tolist())
-            for j in sorted(measured):
-                em.line(f"xr{j} = {ring('x', 'rsx', j)}", L)
-            X = np.array([g.sym(f"xr{j}", 0.0) if j in measured else g.const(0.0)
-                          for j in range(12)], dtype=object)
+            X = symbols(staged_x, 12, L)
         noise = np.array([g.sym(f"dz{j}" if in_kernel else f"nz[{j * W} + l]" if lanes
                                 else f"noise[k, {j}]",
                                 inp.sensor_noise[0, j] if inp.sensor_noise.size else 0.0)
@@ -1011,10 +1027,11 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
             em.line("else:", IE)  # nothing fused: the same predictions, one more than last step
             em.line("m0 = cst - 1 if cst > 0 else cst", IE + "    ")
             em.line("for mst in range(m0, cst):", IE)
-            em.line(f"rsm = mst % {LR}", IE + "    ")
+            em.line("rsm = mst % LR", IE + "    ")
+            staged = from_ring("u", "rsm", list(range(n_in)), IE + "    ")
             L = lane(IE + "    ")
             now = seg("now")[0]
-            em.assign(V["now"], T["est_predict"](ec, now, ring_input("rsm", L)), L)
+            em.assign(V["now"], T["est_predict"](ec, now, symbols(staged, n_in, L)), L)
             check_failures(L)
         # output
         L = lane(IE)
@@ -1146,7 +1163,7 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
             lines += ["sqrt = vsqrt", noise_source(), ""]
     if lanes:
         lines += ["def kernel(params, mem, wacc, noise, wind, plant_noise, dt, n_first, n_last, n0, wlen,",
-                  "           nwin):"]
+                  "           nwin, lag):"]
         if shared:  # loop-invariant scalars: LLVM broadcasts them into the lanes' loops
             lines += em.prologue
         else:
@@ -1155,14 +1172,18 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
             lines += [f"        {lane_row(rows['pro'] + j, W)} = v{nid}" for nid, j in em.pro.items()]
             if not em.prologue and not em.pro:
                 lines.append("        pass")
+        if lag:  # the rings after the configuration-only rows (fly_block sizes mem so)
+            lines += ["    LR = lag + 1", f"    rx = {(rows['pro'] + len(em.pro)) * W}",
+                      f"    ru = rx + LR * {12 * W}"]
         lines += ["    t = 0.0", "    k = 0", "    n_mean = 0", f"    k_first = n_first // {se}",
                   "    for n in range(n_first, n_last):"]
         lines += [_lane_entries(line, W, rows) for line in em.body]
     else:
-        lines += ["def kernel(params, init, noise, wind, plant_noise, dt, n_steps, out, ppack, status):",
+        lines += ["def kernel(params, init, noise, wind, plant_noise, dt, n_steps, out, ppack, status, lag):",
                   "    st = init.copy()"]
         if lag:
-            lines += [f"    xring = np.zeros(({LR}, 12))", f"    uring = np.zeros(({LR}, {n_in}))"]
+            lines += ["    LR = lag + 1", "    xring = np.zeros((LR, 12))",
+                      f"    uring = np.zeros((LR, {n_in}))"]
         lines += ["    " + line for line in scalars]
         lines += em.prologue
         lines += ["    t = 0.0", "    k = 0", "    n_mean = 0", "    status[0] = 0", "    status[1] = 0",
@@ -1174,20 +1195,19 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
     return Generated(source, np.array(g.params, dtype=float), np.array(init_vals, dtype=float),
                      digest, em.n_ops, bool(after),
                      len(_unique(V["Pm"].names)) if after else 0, tuple(g.guards),
-                     lanes, np.array(lay.binit, dtype=bool), len(em.pro), shared,
-                     rows["pro"] - rows["ring"])
+                     lanes, np.array(lay.binit, dtype=bool), len(em.pro), shared, ring_width)
 
 
 _STATE_ENTRY = re.compile(r"(?<![\w.])(b?st)\[(\d+)\]")
 _BOOL_STORE = re.compile(r"^(\s*)bst\[(\d+)\] = (.+)$")
 
 
-def lane_rows(n_state: int, n_bool: int, n_ring: int = 0) -> dict[str, int]:
+def lane_rows(n_state: int, n_bool: int, n_stage: int = 0) -> dict[str, int]:
     """Where each part of a batch kernel's `mem` starts, in rows of one entry per flight: the
     loop's state (st), its booleans as 0.0 / 1.0 (bst), a row's values for the sums (rs), the
-    failure code and step, the sums (metrics.SUMS), the late measurements' rings (the true
-    states and the inputs of the last delay + 1 estimator steps), the configuration-only
-    values (pro). One
+    failure code and step, the sums (metrics.SUMS), a late measurement's staged ring entries
+    (its true state and an input), the configuration-only values (pro), then (fly_block
+    sizes them) the rings of the last delay + 1 estimator steps' true states and inputs. One
     array, so that LLVM sees every access as mem[row lanes + l] with a constant row, proves
     them independent and vectorises each block's loop over the flights (in separate arrays
     it needs a runtime check per pair and gives up)."""
@@ -1195,8 +1215,8 @@ def lane_rows(n_state: int, n_bool: int, n_ring: int = 0) -> dict[str, int]:
     rows["fcode"] = rows["rs"] + len(ROW_VALUES)
     rows["fstep"] = rows["fcode"] + 1
     rows["acc"] = rows["fstep"] + 1
-    rows["ring"] = rows["acc"] + len(SUMS)
-    rows["pro"] = rows["ring"] + n_ring
+    rows["stage"] = rows["acc"] + len(SUMS)
+    rows["pro"] = rows["stage"] + n_stage
     return rows
 
 
@@ -1405,7 +1425,7 @@ def run_generated(flight: Any, gen: Generated, kernels: tuple[Callable, Callable
     ppack = np.empty((tm.n_steps if gen.nees_after else 1, max(gen.n_packed, 1)))
     loop(gen.params, gen.init, noise, inp.wind if inp.wind.shape[0] else np.zeros((1, 3)),
          inp.plant_noise if inp.plant_noise.shape[0] else np.zeros((1, 12)), tm.dt, tm.n_steps,
-         Records(**rec), ppack, status)
+         Records(**rec), ppack, status, tm.delay)
     rows, code = int(status[0]), int(status[1])
     if gen.nees_after and nees_after is not None:
         # the rows flown, and the step that failed (its P was recorded before the failure)

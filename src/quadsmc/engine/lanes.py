@@ -15,8 +15,9 @@ flight's draw parameters); otherwise they are packed per segment from the flight
 the same numbers. A seed sweep's block (generate's shared)
 holds its one configuration once, not per flight.
 
-What it flies: what the generated tier flies (the components trace; no missing or late
-measurement, no IMU), metrics only (a batch that keeps series flies each flight on its own).
+What it flies: what the generated tier flies (the components trace; no missing measurement,
+no IMU; late ones too, their noise drawn in the kernel), metrics only (a batch that keeps
+series flies each flight on its own).
 A flight that fails at its first step has no row to take metrics from as sim.finish does (it
 takes the half-written first row): `fly_block` returns None for it, to be flown on its own.
 """
@@ -54,7 +55,7 @@ def block_key(flight: Any, gen: Any, settle_time: float) -> tuple:
     """What flights of one block must share besides their program: the time base, the inputs'
     shapes and the rows the metrics keep."""
     tm, inp = flight.timing, flight.inputs
-    return (gen.digest, tm.n_steps, tm.dt, tm.control_every, inp.sensor_noise.shape,
+    return (gen.digest, tm.n_steps, tm.dt, tm.control_every, tm.delay, inp.sensor_noise.shape,
             inp.wind.shape, inp.plant_noise.shape, settle_time)
 
 
@@ -78,7 +79,7 @@ def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time:
     f0 = flights[0]
     tm, inp = f0.timing, f0.inputs
     N, dt = tm.n_steps, tm.dt
-    rows_at = lane_rows(gen.init.size, gen.binit.size, gen.ring_rows)
+    rows_at = lane_rows(gen.init.size, gen.binit.size, gen.ring_width)
     if gen.shared:  # one configuration for the block: its values once, not per flight
         if any(p.digest != gen.digest or not np.array_equal(p.params, gen.params) for p in programs):
             raise ValueError("a shared-configuration block's flights must have one configuration")
@@ -86,7 +87,8 @@ def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time:
     else:
         params = np.empty((gen.params.size, W))
         _column(params, [p.params for p in programs])
-    mem = np.empty((rows_at["pro"] + max(gen.n_pro, 1), W))
+    rings = (tm.delay + 1) * gen.ring_width  # a late measurement's (generate.py)
+    mem = np.empty((rows_at["pro"] + max(gen.n_pro + rings, 1), W))
     _column(mem[:rows_at["bst"]], [p.init for p in programs])
     _column(mem[rows_at["bst"]:rows_at["rs"]], [p.binit.astype(float) for p in programs])
     rs = mem[rows_at["rs"]:rows_at["fcode"]]
@@ -94,12 +96,13 @@ def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time:
     rs[ROW_VALUES.index("rejected")] = 0.0
     mem[rows_at["fcode"]] = 0.0
     mem[rows_at["fstep"]] = 0.0
-    mem[rows_at["ring"]:rows_at["pro"]] = 0.0
+    mem[rows_at["stage"]:rows_at["pro"]] = 0.0
+    mem[rows_at["pro"] + gen.n_pro:] = 0.0
     n0 = settle_row(N, dt, settle_time)
     wlen = window_rows(dt)
     nwin = max(1, (N - n0) // wlen)
     start = sums_start(nwin)
-    mem[rows_at["acc"]:rows_at["ring"]] = start[:len(SUMS), None]
+    mem[rows_at["acc"]:rows_at["stage"]] = start[:len(SUMS), None]
     wacc = np.zeros((nwin * WINDOW_SUMS, W))
     se = tm.sample_every
     m = max(inp.sensor_idx.size, 1)
@@ -127,8 +130,8 @@ def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time:
             if inp.plant_noise.shape[0]:
                 _column(plant_noise, [f.inputs.plant_noise[first:last] for f in flights])
         kernel(*args, noise.reshape(-1), wind.reshape(-1), plant_noise.reshape(-1), dt, first, last,
-               n0, wlen, nwin)
-    acc = np.concatenate([mem[rows_at["acc"]:rows_at["ring"]], wacc])
+               n0, wlen, nwin, tm.delay)
+    acc = np.concatenate([mem[rows_at["acc"]:rows_at["stage"]], wacc])
     fcode, fstep = mem[rows_at["fcode"]], mem[rows_at["fstep"]]
     out: list[dict[str, Any] | None] = []
     control_dt = dt * tm.control_every
