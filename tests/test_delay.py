@@ -76,13 +76,14 @@ def test_the_naive_filter_fuses_a_late_sample_as_if_it_were_current():
 @pytest.mark.parametrize("compensate", ["true", "false"])
 def test_the_engine_flies_late_measurements_on_both_tiers_as_the_python_path(compensate):
     """The generated tier's rings and re-propagation (engine/generate.py) and the generic
-    loop's (loop.py) against the Python path: the delayed filter and the naive one."""
+    loop's (loop.py) against the Python path: the delayed filter on both, the naive one on
+    the generic loop (tests/test_generated.py flies it on the generated tier too)."""
     from quadsmc.engine import simulate_fast
 
     sc = _late(4, ("simulation.control_every=2", "sensors.sample_every=2",
                    f"sensors.compensate_delay={compensate}"))
     slow = simulate(sc)
-    for tier in ("generated", "generic"):
+    for tier in ("generated", "generic") if compensate == "true" else ("generic",):
         fast = simulate_fast(sc, tier=tier)
         assert fast.engine == tier
         for k in ("X", "X_hat", "P_diag", "y", "nis"):
