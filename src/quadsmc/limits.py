@@ -244,9 +244,9 @@ def write_markdown(path: Path, cells: dict[LongKey, rb.Cell], edges: dict[tuple[
                              rb._save_atomically)
                for f, (label, levels, _) in LONG_FACTORS.items()]
     labels = {**{f: BOUNDARY_LABELS[f] for f in BRACKETS},
-              "delay": "pose sensor delay [ms]\n(100 Hz, fused at its time of validity)"}
+              "delay": "pose sensor delay [ms], log scale\n(100 Hz, fused at its time of validity)"}
     figures.append(boundary_figure(fig_dir, edges, labels, BOUNDARY_ROWS, THRESHOLD, b_runs,
-                                   rb._save_atomically, TRACK_CM))
+                                   rb._save_atomically, TRACK_CM, log_x=("delay",)))
     flown = {id(c): c for c in cells.values()}
     cpu = sum(c.seconds for c in flown.values())
     lines = [

@@ -103,10 +103,11 @@ def factor_figure(folder: Path, factor: str, label: str, levels: Sequence[float]
 
 def boundary_figure(folder: Path, edges: dict[Any, Any], labels: dict[str, str],
                     rows: Sequence[tuple[str, str, bool, str]], threshold: float, runs: int,
-                    save: Any, track_cm: float) -> Path:
+                    save: Any, track_cm: float, log_x: Sequence[str] = ()) -> Path:
     """Per factor, the share of flights that succeeded (in the envelope, RMSE <= track_cm) at
     every level the bisection flew (one line per configuration), the threshold, and the
-    boundary found: the bracket [holds up to, fails from] shaded."""
+    boundary found: the bracket [holds up to, fails from] shaded. The factors of `log_x` on a
+    logarithmic axis (a bracket of two decades whose edges are a few units wide)."""
     factors = list(labels)
     fig, axes = plt.subplots(1, len(factors), figsize=(11, 3.9), squeeze=False)
     looks = [("#d95f02", "s"), ("#e7298a", "D"), ("#1b9e77", "o"), ("#7570b3", "^")]
@@ -126,6 +127,8 @@ def boundary_figure(folder: Path, edges: dict[Any, Any], labels: dict[str, str],
         ax.text(0.98, 100 * threshold - 1.5, f"{100 * threshold:g}%", transform=ax.get_yaxis_transform(),
                 va="top", ha="right", fontsize=7.5, color="0.3")
         ax.set_xlabel(labels[factor])
+        if factor in log_x:
+            ax.set_xscale("log")
         ax.set_ylim(-3, 103)
         if j == 0:
             ax.set_ylabel("flights that succeed [%]")
