@@ -1,8 +1,12 @@
 """Late measurements on each tier, on this machine: the delay tables' sensor (a 100 Hz pose,
 fused at its time of validity) on docs/limits.md's base (robust_rigid without its gust, the
-nominal perturbation, rigid body, sat, DE on, rotated-thrust EKF), 6 s flights.
+nominal perturbation), 6 s flights: the rigid body (sat, DE on, rotated-thrust EKF) at 0, 10
+and 50 ms, and the paper's plant (sat, DE on, the paper's EKF) at 136 ms, where every flight
+still holds (the rigid body's fail within a second there: the generic loop stops a failed
+flight, lanes fly it to the end, so its speeds would not compare).
 
-    python benchmarks/delay.py             # about 5 minutes warm (compiles 4 kernels when cold)
+    python benchmarks/delay.py             # about 6 minutes warm (compiles 6 kernels when cold)
+    python benchmarks/delay.py --only 136  # the rows of these delays [ms]
 
 For each delay: one flight on the generic compiled loop (what flew late measurements before)
 and on the generated kernel, in us per plant step (best of 3, its records included); and a
@@ -13,14 +17,16 @@ the test suite.
 
 from __future__ import annotations
 
+import argparse
 import time
 
 from quadsmc import limits as lm
 from quadsmc import robustness as rb
 from quadsmc.engine import flight_seeds, simulate_batch, simulate_fast
 
-ROW = ("rigid_body", "sat", True, "rotated_thrust")
-DELAYS_MS = (0.0, 10.0, 50.0, 136.0)
+RIGID = ("rigid_body", "sat", True, "rotated_thrust")
+PAPER = ("paper", "sat", True, "paper")
+CASES = ((RIGID, 0.0), (RIGID, 10.0), (RIGID, 50.0), (PAPER, 136.0))
 
 
 def one_flight(sc, tier: str) -> float:
@@ -46,14 +52,20 @@ def batch(sc, tier: str, runs: int) -> float:
 
 
 def main() -> None:
-    print("| delay | one flight, generic | one flight, generated | ratio | 200 flights, generic | "
-          "200 flights, lanes | ratio |")
-    print("|---|---|---|---|---|---|---|")
-    for ms in DELAYS_MS:
-        sc = rb.cell_scenario(lm.long_settings("delay", ms, ROW), 6.0)
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--only", type=float, nargs="*", help="the delays [ms] to fly")
+    args = parser.parse_args()
+    print("| plant | delay | one flight, generic | one flight, generated | ratio | 200 flights, "
+          "generic | 200 flights, lanes | ratio |")
+    print("|---|---|---|---|---|---|---|---|")
+    for row, ms in CASES:
+        if args.only and ms not in args.only:
+            continue
+        sc = rb.cell_scenario(lm.long_settings("delay", ms, row), 6.0)
         generic, generated = one_flight(sc, "generic"), one_flight(sc, "generated")
         slow, fast = batch(sc, "generic", 200), batch(sc, "prefer", 200)
-        print(f"| {ms:g} ms | {generic:.1f} us/step | {generated:.2f} us/step | x{generic / generated:.1f} | "
+        print(f"| {row[0]} | {ms:g} ms | {generic:.1f} us/step | {generated:.2f} us/step | "
+              f"x{generic / generated:.1f} | "
               f"{slow / 1e3:.0f}k vehicle-steps/s | {fast / 1e3:.0f}k | x{fast / slow:.0f} |", flush=True)
 
 
