@@ -118,7 +118,7 @@ def test_a_flight_is_the_same_in_any_lane_block_and_segmentation_and_draws_its_o
     # the outliers hit where the arrays say: the gate rejects each (50 sigma off) and the odd
     # fix of plain noise (one in a thousand)
     for f, row in zip(drawn[:3], a, strict=True):
-        hits = np.count_nonzero(np.abs(f.inputs.sensor_noise[:, :3]).max(axis=1) > 0.3)
+        hits = np.count_nonzero(np.linalg.norm(f.inputs.sensor_noise[:, :3], axis=1) > 0.3)
         assert 0 < hits <= row["measurements_rejected"] <= hits + 4, (hits, row["measurements_rejected"])
     # a seed sweep's block: one configuration, computed once for all its flights
     assert _block([flights[2], flights[4], flights[0]], shared=True) == b
