@@ -33,6 +33,10 @@ def _wide_vectors() -> None:
 
 _wide_vectors()
 
+from quadsmc.engine import typing_memo  # noqa: E402
+
+typing_memo.install()  # numba types each `a * b` of a kernel once, not once per statement
+
 from quadsmc.engine.batch import BatchResult, flight_seeds, simulate_batch  # noqa: E402
 from quadsmc.engine.single import simulate_fast, warm_up  # noqa: E402
 
