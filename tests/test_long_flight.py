@@ -67,3 +67,24 @@ def test_robust_rigid_flies_two_minutes():
     m = simulate_fast(quadsmc.load_scenario("robust_rigid", ["simulation.duration=120"])).metrics
     assert not m["failed"] and m["diverging_from_s"] is None
     assert m["position_rmse_m"] < 0.01 and m["max_tilt_rad"] < 0.3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [124, 0])
+def test_the_autopilot_scenarios_gate_does_not_lock_its_filter_out(seed):
+    """`autopilot` (the pose at 100 Hz, 10 ms late) with robust_rigid's 0.999 gate lost 30 of
+    1000 flights of 60 s: after a transient the gate rejected the valid fixes that followed,
+    and the filter drifted until the flight tipped over (seed 124 at 8.0 s after 11 of 25 fixes
+    rejected in 0.25 s, seed 0 at 29.3 s). Its own gate (0.99999) flies both 60 s, and rejects
+    about the outliers drawn (1% of 6000 fixes), not a lockout's hundreds."""
+    from quadsmc.engine import simulate_fast
+
+    def fly(extra: list[str]) -> dict:
+        sc = quadsmc.load_scenario("autopilot", ["simulation.duration=60", f"simulation.seed={seed}", *extra])
+        return simulate_fast(sc, tier="generated").metrics
+
+    locked = fly(["estimator.gate_probability=0.999"])
+    assert locked["failed"] and "tilt" in locked["failure_reason"]
+    m = fly([])
+    assert not m["failed"] and m["position_rmse_m"] < 0.02
+    assert 30 <= m["measurements_rejected"] <= 100
