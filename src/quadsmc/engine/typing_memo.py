@@ -1,9 +1,9 @@
 """A memo for numba's resolution of function types: the same call typed once per process.
 
 Compiling a generated kernel is mostly numba's own front end, not LLVM: in a profile of the
-default scenario's kernel (3,274 statements, benchmarks/compile.py) typing and lowering are
-about four fifths of its 14 s, and typing each `a * b` walks every template registered for
-`operator.mul` (the array operators' ufunc-loop search included) for the same
+default scenario's kernel (cProfile, 3,274 statements, 14 s without the profiler) type
+inference and lowering are three quarters of it, and typing each `a * b` walks every template
+registered for `operator.mul` (the array operators' ufunc-loop search included) for the same
 `(float64, float64)` answer, thousands of times. numba keeps no memo of that answer
 (`BaseFunction.get_call_type` resolves the templates on every call), so one is added here,
 keyed by the function type, the typing context and the argument types.
