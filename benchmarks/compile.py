@@ -1,6 +1,6 @@
 """Cold compile times of the engine's kernels, with numba's typing memoised and without.
 
-    python benchmarks/compile.py            # about 4 minutes: every kernel compiled twice
+    python benchmarks/compile.py            # about 10 minutes: every kernel compiled twice
 
 Each kernel is compiled in a child process with an empty kernel cache (QUADSMC_CACHE_DIR in a
 temporary folder), once with QUADSMC_TYPING_MEMO=0 (numba as it comes) and once with the memo
