@@ -1,0 +1,1360 @@
+"""The generated tier's source compiled to machine code by LLVM directly (llvmlite), not numba.
+
+engine/generate.py writes each kernel as straight-line Python: scalars, array loads and stores,
+arithmetic, a few math functions, `for ... in range` loops and `if`s, and small helper
+functions (vmath's branch-free sin, cos and atan, noise.py's Philox and Box-Muller). numba
+compiles that subset slowly: a 3,300-statement kernel spent 12 s in numba's front end
+(bytecode analysis, type inference, lowering, its passes over the IR) against about 3 s in
+LLVM. This module compiles the same subset itself: it parses the source (ast), infers each
+variable's type once (numba's rules for this subset: below), emits LLVM IR with one stack slot
+per variable (LLVM's SROA makes them registers) and hands it to LLVM's O3 pipeline, so a
+kernel costs LLVM's time and a few tenths of a second of Python.
+
+The numbers are numba's to the bit: the same IEEE operations in the same order, the same
+libm calls (sin, cos, exp, log through LLVM's intrinsics, tan, atan, atan2 and the rest as
+calls), and numba's semantics where Python's and C's differ:
+- `x ** k` with a constant integer k is numba's unrolled product (binary powering from 1.0);
+  any other power is `pow`;
+- `-x` is `-0.0 - x`; `x != y` is unordered (true for NaN), the other comparisons ordered;
+- `min`/`max` of two values select the second where it compares less/greater (Python's
+  order: max(nan, 1.0) is nan, max(1.0, nan) is 1.0);
+- `math.floor` returns an int64; `//` and `%` floor as Python does;
+- int64 with uint64 in arithmetic gives float64; bool in arithmetic is an int64;
+- a negative array index counts from the end.
+tests/test_native.py checks every kernel of the suite's scenarios bitwise against numba's.
+
+Arrays (float64, int64, uint64, bool; C-contiguous) and the kernels' record of arrays
+(a NamedTuple) are passed as pointers and shapes. The kernels' array arguments must not
+overlap where one is written (the wrapper checks it): each is declared `noalias`, which is
+what lets LLVM vectorise a batch kernel's loops over flights without runtime checks.
+
+Compiled object code is cached on disk (engine/jit.py's cache folder, native/) under a digest
+of the source, the argument types, this module, llvmlite's version and the host CPU; a later
+process loads it in milliseconds.
+"""
+
+from __future__ import annotations
+
+import ast
+import ctypes
+import ctypes.util
+import hashlib
+import math
+import re
+import threading
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+F64, I64, U64, B1 = "f64", "i64", "u64", "b1"
+_INTS = (I64, U64, B1)
+
+
+class ArrT(NamedTuple):
+    dtype: str
+    ndim: int
+
+
+class RecT(NamedTuple):
+    name: str
+    fields: tuple[tuple[str, ArrT], ...]
+
+
+class TupT(NamedTuple):
+    items: tuple
+
+
+class NativeError(TypeError):
+    """The source uses what this compiler does not implement (the message says what, where)."""
+
+
+_DTYPES = {np.dtype(np.float64): F64, np.dtype(np.int64): I64, np.dtype(np.uint64): U64,
+           np.dtype(np.bool_): B1}
+_NP_OF = {F64: np.float64, I64: np.int64, U64: np.uint64, B1: np.bool_}
+
+
+def unify(a: Any, b: Any) -> Any:
+    """numba's unification of two scalar types (a variable assigned both)."""
+    if a is None or a == b:
+        return b
+    if b is None:
+        return a
+    if isinstance(a, str) and isinstance(b, str):
+        if F64 in (a, b):
+            return F64
+        if {a, b} == {I64, U64}:
+            return F64
+        if B1 in (a, b):
+            return a if b == B1 else b
+    if isinstance(a, TupT) and isinstance(b, TupT) and len(a.items) == len(b.items):
+        return TupT(tuple(unify(x, y) for x, y in zip(a.items, b.items, strict=True)))
+    raise NativeError(f"cannot unify {a} and {b}")
+
+
+def _arith(a: str, b: str) -> str:
+    """The type of a + b, a - b, a * b (numba's rules for these scalars)."""
+    if F64 in (a, b):
+        return F64
+    if U64 in (a, b):
+        return U64 if a in (U64, B1) and b in (U64, B1) else F64
+    return I64
+
+
+# -- the module: constants, functions, imports ----------------------------------------------
+
+_IMPORTS = {("quadsmc.engine.vmath", "select"): ("intrinsic", "select"),
+            ("quadsmc.engine.vmath", "vsqrt"): ("intrinsic", "sqrt")}
+_MATH_CONST = {"inf": math.inf, "nan": math.nan, "pi": math.pi, "e": math.e, "tau": math.tau}
+
+
+class Module:
+    """A parsed generated module: its functions and module-level constants."""
+
+    def __init__(self, source: str) -> None:
+        tree = ast.parse(source)
+        self.functions: dict[str, ast.FunctionDef] = {}
+        self.names: dict[str, Any] = {}  # name -> ("const", type, value) | ("fn", name) | ("intrinsic", op)
+        for node in tree.body:
+            if isinstance(node, ast.FunctionDef):
+                self.functions[node.name] = node
+                self.names[node.name] = ("fn", node.name)
+            elif isinstance(node, ast.ImportFrom):
+                for alias in node.names:
+                    what = _IMPORTS.get((node.module, alias.name))
+                    if what is not None:
+                        self.names[alias.asname or alias.name] = what
+                    elif node.module not in ("numba", "__future__"):
+                        raise NativeError(f"line {node.lineno}: cannot import {node.module}.{alias.name}")
+            elif isinstance(node, ast.Import):
+                continue
+            elif isinstance(node, ast.Assign) and len(node.targets) == 1 \
+                    and isinstance(node.targets[0], ast.Name):
+                self.names[node.targets[0].id] = self._constant(node.value)
+            elif isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant):
+                continue
+            else:
+                raise NativeError(f"line {node.lineno}: module-level {type(node).__name__}")
+
+    def _constant(self, v: ast.expr) -> Any:
+        if isinstance(v, ast.Name):
+            if v.id not in self.names:
+                raise NativeError(f"line {v.lineno}: {v.id} is not defined")
+            return self.names[v.id]
+        if isinstance(v, ast.Constant) and type(v.value) in (int, float, bool):
+            t = {int: I64, float: F64, bool: B1}[type(v.value)]
+            return ("const", t, v.value)
+        if isinstance(v, ast.UnaryOp) and isinstance(v.op, ast.USub):
+            c = self._constant(v.operand)
+            if c[0] == "const" and c[1] in (I64, F64):
+                return ("const", c[1], -c[2])
+        if isinstance(v, ast.Call) and _dotted(v.func) == "np.uint64" and len(v.args) == 1:
+            c = self._constant(v.args[0])
+            if c[0] == "const" and c[1] == I64 and 0 <= c[2] < 2**64:
+                return ("const", U64, c[2])
+        if isinstance(v, ast.Attribute) and _dotted(v) and _dotted(v).startswith("math."):
+            return ("const", F64, _MATH_CONST[v.attr])
+        raise NativeError(f"line {v.lineno}: module-level value {ast.dump(v)[:60]}")
+
+
+def _dotted(e: ast.expr) -> str | None:
+    if isinstance(e, ast.Name):
+        return e.id
+    if isinstance(e, ast.Attribute):
+        inner = _dotted(e.value)
+        return None if inner is None else f"{inner}.{e.attr}"
+    return None
+
+
+_MATH_F = {"sin", "cos", "tan", "atan", "asin", "acos", "tanh", "sinh", "cosh", "exp", "log",
+           "sqrt", "fabs", "atan2", "copysign", "hypot", "log1p", "expm1", "log10"}
+
+
+# -- type inference --------------------------------------------------------------------------
+
+class Typer:
+    """Each variable's type in a function for given argument types: numba's unification over
+    every assignment, to a fixed point (a loop may assign a variable before its text does)."""
+
+    def __init__(self, mod: Module, comp: Compiler) -> None:
+        self.mod = mod
+        self.comp = comp
+
+    def function(self, fn: ast.FunctionDef, argtypes: tuple) -> tuple[dict[str, Any], Any]:
+        args = [a.arg for a in fn.args.args]
+        if len(args) != len(argtypes):
+            raise NativeError(f"{fn.name}: {len(argtypes)} arguments for {len(args)}")
+        env: dict[str, Any] = dict(zip(args, argtypes, strict=True))
+        for _ in range(8):
+            before = dict(env)
+            self.ret: Any = None
+            self.env = env
+            self._block(fn.body)
+            if env == before:
+                return env, self.ret
+        raise NativeError(f"{fn.name}: types do not settle")
+
+    def _set(self, name: str, t: Any) -> None:
+        if t is not None:
+            self.env[name] = unify(self.env.get(name), t) if not isinstance(t, (ArrT, RecT)) \
+                else t
+
+    def _block(self, body: list[ast.stmt]) -> None:
+        for s in body:
+            self._stmt(s)
+
+    def _stmt(self, s: ast.stmt) -> None:
+        if isinstance(s, ast.Assign):
+            t = self.expr(s.value)
+            for target in s.targets:
+                self._target(target, s.value, t)
+        elif isinstance(s, ast.AugAssign):
+            if isinstance(s.target, ast.Name):
+                a = self.env.get(s.target.id)
+                b = self.expr(s.value)
+                if a is not None and b is not None:
+                    self._set(s.target.id, self.binop(s.op, a, b, s.value))
+            else:
+                self.expr(s.value)
+        elif isinstance(s, ast.If | ast.While):
+            self.expr(s.test)
+            self._block(s.body)
+            self._block(s.orelse)
+        elif isinstance(s, ast.For):
+            if isinstance(s.target, ast.Name):
+                self._set(s.target.id, I64)
+            if not isinstance(s.iter, ast.Call):
+                raise NativeError(f"line {s.lineno}: only `for name in range(...)` loops")
+            for a in s.iter.args:
+                self.expr(a)
+            self._block(s.body)
+        elif isinstance(s, ast.Return):
+            if s.value is not None:
+                t = self.expr(s.value)
+                if t is not None:
+                    self.ret = unify(self.ret, t)
+        elif isinstance(s, ast.Expr):
+            if not isinstance(s.value, ast.Constant):
+                self.expr(s.value)
+
+    def _target(self, target: ast.expr, value: ast.expr, t: Any) -> None:
+        if isinstance(target, ast.Name):
+            self._set(target.id, t)
+        elif isinstance(target, ast.Tuple):
+            if isinstance(value, ast.Tuple):
+                for tg, v in zip(target.elts, value.elts, strict=True):
+                    self._target(tg, v, self.expr(v))
+            elif t is not None:
+                if not isinstance(t, TupT) or len(t.items) != len(target.elts):
+                    raise NativeError(f"line {target.lineno}: cannot unpack {t}")
+                for tg, it in zip(target.elts, t.items, strict=True):
+                    if isinstance(tg, ast.Name):
+                        self._set(tg.id, it)
+
+    def expr(self, e: ast.expr) -> Any:  # noqa: C901 - one case per node kind
+        if isinstance(e, ast.Constant):
+            if isinstance(e.value, bool):
+                return B1
+            if isinstance(e.value, int):
+                return I64
+            if isinstance(e.value, float):
+                return F64
+            raise NativeError(f"line {e.lineno}: constant {e.value!r}")
+        if isinstance(e, ast.Name):
+            if e.id in self.env:
+                return self.env[e.id]
+            what = self.mod.names.get(e.id)
+            if what is not None and what[0] == "const":
+                return what[1]
+            return None
+        if isinstance(e, ast.Attribute):
+            d = _dotted(e)
+            if d is not None and d.startswith("math."):
+                return F64
+            base = self.expr(e.value)
+            if isinstance(base, RecT):
+                return dict(base.fields)[e.attr]
+            if isinstance(base, ArrT) and e.attr == "size":
+                return I64
+            raise NativeError(f"line {e.lineno}: attribute {e.attr} of {base}")
+        if isinstance(e, ast.BinOp):
+            a, b = self.expr(e.left), self.expr(e.right)
+            return None if a is None or b is None else self.binop(e.op, a, b, e.right)
+        if isinstance(e, ast.UnaryOp):
+            a = self.expr(e.operand)
+            if isinstance(e.op, ast.Not):
+                return B1
+            if a is None:
+                return None
+            if isinstance(e.op, ast.USub):
+                return I64 if a == B1 else a
+            if isinstance(e.op, ast.UAdd):
+                return a
+            raise NativeError(f"line {e.lineno}: unary {type(e.op).__name__}")
+        if isinstance(e, ast.Compare):
+            for x in (e.left, *e.comparators):
+                self.expr(x)
+            return B1
+        if isinstance(e, ast.BoolOp):
+            ts = [self.expr(v) for v in e.values]
+            if any(t not in (B1, None) for t in ts):
+                raise NativeError(f"line {e.lineno}: and/or of non-bool values")
+            return B1
+        if isinstance(e, ast.IfExp):
+            self.expr(e.test)
+            a, b = self.expr(e.body), self.expr(e.orelse)
+            return None if a is None or b is None else unify(a, b)
+        if isinstance(e, ast.Subscript):
+            base = self.expr(e.value)
+            idx = e.slice.elts if isinstance(e.slice, ast.Tuple) else [e.slice]
+            for i in idx:
+                self.expr(i)
+            if isinstance(e.value, ast.Attribute) and e.value.attr == "shape":
+                return I64
+            if not isinstance(base, ArrT):
+                raise NativeError(f"line {e.lineno}: subscript of {base}")
+            if len(idx) != base.ndim:
+                raise NativeError(f"line {e.lineno}: {len(idx)} indices into a {base.ndim}-d array")
+            return base.dtype
+        if isinstance(e, ast.Tuple):
+            ts = tuple(self.expr(x) for x in e.elts)
+            return None if None in ts else TupT(ts)
+        if isinstance(e, ast.Call):
+            return self.call(e)
+        raise NativeError(f"line {e.lineno}: {type(e).__name__}")
+
+    def binop(self, op: ast.operator, a: Any, b: Any, right: ast.expr) -> str:
+        if not (isinstance(a, str) and isinstance(b, str)):
+            raise NativeError(f"line {right.lineno}: arithmetic on {a}, {b}")
+        if isinstance(op, ast.Add | ast.Sub | ast.Mult):
+            return _arith(a, b)
+        if isinstance(op, ast.Div):
+            return F64
+        if isinstance(op, ast.FloorDiv | ast.Mod):
+            return _arith(a, b)
+        if isinstance(op, ast.Pow):
+            if _const_int(right) is not None:
+                return F64 if a == F64 else (I64 if a == B1 else a)
+            return F64
+        if isinstance(op, ast.BitAnd | ast.BitOr | ast.BitXor):
+            if a == b == B1:
+                return B1
+            if F64 in (a, b):
+                raise NativeError(f"line {right.lineno}: bitwise operation on a float")
+            return _arith(a, b)
+        if isinstance(op, ast.LShift | ast.RShift):
+            if F64 in (a, b):
+                raise NativeError(f"line {right.lineno}: shift of a float")
+            return U64 if a == U64 else I64
+        raise NativeError(f"line {right.lineno}: operator {type(op).__name__}")
+
+    def call(self, e: ast.Call) -> Any:
+        if e.keywords:
+            raise NativeError(f"line {e.lineno}: keyword arguments")
+        ts = [self.expr(a) for a in e.args]
+        d = _dotted(e.func)
+        if isinstance(e.func, ast.Attribute) and e.func.attr == "copy" and not e.args:
+            return self.expr(e.func.value)
+        if d is not None and d.startswith("math."):
+            name = d[5:]
+            if name in ("isfinite", "isnan", "isinf"):
+                return B1
+            if name == "floor" or name == "ceil":
+                return I64
+            if name in _MATH_F:
+                return F64
+            raise NativeError(f"line {e.lineno}: {d}")
+        if d == "np.uint64":
+            return U64
+        if d in ("np.zeros", "np.empty"):
+            shape = e.args[0] if len(e.args) == 1 else None
+            return ArrT(F64, len(shape.elts) if isinstance(shape, ast.Tuple) else 1)
+        if d in ("np.float64", "float"):
+            return F64
+        if d in ("np.int64", "int", "len"):
+            return I64
+        if d == "abs":
+            return None if ts[0] is None else (I64 if ts[0] == B1 else ts[0])
+        if d in ("min", "max"):
+            if None in ts:
+                return None
+            t = ts[0]
+            for x in ts[1:]:
+                t = unify(t, x)
+            return t
+        what = self.mod.names.get(d) if d is not None else None
+        if what is None:
+            raise NativeError(f"line {e.lineno}: call of {ast.dump(e.func)[:60]}")
+        if what[0] == "intrinsic":
+            if what[1] == "select":
+                return None if None in ts[1:] else unify(ts[1], ts[2])
+            return F64  # sqrt
+        if what[0] == "fn":
+            if None in ts:
+                return None
+            return self.comp.signature(what[1], tuple(ts))[1]
+        raise NativeError(f"line {e.lineno}: {d} is not callable")
+
+
+def _const_int(e: ast.expr) -> int | None:
+    if isinstance(e, ast.Constant) and type(e.value) is int:
+        return e.value
+    if isinstance(e, ast.UnaryOp) and isinstance(e.op, ast.USub):
+        v = _const_int(e.operand)
+        return None if v is None else -v
+    return None
+
+
+# -- code generation -------------------------------------------------------------------------
+
+def _ir():  # noqa: ANN202 - llvmlite.ir, imported where it is needed
+    from llvmlite import ir
+    return ir
+
+
+class Val(NamedTuple):
+    t: Any
+    v: Any  # llvmlite ir.Value
+
+
+class ArrV(NamedTuple):
+    t: ArrT
+    ptr: Any
+    shape: tuple
+
+
+class RecV(NamedTuple):
+    t: RecT
+    fields: dict
+
+
+class Compiler:
+    """One LLVM module: the entry kernels and the helpers they call (inlined), monomorphic."""
+
+    def __init__(self, mod: Module, prefix: str) -> None:
+        ir = _ir()
+        self.mod = mod
+        self.prefix = prefix
+        self.module = ir.Module(name=prefix)
+        self.f64, self.i64, self.i1, self.i8 = ir.DoubleType(), ir.IntType(64), ir.IntType(1), ir.IntType(8)
+        self._sigs: dict[tuple, tuple[dict, Any]] = {}
+        self._fns: dict[tuple, Any] = {}
+        self.written: dict[str, set[str]] = {}  # entry -> its array arguments it stores to
+
+    def lt(self, t: Any) -> Any:
+        ir = _ir()
+        if t == F64:
+            return self.f64
+        if t in (I64, U64):
+            return self.i64
+        if t == B1:
+            return self.i1
+        if isinstance(t, TupT):
+            return ir.LiteralStructType([self.lt(x) for x in t.items])
+        raise NativeError(f"no LLVM type for {t}")
+
+    def signature(self, name: str, argtypes: tuple) -> tuple[dict, Any]:
+        key = (name, argtypes)
+        if key not in self._sigs:
+            self._sigs[key] = ({}, None)  # recursion guard
+            self._sigs[key] = Typer(self.mod, self).function(self.mod.functions[name], argtypes)
+        return self._sigs[key]
+
+    def helper(self, name: str, argtypes: tuple) -> Any:
+        """An internal, always-inlined function of scalar arguments."""
+        ir = _ir()
+        key = (name, argtypes)
+        fn = self._fns.get(key)
+        if fn is None:
+            env, ret = self.signature(name, argtypes)
+            fnty = ir.FunctionType(ir.VoidType() if ret is None else self.lt(ret),
+                                   [self.lt(t) for t in argtypes])
+            fn = ir.Function(self.module, fnty, name=f"{self.prefix}.{name}.{len(self._fns)}")
+            fn.linkage = "internal"
+            fn.attributes.add("alwaysinline")
+            self._fns[key] = fn
+            FunctionEmitter(self, self.mod.functions[name], env, ret, fn,
+                            [Val(t, a) for t, a in zip(argtypes, fn.args, strict=True)]).emit()
+        return fn
+
+    def entry(self, name: str, argtypes: tuple, symbol: str) -> tuple[list, Any]:
+        """The C-ABI kernel: arrays as (data pointer, dims...), records as their fields'.
+        Returns the ctypes argument types and the return type."""
+        ir = _ir()
+        env, ret = self.signature(name, argtypes)
+        lltypes: list[Any] = []
+        ctypes_args: list[Any] = []
+
+        def add_array(t: ArrT) -> None:
+            elem = self.i8 if t.dtype == B1 else self.lt(t.dtype)
+            lltypes.append(elem.as_pointer())
+            ctypes_args.append(ctypes.c_void_p)
+            lltypes.extend([self.i64] * t.ndim)
+            ctypes_args.extend([ctypes.c_int64] * t.ndim)
+
+        for t in argtypes:
+            if isinstance(t, ArrT):
+                add_array(t)
+            elif isinstance(t, RecT):
+                for _, ft in t.fields:
+                    add_array(ft)
+            else:
+                lltypes.append(self.i8 if t == B1 else self.lt(t))
+                ctypes_args.append({F64: ctypes.c_double, I64: ctypes.c_int64, U64: ctypes.c_uint64,
+                                    B1: ctypes.c_bool}[t])
+        if isinstance(ret, TupT):
+            raise NativeError(f"{name}: an entry cannot return a tuple")
+        restype = None if ret is None else self.lt(ret)
+        fn = ir.Function(self.module, ir.FunctionType(ir.VoidType() if ret is None else
+                                                      (self.i8 if ret == B1 else restype), lltypes),
+                         name=symbol)
+        it = iter(fn.args)
+        values: list[Any] = []
+
+        def take_array(t: ArrT) -> ArrV:
+            ptr = next(it)
+            ptr.add_attribute("noalias")
+            return ArrV(t, ptr, tuple(next(it) for _ in range(t.ndim)))
+
+        for t in argtypes:
+            if isinstance(t, ArrT):
+                values.append(take_array(t))
+            elif isinstance(t, RecT):
+                values.append(RecV(t, {n: take_array(ft) for n, ft in t.fields}))
+            else:
+                a = next(it)
+                values.append(Val(t, a))
+        em = FunctionEmitter(self, self.mod.functions[name], env, ret, fn, values, entry=True)
+        em.emit()
+        self.written[symbol] = em.stored
+        res = {None: None, F64: ctypes.c_double, I64: ctypes.c_int64, U64: ctypes.c_uint64,
+               B1: ctypes.c_bool}[ret]
+        return ctypes_args, res
+
+
+class _Loop(NamedTuple):
+    cont: Any
+    brk: Any
+
+
+class FunctionEmitter:
+    """One function's body: a stack slot per variable, blocks for ifs and loops."""
+
+    def __init__(self, comp: Compiler, fn: ast.FunctionDef, env: dict, ret: Any, llfn: Any,
+                 args: list, entry: bool = False) -> None:
+        ir = _ir()
+        self.c = comp
+        self.fn = fn
+        self.env = env
+        self.ret = ret
+        self.llfn = llfn
+        self.entry = entry
+        self.stored: set[str] = set()
+        self.block0 = llfn.append_basic_block("entry")
+        self.b = ir.IRBuilder(self.block0)
+        self.slots: dict[str, Any] = {}
+        self.arrays: dict[str, Any] = {}  # array and record variables: fixed values
+        self.frees: list[Any] = []  # slots of arrays this function allocated
+        self.loops: list[_Loop] = []
+        self.dead: set[Any] = set()
+        names = [a.arg for a in fn.args.args]
+        for name, t in env.items():
+            if isinstance(t, ArrT | RecT):
+                continue
+            self.slots[name] = self.b.alloca(comp.lt(t), name=name)
+        for name, v in zip(names, args, strict=True):
+            if isinstance(v, ArrV | RecV):
+                self.arrays[name] = v
+            else:
+                arg = v.v
+                if v.t == B1 and entry:
+                    arg = self.b.icmp_unsigned("!=", arg, ir.Constant(comp.i8, 0))
+                self.b.store(self.cast(Val(v.t, arg), env[name]).v, self.slots[name])
+
+    # -- values
+    def const(self, t: str, value: Any) -> Val:
+        ir = _ir()
+        if t == F64:
+            return Val(F64, ir.Constant(self.c.f64, float(value)))
+        if t == B1:
+            return Val(B1, ir.Constant(self.c.i1, int(bool(value))))
+        return Val(t, ir.Constant(self.c.i64, int(value) & (2**64 - 1) if t == U64 else int(value)))
+
+    def cast(self, v: Val, t: Any) -> Val:
+        ir = _ir()
+        b = self.b
+        if v.t == t:
+            return v
+        if isinstance(t, TupT):
+            if not isinstance(v.t, TupT):
+                raise NativeError(f"cannot cast {v.t} to {t}")
+            out = ir.Constant(self.c.lt(t), ir.Undefined)
+            for i, it in enumerate(t.items):
+                item = self.cast(Val(v.t.items[i], b.extract_value(v.v, i)), it)
+                out = b.insert_value(out, item.v, i)
+            return Val(t, out)
+        if t == F64:
+            if v.t == I64:
+                return Val(F64, b.sitofp(v.v, self.c.f64))
+            return Val(F64, b.uitofp(v.v, self.c.f64))  # u64, b1
+        if t in (I64, U64):
+            if v.t == B1:
+                return Val(t, b.zext(v.v, self.c.i64))
+            if v.t == F64:
+                return Val(t, b.fptosi(v.v, self.c.i64) if t == I64 else b.fptoui(v.v, self.c.i64))
+            return Val(t, v.v)
+        if t == B1:
+            return self.truth(v)
+        raise NativeError(f"cannot cast {v.t} to {t}")
+
+    def truth(self, v: Val) -> Val:
+        ir = _ir()
+        if v.t == B1:
+            return v
+        if v.t == F64:
+            return Val(B1, self.b.fcmp_unordered("!=", v.v, ir.Constant(self.c.f64, 0.0)))
+        if v.t in (I64, U64):
+            return Val(B1, self.b.icmp_signed("!=", v.v, ir.Constant(self.c.i64, 0)))
+        raise NativeError(f"truth value of {v.t}")
+
+    # -- statements
+    def emit(self) -> None:
+        self.block(self.fn.body)
+        if self.b.block in self.dead:
+            self.b.unreachable()
+        elif not self.b.block.is_terminated:
+            if self.ret is not None:
+                raise NativeError(f"{self.fn.name}: can end without returning a value")
+            self._return(None)
+            self.b.unreachable()
+
+    def _return(self, v: Val | None) -> None:
+        ir = _ir()
+        for slot in self.frees:
+            self.b.call(self._libc("free"), [self.b.load(slot)])
+        if v is None:
+            self.b.ret_void()
+        else:
+            v = self.cast(v, self.ret)
+            if self.entry and self.ret == B1:
+                self.b.ret(self.b.zext(v.v, self.c.i8))
+            else:
+                self.b.ret(v.v)
+        self._dead()
+        del ir
+
+    def _dead(self) -> None:
+        """Code after a return, break or continue: a block nothing branches to."""
+        blk = self.llfn.append_basic_block("dead")
+        self.dead.add(blk)
+        self.b.position_at_end(blk)
+
+    def _libc(self, name: str) -> Any:
+        ir = _ir()
+        fns = {"malloc": ir.FunctionType(self.c.i8.as_pointer(), [self.c.i64]),
+               "calloc": ir.FunctionType(self.c.i8.as_pointer(), [self.c.i64, self.c.i64]),
+               "free": ir.FunctionType(ir.VoidType(), [self.c.i8.as_pointer()])}
+        fn = self.c.module.globals.get(name)
+        return fn if fn is not None else ir.Function(self.c.module, fns[name], name=name)
+
+    def block(self, body: list[ast.stmt]) -> None:
+        for s in body:
+            self.stmt(s)
+
+    def stmt(self, s: ast.stmt) -> None:  # noqa: C901
+        ir = _ir()
+        b = self.b
+        if isinstance(s, ast.Assign):
+            if len(s.targets) != 1:
+                raise NativeError(f"line {s.lineno}: chained assignment")
+            self.assign(s.targets[0], s.value)
+        elif isinstance(s, ast.AugAssign):
+            target = s.target
+            load = ast.copy_location(ast.Name(target.id, ast.Load()), target) \
+                if isinstance(target, ast.Name) else target
+            self.store(target, self.binop(s.op, self.expr(load), self.expr(s.value), s.value))
+        elif isinstance(s, ast.If):
+            cond = self.truth(self.expr(s.test)).v
+            then = self.llfn.append_basic_block("then")
+            other = self.llfn.append_basic_block("else") if s.orelse else None
+            after = self.llfn.append_basic_block("endif")
+            b.cbranch(cond, then, other or after)
+            b.position_at_end(then)
+            self.block(s.body)
+            if not b.block.is_terminated:
+                b.branch(after)
+            if other is not None:
+                b.position_at_end(other)
+                self.block(s.orelse)
+                if not b.block.is_terminated:
+                    b.branch(after)
+            b.position_at_end(after)
+        elif isinstance(s, ast.For):
+            self._for(s)
+        elif isinstance(s, ast.While):
+            head = self.llfn.append_basic_block("while")
+            body = self.llfn.append_basic_block("do")
+            after = self.llfn.append_basic_block("endwhile")
+            b.branch(head)
+            b.position_at_end(head)
+            b.cbranch(self.truth(self.expr(s.test)).v, body, after)
+            b.position_at_end(body)
+            self.loops.append(_Loop(head, after))
+            self.block(s.body)
+            self.loops.pop()
+            if not b.block.is_terminated:
+                b.branch(head)
+            b.position_at_end(after)
+        elif isinstance(s, ast.Return):
+            self._return(None if s.value is None else self.expr(s.value))
+        elif isinstance(s, ast.Break | ast.Continue):
+            if not self.loops:
+                raise NativeError(f"line {s.lineno}: break outside a loop")
+            b.branch(self.loops[-1].brk if isinstance(s, ast.Break) else self.loops[-1].cont)
+            self._dead()
+        elif isinstance(s, ast.Expr):
+            if not isinstance(s.value, ast.Constant):
+                self.expr(s.value)
+        elif isinstance(s, ast.Pass):
+            pass
+        else:
+            raise NativeError(f"line {s.lineno}: statement {type(s).__name__}")
+        del ir
+
+    def _for(self, s: ast.For) -> None:
+        ir = _ir()
+        b = self.b
+        it = s.iter
+        if not (isinstance(it, ast.Call) and _dotted(it.func) == "range" and 1 <= len(it.args) <= 3
+                and isinstance(s.target, ast.Name) and not s.orelse):
+            raise NativeError(f"line {s.lineno}: only `for name in range(...)` loops")
+        args = [self.cast(self.expr(a), I64).v for a in it.args]
+        start, stop = (ir.Constant(self.c.i64, 0), args[0]) if len(args) == 1 else (args[0], args[1])
+        step = 1
+        if len(it.args) == 3:
+            step = _const_int(it.args[2])
+            if not step:
+                raise NativeError(f"line {s.lineno}: a range's step must be a non-zero constant")
+        counter = self._entry_alloca(self.c.i64, "i")
+        b.store(start, counter)
+        head = self.llfn.append_basic_block("for")
+        body = self.llfn.append_basic_block("body")
+        latch = self.llfn.append_basic_block("next")
+        after = self.llfn.append_basic_block("endfor")
+        b.branch(head)
+        b.position_at_end(head)
+        i = b.load(counter)
+        b.cbranch(b.icmp_signed("<" if step > 0 else ">", i, stop), body, after)
+        b.position_at_end(body)
+        b.store(self.cast(Val(I64, i), self.env[s.target.id]).v, self.slots[s.target.id])
+        self.loops.append(_Loop(latch, after))
+        self.block(s.body)
+        self.loops.pop()
+        if not b.block.is_terminated:
+            b.branch(latch)
+        b.position_at_end(latch)
+        b.store(b.add(b.load(counter), ir.Constant(self.c.i64, step)), counter)
+        b.branch(head)
+        b.position_at_end(after)
+
+    def _entry_alloca(self, ty: Any, name: str) -> Any:
+        here = self.b.block
+        with self.b.goto_block(self.block0):
+            self.b.position_at_start(self.block0)
+            slot = self.b.alloca(ty, name=name)
+        self.b.position_at_end(here)
+        return slot
+
+    def assign(self, target: ast.expr, value: ast.expr) -> None:
+        if isinstance(target, ast.Tuple):
+            if isinstance(value, ast.Tuple):  # every right-hand side first
+                vals = [self.expr(v) for v in value.elts]
+                for tg, v in zip(target.elts, vals, strict=True):
+                    self.store(tg, v)
+                return
+            v = self.expr(value)
+            if not isinstance(v.t, TupT):
+                raise NativeError(f"line {target.lineno}: cannot unpack {v.t}")
+            for i, tg in enumerate(target.elts):
+                self.store(tg, Val(v.t.items[i], self.b.extract_value(v.v, i)))
+            return
+        if isinstance(target, ast.Name) and isinstance(self.env.get(target.id), ArrT | RecT):
+            self.arrays[target.id] = self.array_value(value)
+            return
+        self.store(target, self.expr(value))
+
+    def array_value(self, value: ast.expr) -> Any:
+        ir = _ir()
+        b = self.b
+        if isinstance(value, ast.Name):
+            return self.arrays[value.id]
+        if isinstance(value, ast.Attribute):
+            return self.arrays[value.value.id].fields[value.attr]  # type: ignore[attr-defined]
+        if isinstance(value, ast.Call) and _dotted(value.func) in ("np.zeros", "np.empty"):
+            if self.loops or b.block is not self.block0:
+                raise NativeError(f"line {value.lineno}: new arrays only at a function's top level")
+            dims = value.args[0].elts if isinstance(value.args[0], ast.Tuple) else [value.args[0]]
+            shape = tuple(self.cast(self.expr(x), I64).v for x in dims)
+            n = shape[0]
+            for dd in shape[1:]:
+                n = b.mul(n, dd)
+            raw = b.call(self._libc("calloc"), [n, ir.Constant(self.c.i64, 8)])
+            slot = self._entry_alloca(self.c.i8.as_pointer(), "heap")
+            b.store(raw, slot)
+            self.frees.append(slot)
+            return ArrV(ArrT(F64, len(shape)), b.bitcast(raw, self.c.f64.as_pointer()), shape)
+        if isinstance(value, ast.Call) and isinstance(value.func, ast.Attribute) \
+                and value.func.attr == "copy" and not value.args:
+            if self.loops or b.block is not self.block0:
+                raise NativeError(f"line {value.lineno}: .copy() only at a function's top level")
+            src = self.array_value(value.func.value)
+            n = self._size(src)
+            itemsize = 1 if src.t.dtype == B1 else 8
+            nbytes = b.mul(n, ir.Constant(self.c.i64, itemsize))
+            raw = b.call(self._libc("malloc"), [nbytes])
+            slot = self._entry_alloca(self.c.i8.as_pointer(), "heap")
+            b.store(raw, slot)
+            self.frees.append(slot)
+            b.call(self.c.module.declare_intrinsic("llvm.memcpy", [self.c.i8.as_pointer(),
+                                                                     self.c.i8.as_pointer(), self.c.i64]),
+                   [raw, b.bitcast(src.ptr, self.c.i8.as_pointer()), nbytes, ir.Constant(self.c.i1, 0)])
+            return ArrV(src.t, b.bitcast(raw, src.ptr.type), src.shape)
+        raise NativeError(f"line {value.lineno}: array value {ast.dump(value)[:60]}")
+
+    def _size(self, a: ArrV) -> Any:
+        n = a.shape[0]
+        for d in a.shape[1:]:
+            n = self.b.mul(n, d)
+        return n
+
+    def store(self, target: ast.expr, v: Val) -> None:
+        ir = _ir()
+        if isinstance(target, ast.Name):
+            if target.id == "_" and target.id not in self.slots:
+                return
+            t = self.env[target.id]
+            self.b.store(self.cast(v, t).v, self.slots[target.id])
+        elif isinstance(target, ast.Subscript):
+            arr, ptr = self.element(target)
+            if isinstance(target.value, ast.Name):
+                self.stored.add(target.value.id)
+            elif isinstance(target.value, ast.Attribute):
+                self.stored.add(_dotted(target.value) or "")
+            if arr.t.dtype == B1:
+                self.b.store(self.b.zext(self.truth(v).v, self.c.i8), ptr)
+            else:
+                self.b.store(self.cast(v, arr.t.dtype).v, ptr)
+        else:
+            raise NativeError(f"line {target.lineno}: assignment to {type(target).__name__}")
+        del ir
+
+    def element(self, e: ast.Subscript) -> tuple[ArrV, Any]:
+        ir = _ir()
+        b = self.b
+        arr = self.array_value(e.value)
+        idx = e.slice.elts if isinstance(e.slice, ast.Tuple) else [e.slice]
+        if len(idx) != arr.t.ndim:
+            raise NativeError(f"line {e.lineno}: {len(idx)} indices into a {arr.t.ndim}-d array")
+        offset = None
+        for k, ie in enumerate(idx):
+            c = _const_int(ie)
+            dim = arr.shape[k]
+            if c is not None:
+                i = ir.Constant(self.c.i64, c) if c >= 0 else b.add(dim, ir.Constant(self.c.i64, c))
+            else:
+                iv = self.expr(ie)
+                if iv.t == F64:
+                    raise NativeError(f"line {e.lineno}: a float index")
+                i = self.cast(iv, I64).v
+                if iv.t == I64:  # numba's wraparound of a negative index
+                    i = b.select(b.icmp_signed("<", i, ir.Constant(self.c.i64, 0)), b.add(i, dim), i)
+            offset = i if offset is None else b.add(b.mul(offset, dim), i)
+        return arr, b.gep(arr.ptr, [offset], inbounds=True)
+
+    # -- expressions
+    def expr(self, e: ast.expr) -> Val:  # noqa: C901
+        ir = _ir()
+        b = self.b
+        if isinstance(e, ast.Constant):
+            t = B1 if isinstance(e.value, bool) else I64 if isinstance(e.value, int) else F64
+            return self.const(t, e.value)
+        if isinstance(e, ast.Name):
+            if e.id in self.slots:
+                return Val(self.env[e.id], b.load(self.slots[e.id]))
+            what = self.c.mod.names.get(e.id)
+            if what is not None and what[0] == "const":
+                return self.const(what[1], what[2])
+            raise NativeError(f"line {e.lineno}: {e.id} is not a value")
+        if isinstance(e, ast.Attribute):
+            d = _dotted(e)
+            if d is not None and d.startswith("math.") and e.attr in _MATH_CONST:
+                return self.const(F64, _MATH_CONST[e.attr])
+            if e.attr == "size":
+                return Val(I64, self._size(self.array_value(e.value)))
+            raise NativeError(f"line {e.lineno}: attribute {e.attr}")
+        if isinstance(e, ast.BinOp):
+            return self.binop(e.op, self.expr(e.left), self.expr(e.right), e.right)
+        if isinstance(e, ast.UnaryOp):
+            a = self.expr(e.operand)
+            if isinstance(e.op, ast.Not):
+                return Val(B1, b.not_(self.truth(a).v))
+            if isinstance(e.op, ast.UAdd):
+                return a
+            if isinstance(e.op, ast.USub):
+                if a.t == F64:
+                    return Val(F64, b.fsub(ir.Constant(self.c.f64, -0.0), a.v))
+                a = self.cast(a, I64) if a.t == B1 else a
+                return Val(a.t, b.neg(a.v))
+            raise NativeError(f"line {e.lineno}: unary {type(e.op).__name__}")
+        if isinstance(e, ast.Compare):
+            out = None
+            left = self.expr(e.left)
+            for op, ce in zip(e.ops, e.comparators, strict=True):
+                right = self.expr(ce)
+                r = self.compare(op, left, right, e)
+                out = r if out is None else b.and_(out, r)
+                left = right
+            return Val(B1, out)
+        if isinstance(e, ast.BoolOp):
+            vals = [self.truth(self.expr(v)).v for v in e.values]
+            out = vals[0]
+            for v in vals[1:]:
+                out = b.and_(out, v) if isinstance(e.op, ast.And) else b.or_(out, v)
+            return Val(B1, out)
+        if isinstance(e, ast.IfExp):
+            t = Typer(self.c.mod, self.c)
+            t.env = self.env
+            rt = t.expr(e)
+            slot = self._entry_alloca(self.c.lt(rt), "ifexp")
+            then = self.llfn.append_basic_block("ifthen")
+            other = self.llfn.append_basic_block("ifelse")
+            after = self.llfn.append_basic_block("ifend")
+            b.cbranch(self.truth(self.expr(e.test)).v, then, other)
+            for blk, branch in ((then, e.body), (other, e.orelse)):
+                b.position_at_end(blk)
+                b.store(self.cast(self.expr(branch), rt).v, slot)
+                b.branch(after)
+            b.position_at_end(after)
+            return Val(rt, b.load(slot))
+        if isinstance(e, ast.Subscript):
+            if isinstance(e.value, ast.Attribute) and e.value.attr == "shape":
+                arr = self.array_value(e.value.value)
+                return Val(I64, arr.shape[_const_int(e.slice)])  # type: ignore[index]
+            arr, ptr = self.element(e)
+            v = b.load(ptr)
+            if arr.t.dtype == B1:
+                return Val(B1, b.icmp_unsigned("!=", v, ir.Constant(self.c.i8, 0)))
+            return Val(arr.t.dtype, v)
+        if isinstance(e, ast.Tuple):
+            vals = [self.expr(x) for x in e.elts]
+            t = TupT(tuple(v.t for v in vals))
+            out = ir.Constant(self.c.lt(t), ir.Undefined)
+            for i, v in enumerate(vals):
+                out = b.insert_value(out, v.v, i)
+            return Val(t, out)
+        if isinstance(e, ast.Call):
+            return self.call(e)
+        raise NativeError(f"line {e.lineno}: {type(e).__name__}")
+
+    def compare(self, op: ast.cmpop, a: Val, c: Val, e: ast.expr) -> Any:
+        b = self.b
+        sym = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==",
+               ast.NotEq: "!="}.get(type(op))
+        if sym is None:
+            raise NativeError(f"line {e.lineno}: comparison {type(op).__name__}")
+        t = _arith(a.t, c.t) if not (a.t == c.t == B1) else B1
+        if t == B1:
+            t = I64
+        x, y = self.cast(a, t).v, self.cast(c, t).v
+        if t == F64:
+            return b.fcmp_unordered(sym, x, y) if sym == "!=" else b.fcmp_ordered(sym, x, y)
+        return b.icmp_unsigned(sym, x, y) if t == U64 else b.icmp_signed(sym, x, y)
+
+    def binop(self, op: ast.operator, a: Val, c: Val, right: ast.expr) -> Val:  # noqa: C901
+        ir = _ir()
+        b = self.b
+        typer = Typer(self.c.mod, self.c)
+        t = typer.binop(op, a.t, c.t, right)
+        if isinstance(op, ast.Pow):
+            k = _const_int(right)
+            if k is not None:  # numba's static power: binary powering from one, unrolled
+                x = self.cast(a, t).v
+                one = ir.Constant(self.c.lt(t), 1.0 if t == F64 else 1)
+                mul = b.fmul if t == F64 else b.mul
+                res, e = one, abs(k)
+                while e:
+                    if e & 1:
+                        res = mul(res, x)
+                    e >>= 1
+                    if e:
+                        x = mul(x, x)
+                if k < 0:
+                    if t != F64:
+                        raise NativeError(f"line {right.lineno}: an integer to a negative power")
+                    res = b.fdiv(ir.Constant(self.c.f64, 1.0), res)
+                return Val(t, res)
+            fn = self.c.module.declare_intrinsic("llvm.pow", [self.c.f64])
+            return Val(F64, b.call(fn, [self.cast(a, F64).v, self.cast(c, F64).v]))
+        if isinstance(op, ast.Div):
+            return Val(F64, b.fdiv(self.cast(a, F64).v, self.cast(c, F64).v))
+        if t == B1:  # & | ^ of two bools
+            f = {ast.BitAnd: b.and_, ast.BitOr: b.or_, ast.BitXor: b.xor}[type(op)]
+            return Val(B1, f(a.v, c.v))
+        x, y = self.cast(a, t).v, self.cast(c, t).v
+        if t == F64:
+            if isinstance(op, ast.Add):
+                return Val(F64, b.fadd(x, y))
+            if isinstance(op, ast.Sub):
+                return Val(F64, b.fsub(x, y))
+            if isinstance(op, ast.Mult):
+                return Val(F64, b.fmul(x, y))
+            if isinstance(op, ast.FloorDiv | ast.Mod):
+                return Val(F64, self._float_divmod(x, y, isinstance(op, ast.Mod)))
+        else:
+            simple = {ast.Add: b.add, ast.Sub: b.sub, ast.Mult: b.mul, ast.BitAnd: b.and_,
+                      ast.BitOr: b.or_, ast.BitXor: b.xor, ast.LShift: b.shl}
+            if type(op) in simple:
+                return Val(t, simple[type(op)](x, y))
+            if isinstance(op, ast.RShift):
+                return Val(t, b.lshr(x, y) if t == U64 else b.ashr(x, y))
+            if isinstance(op, ast.FloorDiv | ast.Mod):
+                return Val(t, self._int_divmod(x, y, isinstance(op, ast.Mod), t == U64))
+        raise NativeError(f"line {right.lineno}: {type(op).__name__} of {t}")
+
+    def _int_divmod(self, x: Any, y: Any, want_mod: bool, unsigned: bool) -> Any:
+        """Python's floor division and modulo (a zero divisor gives 0, as numba's does
+        with error_model='numpy')."""
+        ir = _ir()
+        b = self.b
+        zero = ir.Constant(self.c.i64, 0)
+        if unsigned:
+            safe = b.select(b.icmp_unsigned("==", y, zero), ir.Constant(self.c.i64, 1), y)
+            r = b.urem(x, safe) if want_mod else b.udiv(x, safe)
+            return b.select(b.icmp_unsigned("==", y, zero), zero, r)
+        isz = b.icmp_signed("==", y, zero)
+        safe = b.select(isz, ir.Constant(self.c.i64, 1), y)
+        q = b.sdiv(x, safe)
+        r = b.srem(x, safe)
+        # floor: where the remainder is non-zero and its sign differs from the divisor's
+        adjust = b.and_(b.icmp_signed("!=", r, zero),
+                        b.icmp_signed("!=", b.icmp_signed("<", r, zero), b.icmp_signed("<", safe, zero)))
+        if want_mod:
+            out = b.select(adjust, b.add(r, safe), r)
+        else:
+            out = b.select(adjust, b.sub(q, ir.Constant(self.c.i64, 1)), q)
+        return b.select(isz, zero, out)
+
+    def _float_divmod(self, x: Any, y: Any, want_mod: bool) -> Any:
+        """CPython's float_divmod (numba's real_divmod_func_body), without its zero check."""
+        ir = _ir()
+        b = self.b
+        zero = ir.Constant(self.c.f64, 0.0)
+        fmod = b.frem(x, y)
+        div = b.fdiv(b.fsub(x, fmod), y)
+        nz = b.fcmp_unordered("!=", fmod, zero)
+        flip = b.and_(nz, b.xor(b.fcmp_ordered("<", y, zero), b.fcmp_ordered("<", fmod, zero)))
+        mod = b.select(flip, b.fadd(fmod, y), fmod)
+        div = b.select(flip, b.fsub(div, ir.Constant(self.c.f64, 1.0)), div)
+        # a zero remainder takes the divisor's sign
+        mod = b.select(nz, mod, b.call(self.c.module.declare_intrinsic("llvm.copysign", [self.c.f64]),
+                                       [zero, y]))
+        if want_mod:
+            return mod
+        dz = b.fcmp_unordered("!=", div, zero)
+        floordiv = b.call(self.c.module.declare_intrinsic("llvm.floor", [self.c.f64]), [div])
+        floordiv = b.select(b.fcmp_ordered(">", b.fsub(div, floordiv), ir.Constant(self.c.f64, 0.5)),
+                            b.fadd(floordiv, ir.Constant(self.c.f64, 1.0)), floordiv)
+        return b.select(dz, floordiv, b.call(self.c.module.declare_intrinsic(
+            "llvm.copysign", [self.c.f64]), [zero, b.fdiv(x, y)]))
+
+    def _math(self, name: str, args: list[Val]) -> Val:
+        ir = _ir()
+        b = self.b
+        xs = [self.cast(a, F64).v for a in args]
+        intr = {"sin": "llvm.sin", "cos": "llvm.cos", "exp": "llvm.exp", "log": "llvm.log",
+                "fabs": "llvm.fabs", "copysign": "llvm.copysign", "log10": "llvm.log10"}
+        if name in intr:
+            fn = self.c.module.declare_intrinsic(intr[name], [self.c.f64])
+            return Val(F64, b.call(fn, xs))
+        fn = self.c.module.globals.get(name)
+        if fn is None:
+            fn = ir.Function(self.c.module, ir.FunctionType(self.c.f64, [self.c.f64] * len(xs)),
+                             name=name)
+        return Val(F64, b.call(fn, xs))
+
+    def call(self, e: ast.Call) -> Val:  # noqa: C901
+        ir = _ir()
+        b = self.b
+        d = _dotted(e.func)
+        if d is not None and d.startswith("math."):
+            name = d[5:]
+            args = [self.expr(a) for a in e.args]
+            if name in ("isfinite", "isnan", "isinf"):
+                a = args[0]
+                if a.t != F64:
+                    return self.const(B1, name == "isfinite")
+                if name == "isfinite":  # numba: x - x is ordered
+                    dd = b.fsub(a.v, a.v)
+                    return Val(B1, b.fcmp_ordered("ord", dd, dd))
+                if name == "isnan":
+                    return Val(B1, b.fcmp_unordered("uno", a.v, a.v))
+                fa = b.call(self.c.module.declare_intrinsic("llvm.fabs", [self.c.f64]), [a.v])
+                return Val(B1, b.fcmp_ordered("==", fa, ir.Constant(self.c.f64, math.inf)))
+            if name in ("floor", "ceil"):
+                a = args[0]
+                if a.t != F64:
+                    return self.cast(a, I64)
+                f = self._math(name, [a])
+                return Val(I64, b.fptosi(f.v, self.c.i64))
+            if name in _MATH_F:
+                return self._math(name, args)
+            raise NativeError(f"line {e.lineno}: {d}")
+        if isinstance(e.func, ast.Attribute) and e.func.attr == "copy":
+            raise NativeError(f"line {e.lineno}: .copy() outside an assignment")
+        if d == "np.uint64":
+            return self.cast(self.expr(e.args[0]), U64)
+        if d in ("np.float64", "float"):
+            return self.cast(self.expr(e.args[0]), F64)
+        if d in ("np.int64", "int"):
+            return self.cast(self.expr(e.args[0]), I64)
+        if d == "len":
+            return Val(I64, self.array_value(e.args[0]).shape[0])
+        if d == "abs":
+            a = self.expr(e.args[0])
+            if a.t == F64:
+                return self._math("fabs", [a])
+            a = self.cast(a, I64) if a.t == B1 else a
+            if a.t == U64:
+                return a
+            return Val(I64, b.select(b.icmp_signed("<", a.v, ir.Constant(self.c.i64, 0)), b.neg(a.v), a.v))
+        if d in ("min", "max"):
+            vals = [self.expr(a) for a in e.args]
+            acc = vals[0]
+            for v in vals[1:]:  # numba's do_minmax: the new value where it compares past
+                t = unify(acc.t, v.t)
+                x, y = self.cast(acc, t), self.cast(v, t)
+                pred = self.compare(ast.Gt() if d == "max" else ast.Lt(), y, x, e)
+                acc = Val(t, b.select(pred, y.v, x.v))
+            return acc
+        what = self.c.mod.names.get(d) if d is not None else None
+        if what is None:
+            raise NativeError(f"line {e.lineno}: call of {d}")
+        args = [self.expr(a) for a in e.args]
+        if what[0] == "intrinsic":
+            if what[1] == "select":
+                t = unify(args[1].t, args[2].t)
+                return Val(t, b.select(self.truth(args[0]).v, self.cast(args[1], t).v,
+                                       self.cast(args[2], t).v))
+            fn = self.c.module.declare_intrinsic("llvm.sqrt", [self.c.f64])
+            return Val(F64, b.call(fn, [self.cast(args[0], F64).v]))
+        argtypes = tuple(a.t for a in args)
+        fn = self.c.helper(what[1], argtypes)
+        ret = self.c.signature(what[1], argtypes)[1]
+        out = b.call(fn, [a.v for a in args])
+        return Val(ret, out)
+
+
+# -- compiling, caching, calling -------------------------------------------------------------
+
+_lock = threading.RLock()
+_engine: Any = None
+_target: Any = None
+
+
+def _llvm() -> tuple[Any, Any]:
+    """LLVM's process-wide JIT and the host's target machine (AVX-512 preferred at 512 bits)."""
+    global _engine, _target
+    import llvmlite.binding as llvm
+
+    if _engine is None:
+        llvm.initialize_native_target()
+        llvm.initialize_native_asmprinter()
+        libm = ctypes.util.find_library("m")
+        if libm:
+            llvm.load_library_permanently(libm)
+        features = llvm.get_host_cpu_features().flatten()
+        if "+avx512f" in features.split(","):
+            features += ",-prefer-256-bit"
+        target = llvm.Target.from_default_triple()
+        _target = target.create_target_machine(cpu=llvm.get_host_cpu_name(), features=features,
+                                               opt=3, reloc="default", codemodel="jitdefault")
+        backing = llvm.parse_assembly("")
+        backing.triple = llvm.get_process_triple()
+        _engine = llvm.create_mcjit_compiler(backing, _target)
+    return _engine, _target
+
+
+def _type_of(value: Any, where: str) -> Any:
+    if isinstance(value, np.ndarray):
+        dt = _DTYPES.get(value.dtype)
+        if dt is None:
+            raise NativeError(f"{where}: arrays of {value.dtype} are not supported")
+        return ArrT(dt, value.ndim)
+    if isinstance(value, tuple) and hasattr(value, "_fields"):
+        return RecT(type(value).__name__, tuple((n, _type_of(getattr(value, n), f"{where}.{n}"))
+                                                for n in value._fields))
+    if isinstance(value, bool | np.bool_):
+        return B1
+    if isinstance(value, int | np.integer):
+        return U64 if isinstance(value, np.unsignedinteger) else I64
+    if isinstance(value, float | np.floating):
+        return F64
+    raise NativeError(f"{where}: cannot pass {type(value).__name__}")
+
+
+_SELF_DIGEST: str | None = None
+
+
+def _self_digest() -> str:
+    global _SELF_DIGEST
+    if _SELF_DIGEST is None:
+        import llvmlite
+
+        h = hashlib.sha256(Path(__file__).read_bytes())
+        h.update(llvmlite.__version__.encode())
+        _SELF_DIGEST = h.hexdigest()[:16]
+    return _SELF_DIGEST
+
+
+class Kernel:
+    """A generated module's function, compiled on first call for its arguments' types (as a
+    numba dispatcher is) and called through ctypes (which releases the GIL)."""
+
+    def __init__(self, source: str, name: str, digest: str, folder: Path | None) -> None:
+        self.source = source
+        self.name = name
+        self.digest = digest
+        self.folder = folder
+        self._compiled: dict[tuple, tuple[Any, frozenset, tuple]] = {}
+        self._module: Module | None = None
+        self._names: list[str] | None = None
+        self.compile_seconds = 0.0
+
+    def _key(self, argtypes: tuple) -> str:
+        import llvmlite.binding as llvm
+
+        h = hashlib.sha256(self.source.encode())
+        h.update(repr((self.name, argtypes)).encode())
+        h.update(_self_digest().encode())
+        h.update(llvm.get_host_cpu_name().encode())
+        h.update(llvm.get_host_cpu_features().flatten().encode())
+        return h.hexdigest()[:24]
+
+    def cached(self, argtypes: tuple) -> bool:
+        return self.folder is not None and (self.folder / f"{self.digest}-{self._key(argtypes)}.o").is_file()
+
+    def compile(self, argtypes: tuple) -> tuple[Any, frozenset, tuple]:
+        import time
+
+        import llvmlite.binding as llvm
+
+        with _lock:
+            got = self._compiled.get(argtypes)
+            if got is not None:
+                return got
+            t0 = time.perf_counter()
+            engine, target = _llvm()
+            key = self._key(argtypes)
+            symbol = f"quadsmc_{self.name}_{key}"
+            path = None if self.folder is None else self.folder / f"{self.digest}-{key}.o"
+            meta = None if path is None else path.with_suffix(".meta")
+            if path is not None and path.is_file() and meta is not None and meta.is_file():
+                obj = path.read_bytes()
+                written, sig = _parse_meta(meta.read_text())
+            else:
+                if self._module is None:
+                    self._module = Module(self.source)
+                comp = Compiler(self._module, symbol)
+                argc, res = comp.entry(self.name, argtypes, symbol)
+                sig = (tuple(_C_NAMES[a] for a in argc), _C_NAMES[res])
+                written = comp.written[symbol]
+                mod = llvm.parse_assembly(str(comp.module))
+                mod.triple = target.triple
+                mod.data_layout = str(target.target_data)
+                mod.verify()
+                pto = llvm.create_pipeline_tuning_options(speed_level=3)
+                pto.loop_vectorization = True
+                pto.slp_vectorization = False  # numba's default: SLP costs 4x the optimiser's time on straight-line kernels
+                pb = llvm.create_pass_builder(target, pto)
+                pb.getModulePassManager().run(mod, pb)
+                obj = target.emit_object(mod)
+                if path is not None and meta is not None:
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    for p, data in ((meta, _format_meta(written, sig).encode()), (path, obj)):
+                        tmp = p.with_suffix(f"{p.suffix}.{threading.get_ident()}.tmp")
+                        tmp.write_bytes(data)
+                        tmp.replace(p)
+            engine.add_object_file(llvm.ObjectFileRef.from_data(obj))
+            engine.finalize_object()
+            address = engine.get_function_address(symbol)
+            if not address:
+                raise RuntimeError(f"native: {symbol} did not load")
+            proto = ctypes.CFUNCTYPE(_C_TYPES[sig[1]], *(_C_TYPES[a] for a in sig[0]))
+            got = (proto(address), frozenset(written), argtypes)
+            self._compiled[argtypes] = got
+            self.compile_seconds += time.perf_counter() - t0
+            return got
+
+    def __call__(self, *args: Any) -> Any:
+        argtypes = tuple(_type_of(a, f"{self.name} argument {i}") for i, a in enumerate(args))
+        fn, written, _ = self._compiled.get(argtypes) or self.compile(argtypes)
+        fnode = self._params()
+        flat: list[Any] = []
+        arrays: list[tuple[str, np.ndarray]] = []
+        for name, a in zip(fnode, args, strict=True):
+            if isinstance(a, np.ndarray):
+                arrays.append((name, a))
+            elif isinstance(a, tuple):
+                arrays.extend((f"{name}.{n}", getattr(a, n)) for n in a._fields)
+            else:
+                flat.append(a)
+        for name, a in arrays:
+            if not a.flags.c_contiguous:
+                raise ValueError(f"{self.name}: {name} must be C-contiguous")
+        for i, (na, a) in enumerate(arrays):  # noalias: no array written overlaps another
+            for nb, c in arrays[i + 1:]:
+                if (na in written or nb in written) and np.may_share_memory(a, c):
+                    raise ValueError(f"{self.name}: {na} and {nb} overlap and one is written")
+        cargs: list[Any] = []
+        it = iter(flat)
+        for name, a in zip(fnode, args, strict=True):
+            if isinstance(a, np.ndarray):
+                cargs.append(a.ctypes.data)
+                cargs.extend(a.shape)
+            elif isinstance(a, tuple):
+                for n in a._fields:
+                    arr = getattr(a, n)
+                    cargs.append(arr.ctypes.data)
+                    cargs.extend(arr.shape)
+            else:
+                cargs.append(next(it))
+            del name
+        return fn(*cargs)
+
+    def _params(self) -> list[str]:
+        if self._names is None:  # from the def line: a cached kernel is not parsed
+            m = re.search(rf"^def {self.name}\(([^)]*)\)", self.source, re.M)
+            if m is None:
+                raise NativeError(f"{self.name} is not defined")
+            self._names = [a.strip() for a in m.group(1).replace("\n", " ").split(",") if a.strip()]
+        return self._names
+
+
+_C_TYPES = {"void": None, "p": ctypes.c_void_p, "i64": ctypes.c_int64, "u64": ctypes.c_uint64,
+            "f64": ctypes.c_double, "b1": ctypes.c_bool}
+_C_NAMES = {None: "void", ctypes.c_void_p: "p", ctypes.c_int64: "i64", ctypes.c_uint64: "u64",
+            ctypes.c_double: "f64", ctypes.c_bool: "b1"}
+
+
+def _format_meta(written: set[str], sig: tuple) -> str:
+    return "\n".join([" ".join(sorted(written)), " ".join(sig[0]), sig[1]]) + "\n"
+
+
+def _parse_meta(text: str) -> tuple[set[str], tuple]:
+    lines = text.split("\n")
+    return set(lines[0].split()), (tuple(lines[1].split()), lines[2])
+
+
+def load(source: str, digest: str, folder: Path | None, names: tuple[str, ...]) -> dict[str, Kernel]:
+    """The named functions of a generated module, each compiled on its first call."""
+    return {n: Kernel(source, n, digest, folder) for n in names}
