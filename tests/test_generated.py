@@ -167,44 +167,33 @@ def test_the_tracer_folds_exact_identities_shares_subexpressions_and_guards_bran
         assert m.op == "min" and m.val == 2.0
 
 
-def test_the_generated_loop_allocates_nothing_per_step() -> None:
-    """numba's NRT statistics in a child process (they must be switched on before numba is
-    imported): the allocations of a flight do not grow with its steps."""
-    import os
-    import subprocess
-    import sys
+@pytest.mark.parametrize("delay", [0, 20])
+def test_the_generated_loop_allocates_nothing_per_step(delay: int) -> None:
+    """The native kernel's own count of the heap blocks it takes and gives back
+    (engine/native.py): a flight of 5000 steps takes as many as one of 10 (the state's copy,
+    and with a late pose the two rings of true states and inputs), and gives each back."""
+    from quadsmc.engine.generate import compile_generated
+    from quadsmc.loop import Records
+    from quadsmc.sim import new_records
 
-    code = """
-import numpy as np
-from numba.core.runtime import rtsys
-from quadsmc.scenario import load_scenario
-from quadsmc.sim import build, new_records
-from quadsmc.loop import Records
-from quadsmc.engine.generate import program_for, compile_generated
-fl = build(load_scenario("paper"))
-gen = program_for(fl)
-loop, _ = compile_generated(gen)
-def fly(n):
-    rec = new_records(n, 6, fl.timing.dt)
-    pp = np.empty((n, gen.n_packed)); st = np.zeros(2, np.int64)
-    loop(gen.params, gen.init, fl.inputs.sensor_noise, np.zeros((1, 3)), np.zeros((1, 12)),
-         fl.timing.dt, n, Records(**rec), pp, st, 0)
-    return st
-fly(10)  # the first call starts numba's runtime (and its statistics)
-counts = []
-for n in (10, 5000):
-    a0 = rtsys.get_allocation_stats().alloc
-    st = fly(n)
-    assert st[0] == n
-    counts.append(rtsys.get_allocation_stats().alloc - a0)
-print(counts)
-"""
-    env = {**os.environ, "NUMBA_NRT_STATS": "1"}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         check=True).stdout
-    counts = eval(out.strip().splitlines()[-1])  # noqa: S307 - our own child's list
-    # per call: the state array's copy and the arguments' boxing (26 measured); per step: none
-    assert counts[0] == counts[1] < 64, counts
+    sc = load_scenario("paper", [f"sensors.delay={delay}", "sensors.sample_every=10"])
+    fl = build(sc)
+    gen = program_for(fl)
+    loop, _ = compile_generated(gen, "native")
+
+    def fly(n: int) -> tuple[int, int]:
+        rec = new_records(n, 6, fl.timing.dt)
+        pp = np.empty((n, gen.n_packed))
+        st = np.zeros(2, np.int64)
+        before = loop.allocations()
+        loop(gen.params, gen.init, fl.inputs.sensor_noise, np.zeros((1, 3)), np.zeros((1, 12)),
+             fl.timing.dt, n, Records(**rec), pp, st, fl.timing.delay)
+        assert st[0] == n and st[1] == 0
+        after = loop.allocations()
+        return after[0] - before[0], after[1] - before[1]
+
+    few, many = fly(10), fly(5000)
+    assert few == many == ((3, 3) if delay else (1, 1)), (few, many)
 
 
 def test_a_failing_flight_fails_at_the_same_step_for_the_same_reason() -> None:

@@ -158,42 +158,30 @@ def test_late_measurements_fly_in_lanes_as_on_their_own() -> None:
 
 @pytest.mark.slow
 def test_the_batch_kernel_allocates_nothing_per_step() -> None:
-    """numba's NRT statistics in a child process (switched on before numba is imported)."""
-    import os
-    import subprocess
-    import sys
+    """The native kernel's own count of heap blocks (engine/native.py): a block's memory is
+    the caller's, and a segment of 1000 steps takes no more than one of 10: none."""
+    from quadsmc.engine.generate import compile_generated, lane_rows, program_for
+    from quadsmc.engine.lanes import LANES
+    from quadsmc.scenario import load_scenario
+    from quadsmc.sim import build
 
-    code = """
-import numpy as np
-from numba.core.runtime import rtsys
-from quadsmc.engine.generate import compile_generated, lane_rows, program_for
-from quadsmc.engine.lanes import LANES
-from quadsmc.scenario import load_scenario
-from quadsmc.sim import build
-sc = load_scenario("paper", ["simulation.duration=1.0", "metrics.settle_time=0.5"])
-gen = program_for(build(sc), lanes=LANES)
-kernel, _ = compile_generated(gen)
-rows = lane_rows(gen.init.size, gen.binit.size)
-mem = np.zeros((rows["pro"] + gen.n_pro) * LANES)
-mem[:gen.init.size * LANES] = np.repeat(gen.init, LANES)
-params = np.repeat(gen.params, LANES)
-noise = np.zeros(1000 * 6 * LANES)
-one = np.zeros(1000 * 12 * LANES)
-def fly(steps):
-    kernel(params, mem.copy(), np.zeros(8 * LANES), noise, one, one, 1e-3, 0, steps, 0, 1000, 1, 0)
-def allocations(steps):
-    before = rtsys.get_allocation_stats().alloc
-    fly(steps)
-    return rtsys.get_allocation_stats().alloc - before
-fly(1)  # the first call starts numba's runtime (and its statistics)
-print(allocations(10), allocations(1000))
-"""
-    env = {**os.environ, "NUMBA_NRT_STATS": "1"}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                         timeout=600)
-    assert out.returncode == 0, out.stderr[-2000:]
-    few, many = (int(v) for v in out.stdout.split())
-    assert few == many < 64, (few, many)  # per call: the arguments' boxing; per step: none
+    sc = load_scenario("paper", ["simulation.duration=1.0", "metrics.settle_time=0.5"])
+    gen = program_for(build(sc), lanes=LANES)
+    kernel, _ = compile_generated(gen, "native")
+    rows = lane_rows(gen.init.size, gen.binit.size)
+    mem = np.zeros((rows["pro"] + gen.n_pro) * LANES)
+    mem[:gen.init.size * LANES] = np.repeat(gen.init, LANES)
+    params = np.repeat(gen.params, LANES)
+    noise = np.zeros(1000 * 6 * LANES)
+    one = np.zeros(1000 * 12 * LANES)
+
+    def allocations(steps: int) -> tuple[int, int]:
+        before = kernel.allocations()
+        kernel(params, mem.copy(), np.zeros(8 * LANES), noise, one, one, 1e-3, 0, steps, 0, 1000, 1, 0)
+        after = kernel.allocations()
+        return after[0] - before[0], after[1] - before[1]
+
+    assert allocations(10) == allocations(1000) == (0, 0)
 
 
 def test_seed_overrides_skip_validation_and_give_the_validated_scenario() -> None:

@@ -146,7 +146,8 @@ def _engine_version() -> str:
 
     h = hashlib.sha256(cache_dir().name.encode())  # numba-<digest of numba and every kernel>
     for mod in ("quadsmc.sim", "quadsmc.metrics", "quadsmc.engine.generate", "quadsmc.engine.lower",
-                "quadsmc.engine.trace", "quadsmc.engine.lanes", "quadsmc.engine.vmath"):
+                "quadsmc.engine.trace", "quadsmc.engine.lanes", "quadsmc.engine.vmath",
+                "quadsmc.engine.native"):
         h.update(Path(import_module(mod).__file__).read_bytes())
     return f"{cache_dir().name}+{h.hexdigest()[:12]}"
 

@@ -1305,8 +1305,11 @@ def is_compiled(gen: Generated) -> bool:
     """Whether the program's kernel is compiled in this process or in numba's on-disk cache."""
     from quadsmc.engine.jit import cache_dir
 
-    if gen.digest in _kernels:
+    if f"{backend()}-{gen.digest}" in _kernels:
         return True
+    if backend() == "native":
+        folder = cache_dir() / "native"
+        return folder.is_dir() and any(folder.glob(f"{gen.digest}-*.o"))
     # numba's cache, with NUMBA_CACHE_DIR set (jit._with_cache_dir), is one folder per source
     # folder under it: <cache>/generated_<hash>/
     root = cache_dir()
@@ -1386,17 +1389,46 @@ def load_module(source: str, prefix: str, digest: str) -> Any:
     return mod
 
 
-def compile_generated(gen: Generated) -> tuple[Callable, Callable | None]:
-    """The numba kernels (the loop, and `nees_after` or None) for generated source, written to
-    the cache folder under its digest and compiled with numba's on-disk cache."""
-    import numba
+BACKENDS = ("native", "numba")
 
-    from quadsmc.engine.jit import _with_cache_dir
 
+@cache
+def backend() -> str:
+    """What compiles the generated kernels: "native" (engine/native.py: LLVM directly, the
+    default) or "numba" (the same source as a module of njit functions); QUADSMC_BACKEND
+    chooses, read once. Both give the same numbers to the bit (tests/test_native.py)."""
+    import os
+
+    name = os.environ.get("QUADSMC_BACKEND", "native")
+    if name not in BACKENDS:
+        raise ValueError(f"QUADSMC_BACKEND: {name!r} is not one of {', '.join(BACKENDS)}")
+    return name
+
+
+def compile_generated(gen: Generated, which: str | None = None) -> tuple[Callable, Callable | None]:
+    """The kernels (the loop, and `nees_after` or None) for generated source, compiled by
+    `which` backend (by default backend()) on their first call and cached on disk under the
+    program's digest."""
+    from quadsmc.engine import native
+    from quadsmc.engine.jit import _with_cache_dir, cache_dir
+
+    which = which or backend()
+    if which not in BACKENDS:
+        raise ValueError(f"backend: {which!r} is not one of {', '.join(BACKENDS)}")
     with _lock:
-        fn = _kernels.get(gen.digest)
+        fn = _kernels.get(f"{which}-{gen.digest}")
         if fn is not None:
             return fn
+        if which == "native":
+            if gen.lanes:
+                _vectoriser_options()
+            names = ("kernel", "nees_after") if "\ndef nees_after(" in gen.source else ("kernel",)
+            ks = native.load(gen.source, gen.digest, cache_dir() / "native", names)
+            fn = (ks["kernel"], ks.get("nees_after"))
+            _kernels[f"{which}-{gen.digest}"] = fn
+            return fn
+        import numba
+
         mod = load_module(gen.source, "gen", gen.digest)
         if gen.lanes:
             _vectoriser_options()
@@ -1406,7 +1438,7 @@ def compile_generated(gen: Generated) -> tuple[Callable, Callable | None]:
             return jit(mod.kernel), jit(mod.nees_after) if hasattr(mod, "nees_after") else None
 
         fn = _with_cache_dir(make)
-        _kernels[gen.digest] = fn
+        _kernels[f"{which}-{gen.digest}"] = fn
         return fn
 
 

@@ -306,6 +306,13 @@ class Typer:
             return None if a is None or b is None else unify(a, b)
         if isinstance(e, ast.Subscript):
             base = self.expr(e.value)
+            if isinstance(e.slice, ast.Slice):
+                if not (isinstance(base, ArrT) and base.ndim == 1) or e.slice.step is not None:
+                    raise NativeError(f"line {e.lineno}: only a[i:j] of a 1-d array")
+                for x in (e.slice.lower, e.slice.upper):
+                    if x is not None:
+                        self.expr(x)
+                return base
             idx = e.slice.elts if isinstance(e.slice, ast.Tuple) else [e.slice]
             for i in idx:
                 self.expr(i)
@@ -440,6 +447,23 @@ class Compiler:
         self._sigs: dict[tuple, tuple[dict, Any]] = {}
         self._fns: dict[tuple, Any] = {}
         self.written: dict[str, set[str]] = {}  # entry -> its array arguments it stores to
+        # heap blocks taken and given back, counted (atomically: kernels run in threads) so
+        # that a test can see that a kernel allocates per call, never per step, and frees all
+        counters = ir.ArrayType(self.i64, 2)
+        self.allocs = ir.GlobalVariable(self.module, counters, name=f"{prefix}.allocations")
+        self.allocs.initializer = ir.Constant(counters, [0, 0])
+        getter = ir.Function(self.module, ir.FunctionType(ir.VoidType(), [self.i64.as_pointer()]),
+                             name=f"{prefix}_allocations")
+        gb = ir.IRBuilder(getter.append_basic_block("entry"))
+        for i in range(2):
+            cell = gb.gep(self.allocs, [ir.Constant(ir.IntType(32), 0), ir.Constant(ir.IntType(32), i)])
+            gb.store(gb.load_atomic(cell, "monotonic", 8), gb.gep(getter.args[0], [ir.Constant(self.i64, i)]))
+        gb.ret_void()
+
+    def count(self, builder: Any, which: int) -> None:
+        ir = _ir()
+        cell = builder.gep(self.allocs, [ir.Constant(ir.IntType(32), 0), ir.Constant(ir.IntType(32), which)])
+        builder.atomic_rmw("add", cell, ir.Constant(self.i64, 1), "monotonic")
 
     def lt(self, t: Any) -> Any:
         ir = _ir()
@@ -557,6 +581,8 @@ class FunctionEmitter:
         self.frees: list[Any] = []  # slots of arrays this function allocated
         self.loops: list[_Loop] = []
         self.dead: set[Any] = set()
+        self.view_slots: dict[str, tuple[Any, Any]] = {}
+        self.view_base: dict[str, str] = {}  # a view's array, for the arguments it writes
         names = [a.arg for a in fn.args.args]
         for name, t in env.items():
             if isinstance(t, ArrT | RecT):
@@ -632,6 +658,7 @@ class FunctionEmitter:
         ir = _ir()
         for slot in self.frees:
             self.b.call(self._libc("free"), [self.b.load(slot)])
+            self.c.count(self.b, 1)
         if v is None:
             self.b.ret_void()
         else:
@@ -779,7 +806,20 @@ class FunctionEmitter:
                 self.store(tg, Val(v.t.items[i], self.b.extract_value(v.v, i)))
             return
         if isinstance(target, ast.Name) and isinstance(self.env.get(target.id), ArrT | RecT):
-            self.arrays[target.id] = self.array_value(value)
+            v = self.array_value(value)
+            if isinstance(value, ast.Subscript):  # a view: may be assigned again (in a loop)
+                slots = self.view_slots.get(target.id)
+                if slots is None:
+                    slots = self.view_slots[target.id] = (
+                        self._entry_alloca(v.ptr.type, target.id),
+                        self._entry_alloca(self.c.i64, f"{target.id}.n"))
+                base = value.value
+                if isinstance(base, ast.Name):
+                    self.view_base[target.id] = self.view_base.get(base.id, base.id)
+                self.b.store(v.ptr, slots[0])
+                self.b.store(v.shape[0], slots[1])
+            else:
+                self.arrays[target.id] = v
             return
         self.store(target, self.expr(value))
 
@@ -787,7 +827,27 @@ class FunctionEmitter:
         ir = _ir()
         b = self.b
         if isinstance(value, ast.Name):
+            if value.id in self.view_slots:
+                ptr, n = self.view_slots[value.id]
+                return ArrV(self.env[value.id], b.load(ptr), (b.load(n),))
             return self.arrays[value.id]
+        if isinstance(value, ast.Subscript) and isinstance(value.slice, ast.Slice):
+            base = self.array_value(value.value)
+            n = base.shape[0]
+            zero = ir.Constant(self.c.i64, 0)
+
+            def bound(x: ast.expr | None, default: Any) -> Any:  # Python's: wrapped, clamped
+                if x is None:
+                    return default
+                i = self.cast(self.expr(x), I64).v
+                i = b.select(b.icmp_signed("<", i, zero), b.add(i, n), i)
+                i = b.select(b.icmp_signed("<", i, zero), zero, i)
+                return b.select(b.icmp_signed(">", i, n), n, i)
+
+            lo, hi = bound(value.slice.lower, zero), bound(value.slice.upper, n)
+            size = b.sub(hi, lo)
+            size = b.select(b.icmp_signed("<", size, zero), zero, size)
+            return ArrV(base.t, b.gep(base.ptr, [lo], inbounds=True), (size,))
         if isinstance(value, ast.Attribute):
             return self.arrays[value.value.id].fields[value.attr]  # type: ignore[attr-defined]
         if isinstance(value, ast.Call) and _dotted(value.func) in ("np.zeros", "np.empty"):
@@ -799,6 +859,7 @@ class FunctionEmitter:
             for dd in shape[1:]:
                 n = b.mul(n, dd)
             raw = b.call(self._libc("calloc"), [n, ir.Constant(self.c.i64, 8)])
+            self.c.count(b, 0)
             slot = self._entry_alloca(self.c.i8.as_pointer(), "heap")
             b.store(raw, slot)
             self.frees.append(slot)
@@ -812,6 +873,7 @@ class FunctionEmitter:
             itemsize = 1 if src.t.dtype == B1 else 8
             nbytes = b.mul(n, ir.Constant(self.c.i64, itemsize))
             raw = b.call(self._libc("malloc"), [nbytes])
+            self.c.count(b, 0)
             slot = self._entry_alloca(self.c.i8.as_pointer(), "heap")
             b.store(raw, slot)
             self.frees.append(slot)
@@ -837,7 +899,7 @@ class FunctionEmitter:
         elif isinstance(target, ast.Subscript):
             arr, ptr = self.element(target)
             if isinstance(target.value, ast.Name):
-                self.stored.add(target.value.id)
+                self.stored.add(self.view_base.get(target.value.id, target.value.id))
             elif isinstance(target.value, ast.Attribute):
                 self.stored.add(_dotted(target.value) or "")
             if arr.t.dtype == B1:
@@ -1045,27 +1107,24 @@ class FunctionEmitter:
         return b.select(isz, zero, out)
 
     def _float_divmod(self, x: Any, y: Any, want_mod: bool) -> Any:
-        """CPython's float_divmod (numba's real_divmod_func_body), without its zero check."""
+        """CPython's float_divmod as numba writes it (real_divmod_func_body), with selects."""
         ir = _ir()
         b = self.b
-        zero = ir.Constant(self.c.f64, 0.0)
-        fmod = b.frem(x, y)
-        div = b.fdiv(b.fsub(x, fmod), y)
-        nz = b.fcmp_unordered("!=", fmod, zero)
-        flip = b.and_(nz, b.xor(b.fcmp_ordered("<", y, zero), b.fcmp_ordered("<", fmod, zero)))
-        mod = b.select(flip, b.fadd(fmod, y), fmod)
-        div = b.select(flip, b.fsub(div, ir.Constant(self.c.f64, 1.0)), div)
-        # a zero remainder takes the divisor's sign
-        mod = b.select(nz, mod, b.call(self.c.module.declare_intrinsic("llvm.copysign", [self.c.f64]),
-                                       [zero, y]))
+        zero, one = ir.Constant(self.c.f64, 0.0), ir.Constant(self.c.f64, 1.0)
+        mod = b.frem(x, y)
+        div = b.fdiv(b.fsub(x, mod), y)
+        nz = b.fcmp_unordered("!=", mod, zero)
+        flip = b.and_(nz, b.icmp_unsigned("!=", b.fcmp_ordered("<", y, zero), b.fcmp_ordered("<", mod, zero)))
+        div = b.select(flip, b.fsub(div, one), div)
+        mod = b.select(flip, b.fadd(mod, y), mod)
+        mod = b.select(nz, mod, b.select(b.fcmp_ordered("<", y, zero), ir.Constant(self.c.f64, -0.0), zero))
         if want_mod:
             return mod
-        dz = b.fcmp_unordered("!=", div, zero)
-        floordiv = b.call(self.c.module.declare_intrinsic("llvm.floor", [self.c.f64]), [div])
-        floordiv = b.select(b.fcmp_ordered(">", b.fsub(div, floordiv), ir.Constant(self.c.f64, 0.5)),
-                            b.fadd(floordiv, ir.Constant(self.c.f64, 1.0)), floordiv)
-        return b.select(dz, floordiv, b.call(self.c.module.declare_intrinsic(
-            "llvm.copysign", [self.c.f64]), [zero, b.fdiv(x, y)]))
+        floor = b.call(self.c.module.declare_intrinsic("llvm.floor", [self.c.f64]), [div])
+        snapped = b.select(b.fcmp_ordered(">", b.fsub(div, floor), ir.Constant(self.c.f64, 0.5)),
+                           b.fadd(floor, one), floor)
+        signed_zero = b.fdiv(b.fmul(b.fmul(div, div), x), y)  # zero with the sign of x / y
+        return b.select(b.fcmp_ordered("!=", div, zero), snapped, signed_zero)
 
     def _math(self, name: str, args: list[Val]) -> Val:
         ir = _ir()
@@ -1157,6 +1216,7 @@ class FunctionEmitter:
 # -- compiling, caching, calling -------------------------------------------------------------
 
 _lock = threading.RLock()
+_loaded: dict[str, tuple[int, int, set[str], tuple]] = {}  # symbol -> its addresses, as loaded
 _engine: Any = None
 _target: Any = None
 
@@ -1228,6 +1288,7 @@ class Kernel:
         self._compiled: dict[tuple, tuple[Any, frozenset, tuple]] = {}
         self._module: Module | None = None
         self._names: list[str] | None = None
+        self._counters: dict[tuple, Any] = {}
         self.compile_seconds = 0.0
 
     def _key(self, argtypes: tuple) -> str:
@@ -1258,7 +1319,9 @@ class Kernel:
             symbol = f"quadsmc_{self.name}_{key}"
             path = None if self.folder is None else self.folder / f"{self.digest}-{key}.o"
             meta = None if path is None else path.with_suffix(".meta")
-            if path is not None and path.is_file() and meta is not None and meta.is_file():
+            if symbol in _loaded:  # another Kernel of this source loaded it in this process
+                address, counter, written, sig = _loaded[symbol]
+            elif path is not None and path.is_file() and meta is not None and meta.is_file():
                 obj = path.read_bytes()
                 written, sig = _parse_meta(meta.read_text())
             else:
@@ -1274,7 +1337,8 @@ class Kernel:
                 mod.verify()
                 pto = llvm.create_pipeline_tuning_options(speed_level=3)
                 pto.loop_vectorization = True
-                pto.slp_vectorization = False  # numba's default: SLP costs 4x the optimiser's time on straight-line kernels
+                # numba's default; SLP took 4x the optimiser's time on a straight-line kernel
+                pto.slp_vectorization = False
                 pb = llvm.create_pass_builder(target, pto)
                 pb.getModulePassManager().run(mod, pb)
                 obj = target.emit_object(mod)
@@ -1284,12 +1348,16 @@ class Kernel:
                         tmp = p.with_suffix(f"{p.suffix}.{threading.get_ident()}.tmp")
                         tmp.write_bytes(data)
                         tmp.replace(p)
-            engine.add_object_file(llvm.ObjectFileRef.from_data(obj))
-            engine.finalize_object()
-            address = engine.get_function_address(symbol)
-            if not address:
-                raise RuntimeError(f"native: {symbol} did not load")
+            if symbol not in _loaded:
+                engine.add_object_file(llvm.ObjectFileRef.from_data(obj))
+                engine.finalize_object()
+                address = engine.get_function_address(symbol)
+                counter = engine.get_function_address(f"{symbol}_allocations")
+                if not address or not counter:
+                    raise RuntimeError(f"native: {symbol} did not load")
+                _loaded[symbol] = (address, counter, written, sig)
             proto = ctypes.CFUNCTYPE(_C_TYPES[sig[1]], *(_C_TYPES[a] for a in sig[0]))
+            self._counters[argtypes] = ctypes.CFUNCTYPE(None, ctypes.c_void_p)(counter)
             got = (proto(address), frozenset(written), argtypes)
             self._compiled[argtypes] = got
             self.compile_seconds += time.perf_counter() - t0
@@ -1330,6 +1398,15 @@ class Kernel:
                 cargs.append(next(it))
             del name
         return fn(*cargs)
+
+    def allocations(self) -> tuple[int, int]:
+        """Heap blocks the compiled kernels have taken and given back, since they loaded."""
+        total = np.zeros(2, dtype=np.int64)
+        for getter in self._counters.values():
+            out = np.zeros(2, dtype=np.int64)
+            getter(out.ctypes.data)
+            total += out
+        return int(total[0]), int(total[1])
 
     def _params(self) -> list[str]:
         if self._names is None:  # from the def line: a cached kernel is not parsed

@@ -1,0 +1,205 @@
+"""engine/native.py: the generated kernels' subset of Python compiled by LLVM directly.
+
+Oracles: numba compiling the same source (the other backend: bitwise the same), CPython
+running it (the same numbers where numba's semantics are Python's), and hand derivations
+where they are not (numba's unrolled integer powers)."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from quadsmc.engine import native
+
+SOURCE = textwrap.dedent('''
+    import math
+
+    import numpy as np
+
+    _K = np.uint64(2654435769)
+    _M32 = np.uint64(4294967295)
+    _S7 = np.uint64(7)
+    _HALF = 0.5
+
+
+    def select(c, a, b):
+        return a if c else b
+
+
+    def _pair(a, b):
+        return a + b, a * b
+
+
+    def probe(x, y, n, out, iout, flags):
+        out[0] = x ** 2
+        out[1] = x ** 3
+        out[2] = x ** -2
+        out[3] = abs(x) ** y
+        out[4] = -(x - x)
+        out[5] = max(x, math.nan)
+        out[6] = max(math.nan, x)
+        out[7] = min(y, x)
+        out[8] = x // y
+        out[9] = x % y
+        out[10] = math.floor(y * 3.0) * _HALF
+        out[11] = select(x < y, x, y)
+        s, p = _pair(x, y)
+        out[12] = s
+        out[13] = p
+        out[14] = math.atan2(x, y) + math.tan(x) + math.exp(-abs(y)) + math.log(abs(x) + 1.0)
+        out[15] = math.sin(x) * math.cos(y) + math.sqrt(abs(y)) + math.atan(x)
+        v = out[16:20]
+        v[0] = x / y
+        v[-1] = n * y
+        out[17] = select(math.isfinite(x / (y - y)), 1.0, 0.0)
+        out[18] = x if n > 2 else y
+        iout[0] = n // 3
+        iout[1] = n % 3
+        iout[2] = (-n) // 3
+        iout[3] = (-n) % 3
+        iout[4] = n // -4
+        iout[5] = n % -4
+        iout[6] = abs(-n) + int(y * 2.0)
+        u = np.uint64(n) * _K
+        iout[7] = (u >> _S7) & _M32
+        k = 0
+        while True:
+            k += 1
+            if k > 4:
+                break
+        iout[8] = k
+        t = 0
+        for i in range(5, 0, -2):
+            t += i
+        for i in range(10):
+            if i % 2 == 0:
+                continue
+            t += i
+        iout[9] = t
+        iout[10] = True + True
+        iout[n - 1] = 77
+        flags[0] = x < y
+        flags[1] = not flags[0]
+        flags[2] = (x != x) or (y > 0.0)
+        return n * 2
+''')
+
+CASES = [(1.7, 0.3, 5), (-2.25, 0.75, 3), (0.1, -3.5, 7), (-4.0, 2.0, 11), (1e300, -1e-300, 4)]
+
+
+def _run(fn, x, y, n):
+    out, iout, flags = np.zeros(20), np.zeros(12, dtype=np.int64), np.zeros(3, dtype=bool)
+    ret = fn(x, y, n, out, iout, flags)
+    return ret, out, iout, flags
+
+
+@pytest.fixture(scope="module")
+def kernels():
+    import numba
+
+    ns: dict = {}
+    exec(compile(SOURCE, "probe", "exec"), ns)  # noqa: S102 - our own source
+    jit = numba.njit(error_model="numpy")
+    for name in ("select", "_pair"):
+        ns[name] = jit(ns[name])
+    ns["probe_numba"] = jit(ns["probe"])
+    nat = native.load(SOURCE, "probe", None, ("probe",))["probe"]
+    return ns, nat
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_every_construct_gives_numbas_numbers_to_the_bit(kernels, case) -> None:
+    ns, nat = kernels
+    with np.errstate(all="ignore"):
+        want = _run(ns["probe_numba"], *case)
+        got = _run(nat, *case)
+    assert got[0] == want[0]
+    differ = np.flatnonzero(got[1].view(np.int64) != want[1].view(np.int64))
+    assert differ.size == 0, differ
+    assert np.array_equal(got[2], want[2]) and np.array_equal(got[3], want[3])
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_python_semantics_and_numbas_unrolled_powers(kernels, case) -> None:
+    """CPython runs the same source: every entry the same but the powers, which numba (and
+    so the kernels) computes as products: x**3 = x (x x), x**-2 = 1 / (x x)."""
+    ns, nat = kernels
+    x, y, n = case
+    with np.errstate(all="ignore"):  # numpy's floats: IEEE division by zero, as numba's
+        py = _run(ns["probe"], np.float64(x), np.float64(y), n)
+        got = _run(nat, x, y, n)
+    assert got[0] == py[0]
+    same = [i for i in range(20) if i not in (1, 2)]
+    np.testing.assert_array_equal(got[1][same], py[1][same])
+    xf = np.float64(x)
+    with np.errstate(all="ignore"):
+            assert got[1][1] == xf * (xf * xf) and got[1][2] == np.float64(1.0) / (xf * xf)
+    assert math.copysign(1.0, got[1][4]) == -1.0 or got[1][4] != 0.0  # -0.0 - 0.0
+    np.testing.assert_array_equal(got[2], py[2])
+    np.testing.assert_array_equal(got[3], py[3])
+
+
+def test_what_the_subset_lacks_is_named_with_its_line() -> None:
+    src = "def f(a):\n    return [a]\n"
+    with pytest.raises(native.NativeError, match="line 2: List"):
+        native.load(src, "list", None, ("f",))["f"](1.0)
+    src = "import numpy as np\n\ndef f(n, out):\n    for i in range(n):\n        w = np.zeros(3)\n" \
+          "        out[i] = w[0]\n"
+    with pytest.raises(native.NativeError, match="line 5: new arrays only at a function's top level"):
+        native.load(src, "loop-alloc", None, ("f",))["f"](3, np.zeros(3))
+    with pytest.raises(native.NativeError, match="float32"):
+        native.load("def f(a):\n    a[0] = 1.0\n", "f32", None, ("f",))["f"](np.zeros(2, np.float32))
+
+
+def test_arguments_are_checked_at_the_edge() -> None:
+    src = "def f(a, b):\n    b[0] = a[1]\n"
+    f = native.load(src, "edge", None, ("f",))["f"]
+    a = np.arange(6.0)
+    f(a[:3], a[3:])  # views of one array that do not overlap
+    assert a[3] == 1.0
+    with pytest.raises(ValueError, match="a and b overlap and one is written"):
+        f(a, a[1:])
+    with pytest.raises(ValueError, match="must be C-contiguous"):
+        f(a[::2], np.zeros(2))
+
+
+def test_a_compiled_kernel_loads_from_the_disk_cache_in_another_process(tmp_path) -> None:
+    src = "def f(x, out):\n    out[0] = x * 3.0 + 1.0\n"
+    k = native.load(src, "disk", tmp_path, ("f",))["f"]
+    out = np.zeros(1)
+    k(2.0, out)
+    assert out[0] == 7.0 and len(list(tmp_path.glob("disk-*.o"))) == 1
+    child = (f"import numpy as np\nfrom quadsmc.engine import native\n"
+             f"k = native.load({src!r}, 'disk', __import__('pathlib').Path({str(tmp_path)!r}), ('f',))['f']\n"
+             "out = np.zeros(1)\nk(5.0, out)\nprint(out[0], k._module is None)\n")
+    got = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, timeout=120)
+    assert got.returncode == 0, got.stderr[-1000:]
+    assert got.stdout.split() == ["16.0", "True"]  # loaded, not parsed nor compiled again
+
+
+@pytest.mark.slow
+def test_a_batch_kernel_drawing_its_own_noise_is_numbas_to_the_bit() -> None:
+    """A block of eight flights with plant noise, outliers and Dryden turbulence drawn in the
+    kernel (Philox, Box-Muller, vmath's sin, cos and atan): every metric of every flight the
+    same float from both backends."""
+    from quadsmc.engine.fill import kernels as engine_kernels
+    from quadsmc.engine.generate import compile_generated, program_for
+    from quadsmc.engine.lanes import LANES, fly_block
+    from quadsmc.scenario import load_scenario
+    from quadsmc.sim import build
+
+    ov = ["simulation.duration=0.5", "metrics.settle_time=0.2", "controller={kind='pid'}",
+          "plant_noise.accel_noise_density=[0.2, 0.2, 0.2, 0.5, 0.5, 0.5]",
+          "sensors.faults.outlier_fraction=0.05", "wind.dryden.enabled=true", "wind.mean=[2.0, 0.0, 0.0]"]
+    flights = [build(load_scenario("paper", [*ov, f"simulation.seed={s}"]), engine_kernels(),
+                     draw_in_kernel=True) for s in range(8)]
+    progs = [program_for(f, lanes=LANES) for f in flights]
+    rows = {which: fly_block(flights, progs, compile_generated(progs[0], which)[0], 0.2)
+            for which in ("native", "numba")}
+    assert rows["native"] == rows["numba"]
+    assert len({r["position_rmse_m"] for r in rows["native"]}) == 8
