@@ -138,8 +138,8 @@ def test_python_semantics_and_numbas_unrolled_powers(kernels, case) -> None:
     np.testing.assert_array_equal(got[1][same], py[1][same])
     xf = np.float64(x)
     with np.errstate(all="ignore"):
-            assert got[1][1] == xf * (xf * xf) and got[1][2] == np.float64(1.0) / (xf * xf)
-    assert math.copysign(1.0, got[1][4]) == -1.0 or got[1][4] != 0.0  # -0.0 - 0.0
+        assert got[1][1] == xf * (xf * xf) and got[1][2] == np.float64(1.0) / (xf * xf)
+    assert got[1][4] == 0.0 and math.copysign(1.0, got[1][4]) == -1.0  # -x is -0.0 - x
     np.testing.assert_array_equal(got[2], py[2])
     np.testing.assert_array_equal(got[3], py[3])
 
