@@ -20,7 +20,7 @@ sc = load_scenario("paper", ["simulation.duration=0.2", "metrics.settle_time=0.1
                              "controller={kind='pid'}", "estimator.kind='true_state'"])
 flight = build(sc, engine_kernels())
 gen = program_for(flight)
-kernels = compile_generated(gen)
+kernels = compile_generated(gen, "numba")  # the memo is numba's; native does not type
 rec, _ = run_generated(flight, gen, kernels)
 (ir,) = kernels[0].inspect_llvm().values()
 (asm,) = kernels[0].inspect_asm().values()

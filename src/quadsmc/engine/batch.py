@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from quadsmc.engine import native as native_types
 from quadsmc.engine.single import decide_tier, engine_wrap, fly_records
 from quadsmc.scenario import (
     Scenario,
@@ -32,6 +33,8 @@ from quadsmc.sim import build, draws_in_kernel, finish
 # the batch kernel's arguments (engine/lanes.py fly_block): params, mem, wacc, noise, wind,
 # plant noise, dt, the steps it flies (first, last), n0, wlen, nwin, the sensor delay (lag)
 _LANES_SIGNATURE = "void(" + ", ".join(["float64[::1]"] * 6 + ["float64"] + ["int64"] * 6) + ")"
+_LANES_ARGS = (*[native_types.ArrT(native_types.F64, 1)] * 6, native_types.F64,
+               *[native_types.I64] * 6)  # the same, for engine/native.py
 
 # what one validated scenario of a batch holds (measured with tracemalloc: 18.5 KB)
 SCENARIO_BYTES = 20_000
@@ -259,7 +262,7 @@ def choose_tiers(scenarios: Sequence[Scenario], tier: str = "auto", compile_now:
 
 def _compile_lanes(gen: Any, notice: Callable[[str], None] | None) -> Any:
     """The batch kernel of a program, compiled (told first when it is not in the cache)."""
-    from quadsmc.engine.generate import compile_generated, is_compiled
+    from quadsmc.engine.generate import backend, compile_generated, is_compiled
     from quadsmc.engine.single import compile_estimate, remember_compile
 
     cold = not is_compiled(gen)
@@ -271,7 +274,7 @@ def _compile_lanes(gen: Any, notice: Callable[[str], None] | None) -> Any:
     # compiles 2-3x dearer than they are (a structure's cells then flew the generic loop)
     t0 = time.thread_time()
     kernel, _ = compile_generated(gen)
-    kernel.compile(_LANES_SIGNATURE)
+    kernel.compile(_LANES_SIGNATURE if backend() == "numba" else _LANES_ARGS)
     if cold:
         remember_compile("lanes", time.thread_time() - t0, gen.n_ops, gen.digest)
     return kernel

@@ -1309,6 +1309,8 @@ class Kernel:
 
         import llvmlite.binding as llvm
 
+        if not isinstance(argtypes, tuple):
+            raise TypeError(f"{self.name}: argument types are a tuple of native types, not {argtypes!r}")
         with _lock:
             got = self._compiled.get(argtypes)
             if got is not None:

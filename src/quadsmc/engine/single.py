@@ -142,11 +142,18 @@ def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = 
 
 
 # Seconds to compile, as first guesses (this project's 2-core machine, cold cache): the generic
-# loop for one set of components, and a generated kernel per statement. Each compile measured
-# here replaces the guess in compile_times.json beside the cache, so that "about N s" is this
-# machine's own figure.
-_COMPILE_GUESS = {"generic": 35.0, "generated": 20.0 / 4200, "lanes": 30.0 / 4200}
+# loop for one set of components, and a generated kernel per statement (engine/native.py's,
+# or numba's with QUADSMC_BACKEND=numba). Each compile measured here replaces the guess in
+# compile_times.json beside the cache, so that "about N s" is this machine's own figure.
+_COMPILE_GUESS = {"generic": 35.0, "generated": 4.0 / 4200, "lanes": 6.0 / 4200,
+                  "generated:numba": 20.0 / 4200, "lanes:numba": 30.0 / 4200}
 _PER_STATEMENT = ("generated", "lanes")
+
+
+def _rate_key(kind: str) -> str:
+    from quadsmc.engine.generate import backend
+
+    return f"{kind}:numba" if kind in _PER_STATEMENT and backend() == "numba" else kind
 
 
 def _times_file() -> Any:
@@ -158,9 +165,9 @@ def compile_estimate(kind: str, n_ops: int = 1) -> float:
     kernel of `n_ops` statements ("generated"), from the last compile measured here."""
     import json
 
-    rate = _COMPILE_GUESS[kind]
+    rate = _COMPILE_GUESS[_rate_key(kind)]
     try:
-        rate = float(json.loads(_times_file().read_text())[kind])
+        rate = float(json.loads(_times_file().read_text())[_rate_key(kind)])
     except (OSError, ValueError, KeyError, TypeError):
         pass
     return max(1.0, rate * (n_ops if kind in _PER_STATEMENT else 1))
@@ -189,7 +196,7 @@ def remember_compile(kind: str, seconds: float, n_ops: int = 1, what: str = "") 
         times = json.loads(path.read_text()) if path.is_file() else {}
         if not isinstance(times, dict):
             times = {}
-        times[kind] = seconds / (n_ops if kind in _PER_STATEMENT else 1)
+        times[_rate_key(kind)] = seconds / (n_ops if kind in _PER_STATEMENT else 1)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         tmp.write_text(json.dumps(times))
