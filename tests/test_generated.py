@@ -35,6 +35,7 @@ VARIANTS = [
     ("paper", ["controller={kind='pid'}", "estimator.kind='true_state'"]),
     ("paper", ["controller={kind='lqr'}", "estimator.kind='finite_difference'"]),
     ("paper", ["controller={kind='se3'}", "estimator.kind='luenberger'"]),
+    ("paper", ["estimator.kind='ukf'"]),  # 25 sigma points through RK4: 23,535 statements
     ("paper", ["controller={kind='backstepping'}", "estimator.process_model='rotated_thrust'"]),
     ("paper", ["controller={kind='fl'}", "estimator.estimate_disturbances=true"]),
     ("paper", ["controller={kind='sta'}", "estimator.gate_probability=0.99",
@@ -102,9 +103,13 @@ def test_every_scenario_and_option_agrees(name: str, overrides: list[str]) -> No
     assert worst_error(gen, ref) < TOL
 
 
-def test_a_step_too_large_to_compile_quickly_flies_on_the_generic_tier() -> None:
+def test_a_step_too_large_to_compile_quickly_flies_on_the_generic_tier(monkeypatch) -> None:
+    from quadsmc.engine import generate as gen_module
+
     sc = load_scenario("paper", ["simulation.duration=0.2", "metrics.settle_time=0",
                                  "estimator.kind='ukf'"])
+    assert 20000 < generate(build(sc)).n_ops < gen_module.MAX_OPS  # the UKF: 23,535
+    monkeypatch.setattr(gen_module, "MAX_OPS", 20000)
     with pytest.raises(TraceError, match="statements"):
         generate(build(sc))
 

@@ -270,3 +270,22 @@ def test_ctrl_c_stops_the_blocks_in_the_air_at_their_next_segment() -> None:
     answer = time.perf_counter() - sent[0]
     assert stop.value.done == len(landed) == 32 and stop.value.total == 96
     assert answer < 0.3 * block, (answer, block)  # a segment is 8192 of the block's 120,000 steps
+
+
+@pytest.mark.slow
+def test_the_ukf_flies_in_lanes_as_on_its_own() -> None:
+    """The UKF's batch kernel (24,400 statements: 25 sigma points through RK4, per flight):
+    every metric of four flights as the one-flight kernel's records give it."""
+    from quadsmc.engine.fill import kernels as engine_kernels
+    from quadsmc.engine.generate import compile_generated, program_for, run_generated
+    from quadsmc.sim import build, finish
+
+    scs, flights = _flights([[f"simulation.seed={s}", "estimator.kind='ukf'"] for s in range(4)],
+                            duration=1.0)
+    got = _block(flights)
+    for sc, row in zip(scs, got, strict=True):
+        flight = build(sc, engine_kernels())
+        gen = program_for(flight)
+        rec, failure = run_generated(flight, gen, compile_generated(gen))
+        _close(row, finish(sc, flight, rec, failure).metrics, 1e-11)
+    assert len({r["position_rmse_m"] for r in got}) == 4

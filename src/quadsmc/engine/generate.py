@@ -44,10 +44,10 @@ from quadsmc.noise import key as noise_key
 from quadsmc.noise import source as noise_source
 
 FAIL_LINALG = -1  # status code: a Cholesky factor failed (the compiled kernels raise LinAlgError)
-# numba compiles about 300 statements a second; past this a step takes over 45 s to compile
-# (the UKF's 25 sigma points through RK4 make 23,500: its flights stay on the generic loop;
-# the disturbance EKF with a late sensor, which predicts in two places, makes 12,008)
-MAX_OPS = 14000
+# a bound on a step's size: engine/native.py compiles about 1,500 statements a second (numba
+# about 300); the UKF's 25 sigma points through RK4 make 23,535 (about 15 s; its batch kernel
+# 24,400, about 35 s), the disturbance EKF with a late sensor, predicting in two places, 12,008
+MAX_OPS = 40000
 
 _ROLE_ORDER = ("ctrl_init", "ctrl_step", "est_init", "est_predict", "est_update", "est_output",
                "plant_init", "plant_step", "ref_step")

@@ -67,7 +67,7 @@ def _cholesky(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             s = A[i, j]
             for k in range(j):
                 s = s - L[i, k] * L[j, k]
-            L[i, j] = s * inv[j]
+            L[i, j] = s / d  # the factor as linalg.cholesky divides (the UKF spreads it)
     return L, inv
 
 
@@ -87,7 +87,16 @@ def _solve_lower(L: np.ndarray, inv: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def solve_lower(L: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return _solve_lower(L, np.array([1.0 / L[i, i] for i in range(L.shape[0])], dtype=object), b)
+    """linalg.solve_lower's arithmetic (a division per row: the UKF's gain, whose rounding
+    its sigma points spread, is then the generic tier's to the ulp)."""
+    n = b.size
+    x = np.empty(n, dtype=object)
+    for i in range(n):
+        s = b[i]
+        for j in range(i):
+            s = s - L[i, j] * x[j]
+        x[i] = s / L[i, i]
+    return x
 
 
 def cho_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:

@@ -35,7 +35,7 @@ from quadsmc.estimation.quadrotor import (
     ekf_process,
     rotated_thrust,
 )
-from quadsmc.linalg import cho_solve, cholesky, solve_lower
+from quadsmc.linalg import cho_solve, cholesky, matmul, matmul_nt, solve_lower
 
 
 class UKFSpec(EstimatorSpec):
@@ -154,8 +154,10 @@ def ukf_correct(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray], y: np.ndarray
     if nis > cfg.gates[k]:
         return s, nu_full, nis, False, k
     K = cho_solve(L, Pxy.T.copy()).T.copy()  # S K^T = Pxy^T
-    x_new = x + K @ nu
-    P_new = symmetrize(P - K @ S @ K.T)
+    # linalg's products, not `@`: numba's `@` is BLAS, whose summation order is not the
+    # loops' (the generated tier's), and the sigma points spread the difference
+    x_new = x + matmul(K, nu)
+    P_new = symmetrize(P - matmul_nt(matmul(K, S), K))
     return (x_new, P_new), nu_full, nis, True, k
 
 
