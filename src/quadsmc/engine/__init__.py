@@ -1,4 +1,4 @@
-"""The compiled engine: loop.py's closed loop compiled by numba for any set of components.
+"""The compiled engine: loop.py's closed loop compiled for any set of components.
 
 `simulate_fast(scenario)` gives the same Result as `quadsmc.simulate(scenario)` (to 1e-9; the
 tests check every packaged scenario), in a fraction of the time, for built-in and user
@@ -32,10 +32,6 @@ def _wide_vectors() -> None:
 
 
 _wide_vectors()
-
-from quadsmc.engine import typing_memo  # noqa: E402
-
-typing_memo.install()  # numba types each `a * b` of a kernel once, not once per statement
 
 from quadsmc.engine.batch import BatchResult, flight_seeds, simulate_batch  # noqa: E402
 from quadsmc.engine.single import simulate_fast, warm_up  # noqa: E402

@@ -52,13 +52,20 @@ _lock = threading.Lock()
 
 
 @cache
-def _module() -> types.ModuleType:
-    """The fillers' module, written to the cache folder under its digest and imported."""
-    from quadsmc.engine.generate import _vectoriser_options, load_module
+def _module() -> Any:
+    """The fillers, compiled by the generated kernels' backend (engine/native.py by default;
+    numba's from the source written to the cache folder under its digest and imported)."""
+    from quadsmc.engine import native
+    from quadsmc.engine.generate import _vectoriser_options, backend, load_module
+    from quadsmc.engine.jit import cache_dir
 
     source = _source()
+    digest = hashlib.sha256(source.encode()).hexdigest()[:16]
     _vectoriser_options()
-    return load_module(source, "fill", hashlib.sha256(source.encode()).hexdigest()[:16])
+    if backend() == "native":
+        return types.SimpleNamespace(**native.load(source, f"fill-{digest}", cache_dir() / "native",
+                                                   ("normals_by_column", "uniforms_by_row")))
+    return load_module(source, "fill", digest)
 
 
 def fill_normals(out: np.ndarray, k0: Any, k1: Any, stream: Any, first_row: int) -> None:
@@ -78,9 +85,15 @@ def fill_uniforms(out: np.ndarray, k0: Any, k1: Any, stream: Any) -> None:
     mod.uniforms_by_row(out, k0, k1, stream)
 
 
-def kernels() -> types.SimpleNamespace:
-    """What the engine passes to sim.build: the compiled turbulence filter and these fillers."""
+def _filter_series(*args: Any) -> Any:
+    """The compiled turbulence filter, compiled (by numba, with every kernel) when a flight
+    first has turbulence: a flight without it does not import numba."""
     from quadsmc.engine.jit import compiled
 
-    return types.SimpleNamespace(filter_series=compiled().filter_series, fill_normals=fill_normals,
+    return compiled().filter_series(*args)
+
+
+def kernels() -> types.SimpleNamespace:
+    """What the engine passes to sim.build: the compiled turbulence filter and these fillers."""
+    return types.SimpleNamespace(filter_series=_filter_series, fill_normals=fill_normals,
                                  fill_uniforms=fill_uniforms)

@@ -1361,8 +1361,10 @@ def _vectoriser_options() -> None:
     and dependences to be analysed): a batch kernel's blocks read a few inputs beside `mem`,
     and by default LLVM gives up on a loop past 8 runtime memory checks or 100 dependences."""
     import llvmlite.binding as llvm
-    import numba  # noqa: F401 - LLVM initialised by numba first
 
+    from quadsmc.engine import native
+
+    native._llvm()  # LLVM initialised first (numba, where it compiles, shares the options)
     for option in ("-runtime-memory-check-threshold=100000", "-memory-check-merge-threshold=100000",
                    "-max-dependences=100000"):
         llvm.set_option("", option)
@@ -1410,7 +1412,7 @@ def compile_generated(gen: Generated, which: str | None = None) -> tuple[Callabl
     `which` backend (by default backend()) on their first call and cached on disk under the
     program's digest."""
     from quadsmc.engine import native
-    from quadsmc.engine.jit import _with_cache_dir, cache_dir
+    from quadsmc.engine.jit import _with_cache_dir, cache_dir, numba_module
 
     which = which or backend()
     if which not in BACKENDS:
@@ -1427,8 +1429,7 @@ def compile_generated(gen: Generated, which: str | None = None) -> tuple[Callabl
             fn = (ks["kernel"], ks.get("nees_after"))
             _kernels[f"{which}-{gen.digest}"] = fn
             return fn
-        import numba
-
+        numba = numba_module()
         mod = load_module(gen.source, "gen", gen.digest)
         if gen.lanes:
             _vectoriser_options()

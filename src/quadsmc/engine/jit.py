@@ -67,12 +67,25 @@ KERNELS: dict[str, tuple[str, ...]] = {
 
 
 @cache
-def _kernel_digest() -> str:
-    # Read once per process: the sources that were compiled are the ones that name the folder,
-    # even if a file is edited while a long batch runs.
+def numba_module() -> types.ModuleType:
+    """numba, imported where quadsmc first compiles with it (not at `import quadsmc.engine`:
+    the generated tier does not need it), with its typing memoised (engine/typing_memo.py:
+    numba types each `a * b` of a kernel once, not once per statement)."""
     import numba
 
-    digest = hashlib.sha256(numba.__version__.encode())
+    from quadsmc.engine import typing_memo
+
+    typing_memo.install()
+    return numba
+
+
+def _kernel_digest() -> str:
+    # Read once per process: the sources that were compiled are the ones that name the folder,
+    # even if a file is edited while a long batch runs. numba's version from its metadata:
+    # naming the folder does not import numba.
+    from importlib.metadata import version
+
+    digest = hashlib.sha256(version("numba").encode())
     for mod_name in [*KERNELS, "quadsmc.linalg", "quadsmc.engine.jit", "quadsmc.loop"]:
         digest.update(Path(import_module(mod_name).__file__).read_bytes())
     return digest.hexdigest()[:16]
@@ -94,7 +107,7 @@ _lock = threading.Lock()
 
 @cache
 def _compiled_once() -> types.SimpleNamespace:
-    import numba
+    numba = numba_module()
 
     from quadsmc.linalg import register_overloads
 
@@ -149,7 +162,7 @@ _user_overlays: dict[str, dict] = {}
 
 
 def _with_cache_dir(make: Callable[[], Any]) -> Any:
-    import numba
+    numba = numba_module()
 
     saved = numba.config.CACHE_DIR
     numba.config.CACHE_DIR = str(cache_dir())
@@ -166,7 +179,7 @@ def jit_function(fn: Callable) -> Callable:
     plain function is compiled in a copy of its module's globals in which every other plain
     function of that module is compiled too (so the helpers it calls compile with it).
     """
-    import numba
+    numba = numba_module()
     from numba.core.registry import CPUDispatcher
 
     if isinstance(fn, CPUDispatcher):
@@ -239,7 +252,7 @@ def loop_is_compiled(functions: dict[str, Callable]) -> bool:
 def compiled_loop(functions: dict[str, Callable]) -> Callable:
     """loop.run_flight bound to the compiled twins of `functions` (by role), compiled
     with numba (nogil, cached on disk under a name digested from the components' code)."""
-    import numba
+    numba = numba_module()
 
     from quadsmc import loop
 

@@ -305,6 +305,10 @@ class Typer:
             a, b = self.expr(e.body), self.expr(e.orelse)
             return None if a is None or b is None else unify(a, b)
         if isinstance(e, ast.Subscript):
+            if isinstance(e.value, ast.Attribute) and e.value.attr == "shape":
+                if not isinstance(self.expr(e.value.value), ArrT) or _const_int(e.slice) is None:
+                    raise NativeError(f"line {e.lineno}: shape[k] of an array, k a constant")
+                return I64
             base = self.expr(e.value)
             if isinstance(e.slice, ast.Slice):
                 if not (isinstance(base, ArrT) and base.ndim == 1) or e.slice.step is not None:
@@ -316,8 +320,6 @@ class Typer:
             idx = e.slice.elts if isinstance(e.slice, ast.Tuple) else [e.slice]
             for i in idx:
                 self.expr(i)
-            if isinstance(e.value, ast.Attribute) and e.value.attr == "shape":
-                return I64
             if not isinstance(base, ArrT):
                 raise NativeError(f"line {e.lineno}: subscript of {base}")
             if len(idx) != base.ndim:

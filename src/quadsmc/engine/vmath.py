@@ -151,5 +151,11 @@ def _sqrt_intrinsic():  # noqa: ANN202
     return sqrt
 
 
-select = _select_intrinsic()
-vsqrt = _sqrt_intrinsic()
+def __getattr__(name: str):  # noqa: ANN202 - PEP 562: the intrinsics made where numba needs them
+    """`select` and `vsqrt`, numba's intrinsics, made (importing numba) on first use: a
+    numba-compiled module imports them; engine/native.py knows them by name."""
+    if name in ("select", "vsqrt"):
+        value = _select_intrinsic() if name == "select" else _sqrt_intrinsic()
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
