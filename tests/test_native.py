@@ -182,24 +182,51 @@ def test_a_compiled_kernel_loads_from_the_disk_cache_in_another_process(tmp_path
     assert got.stdout.split() == ["16.0", "True"]  # loaded, not parsed nor compiled again
 
 
-@pytest.mark.slow
-def test_a_batch_kernel_drawing_its_own_noise_is_numbas_to_the_bit() -> None:
-    """A block of eight flights with plant noise, outliers and Dryden turbulence drawn in the
-    kernel (Philox, Box-Muller, vmath's sin, cos and atan): every metric of every flight the
-    same float from both backends."""
-    from quadsmc.engine.fill import kernels as engine_kernels
-    from quadsmc.engine.generate import compile_generated, program_for
-    from quadsmc.engine.lanes import LANES, fly_block
-    from quadsmc.scenario import load_scenario
-    from quadsmc.sim import build
+VMATH_PROBE = """
+import math
 
-    ov = ["simulation.duration=0.5", "metrics.settle_time=0.2", "controller={kind='pid'}",
-          "plant_noise.accel_noise_density=[0.2, 0.2, 0.2, 0.5, 0.5, 0.5]",
-          "sensors.faults.outlier_fraction=0.05", "wind.dryden.enabled=true", "wind.mean=[2.0, 0.0, 0.0]"]
-    flights = [build(load_scenario("paper", [*ov, f"simulation.seed={s}"]), engine_kernels(),
-                     draw_in_kernel=True) for s in range(8)]
-    progs = [program_for(f, lanes=LANES) for f in flights]
-    rows = {which: fly_block(flights, progs, compile_generated(progs[0], which)[0], 0.2)
-            for which in ("native", "numba")}
-    assert rows["native"] == rows["numba"]
-    assert len({r["position_rmse_m"] for r in rows["native"]}) == 8
+import numpy as np
+from numba import njit
+
+{vmath}
+
+def probe(x, out):
+    for i in range(x.shape[0]):
+        out[0, i] = vsin(x[i])
+        out[1, i] = vcos(x[i])
+        out[2, i] = vatan(x[i])
+        out[3, i] = vsqrt(abs(x[i]))
+        out[4, i] = select(x[i] < 0.0, x[i], -x[i])
+"""
+
+
+def test_the_batch_kernels_draws_and_branch_free_math_are_numbas_to_the_bit() -> None:
+    """What the batch kernels inline: noise.py's Philox and Box-Muller (engine/fill.py's
+    fillers) and vmath's sin, cos, atan, sqrt and select, compiled by both backends from one
+    source: every number the same float."""
+    from quadsmc.engine import fill, vmath
+    from quadsmc.engine.generate import load_module
+    from quadsmc.noise import _U, STREAMS
+
+    source = fill._source()
+    nat = native.load(source, "fill-test", None, ("normals_by_column", "uniforms_by_row"))
+    nb = load_module(source, "fill", "test" + native._self_digest())
+    k0, k1, stream = _U(12345), _U(7), _U(STREAMS["sensor"])
+    z_nat, z_nb = np.empty((6, 4099)), np.empty((6, 4099))
+    nat["normals_by_column"](z_nat, k0, k1, stream, 17)
+    nb.normals_by_column(z_nb, k0, k1, stream, 17)
+    assert z_nat.tobytes() == z_nb.tobytes() and abs(z_nat.std() - 1.0) < 0.02
+    u_nat, u_nb = np.empty(1001), np.empty(1001)
+    nat["uniforms_by_row"](u_nat, k0, k1, stream)
+    nb.uniforms_by_row(u_nb, k0, k1, stream)
+    assert u_nat.tobytes() == u_nb.tobytes() and 0.0 <= u_nat.min() and u_nat.max() < 1.0
+
+    probe = VMATH_PROBE.format(vmath=vmath.source())
+    x = np.concatenate([np.linspace(-40.0, 40.0, 4001), [0.0, -0.0, 1e-300, math.pi / 4, 1e5]])
+    got, want = np.empty((5, x.size)), np.empty((5, x.size))
+    native.load(probe, "vmath-test", None, ("probe",))["probe"](x, got)
+    mod = load_module(probe, "vmathprobe", "test" + native._self_digest())
+    import numba
+
+    numba.njit(error_model="numpy")(mod.probe)(x, want)
+    assert got.tobytes() == want.tobytes()
