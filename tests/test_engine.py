@@ -147,6 +147,30 @@ def test_fast_engine_matches_python_path_for_the_baselines(controller, estimator
     assert_same(simulate_fast(sc), quadsmc.simulate(sc))
 
 
+def test_auto_compiles_a_cheap_generated_kernel_until_it_has_spent_the_loops_compile(monkeypatch):
+    """A short flight whose components' generic loop is not compiled: "auto" compiles the
+    generated kernel while it is the cheaper compile, until the process has spent the generic
+    loop's compile on such kernels (a sweep over many structures then compiles the loop)."""
+    from quadsmc.engine import single
+
+    estimates = {"generic": 10.0, "generated": 3.0}
+    monkeypatch.setattr(single, "compile_estimate", lambda kind, n_ops=1: estimates[kind])
+    monkeypatch.setattr("quadsmc.engine.generate.is_compiled", lambda gen: False)
+    monkeypatch.setattr(single, "_cheap", {"seconds": 0.0})
+    flight = single.build(quadsmc.load_scenario("paper", ["simulation.duration=0.5",
+                                                         "metrics.settle_time=0"]))
+    compiled_loop = {"yes": False}
+    monkeypatch.setattr(single, "loop_is_compiled", lambda functions: compiled_loop["yes"])
+    tiers = [single.decide_tier(flight, "auto")[1] for _ in range(4)]
+    assert tiers[:3] == ["generated"] * 3 and tiers[3].startswith("generic (")  # 3 x 3 s <= 10 s
+    monkeypatch.setattr(single, "_cheap", {"seconds": 0.0})
+    compiled_loop["yes"] = True  # the loop is compiled: short flights fly it
+    assert single.decide_tier(flight, "auto")[1].startswith("generic (")
+    compiled_loop["yes"] = False
+    estimates["generated"] = 12.0  # dearer than the loop
+    assert single.decide_tier(flight, "auto")[1].startswith("generic (")
+
+
 def test_auto_compiles_a_generated_kernel_only_when_its_steps_pay_for_it(monkeypatch):
     from quadsmc.engine import single
 

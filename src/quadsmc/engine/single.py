@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -29,14 +30,20 @@ def compile_loop(flight: Flight) -> None:
 
 
 TIERS = ("auto", "generated", "generic", "prefer", "soonest")
-# Compiling a new generated kernel takes 10-80 s (compile_estimate: this machine's last measured
+# Compiling a new generated kernel takes 2-35 s (compile_estimate: this machine's last measured
 # rate per statement) and saves about 10 us per step against the generic loop (robust_rigid:
 # 4.4 against 16 us): in "auto" it is compiled when the steps a structure has to fly save at
 # least the compile's time, and never below COMPILE_AT_STEPS; a kernel already compiled is
 # always used. (A generated kernel serves one structure, the generic loop every structure of a
 # set of components: compiling one per structure for short flights would cost more than it
-# saves, as in a test suite or a sweep over switching kinds or loop rates.)
+# saves, as in a test suite or a sweep over switching kinds or loop rates.) Below that, while
+# the generic loop of the components is not compiled either, the generated kernel is compiled
+# when it is the cheaper of the two (engine/native.py's 2-4 s against numba's 10-50 s for the
+# loop), until this process has spent the generic loop's compile on such kernels: a sweep over
+# many structures then compiles the one loop that flies them all.
 COMPILE_AT_STEPS = 1_000_000
+_cheap = {"seconds": 0.0}  # estimated compile time of the generated kernels "auto" chose so
+_cheap_lock = threading.Lock()
 SAVED_PER_STEP_S = 10e-6
 LANES_SAVED_PER_STEP_S = 15e-6  # robust_rigid: 16 us/step generic, 1.3 us per flight-step in lanes
 
@@ -84,10 +91,25 @@ def decide_tier(flight: Flight, tier: str = "auto", planned_steps: int | None = 
         return gen, "generated"  # compiles in about half the generic loop's time
     if tier == "auto" and not is_compiled(gen):
         steps = flight.n_steps if planned_steps is None else planned_steps
-        if not worth_compiling(gen.n_ops, steps, "lanes" if lanes else "generated"):
+        kind = "lanes" if lanes else "generated"
+        if not worth_compiling(gen.n_ops, steps, kind) and not _cheaper_than_the_loop(flight, gen, kind):
             return None, ("generic (the generated kernel of this structure is not compiled, "
                           "and too few steps are planned to pay for compiling it)")
     return gen, "generated"
+
+
+def _cheaper_than_the_loop(flight: Flight, gen: Any, kind: str) -> bool:
+    """Whether "auto" compiles this generated kernel for a flight too short to pay for it: the
+    components' generic loop is not compiled, the kernel costs less to compile than the loop,
+    and this process has not yet spent the loop's compile on such kernels (then it is counted)."""
+    if loop_is_compiled(flight.functions()):
+        return False
+    cost, loop = compile_estimate(kind, gen.n_ops), compile_estimate("generic")
+    with _cheap_lock:
+        if cost >= loop or _cheap["seconds"] + cost > loop:
+            return False
+        _cheap["seconds"] += cost
+        return True
 
 
 def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = None,
