@@ -44,7 +44,8 @@ def test_compare_flies_every_combination_on_the_same_seeds(tmp_path):
 
 def test_compare_refuses_unknown_kinds_in_one_line(tmp_path):
     for args, msg in ((["--controllers", "smc,bang"], "--controllers: unknown kind 'bang'"),
-                      (["--estimators", "ekf,ekf"], "--estimators: a kind is listed twice")):
+                      (["--estimators", "ekf,ekf"], "--estimators: a kind is listed twice"),
+                      (["--tier", "fastest"], "--tier: must be auto, generated or generic")):
         r = cli("compare", "paper", *args, "--out", "c", cwd=tmp_path)
         lines = r.stderr.strip().splitlines()
         assert r.returncode == 2 and len(lines) == 1 and msg in lines[0], r.stderr

@@ -37,7 +37,8 @@ def test_user_controller_flies_the_same_on_both_paths_and_in_a_batch():
     batch = simulate_batch(sc, [["simulation.seed=1"], ["simulation.seed=2"]], tier="generic")
     assert batch.engines == ["generic", "generic"]
     single = simulate_fast(load_scenario("paper", [*SHORT, f"controller={{kind='{PD}', "
-                                                   "kp=[3,3,3,90,90,90]}", "simulation.seed=2"]))
+                                                   "kp=[3,3,3,90,90,90]}", "simulation.seed=2"]),
+                           tier="generic")
     assert batch.rows[1] == single.metrics
 
 

@@ -103,7 +103,8 @@ def test_an_interrupted_compare_resumes_to_the_same_flights(tmp_path):
     import csv
 
     args = [sys.executable, "-m", "quadsmc", "compare", "paper", "-c", "smc,pid", "-e", "ekf",
-            "--runs", "40", "--set", "simulation.duration=2", "--set", "metrics.settle_time=1"]
+            "--runs", "40", "--set", "simulation.duration=2", "--set", "metrics.settle_time=1",
+            "--tier", "generic"]  # a flight at a time: on a compiled kernel they all land at once
     full = subprocess.run([*args, "--out", "full"], cwd=tmp_path, capture_output=True, text=True,
                           timeout=900)
     assert full.returncode == 0, full.stderr

@@ -62,6 +62,21 @@ FreshCellsOpt = Annotated[bool, typer.Option(
 NoFlyOpt = Annotated[bool, typer.Option(
     "--no-fly", help="Fly nothing: render from the cells already in the cells folder, the others "
     "shown as not flown (to read a long run part-way; a boundary search stops at the first).")]
+TierOpt = Annotated[str, typer.Option(
+    "--tier", metavar="TIER",
+    help="Engine tier: auto (the generated kernel, flights in lanes, where its compile "
+    "pays), generated (wherever the flights trace, compiled if need be), generic (the "
+    "compiled loop.py).")]
+TIERS = ("auto", "generated", "generic")
+
+
+def _batch_tier(tier: str) -> str:
+    """--tier as simulate_batch takes it (one line and exit 2 for anything else)."""
+    if tier not in TIERS:
+        fail(f"--tier: must be auto, generated or generic, got {tier!r}")
+    return {"generated": "prefer"}.get(tier, tier)
+
+
 ThreadsOpt = Annotated[int | None, typer.Option(
     "--threads", metavar="K", min=1, help="Parallel threads on this machine (default: all cores).")]
 WorkersOpt = Annotated[int | None, typer.Option(
@@ -393,11 +408,7 @@ def montecarlo(
     figure_formats: FigureFormatOpt = "png",
     fresh: FreshOpt = False,
     force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
-    tier: Annotated[str, typer.Option(
-        "--tier", metavar="TIER",
-        help="Engine tier: auto (the generated kernel, flights in lanes, where its compile "
-        "pays), generated (wherever the flights trace, compiled if need be), generic (the "
-        "compiled loop.py).")] = "auto",
+    tier: TierOpt = "auto",
 ) -> None:
     """Fly N variations on the compiled engine; write runs.csv, summary.json and figures (the
     metrics' distributions, and each metric against each --vary field).
@@ -408,8 +419,7 @@ def montecarlo(
     from quadsmc.plots import parse_figure_formats
     from quadsmc.scenario import ScenarioError, load_scenario
 
-    if tier not in ("auto", "generated", "generic"):
-        fail(f"--tier: must be auto, generated or generic, got {tier!r}")
+    batch_tier = _batch_tier(tier)
     try:
         base = load_scenario(scenario, set_ or [], seed)
         variations = [mc.parse_variation(v) for v in vary or []]
@@ -434,7 +444,7 @@ def montecarlo(
             # here or on a cluster: each flight journaled as it (or its chunk) lands
             batch, resumed = mc.fly_journaled(fly_batch, journal, base, overrides, fresh,
                                               say=_say, progress=bar, notice=notice,
-                                              tier={"generated": "prefer"}.get(tier, tier))
+                                              tier=batch_tier)
         finally:
             bar.close()
     elapsed = time.perf_counter() - t0
@@ -557,6 +567,7 @@ def compare(
     scheduler: SchedulerOpt = None,
     fresh: FreshOpt = False,
     force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
+    tier: TierOpt = "auto",
 ) -> None:
     """Fly every controller x estimator combination on identical seeds; write flights.csv,
     summary.json, summary.md and figures. Flights are journaled in --out as they land: an
@@ -566,6 +577,7 @@ def compare(
     from quadsmc.components import ComponentError
     from quadsmc.scenario import ScenarioError, load_scenario
 
+    batch_tier = _batch_tier(tier)
     try:
         base = load_scenario(scenario, set_ or [], seed)
         ctrl = cmp.parse_kinds(controllers, "controller")
@@ -592,7 +604,7 @@ def compare(
         try:
             result = cmp.run_compare(base, ctrl, est, runs, variations, progress=bar,
                                      notice=notice, batch=fly_batch,
-                                     journal=journal, fresh=fresh, say=_say)
+                                     journal=journal, fresh=fresh, say=_say, tier=batch_tier)
         finally:
             bar.close()
     elapsed = time.perf_counter() - t0

@@ -122,14 +122,14 @@ def run_compare(base: Scenario, controllers: list[str], estimators: list[str], r
                 notice: Callable[[str], None] | None = None,
                 batch: Callable[..., Any] | None = None,
                 journal: Callable[[str, str], Any] | None = None, fresh: bool = False,
-                say: Callable[[str], None] | None = None) -> dict[str, Any]:
+                say: Callable[[str], None] | None = None, tier: str = "auto") -> dict[str, Any]:
     """Fly every combination on the same plan; returns rows, per-combination summaries (with
     the engine tier that flew it: its compute time depends on it), the one-seed time series
     for the figures, and the gains. `notice`: told before the engine compiles. `batch`: how to
     fly a batch (simulate_batch's signature; default simulate_batch with `workers` threads,
     or engine.distributed.simulate_distributed on a cluster). `journal(label, digest)`: the
     montecarlo.Journal of a combination, whose flights land in it and are not flown again by a
-    rerun (unless `fresh`; `say` is told what is resumed)."""
+    rerun (unless `fresh`; `say` is told what is resumed). `tier`: simulate_batch's."""
     from quadsmc.engine import simulate_batch, simulate_fast
 
     seeds, values, overrides = plan(base, runs, variations)
@@ -147,10 +147,10 @@ def run_compare(base: Scenario, controllers: list[str], estimators: list[str], r
         fly = batch or functools.partial(simulate_batch, workers=workers)
         if journal is not None:
             flown, _ = fly_journaled(fly, journal(cb.label, plan_digest(cb.scenario, variations)),
-                                     cb.scenario, overrides, fresh, say, progress=tick,
+                                     cb.scenario, overrides, fresh, say, tier=tier, progress=tick,
                                      notice=notice)
         else:
-            flown = fly(cb.scenario, overrides, progress=tick, notice=notice)
+            flown = fly(cb.scenario, overrides, progress=tick, notice=notice, tier=tier)
         done += runs
         for i, r in enumerate(flown.rows):
             rows.append({"controller": cb.controller, "estimator": cb.estimator, "run": i,
