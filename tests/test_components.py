@@ -174,3 +174,21 @@ def test_changing_kind_with_the_old_kinds_fields_says_how():
         load_scenario("paper", ["controller.kind='pid'"])  # paper.toml sets the SMC's switching
     assert str(e.value).startswith("controller.switching: unknown field of kind 'pid'")
     assert "--set \"controller={kind='pid'}\"" in str(e.value)
+
+
+def test_a_seed_sweep_makes_a_built_in_record_once_and_a_changed_section_anew():
+    """LQR's record (248 Riccati solves) is made once for flights that differ in their seed;
+    another input weight, or a user's component, is recorded again."""
+    from quadsmc.sim import build
+
+    base = ["simulation.duration=0.1", "metrics.settle_time=0", "controller={kind='lqr'}"]
+    a, b = (build(load_scenario("paper", [*base, f"simulation.seed={s}"])).controller.cfg
+            for s in (1, 2))
+    assert a is b
+    other = build(load_scenario("paper", [*base[:2], "controller={kind='lqr', "
+                                          "input_weights=[1.0, 1.0, 1.0, 1.0]}"])).controller.cfg
+    assert other is not a and not np.array_equal(other.K, a.K)
+    pd = [f"controller={{kind='{PD}'}}", *base[:2]]
+    u1, u2 = (build(load_scenario("paper", [*pd, f"simulation.seed={s}"])).controller.cfg
+              for s in (1, 2))
+    assert u1 is not u2  # a user's record() is called for every flight

@@ -57,6 +57,7 @@ import importlib.util
 import inspect
 import math
 import sys
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
@@ -254,14 +255,50 @@ def spec_model(group: str, kind: str, base: type[ComponentSpec]) -> type[Compone
     return type(f"{config.__name__}Section", (config, base), {"model_config": base.model_config})
 
 
+# Built-in records are pure functions of their section and the context, and a seed sweep
+# builds the same one for every flight: LQR's matched weights are 248 Riccati solves (0.3 s a
+# flight), so the last few records are kept, keyed by everything they may read but the seed.
+_RECORDS: dict[tuple, Any] = {}
+_RECORDS_KEPT = 16
+_records_lock = threading.Lock()
+
+
+def _record_key(group: str, spec: ComponentSpec, ctx: BuildContext) -> tuple:
+    scenario = ctx.scenario.to_dict() if hasattr(ctx.scenario, "to_dict") else ctx.scenario
+    if isinstance(scenario, dict) and isinstance(scenario.get("simulation"), dict):
+        scenario = {**scenario, "simulation": {k: v for k, v in scenario["simulation"].items()
+                                               if k != "seed"}}
+    arrays = tuple(np.asarray(a).tobytes() for a in (ctx.p, ctx.sensor_idx, ctx.x0_hat))
+    return (group, spec.kind, spec.model_dump_json(), repr(scenario), arrays, ctx.dt,
+            ctx.control_dt, ctx.sensor_dt, ctx.plant_kind, ctx.estimator_dt, ctx.position_every)
+
+
+def _built_in_record(group: str, spec: ComponentSpec, ctx: BuildContext,
+                     record: Callable[[Any, BuildContext], Any]) -> Any:
+    key = _record_key(group, spec, ctx)
+    with _records_lock:
+        cfg = _RECORDS.get(key)
+    if cfg is None:
+        cfg = record(spec, ctx)
+        with _records_lock:
+            if len(_RECORDS) >= _RECORDS_KEPT:
+                _RECORDS.pop(next(iter(_RECORDS)))
+            _RECORDS[key] = cfg
+    return cfg
+
+
 def build_component(group: str, spec: ComponentSpec, ctx: BuildContext) -> Built:
-    """Resolve the spec's kind and make the component's configuration record."""
+    """Resolve the spec's kind and make the component's configuration record (a built-in
+    kind's from the last few made, when one was made from the same section and context)."""
     obj = resolve(group, spec.kind)
     roles = GROUPS[group][2]
     fns = {r: getattr(obj, r) for r in roles}
     record = getattr(obj, "record", None)
     try:
-        cfg = record(spec, ctx) if record is not None else ()
+        if record is not None and spec.kind in GROUPS[group][1]:
+            cfg = _built_in_record(group, spec, ctx, record)
+        else:
+            cfg = record(spec, ctx) if record is not None else ()
     except ComponentError:
         raise
     except Exception as exc:  # noqa: BLE001 - a user's record() failing is a bad component
