@@ -88,7 +88,7 @@ def decide_tier(flight: Flight, tier: str = "auto", planned_steps: int | None = 
         if loop_is_compiled(flight.functions()):
             return None, ("generic (the generated kernel of this structure is not compiled; "
                           "the generic loop is)")
-        return gen, "generated"  # compiles in about half the generic loop's time
+        return gen, "generated"  # compiles in about a tenth of the generic loop's time
     if tier == "auto" and not is_compiled(gen):
         steps = flight.n_steps if planned_steps is None else planned_steps
         kind = "lanes" if lanes else "generated"
