@@ -255,22 +255,19 @@ def spec_model(group: str, kind: str, base: type[ComponentSpec]) -> type[Compone
     return type(f"{config.__name__}Section", (config, base), {"model_config": base.model_config})
 
 
-# Built-in records are pure functions of their section and the context, and a seed sweep
-# builds the same one for every flight: LQR's matched weights are 248 Riccati solves (0.3 s a
-# flight), so the last few records are kept, keyed by everything they may read but the seed.
+# Built-in records are pure functions of their section and the context's fields (none reads
+# ctx.scenario), and a seed sweep builds the same one for every flight: LQR's matched weights
+# are 248 Riccati solves (0.3 s a flight), so the last few records are kept, keyed by those
+# (20 us a key; the whole scenario's dump in the key cost 0.18 ms, more than most records).
 _RECORDS: dict[tuple, Any] = {}
 _RECORDS_KEPT = 16
 _records_lock = threading.Lock()
 
 
 def _record_key(group: str, spec: ComponentSpec, ctx: BuildContext) -> tuple:
-    scenario = ctx.scenario.to_dict() if hasattr(ctx.scenario, "to_dict") else ctx.scenario
-    if isinstance(scenario, dict) and isinstance(scenario.get("simulation"), dict):
-        scenario = {**scenario, "simulation": {k: v for k, v in scenario["simulation"].items()
-                                               if k != "seed"}}
     arrays = tuple(np.asarray(a).tobytes() for a in (ctx.p, ctx.sensor_idx, ctx.x0_hat))
-    return (group, spec.kind, spec.model_dump_json(), repr(scenario), arrays, ctx.dt,
-            ctx.control_dt, ctx.sensor_dt, ctx.plant_kind, ctx.estimator_dt, ctx.position_every)
+    return (group, spec.kind, repr(spec), arrays, ctx.dt, ctx.control_dt, ctx.sensor_dt,
+            ctx.plant_kind, ctx.estimator_dt, ctx.position_every)
 
 
 def _built_in_record(group: str, spec: ComponentSpec, ctx: BuildContext,
