@@ -258,7 +258,7 @@ def spec_model(group: str, kind: str, base: type[ComponentSpec]) -> type[Compone
 # Built-in records are pure functions of their section and the context's fields (none reads
 # ctx.scenario), and a seed sweep builds the same one for every flight: LQR's matched weights
 # are 248 Riccati solves (0.3 s a flight), so the last few records are kept, keyed by those
-# (20 us a key; the whole scenario's dump in the key cost 0.18 ms, more than most records).
+# (29 us a key; the whole scenario's dump in the key cost 0.18 ms, more than most records).
 _RECORDS: dict[tuple, Any] = {}
 _RECORDS_KEPT = 16
 _records_lock = threading.Lock()
