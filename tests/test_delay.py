@@ -100,3 +100,80 @@ def test_a_delay_the_loop_cannot_fly_is_refused(setting, field):
     with pytest.raises(ScenarioError, match=field):
         quadsmc.load_scenario("robust_rigid", ["simulation.control_every=2", "sensors.sample_every=2",
                                                setting])
+
+
+def _replay_inputs(r, flight, every):
+    """What the estimator predicted with at each of its steps, rebuilt from the records."""
+    Xh, Uc, p = r.arrays["X_hat"], r.arrays["U_cmd"], flight.p
+    return [unmix(mix(Uc[n], Xh[n], p)[0], Xh[n], p) for n in range(0, Xh.shape[0], every)]
+
+
+@pytest.mark.parametrize(("delay", "position_delay", "extra"), [
+    (0, 6, ()), (6, 2, ("sensors.sample_every=3",)),
+    (2, 8, ("simulation.control_every=2", "sensors.sample_every=6"))])
+def test_entries_of_different_delays_give_the_filter_on_what_has_arrived(delay, position_delay, extra):
+    """sensors.position_delay: at every step the loop's estimate must be, to the bit, the
+    filter run again from the start on exactly the entries that had arrived by then, each
+    fused at its time of validity (the rest missing)."""
+    sc = _late(delay, (f"sensors.position_delay={position_delay}", *extra))
+    ce, se = sc.simulation.control_every, sc.sensors.sample_every
+    r = simulate(sc)
+    assert not r.metrics["failed"]
+    flight = build(sc)
+    e, inp = flight.estimator, flight.inputs
+    d = inp.sensor_delay
+    assert sorted(set(d.tolist())) == sorted({delay // ce, position_delay // ce})
+    X, Xh = r.arrays["X"], r.arrays["X_hat"]
+    U = _replay_inputs(r, flight, ce)
+    horizon = int(d.max())
+    partial = 0
+    for c, n in enumerate(range(0, X.shape[0], ce)):
+        es = e.init(e.cfg)
+        for m in range(c + 1):
+            if m > 0:
+                es = e.predict(e.cfg, es, U[m - 1])
+            if (m * ce) % se == 0:
+                y = X[m * ce, inp.sensor_idx] + inp.sensor_noise[m * ce // se]
+                y = np.where(d <= c - m, y, np.nan)  # what has arrived by step c
+                if c - m >= horizon or not np.isnan(y).all():
+                    es = e.update(e.cfg, es, y)[0]
+                    partial += c - m < horizon
+        np.testing.assert_array_equal(Xh[n], e.output(e.cfg, es, X[n])[0], err_msg=f"step {c}")
+    assert partial > 0
+
+
+def test_the_attitude_on_time_beats_the_whole_sample_late():
+    """Position 40 ms late, attitude on time: the attitude estimate is better than with the
+    whole sample 40 ms late, and the position no worse than it."""
+    def run(*s):
+        r = simulate(quadsmc.load_scenario("robust_rigid", [
+            "simulation.duration=1.5", "metrics.settle_time=0.2", *s]))
+        err = r.arrays["X_hat"] - r.arrays["X"]
+        return np.sqrt((err[200:, [8, 10]] ** 2).mean()), np.sqrt((err[200:, [0, 2, 4]] ** 2).mean())
+
+    att_mixed, pos_mixed = run("sensors.delay=0", "sensors.position_delay=40")
+    att_late, pos_late = run("sensors.delay=40")
+    assert att_mixed < 0.8 * att_late
+    assert pos_mixed <= 1.05 * pos_late
+
+
+def test_entries_of_different_delays_fly_the_generic_tier_as_the_python_path():
+    from quadsmc.engine import simulate_fast
+
+    sc = _late(0, ("sensors.position_delay=4", "sensors.sample_every=2"))
+    slow = simulate(sc)
+    fast = simulate_fast(sc)
+    assert fast.engine.startswith("generic") and "position_delay" in fast.engine  # told why
+    for k in ("X", "X_hat", "P_diag", "y", "nis"):
+        np.testing.assert_allclose(fast.arrays[k], slow.arrays[k], rtol=1e-12, atol=1e-12, err_msg=k)
+
+
+@pytest.mark.parametrize(("settings", "field"), [
+    (("simulation.control_every=2", "sensors.sample_every=2", "sensors.position_delay=3"),
+     "sensors.position_delay"),
+    (("sensors.position_delay=-1",), "sensors.position_delay"),
+    (("sensors.delay=2", "sensors.position_delay=4", "sensors.compensate_delay=false"),
+     "sensors.position_delay")])
+def test_a_position_delay_the_loop_cannot_fly_is_refused(settings, field):
+    with pytest.raises(ScenarioError, match=field):
+        quadsmc.load_scenario("robust_rigid", list(settings))

@@ -44,6 +44,15 @@ undelayed loop, operation for operation. `Timing.compensate` off gives the naive
 fuses a late sample on arrival as if it were current. The y, innovation, NIS and rejection of a
 sample are recorded on the row of its time of validity; X_hat, P and NEES are those of the
 estimate the controller used.
+
+Entries of different delays (`Inputs.sensor_delay`, per measured entry; sensors.position_delay):
+the horizon is the largest delay, where each sample is fused whole, and the estimate the
+controller gets also holds what arrived since: on the propagation from the horizon to now,
+each later sample's entries that have arrived are fused at their time of validity (the
+others missing, as a dropout's). The propagation is made again whenever the horizon fuses or
+an entry of a later sample arrives, so the estimate at every step is the filter's on exactly
+the information that has arrived by then (tests/test_delay.py checks it against that filter
+rerun from the start at every step); otherwise it takes one more prediction, as above.
 """
 
 from __future__ import annotations
@@ -89,6 +98,7 @@ class Inputs(NamedTuple):
     plant_noise: np.ndarray   # (n_steps, 12), or (0, 12) for none
     wind: np.ndarray          # (n_steps, 3) world-frame wind velocity, or (0, 3) for none
     imu_noise: np.ndarray     # (IMU samples, 6): noise and bias of each, or (0, 6) for no IMU
+    sensor_delay: np.ndarray  # (m,) int64: each measured entry's delay in estimator steps
 
 
 class Records(NamedTuple):
@@ -142,7 +152,9 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
     has_noise = inp.plant_noise.shape[0] > 0
     status[0] = 0
     status[1] = FAIL_NONE
-    lag = tm.delay
+    lag = tm.delay  # the fusion horizon: the largest delay of an entry
+    delays = inp.sensor_delay
+    mixed = lag > 0 and tm.compensate and delays.min() < lag  # entries of different delays
     ce = tm.control_every
     ee = tm.estimate_every
     ie = tm.imu_every
@@ -207,10 +219,29 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
                 out.rejected[ni] = (not ok) and present > 0
                 fused = True
             if late:
-                if fused:  # propagated again from the delayed filter over the inputs since
+                again = fused
+                if mixed:  # an entry of a sample after the horizon arrived now
+                    for j in range(delays.size):
+                        mj = c - delays[j]
+                        if delays[j] < lag and mj >= 0 and (mj * ee) % tm.sample_every == 0:
+                            again = True
+                if again:  # propagated again from the delayed filter over the inputs since
                     now = es
-                    for m in range(i, c):
-                        now = est_predict(ec, now, U_ring[m % (lag + 1)])  # noqa: F821
+                    s0 = max(i, 0)
+                    for m in range(s0, c + 1):
+                        if m > s0:
+                            now = est_predict(ec, now, U_ring[(m - 1) % (lag + 1)])  # noqa: F821
+                        if mixed and m > i and (m * ee) % tm.sample_every == 0:
+                            y = measure(X_ring[m % (lag + 1)], inp.sensor_idx,
+                                        inp.sensor_noise[m * ee // tm.sample_every])
+                            arrived = 0
+                            for j in range(delays.size):
+                                if delays[j] > c - m:
+                                    y[j] = np.nan
+                                elif not np.isnan(y[j]):
+                                    arrived += 1
+                            if arrived > 0:  # the entries that arrived, fused at their time
+                                now = est_update(ec, now, y)[0]  # noqa: F821
                 elif c > 0:  # nothing fused: the same predictions, one more than last step
                     now = est_predict(ec, now, U_ring[(c - 1) % (lag + 1)])  # noqa: F821
                 X_hat, d_out, P = est_output(ec, now, X)  # noqa: F821

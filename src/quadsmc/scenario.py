@@ -243,6 +243,13 @@ class Scenario(_Section):
             raise ValueError(f"sensors.sample_every: must be a multiple of {rate}")
         if self.sensors.delay % sim.estimator_period:
             raise ValueError(f"sensors.delay: must be a multiple of {rate}")
+        pd = self.sensors.position_delay
+        if pd is not None and pd % sim.estimator_period:
+            raise ValueError(f"sensors.position_delay: must be a multiple of {rate}")
+        if pd is not None and pd != self.sensors.delay and not self.sensors.compensate_delay:
+            raise ValueError("sensors.position_delay: the naive filter (sensors.compensate_delay = "
+                             "false) takes one delay for the whole sample; set it equal to "
+                             "sensors.delay, or compensate")
         imu = self.sensors.imu
         if imu.enabled and sim.estimator_period % imu.every:
             ee = sim.estimator_period

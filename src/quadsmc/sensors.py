@@ -25,9 +25,10 @@ from quadsmc.model import euler_rate_terms
 from quadsmc.noise import Draws
 from quadsmc.rigid_body import rotation_matrix
 
+POSITION = (0, 2, 4)  # x, y, z in eq. 12's order
 LAYOUTS: dict[str, tuple[int, ...]] = {
     "pose": (0, 2, 4, 6, 8, 10),
-    "position": (0, 2, 4),
+    "position": POSITION,
     "full": tuple(range(12)),
 }
 
@@ -119,6 +120,11 @@ class Sensors(BaseModel):
                        description="plant steps between a sample's time of validity and its arrival "
                        "at the estimator (a multiple of the estimator's period), which fuses it "
                        "at its time of validity")
+    position_delay: int | None = Field(
+        None, ge=0, le=10000,
+        description="plant steps between a sample's time of validity and the arrival of its "
+        "position entries (x, y, z), when they come from a sensor of their own delay (GNSS, "
+        "say); none: sensors.delay, as the other entries")
     compensate_delay: bool = Field(
         True, description="fuse a late sample at its time of validity (a filter sensors.delay "
         "behind, propagated to now); false: on arrival, as if it were current (the naive filter)")
@@ -127,6 +133,12 @@ class Sensors(BaseModel):
     @property
     def indices(self) -> np.ndarray:
         return np.array(LAYOUTS[self.measured], dtype=np.int64)
+
+    def entry_delays(self) -> np.ndarray:
+        """Each measured entry's delay in plant steps (position entries: position_delay)."""
+        pos = self.delay if self.position_delay is None else self.position_delay
+        return np.array([pos if i in POSITION else self.delay for i in LAYOUTS[self.measured]],
+                        dtype=np.int64)
 
     def std(self) -> np.ndarray:
         """Injected noise std of each measured entry."""
@@ -143,7 +155,7 @@ def measurement_errors(sensors: Sensors, n_samples: int, draws: Draws) -> np.nda
     err = draws.normals("sensor", n_samples, idx.size) * sensors.std()
     fl = sensors.faults
     err += np.asarray(fl.bias)[idx]
-    pos = np.array([j for j, i in enumerate(idx) if i in (0, 2, 4)], dtype=np.int64)
+    pos = np.array([j for j, i in enumerate(idx) if i in POSITION], dtype=np.int64)
     if fl.outlier_fraction > 0.0 and pos.size:
         hit = draws.uniforms("outlier_hit", n_samples) < fl.outlier_fraction
         d = draws.normals("outlier_direction", n_samples, pos.size)

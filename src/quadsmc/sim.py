@@ -40,7 +40,7 @@ from quadsmc.plant import PLANTS, PlantConfig
 from quadsmc.references import ReferenceConfig, Trajectory
 from quadsmc.results import Result
 from quadsmc.scenario import Scenario
-from quadsmc.sensors import imu_errors, measurement_errors
+from quadsmc.sensors import POSITION, imu_errors, measurement_errors
 from quadsmc.wind import airspeed as wind_airspeed
 from quadsmc.wind import drawn_in_kernel as wind_drawn_in_kernel
 from quadsmc.wind import dryden_factors, dryden_start, filter_series, wind_series
@@ -209,11 +209,12 @@ def build(scenario: Scenario, kernels: Any = None, controller: Any = None,
     ee = sim.estimator_period
     imu = sens.imu
     imu_every = imu.every if imu.enabled else 0
+    delays = sens.entry_delays() // ee  # estimator steps, per measured entry
     imu_noise = (imu_errors(imu, n_steps // imu.every, sim.dt * imu.every, draws)
                  if imu.enabled else np.zeros((0, 6)))
     timing = Timing(sim.dt, sim.control_every, sens.sample_every, n_steps, sim.envelope_tilt,
-                    sim.envelope_error, sens.delay // ee, sens.compensate_delay, ee, imu_every)
-    inputs = Inputs(X0, sens.indices, sensor_noise, plant_noise, wind, imu_noise)
+                    sim.envelope_error, int(delays.max()), sens.compensate_delay, ee, imu_every)
+    inputs = Inputs(X0, sens.indices, sensor_noise, plant_noise, wind, imu_noise, delays)
     spec = _draw_spec(scenario, draws, wind_in_kernel) if draw_in_kernel else None
     return Flight(ctrl, estm, build_plant(scenario), build_reference(scenario), ctx.p, timing,
                   inputs, spec)
@@ -223,7 +224,7 @@ def _draw_spec(scenario: Scenario, draws: Draws, wind_in_kernel: bool) -> DrawSp
     sim, sens, wind = scenario.simulation, scenario.sensors, scenario.wind
     density = np.array(scenario.plant_noise.accel_noise_density)
     fl = sens.faults
-    columns = tuple(j for j, i in enumerate(sens.indices.tolist()) if i in (0, 2, 4))
+    columns = tuple(j for j, i in enumerate(sens.indices.tolist()) if i in POSITION)
     outliers = fl.outlier_fraction > 0.0 and bool(columns)
     turbulence = wind_in_kernel and wind.dryden.enabled
     V = wind_airspeed(wind)

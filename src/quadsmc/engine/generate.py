@@ -444,6 +444,9 @@ def _check_flyable(flight: Any) -> None:
         raise TraceError("missing measurements (NaN samples): the generic tier fuses them")
     if flight.timing.imu_every:
         raise TraceError("an IMU (sensors.imu): the generic tier samples it")
+    if inp.sensor_delay.size and (inp.sensor_delay != flight.timing.delay).any():
+        raise TraceError("entries of different delays (sensors.position_delay): the generic "
+                         "tier fuses them")
 
 
 def has_plant_noise(flight: Any) -> bool:
