@@ -17,6 +17,7 @@ estimator section gives every estimator its settings (the fields each kind has).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import functools
 import json
@@ -122,15 +123,20 @@ def run_compare(base: Scenario, controllers: list[str], estimators: list[str], r
                 notice: Callable[[str], None] | None = None,
                 batch: Callable[..., Any] | None = None,
                 journal: Callable[[str, str], Any] | None = None, fresh: bool = False,
-                say: Callable[[str], None] | None = None, tier: str = "auto") -> dict[str, Any]:
+                say: Callable[[str], None] | None = None, tier: str = "auto",
+                ahead: bool | None = None) -> dict[str, Any]:
     """Fly every combination on the same plan; returns rows, per-combination summaries (with
     the engine tier that flew it: its compute time depends on it), the one-seed time series
     for the figures, and the gains. `notice`: told before the engine compiles. `batch`: how to
     fly a batch (simulate_batch's signature; default simulate_batch with `workers` threads,
     or engine.distributed.simulate_distributed on a cluster). `journal(label, digest)`: the
     montecarlo.Journal of a combination, whose flights land in it and are not flown again by a
-    rerun (unless `fresh`; `say` is told what is resumed). `tier`: simulate_batch's."""
+    rerun (unless `fresh`; `say` is told what is resumed). `tier`: simulate_batch's. `ahead`
+    (default: when `batch` is None, the flights flying on this machine): the combinations'
+    kernels compiled by child processes while the combinations before them fly
+    (engine.batch.CompileAhead), instead of each between two combinations, a core idle."""
     from quadsmc.engine import simulate_batch, simulate_fast
+    from quadsmc.engine.batch import CompileAhead
 
     seeds, values, overrides = plan(base, runs, variations)
     combos = combinations(base, controllers, estimators)
@@ -139,34 +145,55 @@ def run_compare(base: Scenario, controllers: list[str], estimators: list[str], r
     rows: list[dict[str, Any]] = []
     summaries: dict[str, Any] = {}
     series: dict[str, dict[str, np.ndarray]] = {}
-    for cb in combos:
-        def tick(d: int, n: int, offset: int = done) -> None:
-            if progress is not None:
-                progress(offset + d, total)
+    ahead = batch is None if ahead is None else ahead
+    with contextlib.ExitStack() as stack:
+        compiler = None
+        if ahead and tier != "generic":
+            compiler = stack.enter_context(CompileAhead(
+                [(cb.scenario, overrides, _figure_flight(cb, overrides, estimators))
+                 for cb in combos], tier))
+        for index, cb in enumerate(combos):
+            if compiler is not None:
+                if notice is not None and compiler.pending(index):
+                    notice(f"waiting for the kernels of {cb.label}, compiling beside the flights")
+                compiler.wait(index)
+            def tick(d: int, n: int, offset: int = done) -> None:
+                if progress is not None:
+                    progress(offset + d, total)
 
-        fly = batch or functools.partial(simulate_batch, workers=workers)
-        if journal is not None:
-            flown, _ = fly_journaled(fly, journal(cb.label, plan_digest(cb.scenario, variations)),
-                                     cb.scenario, overrides, fresh, say, tier=tier, progress=tick,
-                                     notice=notice)
-        else:
-            flown = fly(cb.scenario, overrides, progress=tick, notice=notice, tier=tier)
-        done += runs
-        for i, r in enumerate(flown.rows):
-            rows.append({"controller": cb.controller, "estimator": cb.estimator, "run": i,
-                         "seed": seeds[i], **{v.field: float(values[i, j]) for j, v in enumerate(variations)},
-                         **r, "compute_us_per_step": flown.seconds[i] / cb.scenario.n_steps * 1e6})
-        s = summarize(flown.rows)
-        s["compute_us_per_step_median"] = compute_us_per_step(flown.seconds, cb.scenario.n_steps)
-        s["engine"] = max(set(flown.engines), key=flown.engines.count) if flown.engines else ""
-        summaries[cb.label] = s
-        if cb.estimator == estimators[0]:  # one seed of every controller, for the figures
-            first = validate_scenario(apply_overrides(cb.scenario.to_dict(), overrides[0]))
-            res = simulate_fast(first)
-            series[cb.controller] = {k: res.arrays[k] for k in ("t", "X", "reference", "U_cmd")}
+            fly = batch or functools.partial(simulate_batch, workers=workers)
+            if journal is not None:
+                flown, _ = fly_journaled(fly, journal(cb.label, plan_digest(cb.scenario, variations)),
+                                         cb.scenario, overrides, fresh, say, tier=tier, progress=tick,
+                                         notice=notice)
+            else:
+                flown = fly(cb.scenario, overrides, progress=tick, notice=notice, tier=tier)
+            done += runs
+            for i, r in enumerate(flown.rows):
+                drawn = {v.field: float(values[i, j]) for j, v in enumerate(variations)}
+                rows.append({"controller": cb.controller, "estimator": cb.estimator, "run": i,
+                             "seed": seeds[i], **drawn,
+                             **r, "compute_us_per_step": flown.seconds[i] / cb.scenario.n_steps * 1e6})
+            s = summarize(flown.rows)
+            s["compute_us_per_step_median"] = compute_us_per_step(flown.seconds, cb.scenario.n_steps)
+            s["engine"] = max(set(flown.engines), key=flown.engines.count) if flown.engines else ""
+            summaries[cb.label] = s
+            first = _figure_flight(cb, overrides, estimators)
+            if first is not None:
+                res = simulate_fast(first)
+                series[cb.controller] = {k: res.arrays[k] for k in ("t", "X", "reference", "U_cmd")}
     return {"rows": rows, "summaries": summaries, "series": series, "gains": fair_gains(combos),
             "combinations": [(cb.controller, cb.estimator) for cb in combos], "runs": runs,
             "seeds": seeds}
+
+
+def _figure_flight(cb: Combination, overrides: list[list[str]], estimators: list[str]
+                   ) -> Scenario | None:
+    """The flight a combination flies alone for the figures (one seed of every controller,
+    with the first estimator), or None."""
+    if cb.estimator != estimators[0]:
+        return None
+    return validate_scenario(apply_overrides(cb.scenario.to_dict(), overrides[0]))
 
 
 def _fmt(s: dict[str, Any], key: str, scale: float, p95: bool = False) -> str:

@@ -359,6 +359,115 @@ def compile_seed_sweeps(bases: Sequence[Scenario], runs: int, processes: int | N
     return len(pending)
 
 
+def _compile_batch_main() -> None:
+    """A child of CompileAhead: one batch's plan (JSON: scenario, overrides, tier, and a
+    scenario flown alone or None) on stdin; compiles what simulate_batch of that plan would
+    compile before its first flight, then what simulate_fast of the one flown alone would."""
+    import json
+    import sys
+
+    job = json.loads(sys.stdin.read())
+    scenarios, like_base = batch_scenarios(validate_scenario(job["scenario"]), job["overrides"])
+    choose_tiers(scenarios, job["tier"], compile_now=True, lanes=True, like_base=like_base)
+    if job["alone"] is not None:  # a flight with its records, as simulate_fast flies it
+        choose_tiers([validate_scenario(job["alone"])], compile_now=True)
+
+
+class CompileAhead:
+    """The kernels of batches still to fly, compiled by child interpreters while the batches
+    before them fly (compare's combinations: each new structure is a compile of 2-35 s,
+    which, done between the batches, left a core idle for minutes of a run).
+
+    `plans`: (base, overrides, alone) of each batch, in the order they will fly (metrics
+    only, as compare flies them), with `alone` a scenario flown by itself after the batch
+    (simulate_fast: compare's one seed for its figures) or None; `processes` children at a
+    time (default one per core: the compiles and the flights share the cores, so neither
+    waits while the other has work). Call
+    `wait(k)` before flying batch k: it returns when k's compile finished (a child that
+    failed leaves the batch to compile it itself), at once if k was not started (the batch
+    compiles it, as without this). A context manager: leaving it stops the children (Ctrl-C)."""
+
+    def __init__(self, plans: Sequence[tuple[Scenario, Sequence[Sequence[str]], Scenario | None]],
+                 tier: str = "auto", processes: int | None = None) -> None:
+        import json
+
+        self._jobs = [json.dumps({"scenario": base.to_dict(), "tier": tier,
+                                  "overrides": [list(o) for o in overrides],
+                                  "alone": None if alone is None else alone.to_dict()})
+                      for base, overrides, alone in plans]
+        self._queue = list(range(len(self._jobs)))
+        self._done = [threading.Event() for _ in self._jobs]
+        self._running: dict[int, Any] = {}
+        self._lock = threading.Lock()
+        self._closed = False
+        self._n = max(1, processes or os.cpu_count() or 1)
+        self._thread = threading.Thread(target=self._run, name="quadsmc-compile-ahead",
+                                        daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        import subprocess
+        import sys
+
+        code = "from quadsmc.engine.batch import _compile_batch_main; _compile_batch_main()"
+        while True:
+            with self._lock:
+                for k, p in list(self._running.items()):
+                    if p.poll() is not None:
+                        del self._running[k]
+                        self._done[k].set()
+                if self._closed or not (self._queue or self._running):
+                    return
+                while self._queue and len(self._running) < self._n:
+                    k = self._queue.pop(0)
+                    try:
+                        p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                                             stdout=subprocess.DEVNULL,
+                                             stderr=subprocess.DEVNULL, text=True)
+                        p.stdin.write(self._jobs[k])  # type: ignore[union-attr]
+                        p.stdin.close()  # type: ignore[union-attr]
+                    except OSError:  # no child: the batch compiles its kernel itself
+                        self._done[k].set()
+                        continue
+                    self._running[k] = p
+            time.sleep(0.05)
+
+    def pending(self, k: int) -> bool:
+        """Whether batch k's compile is running in a child (wait(k) would wait)."""
+        with self._lock:
+            return k in self._running
+
+    def wait(self, k: int) -> None:
+        """Return when batch k may fly: its child finished, or it was not started (dropped
+        from the queue: the batch compiles it itself)."""
+        with self._lock:
+            if k in self._queue:
+                self._queue.remove(k)
+                self._done[k].set()
+        self._done[k].wait()
+
+    def close(self) -> None:
+        """Stop: the queue dropped, the running children killed (their kernels are written to
+        the cache atomically, so a killed compile leaves nothing half-written)."""
+        with self._lock:
+            self._closed = True
+            self._queue.clear()
+            running = list(self._running.values())
+            self._running.clear()
+        for p in running:
+            p.kill()
+            p.wait()
+        for ev in self._done:
+            ev.set()
+        self._thread.join()
+
+    def __enter__(self) -> CompileAhead:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 class BatchInterrupted(KeyboardInterrupt):
     """Ctrl-C during a batch: the flights still queued were dropped, those in the air landed;
     `done` is how many flights of the batch are finished (each was given to `on_row`)."""
