@@ -7,7 +7,7 @@ import time
 import pytest
 
 from quadsmc.engine import flight_seeds, simulate_batch
-from quadsmc.engine.batch import CompileAhead, _sweep_program
+from quadsmc.engine.batch import CompileAhead, _sweep_program, batch_job
 from quadsmc.engine.generate import is_compiled
 from quadsmc.scenario import load_scenario
 
@@ -51,7 +51,7 @@ def test_each_batch_is_compiled_by_a_child_and_the_batch_compiles_nothing(fresh_
     progs = [_sweep_program(sc) for sc in scs]
     assert progs[0].digest != progs[1].digest
     assert not any(is_compiled(g) or on_disk(g) for g in progs)
-    with CompileAhead([(sc, ov, None) for sc in scs], "prefer") as ahead:
+    with CompileAhead([batch_job(sc, ov, "prefer") for sc in scs]) as ahead:
         ahead.wait(0)
         assert on_disk(progs[0])
         ahead.wait(1)
@@ -67,7 +67,7 @@ def test_each_batch_is_compiled_by_a_child_and_the_batch_compiles_nothing(fresh_
 def test_a_batch_not_started_is_left_to_itself_and_close_stops_the_children(fresh_cache):
     scs, ov = plans()
     progs = [_sweep_program(sc) for sc in scs]
-    ahead = CompileAhead([(sc, ov, None) for sc in scs], "prefer", processes=1)
+    ahead = CompileAhead([batch_job(sc, ov, "prefer") for sc in scs], processes=1)
     try:
         t0 = time.perf_counter()
         ahead.wait(1)  # queued behind batch 0: dropped, the batch would compile it itself

@@ -132,11 +132,11 @@ def run_compare(base: Scenario, controllers: list[str], estimators: list[str], r
     or engine.distributed.simulate_distributed on a cluster). `journal(label, digest)`: the
     montecarlo.Journal of a combination, whose flights land in it and are not flown again by a
     rerun (unless `fresh`; `say` is told what is resumed). `tier`: simulate_batch's. `ahead`
-    (default: when `batch` is None, the flights flying on this machine): the combinations'
+    (default: unless `batch` flies on a cluster, i.e. has `remote` set): the combinations'
     kernels compiled by child processes while the combinations before them fly
     (engine.batch.CompileAhead), instead of each between two combinations, a core idle."""
     from quadsmc.engine import simulate_batch, simulate_fast
-    from quadsmc.engine.batch import CompileAhead
+    from quadsmc.engine.batch import CompileAhead, batch_job
 
     seeds, values, overrides = plan(base, runs, variations)
     combos = combinations(base, controllers, estimators)
@@ -145,13 +145,14 @@ def run_compare(base: Scenario, controllers: list[str], estimators: list[str], r
     rows: list[dict[str, Any]] = []
     summaries: dict[str, Any] = {}
     series: dict[str, dict[str, np.ndarray]] = {}
-    ahead = batch is None if ahead is None else ahead
+    if ahead is None:  # a cluster's workers compile their own
+        ahead = not getattr(batch, "remote", False)
     with contextlib.ExitStack() as stack:
         compiler = None
         if ahead and tier != "generic":
             compiler = stack.enter_context(CompileAhead(
-                [(cb.scenario, overrides, _figure_flight(cb, overrides, estimators))
-                 for cb in combos], tier))
+                [batch_job(cb.scenario, overrides, tier, _figure_flight(cb, overrides, estimators))
+                 for cb in combos]))
         for index, cb in enumerate(combos):
             if compiler is not None:
                 if notice is not None and compiler.pending(index):

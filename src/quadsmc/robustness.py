@@ -218,18 +218,39 @@ def remove_stale(folder: Path, keep: set[str]) -> list[Path]:
     return stale
 
 
-def _compile_first(settings: list[list[str]], runs: int, duration: float, seed: int, fresh: bool,
-                   folder: Path | None, progress: Callable[[str], None] | None) -> None:
-    """The batch kernels of the cells still to fly, compiled before the first flies, on every
-    core (engine.batch.compile_seed_sweeps): their compiles are most of a run's time."""
-    from quadsmc.engine.batch import compile_seed_sweeps
+class _Ahead:
+    """The batch kernels of the cells still to fly, compiling in child processes beside the
+    flights of the cells before them (engine.batch.sweeps_ahead; their compiles were most of
+    a run's time); `wait(settings)` before a cell flies. Nothing when `fly` is off or the
+    batches fly on a cluster (its workers compile their own)."""
 
-    folder = cache_folder() if folder is None else folder
-    todo = {tuple(s) for s in settings
-            if fresh or not (folder / f"{_cell_digest(s, runs, duration, seed)}.json").exists()}
-    if todo:
-        compile_seed_sweeps([cell_scenario(list(s), duration) for s in sorted(todo)], runs,
-                            notice=progress)
+    def __init__(self, settings: list[list[str]], runs: int, duration: float, seed: int,
+                 fresh: bool, folder: Path | None, progress: Callable[[str], None] | None,
+                 fly: bool = True, batch: BatchFn | None = None) -> None:
+        from quadsmc.engine.batch import sweeps_ahead
+
+        self._ahead, self._job = None, {}
+        if not fly or getattr(batch, "remote", False):
+            return
+        folder = cache_folder() if folder is None else folder
+        todo = [s for s in dict.fromkeys(tuple(s) for s in settings)
+                if fresh or not (folder / f"{_cell_digest(list(s), runs, duration, seed)}.json").exists()]
+        if todo:
+            self._ahead, jobs = sweeps_ahead([cell_scenario(list(s), duration) for s in todo],
+                                             runs, notice=progress)
+            self._job = dict(zip(todo, jobs, strict=True))
+
+    def wait(self, settings: list[str]) -> None:
+        job = self._job.get(tuple(settings))
+        if self._ahead is not None and job is not None:
+            self._ahead.wait(job)
+
+    def __enter__(self) -> _Ahead:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._ahead is not None:
+            self._ahead.close()
 
 
 def table_configs() -> list[tuple[CellKey, list[str]]]:
@@ -254,22 +275,24 @@ def tables(runs: int, duration: float, seed: int = 0,
     cells: dict[CellKey, Cell] = {}
     done: dict[tuple[str, ...], Cell | None] = {}
     total = len({tuple(settings) for _, settings in configs})
-    if fly and not getattr(batch, "remote", False):  # a cluster's workers compile their own
-        _compile_first([s for _, s in configs], runs, duration, seed, fresh, folder, progress)
     # the paper's EKF first: the rows the tables exist for are done first if a long run stops
-    for key, settings in sorted(configs, key=lambda ks: ks[0][5] != "paper"):
-        if tuple(settings) not in done:
-            c, cached = _cached_cell(settings, runs, duration, seed, fresh, folder, fly, batch,
-                                     say=progress)
-            done[tuple(settings)] = c
-            if progress is not None:
-                factor, level, *row = key
-                head = f"[{len(done)}/{total}] {factor}={level:g} {_row_label(tuple(row))}: "
-                progress(head + "not flown" if c is None else
-                         head + f"{100 * c.success:.1f}% ok, p50 {c.p50_cm:.2f} cm "
-                         + ("(cached)" if cached else f"({c.seconds:.1f} s)"))
-        if (c := done[tuple(settings)]) is not None:
-            cells[key] = c
+    order = sorted(configs, key=lambda ks: ks[0][5] != "paper")
+    with _Ahead([s for _, s in order], runs, duration, seed, fresh, folder, progress, fly,
+                batch) as ahead:
+        for key, settings in order:
+            if tuple(settings) not in done:
+                ahead.wait(settings)
+                c, cached = _cached_cell(settings, runs, duration, seed, fresh, folder, fly, batch,
+                                         say=progress)
+                done[tuple(settings)] = c
+                if progress is not None:
+                    factor, level, *row = key
+                    head = f"[{len(done)}/{total}] {factor}={level:g} {_row_label(tuple(row))}: "
+                    progress(head + "not flown" if c is None else
+                             head + f"{100 * c.success:.1f}% ok, p50 {c.p50_cm:.2f} cm "
+                             + ("(cached)" if cached else f"({c.seconds:.1f} s)"))
+            if (c := done[tuple(settings)]) is not None:
+                cells[key] = c
     return cells
 
 
@@ -321,17 +344,18 @@ def ablation(runs: int, duration: float, seed: int = 0, progress: Callable[[str]
     for a cell not stored yet when `fly` is off."""
     configs = ablation_configs()
     out = []
-    if fly and not getattr(batch, "remote", False):  # a cluster's workers compile their own
-        _compile_first([s for _, s in configs], runs, duration, seed, fresh, folder, progress)
-    for k, (label, settings) in enumerate(configs, 1):
-        cell, cached = _cached_cell(settings, runs, duration, seed, fresh, folder, fly, batch,
-                                    say=progress)
-        if progress is not None:
-            head = f"[ablation {k}/{len(configs)}] {label}: "
-            progress(head + "not flown" if cell is None else
-                     head + f"{100 * cell.success:.1f}% ok"
-                     + (" (cached)" if cached else f" ({cell.seconds:.1f} s)"))
-        out.append((label, cell))
+    with _Ahead([s for _, s in configs], runs, duration, seed, fresh, folder, progress, fly,
+                batch) as ahead:
+        for k, (label, settings) in enumerate(configs, 1):
+            ahead.wait(settings)
+            cell, cached = _cached_cell(settings, runs, duration, seed, fresh, folder, fly, batch,
+                                        say=progress)
+            if progress is not None:
+                head = f"[ablation {k}/{len(configs)}] {label}: "
+                progress(head + "not flown" if cell is None else
+                         head + f"{100 * cell.success:.1f}% ok"
+                         + (" (cached)" if cached else f" ({cell.seconds:.1f} s)"))
+            out.append((label, cell))
     return out
 
 

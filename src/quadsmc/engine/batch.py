@@ -306,63 +306,72 @@ def _compile_sweep_main() -> None:
         _compile_lanes(gen, None)
 
 
-def compile_seed_sweeps(bases: Sequence[Scenario], runs: int, processes: int | None = None,
-                        notice: Callable[[str], None] | None = None) -> int:
-    """Compile the batch kernels that seed sweeps of `runs` flights of each of `bases` will fly
-    (where the steps all the sweeps of a structure fly pay for its compile, by "auto"'s rule:
-    engine.single.worth_compiling; a batch alone sees only its own), each new structure once,
-    `processes` at a time (default: one per core): numba compiles one kernel at a time per
-    process, so a run of many batches of new structures (robustness, limits) waits for them on
-    one core otherwise. Each compiles in a child interpreter (`python -c`, not multiprocessing:
-    no main module to re-import) into the shared on-disk cache; one that fails is left to the
-    batch, which compiles it as before. Returns how many were compiled; with fewer than two
-    new structures nothing is."""
+def sweeps_ahead(bases: Sequence[Scenario], runs: int, processes: int | None = None,
+                 notice: Callable[[str], None] | None = None
+                 ) -> tuple[CompileAhead | None, list[int | None]]:
+    """The batch kernels that seed sweeps of `runs` flights of each of `bases` will fly, set to
+    compile in child processes (CompileAhead, `processes` at a time, default one per core),
+    each new structure once, in the order of `bases`, where the steps all the sweeps of a
+    structure fly pay for its compile (by "auto"'s rule, engine.single.worth_compiling; a
+    batch alone sees only its own). Returns the compiler (None with fewer than two new
+    structures: nothing to gain) and, for each base, the job its sweep waits for (None: none).
+    numba compiles one kernel at a time per process, so a run of many batches of new
+    structures (robustness, limits) would wait for them on one core otherwise."""
     import json
-    import subprocess
-    import sys
 
     from quadsmc.engine.generate import is_compiled
     from quadsmc.engine.single import compile_estimate, worth_compiling
 
     structures: dict[str, tuple[Scenario, int]] = {}
     steps: dict[str, int] = {}  # what each structure will fly, over all the sweeps
+    digests: list[str | None] = []
     for base in bases:
         gen = _sweep_program(base)
-        if gen is not None and not is_compiled(gen):
+        digests.append(None if gen is None or is_compiled(gen) else gen.digest)
+        if digests[-1] is not None:
             structures.setdefault(gen.digest, (base, gen.n_ops))
             steps[gen.digest] = steps.get(gen.digest, 0) + runs * base.n_steps
-    pending = {d: v for d, v in structures.items() if worth_compiling(v[1], steps[d], "lanes")}
+    pending = [d for d, v in structures.items() if worth_compiling(v[1], steps[d], "lanes")]
     if len(pending) < 2:
-        return 0
+        return None, [None] * len(bases)
     n = min(processes or os.cpu_count() or 1, len(pending))
     if notice is not None:
-        est = sum(compile_estimate("lanes", ops) for _, ops in pending.values()) / n
+        est = sum(compile_estimate("lanes", structures[d][1]) for d in pending) / n
         notice(f"compiling the batch kernels of {len(pending)} structures, {n} at a time "
                f"(about {est:.0f} s)")
-    code = "from quadsmc.engine.batch import _compile_sweep_main; _compile_sweep_main()"
-    queue = [json.dumps(b.to_dict()) for b, _ in pending.values()]
-    running: list[subprocess.Popen] = []
-    try:
-        while queue or running:
-            while queue and len(running) < n:
-                p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                     text=True)
-                p.stdin.write(queue.pop(0))  # type: ignore[union-attr]
-                p.stdin.close()  # type: ignore[union-attr]
-                running.append(p)
-            running[0].wait()
-            running = [p for p in running if p.poll() is None]
-    finally:
-        for p in running:
-            p.kill()
-    return len(pending)
+    job = {d: k for k, d in enumerate(pending)}
+    ahead = CompileAhead([json.dumps(structures[d][0].to_dict()) for d in pending],
+                         "_compile_sweep_main", n)
+    return ahead, [None if d is None else job.get(d) for d in digests]
+
+
+def compile_seed_sweeps(bases: Sequence[Scenario], runs: int, processes: int | None = None,
+                        notice: Callable[[str], None] | None = None) -> int:
+    """sweeps_ahead's compiles, waited for: each in a child interpreter (`python -c`, not
+    multiprocessing: no main module to re-import) into the shared on-disk cache; one that
+    fails is left to the batch, which compiles it as before. Returns how many were compiled."""
+    ahead, _ = sweeps_ahead(bases, runs, processes, notice)
+    if ahead is None:
+        return 0
+    with ahead:
+        for k in range(ahead.size):
+            ahead.wait(k)
+    return ahead.size
+
+
+def batch_job(base: Scenario, overrides: Sequence[Sequence[str]], tier: str = "auto",
+              alone: Scenario | None = None) -> str:
+    """A CompileAhead job: what simulate_batch(base, overrides, tier=tier) with metrics only
+    compiles before its first flight, then what simulate_fast(alone) compiles (if not None)."""
+    import json
+
+    return json.dumps({"scenario": base.to_dict(), "tier": tier,
+                       "overrides": [list(o) for o in overrides],
+                       "alone": None if alone is None else alone.to_dict()})
 
 
 def _compile_batch_main() -> None:
-    """A child of CompileAhead: one batch's plan (JSON: scenario, overrides, tier, and a
-    scenario flown alone or None) on stdin; compiles what simulate_batch of that plan would
-    compile before its first flight, then what simulate_fast of the one flown alone would."""
+    """A child of CompileAhead: a batch_job on stdin, compiled."""
     import json
     import sys
 
@@ -378,23 +387,23 @@ class CompileAhead:
     before them fly (compare's combinations: each new structure is a compile of 2-35 s,
     which, done between the batches, left a core idle for minutes of a run).
 
-    `plans`: (base, overrides, alone) of each batch, in the order they will fly (metrics
-    only, as compare flies them), with `alone` a scenario flown by itself after the batch
-    (simulate_fast: compare's one seed for its figures) or None; `processes` children at a
-    time (default one per core: the compiles and the flights share the cores, so neither
-    waits while the other has work). Call
-    `wait(k)` before flying batch k: it returns when k's compile finished (a child that
-    failed leaves the batch to compile it itself), at once if k was not started (the batch
-    compiles it, as without this). A context manager: leaving it stops the children (Ctrl-C)."""
+    `jobs`: what each child is given on stdin, in the order the batches will fly; `entry`: the
+    function of this module a child runs on it (`_compile_batch_main`: batch_job's plans,
+    `_compile_sweep_main`: sweeps_ahead's); `processes` children at a time (default one per
+    core: the compiles and the flights share the cores, so neither waits while the other has
+    work). Call `wait(k)` before flying batch k: it returns when k's compile finished (a child
+    that failed leaves the batch to compile it itself), at once if k was not started (the
+    batch compiles it, as without this). A context manager: leaving it stops the children
+    (Ctrl-C), which write the cache atomically."""
 
-    def __init__(self, plans: Sequence[tuple[Scenario, Sequence[Sequence[str]], Scenario | None]],
-                 tier: str = "auto", processes: int | None = None) -> None:
-        import json
+    ENTRIES = ("_compile_batch_main", "_compile_sweep_main")
 
-        self._jobs = [json.dumps({"scenario": base.to_dict(), "tier": tier,
-                                  "overrides": [list(o) for o in overrides],
-                                  "alone": None if alone is None else alone.to_dict()})
-                      for base, overrides, alone in plans]
+    def __init__(self, jobs: Sequence[str], entry: str = "_compile_batch_main",
+                 processes: int | None = None) -> None:
+        if entry not in self.ENTRIES:
+            raise ValueError(f"entry: {entry!r} is not one of {', '.join(self.ENTRIES)}")
+        self._jobs = list(jobs)
+        self._entry = entry
         self._queue = list(range(len(self._jobs)))
         self._done = [threading.Event() for _ in self._jobs]
         self._running: dict[int, Any] = {}
@@ -409,7 +418,7 @@ class CompileAhead:
         import subprocess
         import sys
 
-        code = "from quadsmc.engine.batch import _compile_batch_main; _compile_batch_main()"
+        code = f"from quadsmc.engine.batch import {self._entry}; {self._entry}()"
         while True:
             with self._lock:
                 for k, p in list(self._running.items()):
@@ -431,6 +440,10 @@ class CompileAhead:
                         continue
                     self._running[k] = p
             time.sleep(0.05)
+
+    @property
+    def size(self) -> int:
+        return len(self._jobs)
 
     def pending(self, k: int) -> bool:
         """Whether batch k's compile is running in a child (wait(k) would wait)."""
