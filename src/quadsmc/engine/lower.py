@@ -75,27 +75,18 @@ def cholesky(A: np.ndarray) -> np.ndarray:
     return _cholesky(A)[0]
 
 
-def _solve_lower(L: np.ndarray, inv: np.ndarray, b: np.ndarray) -> np.ndarray:
+def solve_lower(L: np.ndarray, b: np.ndarray, inv: np.ndarray | None = None) -> np.ndarray:
+    """L x = b forward: each row divided by L's diagonal, as linalg.solve_lower does (the UKF's
+    gain, whose rounding its sigma points spread, is then the generic tier's to the ulp), or
+    multiplied by `inv` (the diagonal's reciprocals, _cholesky's: the EKF's structured update
+    and NEES, one division per row saved)."""
     n = b.size
     x = np.empty(n, dtype=object)
     for i in range(n):
         s = b[i]
         for j in range(i):
             s = s - L[i, j] * x[j]
-        x[i] = s * inv[i]
-    return x
-
-
-def solve_lower(L: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """linalg.solve_lower's arithmetic (a division per row: the UKF's gain, whose rounding
-    its sigma points spread, is then the generic tier's to the ulp)."""
-    n = b.size
-    x = np.empty(n, dtype=object)
-    for i in range(n):
-        s = b[i]
-        for j in range(i):
-            s = s - L[i, j] * x[j]
-        x[i] = s / L[i, i]
+        x[i] = s / L[i, i] if inv is None else s * inv[i]
     return x
 
 
@@ -134,11 +125,11 @@ def _update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, R: np.
         for j in range(i + 1):
             S[i, j] = S[j, i] = _sum([HP[i, k] * Hm[j, k] for k in range(n)]) + R[i, j]
     L, inv = _cholesky(S)
-    w = _solve_lower(L, inv, nu)
+    w = solve_lower(L, nu, inv)
     nis = _sum([v * v for v in w])
     W = np.empty((m, n), dtype=object)
     for c in range(n):
-        W[:, c] = _solve_lower(L, inv, HP[:, c])
+        W[:, c] = solve_lower(L, HP[:, c], inv)
     ok = ~g.wrap(nis > gate)
     x_new = np.empty(n, dtype=object)
     for i in range(n):
@@ -166,7 +157,7 @@ def ekf_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, y_pred: np.ndarray, 
 
 def nees(X: np.ndarray, X_hat: np.ndarray, P: np.ndarray) -> Any:
     L, inv = _cholesky(P)
-    w = _solve_lower(L, inv, X - X_hat)
+    w = solve_lower(L, X - X_hat, inv)
     return _sum([v * v for v in w])
 
 

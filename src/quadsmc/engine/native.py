@@ -71,7 +71,6 @@ class NativeError(TypeError):
 
 _DTYPES = {np.dtype(np.float64): F64, np.dtype(np.int64): I64, np.dtype(np.uint64): U64,
            np.dtype(np.bool_): B1}
-_NP_OF = {F64: np.float64, I64: np.int64, U64: np.uint64, B1: np.bool_}
 
 
 def unify(a: Any, b: Any) -> Any:
@@ -657,7 +656,6 @@ class FunctionEmitter:
             self.b.unreachable()
 
     def _return(self, v: Val | None) -> None:
-        ir = _ir()
         for slot in self.frees:
             self.b.call(self._libc("free"), [self.b.load(slot)])
             self.c.count(self.b, 1)
@@ -670,7 +668,6 @@ class FunctionEmitter:
             else:
                 self.b.ret(v.v)
         self._dead()
-        del ir
 
     def _dead(self) -> None:
         """Code after a return, break or continue: a block nothing branches to."""
@@ -691,7 +688,6 @@ class FunctionEmitter:
             self.stmt(s)
 
     def stmt(self, s: ast.stmt) -> None:  # noqa: C901
-        ir = _ir()
         b = self.b
         if isinstance(s, ast.Assign):
             if len(s.targets) != 1:
@@ -748,7 +744,6 @@ class FunctionEmitter:
             pass
         else:
             raise NativeError(f"line {s.lineno}: statement {type(s).__name__}")
-        del ir
 
     def _for(self, s: ast.For) -> None:
         ir = _ir()
@@ -892,7 +887,6 @@ class FunctionEmitter:
         return n
 
     def store(self, target: ast.expr, v: Val) -> None:
-        ir = _ir()
         if isinstance(target, ast.Name):
             if target.id == "_" and target.id not in self.slots:
                 return
@@ -910,7 +904,6 @@ class FunctionEmitter:
                 self.b.store(self.cast(v, arr.t.dtype).v, ptr)
         else:
             raise NativeError(f"line {target.lineno}: assignment to {type(target).__name__}")
-        del ir
 
     def element(self, e: ast.Subscript) -> tuple[ArrV, Any]:
         ir = _ir()
@@ -1302,9 +1295,6 @@ class Kernel:
         h.update(llvm.get_host_cpu_name().encode())
         h.update(llvm.get_host_cpu_features().flatten().encode())
         return h.hexdigest()[:24]
-
-    def cached(self, argtypes: tuple) -> bool:
-        return self.folder is not None and (self.folder / f"{self.digest}-{self._key(argtypes)}.o").is_file()
 
     def compile(self, argtypes: tuple) -> tuple[Any, frozenset, tuple]:
         import time
