@@ -46,6 +46,7 @@ warm_up()
 n, secs = {n}, {secs}
 base = quadsmc.load_scenario("paper", [f"simulation.duration={{secs}}", "metrics.settle_time=0.5"])
 ov = [[f"simulation.seed={{s}}"] for s in flight_seeds(1, n)]
+simulate_batch(base, ov[:64])  # the batch kernel compiled (or loaded) outside the timing
 t = time.perf_counter()
 b = simulate_batch(base, ov)
 dt = time.perf_counter() - t
@@ -140,6 +141,26 @@ def ekf_step() -> dict:
     return {"filterpy_us": t_fp * 1e6, "quadsmc_python_us": t_py * 1e6, "engine_us": t_jit * 1e6}
 
 
+def _cpu() -> str:
+    """The CPU's model and its widest vectors: this project's machines differ from day to day
+    (an Intel core with AVX-512 one day, an AMD one with AVX2 the next), and the batch
+    kernel's speed follows the vector width."""
+    import llvmlite.binding as llvm
+
+    llvm.initialize_native_target()
+    model = "unknown CPU"
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    feats = llvm.get_host_cpu_features().flatten().split(",")
+    width = "AVX-512" if "+avx512f" in feats else "AVX2" if "+avx2" in feats else "SSE"
+    return f"{model} ({llvm.get_host_cpu_name()}, {width})"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="batches of 1, 10, 100 only")
@@ -151,8 +172,8 @@ def main() -> None:
 
     import numba
 
-    print(f"machine: {os.cpu_count()} cores, Python {sys.version.split()[0]}, numpy {np.__version__}, "
-          f"numba {numba.__version__}")
+    print(f"machine: {_cpu()}, {os.cpu_count()} cores, Python {sys.version.split()[0]}, "
+          f"numpy {np.__version__}, numba {numba.__version__}")
     with tempfile.TemporaryDirectory() as cache:
         cold = _child(WARM, {"QUADSMC_CACHE_DIR": cache})
         warm = _child(WARM, {"QUADSMC_CACHE_DIR": cache})
