@@ -132,9 +132,10 @@ def run_compare(base: Scenario, controllers: list[str], estimators: list[str], r
     or engine.distributed.simulate_distributed on a cluster). `journal(label, digest)`: the
     montecarlo.Journal of a combination, whose flights land in it and are not flown again by a
     rerun (unless `fresh`; `say` is told what is resumed). `tier`: simulate_batch's. `ahead`
-    (default: unless `batch` flies on a cluster, i.e. has `remote` set): the combinations'
-    kernels compiled by child processes while the combinations before them fly
-    (engine.batch.CompileAhead), instead of each between two combinations, a core idle."""
+    (default: unless `batch` flies on a cluster, i.e. has `remote` set; never with tier
+    "generic"): the combinations' kernels compiled by child processes while the combinations
+    before them fly (engine.batch.CompileAhead), instead of each between two combinations, a
+    core idle."""
     from quadsmc.engine import simulate_batch, simulate_fast
     from quadsmc.engine.batch import CompileAhead, batch_job
 
