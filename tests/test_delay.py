@@ -144,10 +144,14 @@ def test_entries_of_different_delays_give_the_filter_on_what_has_arrived(delay, 
 
 def test_the_attitude_on_time_beats_the_whole_sample_late():
     """Position 40 ms late, attitude on time: the attitude estimate is better than with the
-    whole sample 40 ms late, and the position no worse than it."""
+    whole sample 40 ms late, and the position no worse than it (on the generic compiled loop,
+    the Python path's to 1e-12 by the test below: the Python path re-propagating 40 steps
+    takes minutes here)."""
+    from quadsmc.engine import simulate_fast
+
     def run(*s):
-        r = simulate(quadsmc.load_scenario("robust_rigid", [
-            "simulation.duration=1.5", "metrics.settle_time=0.2", *s]))
+        r = simulate_fast(quadsmc.load_scenario("robust_rigid", [
+            "simulation.duration=1.5", "metrics.settle_time=0.2", *s]), tier="generic")
         err = r.arrays["X_hat"] - r.arrays["X"]
         return np.sqrt((err[200:, [8, 10]] ** 2).mean()), np.sqrt((err[200:, [0, 2, 4]] ** 2).mean())
 
