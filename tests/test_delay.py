@@ -17,6 +17,12 @@ def _late(delay: int, extra: tuple[str, ...] = ()) -> quadsmc.Scenario:
         "simulation.duration=0.12", "metrics.settle_time=0.02", f"sensors.delay={delay}", *extra])
 
 
+def _replay_inputs(r, flight, every):
+    """What the estimator predicted with at each of its steps, rebuilt from the records."""
+    Xh, Uc, p = r.arrays["X_hat"], r.arrays["U_cmd"], flight.p
+    return [unmix(mix(Uc[n], Xh[n], p)[0], Xh[n], p) for n in range(0, Xh.shape[0], every)]
+
+
 @pytest.mark.parametrize("extra", [(), ("simulation.control_every=2", "sensors.sample_every=6")])
 def test_the_late_filter_is_the_undelayed_one_delayed_and_propagated(extra):
     """Replay the flight's own inputs through the EKF's pure functions with every sample fused
@@ -28,10 +34,10 @@ def test_the_late_filter_is_the_undelayed_one_delayed_and_propagated(extra):
     r = simulate(sc)
     assert not r.metrics["failed"]
     flight = build(sc)  # the same draws: the same noise, the same first estimate
-    e, p = flight.estimator, flight.p
-    X, Xh, Uc = r.arrays["X"], r.arrays["X_hat"], r.arrays["U_cmd"]
+    e = flight.estimator
+    X, Xh = r.arrays["X"], r.arrays["X_hat"]
     steps = range(0, X.shape[0], ce)
-    U = [unmix(mix(Uc[n], Xh[n], p)[0], Xh[n], p) for n in steps]  # what the estimator predicted with
+    U = _replay_inputs(r, flight, ce)
     on_time = []  # the undelayed filter's state after each control step's fusion
     es = e.init(e.cfg)
     for c, n in enumerate(steps):
@@ -100,12 +106,6 @@ def test_a_delay_the_loop_cannot_fly_is_refused(setting, field):
     with pytest.raises(ScenarioError, match=field):
         quadsmc.load_scenario("robust_rigid", ["simulation.control_every=2", "sensors.sample_every=2",
                                                setting])
-
-
-def _replay_inputs(r, flight, every):
-    """What the estimator predicted with at each of its steps, rebuilt from the records."""
-    Xh, Uc, p = r.arrays["X_hat"], r.arrays["U_cmd"], flight.p
-    return [unmix(mix(Uc[n], Xh[n], p)[0], Xh[n], p) for n in range(0, Xh.shape[0], every)]
 
 
 @pytest.mark.parametrize(("delay", "position_delay", "extra"), [

@@ -218,16 +218,16 @@ def test_flights_that_differ_only_in_their_seed_share_a_program_and_give_the_sam
 
 
 def test_sweeps_compile_ahead_only_what_auto_would_compile() -> None:
-    """engine.batch.compile_seed_sweeps: two seed sweeps of new structures too short to pay
-    for a batch kernel (what simulate_batch in "auto" would fly on the generic loop) compile
+    """engine.batch.sweeps_ahead: two seed sweeps of new structures too short to pay for a
+    batch kernel (what simulate_batch in "auto" would fly on the generic loop) compile
     nothing; the 2 x 1000 flights of 6 s a robustness run has do."""
-    from quadsmc.engine.batch import _sweep_program, compile_seed_sweeps
+    from quadsmc.engine.batch import _sweep_program, sweeps_ahead
     from quadsmc.engine.single import worth_compiling
     from quadsmc.scenario import load_scenario
 
     bases = [load_scenario("paper", ["simulation.duration=0.5", "metrics.settle_time=0.1",
                                      f"controller.switching='{sw}'"]) for sw in ("sign", "tanh")]
-    assert compile_seed_sweeps(bases, runs=2) == 0
+    assert sweeps_ahead(bases, runs=2) == (None, [None, None])
     gen = _sweep_program(bases[0])
     assert gen.shared and not worth_compiling(gen.n_ops, 2 * bases[0].n_steps, "lanes")
     assert worth_compiling(gen.n_ops, 1000 * 6000, "lanes")

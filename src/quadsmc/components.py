@@ -59,7 +59,7 @@ import math
 import sys
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import cache
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -265,9 +265,10 @@ _records_lock = threading.Lock()
 
 
 def _record_key(group: str, spec: ComponentSpec, ctx: BuildContext) -> tuple:
-    arrays = tuple(np.asarray(a).tobytes() for a in (ctx.p, ctx.sensor_idx, ctx.x0_hat))
-    return (group, spec.kind, repr(spec), arrays, ctx.dt, ctx.control_dt, ctx.sensor_dt,
-            ctx.plant_kind, ctx.estimator_dt, ctx.position_every)
+    """Every field of the context but the scenario (a field added later is keyed too)."""
+    values = tuple(np.asarray(v).tobytes() if isinstance(v, np.ndarray) else v
+                   for f in fields(ctx) if f.name != "scenario" for v in (getattr(ctx, f.name),))
+    return (group, spec.kind, repr(spec), values)
 
 
 def _built_in_record(group: str, spec: ComponentSpec, ctx: BuildContext,

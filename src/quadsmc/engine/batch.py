@@ -297,7 +297,7 @@ def _sweep_program(base: Scenario) -> Any:
 
 
 def _compile_sweep_main() -> None:
-    """A compiling process of compile_seed_sweeps: the scenario (JSON) on stdin."""
+    """A child of sweeps_ahead (CompileAhead): the scenario (JSON) on stdin."""
     import json
     import sys
 
@@ -315,8 +315,8 @@ def sweeps_ahead(bases: Sequence[Scenario], runs: int, processes: int | None = N
     structure fly pay for its compile (by "auto"'s rule, engine.single.worth_compiling; a
     batch alone sees only its own). Returns the compiler (None with fewer than two new
     structures: nothing to gain) and, for each base, the job its sweep waits for (None: none).
-    numba compiles one kernel at a time per process, so a run of many batches of new
-    structures (robustness, limits) would wait for them on one core otherwise."""
+    Each compiles in a child interpreter (`python -c`, not multiprocessing: no main module to
+    re-import) into the shared on-disk cache, beside the flights of the sweeps before it."""
     import json
 
     from quadsmc.engine.generate import is_compiled
@@ -343,20 +343,6 @@ def sweeps_ahead(bases: Sequence[Scenario], runs: int, processes: int | None = N
     ahead = CompileAhead([json.dumps(structures[d][0].to_dict()) for d in pending],
                          "_compile_sweep_main", n)
     return ahead, [None if d is None else job.get(d) for d in digests]
-
-
-def compile_seed_sweeps(bases: Sequence[Scenario], runs: int, processes: int | None = None,
-                        notice: Callable[[str], None] | None = None) -> int:
-    """sweeps_ahead's compiles, waited for: each in a child interpreter (`python -c`, not
-    multiprocessing: no main module to re-import) into the shared on-disk cache; one that
-    fails is left to the batch, which compiles it as before. Returns how many were compiled."""
-    ahead, _ = sweeps_ahead(bases, runs, processes, notice)
-    if ahead is None:
-        return 0
-    with ahead:
-        for k in range(ahead.size):
-            ahead.wait(k)
-    return ahead.size
 
 
 def batch_job(base: Scenario, overrides: Sequence[Sequence[str]], tier: str = "auto",
@@ -422,24 +408,34 @@ class CompileAhead:
         while True:
             with self._lock:
                 for k, p in list(self._running.items()):
-                    if p.poll() is not None:
+                    if p is not None and p.poll() is not None:
                         del self._running[k]
                         self._done[k].set()
                 if self._closed or not (self._queue or self._running):
                     return
-                while self._queue and len(self._running) < self._n:
-                    k = self._queue.pop(0)
-                    try:
-                        p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
-                                             stdout=subprocess.DEVNULL,
-                                             stderr=subprocess.DEVNULL, text=True)
-                        p.stdin.write(self._jobs[k])  # type: ignore[union-attr]
-                        p.stdin.close()  # type: ignore[union-attr]
-                    except OSError:  # no child: the batch compiles its kernel itself
-                        self._done[k].set()
-                        continue
+                k = self._queue.pop(0) if self._queue and len(self._running) < self._n else None
+                if k is not None:
+                    self._running[k] = None  # started: wait(k) waits for it
+            if k is None:
+                time.sleep(0.05)
+                continue
+            try:  # spawned outside the lock: wait() and pending() are not held up by it
+                p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                     text=True)
+                p.stdin.write(self._jobs[k])  # type: ignore[union-attr]
+                p.stdin.close()  # type: ignore[union-attr]
+            except OSError:  # no child: the batch compiles its kernel itself
+                p = None
+            with self._lock:
+                if p is None or self._closed:
+                    self._running.pop(k, None)
+                    self._done[k].set()
+                else:
                     self._running[k] = p
-            time.sleep(0.05)
+            if p is not None and self._closed:  # close() came while it was spawned
+                p.kill()
+                p.wait()
 
     @property
     def size(self) -> int:
@@ -465,7 +461,7 @@ class CompileAhead:
         with self._lock:
             self._closed = True
             self._queue.clear()
-            running = list(self._running.values())
+            running = [p for p in self._running.values() if p is not None]
             self._running.clear()
         for p in running:
             p.kill()
