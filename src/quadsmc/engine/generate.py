@@ -1472,7 +1472,8 @@ def compile_generated(gen: Generated, which: str | None = None) -> tuple[Callabl
             if gen.lanes:
                 _vectoriser_options()
             names = ("kernel", "nees_after") if "\ndef nees_after(" in gen.source else ("kernel",)
-            ks = native.load(gen.source, gen.digest, cache_dir() / "native", names)
+            # SLP for the one-flight kernel: 1.34 -> 1.07 us/step on paper (docs/benchmarks.md)
+            ks = native.load(gen.source, gen.digest, cache_dir() / "native", names, slp=not gen.lanes)
             fn = (ks["kernel"], ks.get("nees_after"))
             _kernels[f"{which}-{gen.digest}"] = fn
             return fn

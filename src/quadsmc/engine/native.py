@@ -1275,8 +1275,10 @@ class Kernel:
     """A generated module's function, compiled on first call for its arguments' types (as a
     numba dispatcher is) and called through ctypes (which releases the GIL)."""
 
-    def __init__(self, source: str, name: str, digest: str, folder: Path | None) -> None:
+    def __init__(self, source: str, name: str, digest: str, folder: Path | None,
+                 slp: bool = False) -> None:
         self.source = source
+        self.slp = slp
         self.name = name
         self.digest = digest
         self.folder = folder
@@ -1290,7 +1292,7 @@ class Kernel:
         import llvmlite.binding as llvm
 
         h = hashlib.sha256(self.source.encode())
-        h.update(repr((self.name, argtypes)).encode())
+        h.update(repr((self.name, argtypes, self.slp)).encode())
         h.update(_self_digest().encode())
         h.update(llvm.get_host_cpu_name().encode())
         h.update(llvm.get_host_cpu_features().flatten().encode())
@@ -1331,8 +1333,9 @@ class Kernel:
                 mod.verify()
                 pto = llvm.create_pipeline_tuning_options(speed_level=3)
                 pto.loop_vectorization = True
-                # numba's default; SLP took 4x the optimiser's time on a straight-line kernel
-                pto.slp_vectorization = False
+                # off by default (numba's): a batch kernel's loops over flights are vectorised
+                # already; a one-flight kernel's straight-line code gains x1.2-1.25 from it
+                pto.slp_vectorization = self.slp
                 pb = llvm.create_pass_builder(target, pto)
                 pb.getModulePassManager().run(mod, pb)
                 obj = target.emit_object(mod)
@@ -1426,6 +1429,9 @@ def _parse_meta(text: str) -> tuple[set[str], tuple]:
     return set(lines[0].split()), (tuple(lines[1].split()), lines[2])
 
 
-def load(source: str, digest: str, folder: Path | None, names: tuple[str, ...]) -> dict[str, Kernel]:
-    """The named functions of a generated module, each compiled on its first call."""
-    return {n: Kernel(source, n, digest, folder) for n in names}
+def load(source: str, digest: str, folder: Path | None, names: tuple[str, ...],
+         slp: bool = False) -> dict[str, Kernel]:
+    """The named functions of a generated module, each compiled on its first call (`slp`:
+    with LLVM's SLP vectoriser, which packs independent scalar operations of straight-line
+    code into vector instructions)."""
+    return {n: Kernel(source, n, digest, folder, slp) for n in names}
