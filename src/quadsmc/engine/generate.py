@@ -1439,6 +1439,11 @@ def load_module(source: str, prefix: str, digest: str) -> Any:
 
 
 BACKENDS = ("native", "numba")
+# One-flight kernels up to this many statements are compiled with LLVM's SLP vectoriser:
+# paper (3,559) 1.34 -> 1.07 us/step for 0.45 s more compile, robust_rigid (8,520) x1.03-1.15
+# for 0.5 s; past it the compile grows faster than a flight gains (autopilot, 12,391: +2.7 s,
+# no gain; the UKF's 23,507: +5.6 s for x1.2), and a long batch flies lanes, not this kernel.
+SLP_MAX_OPS = 10_000
 
 
 @cache
@@ -1472,8 +1477,8 @@ def compile_generated(gen: Generated, which: str | None = None) -> tuple[Callabl
             if gen.lanes:
                 _vectoriser_options()
             names = ("kernel", "nees_after") if "\ndef nees_after(" in gen.source else ("kernel",)
-            # SLP for the one-flight kernel: 1.34 -> 1.07 us/step on paper (docs/benchmarks.md)
-            ks = native.load(gen.source, gen.digest, cache_dir() / "native", names, slp=not gen.lanes)
+            ks = native.load(gen.source, gen.digest, cache_dir() / "native", names,
+                             slp=not gen.lanes and gen.n_ops <= SLP_MAX_OPS)
             fn = (ks["kernel"], ks.get("nees_after"))
             _kernels[f"{which}-{gen.digest}"] = fn
             return fn
