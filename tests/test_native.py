@@ -230,3 +230,79 @@ def test_the_batch_kernels_draws_and_branch_free_math_are_numbas_to_the_bit() ->
 
     numba.njit(error_model="numpy")(mod.probe)(x, want)
     assert got.tobytes() == want.tobytes()
+
+
+LANES_PROBE = """
+import math
+
+import numpy as np
+
+from quadsmc.engine.vmath import select
+
+_HALF = 0.5
+
+
+def _twice(a, b):
+    return a + a, b * 2.0
+
+
+def probe(x, flags, out, bout, n):
+    s = 0.0
+    for k in range(3):
+        s += x[k]
+    for l in range(16):
+        a = x[l]
+        b = x[16 + l]
+        c = a * b + s - n * _HALF
+        d, e = _twice(c, a)
+        out[l] = select(a < b, d, e) + abs(b) ** 2
+        out[16 + l] = max(a, b) - min(c, 0.25) + math.floor(b * 3.0)
+        out[l + 32] = math.sqrt(abs(a)) / (b - 0.5) + (-a) + (flags[l] + 0.5)
+        out[48 + l + 0] = select(math.isfinite(c / (b - b)), 1.0, 2.0) + l
+        out[64 + l] = 1.0 * n + select(flags[l] & (a > 0.0), a, -b)
+        bout[l] = (a < b) | flags[l]
+        bout[16 + l] = not (0.0 < a < b)
+"""
+
+
+@pytest.mark.parametrize("width", [2, 4, 8])
+def test_loops_over_flights_as_vector_code_give_the_scalar_loops_numbers_to_the_bit(
+        monkeypatch, width) -> None:
+    """A batch kernel's `for l in range(W)` loops emitted as vectors of 2, 4 and 8 lanes (8:
+    what an AVX-512 host gets; LLVM splits wider vectors than the host's) against the same
+    source with LLVM's loop vectoriser and against numba: loads and stores of a[c + l], flags,
+    selects, min, max, abs, floor, sqrt, isfinite, a helper of vector arguments, scalars
+    (before the loop, n) mixed in, l as a value."""
+    import numba
+
+    rng = np.random.default_rng(3)
+    x = np.concatenate([rng.normal(size=32), [0.0, -0.0, math.inf, math.nan]])
+    x[5], x[16 + 5] = x[16 + 5], x[5]
+    flags = rng.random(16) < 0.5
+    outs = {}
+    for vector in (True, False):
+        monkeypatch.setattr(native, "lane_width", lambda: width)
+        k = native.load(LANES_PROBE, f"lanes-probe-{width}", None, ("probe",), lanes=vector)["probe"]
+        out, bout = np.full(80, -1.0), np.zeros(32, dtype=bool)
+        k(x, flags, out, bout, 7)
+        assert list(k.widths.values()) == [width if vector else 0]
+        outs[vector] = (out.tobytes(), bout.tobytes())
+    ns: dict = {}
+    exec(compile(LANES_PROBE, "lanes_probe", "exec"), ns)  # noqa: S102 - our own source
+    jit = numba.njit(error_model="numpy")
+    ns["_twice"] = jit(ns["_twice"])
+    out, bout = np.full(80, -1.0), np.zeros(32, dtype=bool)
+    jit(ns["probe"])(x, flags, out, bout, 7)
+    assert outs[True] == outs[False] == (out.tobytes(), bout.tobytes())
+
+
+def test_a_loop_over_flights_it_cannot_write_as_vectors_is_left_to_llvm() -> None:
+    """A branch on a flight's value, or an index other than c + l: compiled as before (the
+    scalar loop, LLVM's vectoriser), the same numbers."""
+    src = LANES_PROBE.replace("        bout[l] = (a < b) | flags[l]",
+                              "        bout[l] = (a < b) | flags[l]\n"
+                              "        out[(l * 2) % 16] = out[(l * 2) % 16]")
+    k = native.load(src, "lanes-probe-fallback", None, ("probe",), lanes=True)["probe"]
+    out, bout = np.zeros(80), np.zeros(32, dtype=bool)
+    k(np.linspace(-1.0, 1.0, 36), np.zeros(16, dtype=bool), out, bout, 3)
+    assert list(k.widths.values()) == [0]

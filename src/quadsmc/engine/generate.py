@@ -1478,7 +1478,7 @@ def compile_generated(gen: Generated, which: str | None = None) -> tuple[Callabl
                 _vectoriser_options()
             names = ("kernel", "nees_after") if "\ndef nees_after(" in gen.source else ("kernel",)
             ks = native.load(gen.source, gen.digest, cache_dir() / "native", names,
-                             slp=not gen.lanes and gen.n_ops <= SLP_MAX_OPS)
+                             slp=not gen.lanes and gen.n_ops <= SLP_MAX_OPS, lanes=bool(gen.lanes))
             fn = (ks["kernel"], ks.get("nees_after"))
             _kernels[f"{which}-{gen.digest}"] = fn
             return fn

@@ -48,7 +48,25 @@ from typing import Any, NamedTuple
 import numpy as np
 
 F64, I64, U64, B1 = "f64", "i64", "u64", "b1"
-_INTS = (I64, U64, B1)
+# A batch kernel's loops over flights (`for l in range(W)`, engine/generate.py) are emitted as
+# vector code when they can be (Compiler.width > 0): a value that differs between the flights
+# of a loop is a vector of `width` lanes, typed by its scalar type with a "v" before it.
+VF64, VI64, VU64, VB1 = "vf64", "vi64", "vu64", "vb1"
+LANE = "l"  # the index of the flight in a batch kernel's loops over flights
+
+
+def is_vec(t: Any) -> bool:
+    return isinstance(t, str) and t[0] == "v"
+
+
+def elem(t: Any) -> Any:
+    """The scalar type of a lane vector's entries (a scalar type itself otherwise)."""
+    return t[1:] if is_vec(t) else t
+
+
+def lift(t: Any, *sources: Any) -> Any:
+    """t as a vector when any of `sources` is one (an operation on a flight's values)."""
+    return "v" + t if isinstance(t, str) and not is_vec(t) and any(is_vec(x) for x in sources) else t
 
 
 class ArrT(NamedTuple):
@@ -79,6 +97,10 @@ def unify(a: Any, b: Any) -> Any:
         return b
     if b is None:
         return a
+    if is_vec(a) or is_vec(b):
+        if not (isinstance(a, str) and isinstance(b, str)):
+            raise NativeError(f"cannot unify {a} and {b}")
+        return lift(unify(elem(a), elem(b)), a, b)
     if isinstance(a, str) and isinstance(b, str):
         if F64 in (a, b):
             return F64
@@ -93,6 +115,8 @@ def unify(a: Any, b: Any) -> Any:
 
 def _arith(a: str, b: str) -> str:
     """The type of a + b, a - b, a * b (numba's rules for these scalars)."""
+    if is_vec(a) or is_vec(b):
+        return lift(_arith(elem(a), elem(b)), a, b)
     if F64 in (a, b):
         return F64
     if U64 in (a, b):
@@ -216,12 +240,13 @@ class Typer:
             else:
                 self.expr(s.value)
         elif isinstance(s, ast.If | ast.While):
-            self.expr(s.test)
+            if is_vec(self.expr(s.test)):
+                raise NativeError(f"line {s.lineno}: a branch on a flight's value in a loop over flights")
             self._block(s.body)
             self._block(s.orelse)
         elif isinstance(s, ast.For):
             if isinstance(s.target, ast.Name):
-                self._set(s.target.id, I64)
+                self._set(s.target.id, VI64 if self.comp.lane_loop(s) else I64)
             if not isinstance(s.iter, ast.Call):
                 raise NativeError(f"line {s.lineno}: only `for name in range(...)` loops")
             for a in s.iter.args:
@@ -282,25 +307,25 @@ class Typer:
         if isinstance(e, ast.UnaryOp):
             a = self.expr(e.operand)
             if isinstance(e.op, ast.Not):
-                return B1
+                return lift(B1, a)
             if a is None:
                 return None
             if isinstance(e.op, ast.USub):
-                return I64 if a == B1 else a
+                return lift(I64, a) if elem(a) == B1 else a
             if isinstance(e.op, ast.UAdd):
                 return a
             raise NativeError(f"line {e.lineno}: unary {type(e.op).__name__}")
         if isinstance(e, ast.Compare):
-            for x in (e.left, *e.comparators):
-                self.expr(x)
-            return B1
+            ts = [self.expr(x) for x in (e.left, *e.comparators)]
+            return lift(B1, *ts)
         if isinstance(e, ast.BoolOp):
             ts = [self.expr(v) for v in e.values]
-            if any(t not in (B1, None) for t in ts):
+            if any(t not in (B1, VB1, None) for t in ts):
                 raise NativeError(f"line {e.lineno}: and/or of non-bool values")
-            return B1
+            return lift(B1, *ts)
         if isinstance(e, ast.IfExp):
-            self.expr(e.test)
+            if is_vec(self.expr(e.test)):
+                raise NativeError(f"line {e.lineno}: a conditional on a flight's value")
             a, b = self.expr(e.body), self.expr(e.orelse)
             return None if a is None or b is None else unify(a, b)
         if isinstance(e, ast.Subscript):
@@ -317,13 +342,12 @@ class Typer:
                         self.expr(x)
                 return base
             idx = e.slice.elts if isinstance(e.slice, ast.Tuple) else [e.slice]
-            for i in idx:
-                self.expr(i)
+            its = [self.expr(i) for i in idx]
             if not isinstance(base, ArrT):
                 raise NativeError(f"line {e.lineno}: subscript of {base}")
             if len(idx) != base.ndim:
                 raise NativeError(f"line {e.lineno}: {len(idx)} indices into a {base.ndim}-d array")
-            return base.dtype
+            return lift(base.dtype, *its)
         if isinstance(e, ast.Tuple):
             ts = tuple(self.expr(x) for x in e.elts)
             return None if None in ts else TupT(ts)
@@ -334,6 +358,8 @@ class Typer:
     def binop(self, op: ast.operator, a: Any, b: Any, right: ast.expr) -> str:
         if not (isinstance(a, str) and isinstance(b, str)):
             raise NativeError(f"line {right.lineno}: arithmetic on {a}, {b}")
+        if is_vec(a) or is_vec(b):
+            return lift(self.binop(op, elem(a), elem(b), right), a, b)
         if isinstance(op, ast.Add | ast.Sub | ast.Mult):
             return _arith(a, b)
         if isinstance(op, ast.Div):
@@ -366,23 +392,25 @@ class Typer:
         if d is not None and d.startswith("math."):
             name = d[5:]
             if name in ("isfinite", "isnan", "isinf"):
-                return B1
+                return lift(B1, *ts)
             if name == "floor" or name == "ceil":
-                return I64
+                return lift(I64, *ts)
             if name in _MATH_F:
-                return F64
+                return lift(F64, *ts)
             raise NativeError(f"line {e.lineno}: {d}")
         if d == "np.uint64":
-            return U64
+            return lift(U64, *ts)
         if d in ("np.zeros", "np.empty"):
             shape = e.args[0] if len(e.args) == 1 else None
             return ArrT(F64, len(shape.elts) if isinstance(shape, ast.Tuple) else 1)
         if d in ("np.float64", "float"):
-            return F64
-        if d in ("np.int64", "int", "len"):
+            return lift(F64, *ts)
+        if d in ("np.int64", "int"):
+            return lift(I64, *ts)
+        if d == "len":
             return I64
         if d == "abs":
-            return None if ts[0] is None else (I64 if ts[0] == B1 else ts[0])
+            return None if ts[0] is None else (lift(I64, ts[0]) if elem(ts[0]) == B1 else ts[0])
         if d in ("min", "max"):
             if None in ts:
                 return None
@@ -395,13 +423,37 @@ class Typer:
             raise NativeError(f"line {e.lineno}: call of {ast.dump(e.func)[:60]}")
         if what[0] == "intrinsic":
             if what[1] == "select":
-                return None if None in ts[1:] else unify(ts[1], ts[2])
-            return F64  # sqrt
+                return None if None in ts[1:] else lift(unify(ts[1], ts[2]), ts[0])
+            return lift(F64, *ts)  # sqrt
         if what[0] == "fn":
             if None in ts:
                 return None
             return self.comp.signature(what[1], tuple(ts))[1]
         raise NativeError(f"line {e.lineno}: {d} is not callable")
+
+
+_NO_REST = ast.Constant(0)  # a flight's index that is l itself
+
+
+def _uses_lane(e: ast.expr) -> bool:
+    return any(isinstance(n, ast.Name) and n.id == LANE for n in ast.walk(e))
+
+
+def _lane_rest(e: ast.expr) -> ast.expr | None:
+    """For an index c + l (any sum with l once, c free of it): c, or _NO_REST for l alone;
+    None for any other use of l."""
+    if isinstance(e, ast.Name) and e.id == LANE:
+        return _NO_REST
+    if isinstance(e, ast.BinOp) and isinstance(e.op, ast.Add):
+        for mine, other in ((e.left, e.right), (e.right, e.left)):
+            if _uses_lane(mine) and not _uses_lane(other):
+                rest = _lane_rest(mine)
+                if rest is None:
+                    return None
+                if rest is _NO_REST:
+                    return other
+                return ast.copy_location(ast.BinOp(rest, ast.Add(), other), e)
+    return None
 
 
 def _const_int(e: ast.expr) -> int | None:
@@ -439,10 +491,11 @@ class RecV(NamedTuple):
 class Compiler:
     """One LLVM module: the entry kernels and the helpers they call (inlined), monomorphic."""
 
-    def __init__(self, mod: Module, prefix: str) -> None:
+    def __init__(self, mod: Module, prefix: str, width: int = 0) -> None:
         ir = _ir()
         self.mod = mod
         self.prefix = prefix
+        self.width = width  # > 0: loops over flights as vectors of this many lanes
         self.module = ir.Module(name=prefix)
         self.f64, self.i64, self.i1, self.i8 = ir.DoubleType(), ir.IntType(64), ir.IntType(1), ir.IntType(8)
         self._sigs: dict[tuple, tuple[dict, Any]] = {}
@@ -466,8 +519,31 @@ class Compiler:
         cell = builder.gep(self.allocs, [ir.Constant(ir.IntType(32), 0), ir.Constant(ir.IntType(32), which)])
         builder.atomic_rmw("add", cell, ir.Constant(self.i64, 1), "monotonic")
 
+    def lane_loop(self, s: ast.For) -> bool:
+        """Whether a loop is a batch kernel's loop over flights, emitted as vector code:
+        `for l in range(K)`, K a multiple of the vector width."""
+        if not self.width or not (isinstance(s.target, ast.Name) and s.target.id == LANE):
+            return False
+        it = s.iter
+        k = _const_int(it.args[0]) if isinstance(it, ast.Call) and _dotted(it.func) == "range" \
+            and len(it.args) == 1 else None
+        return k is not None and k > 0 and k % self.width == 0
+
+    def intrinsic(self, name: str, t: Any, n: int = 1) -> Any:
+        """An LLVM intrinsic of n arguments of type t (scalar or a lane vector)."""
+        ir = _ir()
+        if not is_vec(t):
+            return self.module.declare_intrinsic(name, [self.lt(t)])
+        full = f"{name}.v{self.width}f64" if elem(t) == F64 else f"{name}.v{self.width}i64"
+        fn = self.module.globals.get(full)
+        if fn is None:
+            fn = ir.Function(self.module, ir.FunctionType(self.lt(t), [self.lt(t)] * n), name=full)
+        return fn
+
     def lt(self, t: Any) -> Any:
         ir = _ir()
+        if is_vec(t):
+            return ir.VectorType(self.lt(elem(t)), self.width)
         if t == F64:
             return self.f64
         if t in (I64, U64):
@@ -583,6 +659,7 @@ class FunctionEmitter:
         self.loops: list[_Loop] = []
         self.dead: set[Any] = set()
         self.view_slots: dict[str, tuple[Any, Any]] = {}
+        self.lane_base: Any = None  # in a loop over flights: the index of its first lane
         self.view_base: dict[str, str] = {}  # a view's array, for the arguments it writes
         names = [a.arg for a in fn.args.args]
         for name, t in env.items():
@@ -601,17 +678,44 @@ class FunctionEmitter:
     # -- values
     def const(self, t: str, value: Any) -> Val:
         ir = _ir()
+        if is_vec(t):
+            c = self.const(elem(t), value).v
+            return Val(t, ir.Constant(self.c.lt(t), [c.constant] * self.c.width))
         if t == F64:
             return Val(F64, ir.Constant(self.c.f64, float(value)))
         if t == B1:
             return Val(B1, ir.Constant(self.c.i1, int(bool(value))))
         return Val(t, ir.Constant(self.c.i64, int(value) & (2**64 - 1) if t == U64 else int(value)))
 
+    def splat(self, v: Val, t: Any) -> Val:
+        """A scalar in every lane of a vector of type t (v already of t's scalar type)."""
+        ir = _ir()
+        w = self.c.width
+        undef = ir.Constant(self.c.lt(t), ir.Undefined)
+        one = self.b.insert_element(undef, v.v, ir.Constant(ir.IntType(32), 0))
+        return Val(t, self.b.shuffle_vector(one, ir.Constant(self.c.lt(t), ir.Undefined),
+                                            ir.Constant(ir.VectorType(ir.IntType(32), w), [0] * w)))
+
     def cast(self, v: Val, t: Any) -> Val:
         ir = _ir()
         b = self.b
         if v.t == t:
             return v
+        if is_vec(t) and not isinstance(v.t, TupT):
+            if not is_vec(v.t):
+                return self.splat(self.cast(v, elem(t)), t)
+            et, ev, dst = elem(t), elem(v.t), self.c.lt(t)
+            if et == F64:
+                return Val(t, b.sitofp(v.v, dst) if ev == I64 else b.uitofp(v.v, dst))
+            if et in (I64, U64):
+                if ev == B1:
+                    return Val(t, b.zext(v.v, dst))
+                if ev == F64:
+                    return Val(t, b.fptosi(v.v, dst) if et == I64 else b.fptoui(v.v, dst))
+                return Val(t, v.v)
+            return self.truth(v)
+        if is_vec(v.t):
+            raise NativeError(f"a flight's value ({v.t}) where one {t} is needed")
         if isinstance(t, TupT):
             if not isinstance(v.t, TupT):
                 raise NativeError(f"cannot cast {v.t} to {t}")
@@ -636,6 +740,12 @@ class FunctionEmitter:
 
     def truth(self, v: Val) -> Val:
         ir = _ir()
+        if is_vec(v.t):
+            if v.t == VB1:
+                return v
+            if v.t == VF64:
+                return Val(VB1, self.b.fcmp_unordered("!=", v.v, self.const(VF64, 0.0).v))
+            return Val(VB1, self.b.icmp_signed("!=", v.v, self.const(v.t, 0).v))
         if v.t == B1:
             return v
         if v.t == F64:
@@ -735,6 +845,8 @@ class FunctionEmitter:
         elif isinstance(s, ast.Break | ast.Continue):
             if not self.loops:
                 raise NativeError(f"line {s.lineno}: break outside a loop")
+            if self.loops[-1].brk is None:
+                raise NativeError(f"line {s.lineno}: break out of a loop over flights")
             b.branch(self.loops[-1].brk if isinstance(s, ast.Break) else self.loops[-1].cont)
             self._dead()
         elif isinstance(s, ast.Expr):
@@ -752,6 +864,9 @@ class FunctionEmitter:
         if not (isinstance(it, ast.Call) and _dotted(it.func) == "range" and 1 <= len(it.args) <= 3
                 and isinstance(s.target, ast.Name) and not s.orelse):
             raise NativeError(f"line {s.lineno}: only `for name in range(...)` loops")
+        if self.c.lane_loop(s):
+            self._lanes(s)
+            return
         args = [self.cast(self.expr(a), I64).v for a in it.args]
         start, stop = (ir.Constant(self.c.i64, 0), args[0]) if len(args) == 1 else (args[0], args[1])
         step = 1
@@ -778,6 +893,36 @@ class FunctionEmitter:
             b.branch(latch)
         b.position_at_end(latch)
         b.store(b.add(b.load(counter), ir.Constant(self.c.i64, step)), counter)
+        b.branch(head)
+        b.position_at_end(after)
+
+    def _lanes(self, s: ast.For) -> None:
+        """A loop over flights as vector code: `width` flights an iteration, `l` the vector of
+        their indices, a[c + l] a vector load or store of `width` consecutive entries."""
+        ir = _ir()
+        b = self.b
+        w = self.c.width
+        stop = ir.Constant(self.c.i64, _const_int(s.iter.args[0]))
+        counter = self._entry_alloca(self.c.i64, "l0")
+        b.store(ir.Constant(self.c.i64, 0), counter)
+        head = self.llfn.append_basic_block("lanes")
+        body = self.llfn.append_basic_block("lanes.body")
+        after = self.llfn.append_basic_block("lanes.end")
+        b.branch(head)
+        b.position_at_end(head)
+        i = b.load(counter)
+        b.cbranch(b.icmp_signed("<", i, stop), body, after)
+        b.position_at_end(body)
+        lanes = b.add(self.splat(Val(I64, i), VI64).v, ir.Constant(self.c.lt(VI64), list(range(w))))
+        b.store(lanes, self.slots[LANE])
+        saved, self.lane_base = self.lane_base, i
+        self.loops.append(_Loop(None, None))  # break / continue: refused by the Typer's check below
+        self.block(s.body)
+        self.loops.pop()
+        self.lane_base = saved
+        if b.block.is_terminated:
+            raise NativeError(f"line {s.lineno}: a loop over flights that jumps")
+        b.store(b.add(b.load(counter), ir.Constant(self.c.i64, w)), counter)
         b.branch(head)
         b.position_at_end(after)
 
@@ -893,25 +1038,42 @@ class FunctionEmitter:
             t = self.env[target.id]
             self.b.store(self.cast(v, t).v, self.slots[target.id])
         elif isinstance(target, ast.Subscript):
-            arr, ptr = self.element(target)
+            arr, ptr, lanes = self.element(target)
             if isinstance(target.value, ast.Name):
                 self.stored.add(self.view_base.get(target.value.id, target.value.id))
             elif isinstance(target.value, ast.Attribute):
                 self.stored.add(_dotted(target.value) or "")
-            if arr.t.dtype == B1:
+            if lanes:
+                vt = "v" + arr.t.dtype
+                x = self.cast(v, vt).v
+                if arr.t.dtype == B1:
+                    x = self.b.zext(x, _ir().VectorType(self.c.i8, self.c.width))
+                self.b.store(x, self.b.bitcast(ptr, x.type.as_pointer()), align=8 if arr.t.dtype != B1 else 1)
+            elif is_vec(v.t):
+                raise NativeError(f"line {target.lineno}: a flight's value stored to one entry")
+            elif arr.t.dtype == B1:
                 self.b.store(self.b.zext(self.truth(v).v, self.c.i8), ptr)
             else:
                 self.b.store(self.cast(v, arr.t.dtype).v, ptr)
         else:
             raise NativeError(f"line {target.lineno}: assignment to {type(target).__name__}")
 
-    def element(self, e: ast.Subscript) -> tuple[ArrV, Any]:
+    def element(self, e: ast.Subscript) -> tuple[ArrV, Any, bool]:
+        """The array, the address of the element, and whether it is a flight's (the first of
+        `width` consecutive entries, in a loop over flights)."""
         ir = _ir()
         b = self.b
         arr = self.array_value(e.value)
         idx = e.slice.elts if isinstance(e.slice, ast.Tuple) else [e.slice]
         if len(idx) != arr.t.ndim:
             raise NativeError(f"line {e.lineno}: {len(idx)} indices into a {arr.t.ndim}-d array")
+        if self.lane_base is not None and any(_uses_lane(i) for i in idx):
+            rest = _lane_rest(idx[0]) if arr.t.ndim == 1 else None
+            if rest is None:
+                raise NativeError(f"line {e.lineno}: a flight's index that is not a[c + l]")
+            off = self.lane_base if rest is _NO_REST else \
+                b.add(self.cast(self.expr(rest), I64).v, self.lane_base)
+            return arr, b.gep(arr.ptr, [off], inbounds=True), True
         offset = None
         for k, ie in enumerate(idx):
             c = _const_int(ie)
@@ -926,7 +1088,7 @@ class FunctionEmitter:
                 if iv.t == I64:  # numba's wraparound of a negative index
                     i = b.select(b.icmp_signed("<", i, ir.Constant(self.c.i64, 0)), b.add(i, dim), i)
             offset = i if offset is None else b.add(b.mul(offset, dim), i)
-        return arr, b.gep(arr.ptr, [offset], inbounds=True)
+        return arr, b.gep(arr.ptr, [offset], inbounds=True), False
 
     # -- expressions
     def expr(self, e: ast.expr) -> Val:  # noqa: C901
@@ -954,13 +1116,14 @@ class FunctionEmitter:
         if isinstance(e, ast.UnaryOp):
             a = self.expr(e.operand)
             if isinstance(e.op, ast.Not):
-                return Val(B1, b.not_(self.truth(a).v))
+                tv = self.truth(a)
+                return Val(tv.t, b.not_(tv.v))
             if isinstance(e.op, ast.UAdd):
                 return a
             if isinstance(e.op, ast.USub):
-                if a.t == F64:
-                    return Val(F64, b.fsub(ir.Constant(self.c.f64, -0.0), a.v))
-                a = self.cast(a, I64) if a.t == B1 else a
+                if elem(a.t) == F64:
+                    return Val(a.t, b.fsub(self.const(a.t, -0.0).v, a.v))
+                a = self.cast(a, lift(I64, a.t)) if elem(a.t) == B1 else a
                 return Val(a.t, b.neg(a.v))
             raise NativeError(f"line {e.lineno}: unary {type(e.op).__name__}")
         if isinstance(e, ast.Compare):
@@ -968,16 +1131,21 @@ class FunctionEmitter:
             left = self.expr(e.left)
             for op, ce in zip(e.ops, e.comparators, strict=True):
                 right = self.expr(ce)
-                r = self.compare(op, left, right, e)
-                out = r if out is None else b.and_(out, r)
+                r = Val(lift(B1, left.t, right.t), self.compare(op, left, right, e))
+                if out is not None:
+                    t = lift(B1, out.t, r.t)
+                    r = Val(t, b.and_(self.cast(out, t).v, self.cast(r, t).v))
+                out = r
                 left = right
-            return Val(B1, out)
+            return out
         if isinstance(e, ast.BoolOp):
-            vals = [self.truth(self.expr(v)).v for v in e.values]
-            out = vals[0]
+            vals = [self.truth(self.expr(v)) for v in e.values]
+            t = lift(B1, *(v.t for v in vals))
+            out = self.cast(vals[0], t).v
             for v in vals[1:]:
-                out = b.and_(out, v) if isinstance(e.op, ast.And) else b.or_(out, v)
-            return Val(B1, out)
+                x = self.cast(v, t).v
+                out = b.and_(out, x) if isinstance(e.op, ast.And) else b.or_(out, x)
+            return Val(t, out)
         if isinstance(e, ast.IfExp):
             t = Typer(self.c.mod, self.c)
             t.env = self.env
@@ -997,7 +1165,14 @@ class FunctionEmitter:
             if isinstance(e.value, ast.Attribute) and e.value.attr == "shape":
                 arr = self.array_value(e.value.value)
                 return Val(I64, arr.shape[_const_int(e.slice)])  # type: ignore[index]
-            arr, ptr = self.element(e)
+            arr, ptr, lanes = self.element(e)
+            if lanes:
+                vt = "v" + arr.t.dtype
+                lt = _ir().VectorType(self.c.i8, self.c.width) if arr.t.dtype == B1 else self.c.lt(vt)
+                v = b.load(b.bitcast(ptr, lt.as_pointer()), align=1 if arr.t.dtype == B1 else 8)
+                if arr.t.dtype == B1:
+                    return Val(VB1, b.icmp_unsigned("!=", v, ir.Constant(lt, [0] * self.c.width)))
+                return Val(vt, v)
             v = b.load(ptr)
             if arr.t.dtype == B1:
                 return Val(B1, b.icmp_unsigned("!=", v, ir.Constant(self.c.i8, 0)))
@@ -1019,16 +1194,15 @@ class FunctionEmitter:
                ast.NotEq: "!="}.get(type(op))
         if sym is None:
             raise NativeError(f"line {e.lineno}: comparison {type(op).__name__}")
-        t = _arith(a.t, c.t) if not (a.t == c.t == B1) else B1
-        if t == B1:
-            t = I64
+        t = _arith(a.t, c.t) if not (elem(a.t) == elem(c.t) == B1) else lift(B1, a.t, c.t)
+        if elem(t) == B1:
+            t = lift(I64, t)
         x, y = self.cast(a, t).v, self.cast(c, t).v
-        if t == F64:
+        if elem(t) == F64:
             return b.fcmp_unordered(sym, x, y) if sym == "!=" else b.fcmp_ordered(sym, x, y)
-        return b.icmp_unsigned(sym, x, y) if t == U64 else b.icmp_signed(sym, x, y)
+        return b.icmp_unsigned(sym, x, y) if elem(t) == U64 else b.icmp_signed(sym, x, y)
 
     def binop(self, op: ast.operator, a: Val, c: Val, right: ast.expr) -> Val:  # noqa: C901
-        ir = _ir()
         b = self.b
         typer = Typer(self.c.mod, self.c)
         t = typer.binop(op, a.t, c.t, right)
@@ -1036,8 +1210,8 @@ class FunctionEmitter:
             k = _const_int(right)
             if k is not None:  # numba's static power: binary powering from one, unrolled
                 x = self.cast(a, t).v
-                one = ir.Constant(self.c.lt(t), 1.0 if t == F64 else 1)
-                mul = b.fmul if t == F64 else b.mul
+                one = self.const(t, 1.0 if elem(t) == F64 else 1).v
+                mul = b.fmul if elem(t) == F64 else b.mul
                 res, e = one, abs(k)
                 while e:
                     if e & 1:
@@ -1046,25 +1220,28 @@ class FunctionEmitter:
                     if e:
                         x = mul(x, x)
                 if k < 0:
-                    if t != F64:
+                    if elem(t) != F64:
                         raise NativeError(f"line {right.lineno}: an integer to a negative power")
-                    res = b.fdiv(ir.Constant(self.c.f64, 1.0), res)
+                    res = b.fdiv(self.const(t, 1.0).v, res)
                 return Val(t, res)
-            fn = self.c.module.declare_intrinsic("llvm.pow", [self.c.f64])
-            return Val(F64, b.call(fn, [self.cast(a, F64).v, self.cast(c, F64).v]))
+            ft = lift(F64, t)
+            fn = self.c.intrinsic("llvm.pow", ft, 2)
+            return Val(ft, b.call(fn, [self.cast(a, ft).v, self.cast(c, ft).v]))
         if isinstance(op, ast.Div):
-            return Val(F64, b.fdiv(self.cast(a, F64).v, self.cast(c, F64).v))
-        if t == B1:  # & | ^ of two bools
+            return Val(t, b.fdiv(self.cast(a, t).v, self.cast(c, t).v))
+        if elem(t) == B1:  # & | ^ of two bools
             f = {ast.BitAnd: b.and_, ast.BitOr: b.or_, ast.BitXor: b.xor}[type(op)]
-            return Val(B1, f(a.v, c.v))
+            return Val(t, f(self.cast(a, t).v, self.cast(c, t).v))
+        if is_vec(t) and isinstance(op, ast.FloorDiv | ast.Mod):
+            raise NativeError(f"line {right.lineno}: // or % of a flight's value")
         x, y = self.cast(a, t).v, self.cast(c, t).v
-        if t == F64:
+        if elem(t) == F64:
             if isinstance(op, ast.Add):
-                return Val(F64, b.fadd(x, y))
+                return Val(t, b.fadd(x, y))
             if isinstance(op, ast.Sub):
-                return Val(F64, b.fsub(x, y))
+                return Val(t, b.fsub(x, y))
             if isinstance(op, ast.Mult):
-                return Val(F64, b.fmul(x, y))
+                return Val(t, b.fmul(x, y))
             if isinstance(op, ast.FloorDiv | ast.Mod):
                 return Val(F64, self._float_divmod(x, y, isinstance(op, ast.Mod)))
         else:
@@ -1073,9 +1250,9 @@ class FunctionEmitter:
             if type(op) in simple:
                 return Val(t, simple[type(op)](x, y))
             if isinstance(op, ast.RShift):
-                return Val(t, b.lshr(x, y) if t == U64 else b.ashr(x, y))
+                return Val(t, b.lshr(x, y) if elem(t) == U64 else b.ashr(x, y))
             if isinstance(op, ast.FloorDiv | ast.Mod):
-                return Val(t, self._int_divmod(x, y, isinstance(op, ast.Mod), t == U64))
+                return Val(t, self._int_divmod(x, y, isinstance(op, ast.Mod), elem(t) == U64))
         raise NativeError(f"line {right.lineno}: {type(op).__name__} of {t}")
 
     def _int_divmod(self, x: Any, y: Any, want_mod: bool, unsigned: bool) -> Any:
@@ -1124,9 +1301,16 @@ class FunctionEmitter:
     def _math(self, name: str, args: list[Val]) -> Val:
         ir = _ir()
         b = self.b
-        xs = [self.cast(a, F64).v for a in args]
+        ft = lift(F64, *(a.t for a in args))
+        xs = [self.cast(a, ft).v for a in args]
         intr = {"sin": "llvm.sin", "cos": "llvm.cos", "exp": "llvm.exp", "log": "llvm.log",
                 "fabs": "llvm.fabs", "copysign": "llvm.copysign", "log10": "llvm.log10"}
+        if is_vec(ft):  # only what a vector instruction does exactly (vmath is the rest)
+            vintr = {"fabs": "llvm.fabs", "floor": "llvm.floor", "ceil": "llvm.ceil", "sqrt": "llvm.sqrt",
+                     "copysign": "llvm.copysign"}
+            if name not in vintr:
+                raise NativeError(f"math.{name} of a flight's value")
+            return Val(ft, b.call(self.c.intrinsic(vintr[name], ft, len(xs)), xs))
         if name in intr:
             fn = self.c.module.declare_intrinsic(intr[name], [self.c.f64])
             return Val(F64, b.call(fn, xs))
@@ -1137,7 +1321,6 @@ class FunctionEmitter:
         return Val(F64, b.call(fn, xs))
 
     def call(self, e: ast.Call) -> Val:  # noqa: C901
-        ir = _ir()
         b = self.b
         d = _dotted(e.func)
         if d is not None and d.startswith("math."):
@@ -1145,42 +1328,41 @@ class FunctionEmitter:
             args = [self.expr(a) for a in e.args]
             if name in ("isfinite", "isnan", "isinf"):
                 a = args[0]
-                if a.t != F64:
-                    return self.const(B1, name == "isfinite")
+                bt = lift(B1, a.t)
+                if elem(a.t) != F64:
+                    return self.const(bt, name == "isfinite")
                 if name == "isfinite":  # numba: x - x is ordered
                     dd = b.fsub(a.v, a.v)
-                    return Val(B1, b.fcmp_ordered("ord", dd, dd))
+                    return Val(bt, b.fcmp_ordered("ord", dd, dd))
                 if name == "isnan":
-                    return Val(B1, b.fcmp_unordered("uno", a.v, a.v))
-                fa = b.call(self.c.module.declare_intrinsic("llvm.fabs", [self.c.f64]), [a.v])
-                return Val(B1, b.fcmp_ordered("==", fa, ir.Constant(self.c.f64, math.inf)))
+                    return Val(bt, b.fcmp_unordered("uno", a.v, a.v))
+                fa = b.call(self.c.intrinsic("llvm.fabs", a.t), [a.v])
+                return Val(bt, b.fcmp_ordered("==", fa, self.const(a.t, math.inf).v))
             if name in ("floor", "ceil"):
                 a = args[0]
-                if a.t != F64:
-                    return self.cast(a, I64)
+                it = lift(I64, a.t)
+                if elem(a.t) != F64:
+                    return self.cast(a, it)
                 f = self._math(name, [a])
-                return Val(I64, b.fptosi(f.v, self.c.i64))
+                return Val(it, b.fptosi(f.v, self.c.lt(it)))
             if name in _MATH_F:
                 return self._math(name, args)
             raise NativeError(f"line {e.lineno}: {d}")
         if isinstance(e.func, ast.Attribute) and e.func.attr == "copy":
             raise NativeError(f"line {e.lineno}: .copy() outside an assignment")
-        if d == "np.uint64":
-            return self.cast(self.expr(e.args[0]), U64)
-        if d in ("np.float64", "float"):
-            return self.cast(self.expr(e.args[0]), F64)
-        if d in ("np.int64", "int"):
-            return self.cast(self.expr(e.args[0]), I64)
+        if d in ("np.uint64", "np.float64", "float", "np.int64", "int"):
+            a = self.expr(e.args[0])
+            return self.cast(a, lift({"np.uint64": U64, "np.float64": F64, "float": F64}.get(d, I64), a.t))
         if d == "len":
             return Val(I64, self.array_value(e.args[0]).shape[0])
         if d == "abs":
             a = self.expr(e.args[0])
-            if a.t == F64:
+            if elem(a.t) == F64:
                 return self._math("fabs", [a])
-            a = self.cast(a, I64) if a.t == B1 else a
-            if a.t == U64:
+            a = self.cast(a, lift(I64, a.t)) if elem(a.t) == B1 else a
+            if elem(a.t) == U64:
                 return a
-            return Val(I64, b.select(b.icmp_signed("<", a.v, ir.Constant(self.c.i64, 0)), b.neg(a.v), a.v))
+            return Val(a.t, b.select(b.icmp_signed("<", a.v, self.const(a.t, 0).v), b.neg(a.v), a.v))
         if d in ("min", "max"):
             vals = [self.expr(a) for a in e.args]
             acc = vals[0]
@@ -1196,11 +1378,11 @@ class FunctionEmitter:
         args = [self.expr(a) for a in e.args]
         if what[0] == "intrinsic":
             if what[1] == "select":
-                t = unify(args[1].t, args[2].t)
-                return Val(t, b.select(self.truth(args[0]).v, self.cast(args[1], t).v,
-                                       self.cast(args[2], t).v))
-            fn = self.c.module.declare_intrinsic("llvm.sqrt", [self.c.f64])
-            return Val(F64, b.call(fn, [self.cast(args[0], F64).v]))
+                cond = self.truth(args[0])
+                t = lift(unify(args[1].t, args[2].t), cond.t)
+                return Val(t, b.select(cond.v, self.cast(args[1], t).v, self.cast(args[2], t).v))
+            ft = lift(F64, args[0].t)
+            return Val(ft, b.call(self.c.intrinsic("llvm.sqrt", ft), [self.cast(args[0], ft).v]))
         argtypes = tuple(a.t for a in args)
         fn = self.c.helper(what[1], argtypes)
         ret = self.c.signature(what[1], argtypes)[1]
@@ -1276,9 +1458,10 @@ class Kernel:
     numba dispatcher is) and called through ctypes (which releases the GIL)."""
 
     def __init__(self, source: str, name: str, digest: str, folder: Path | None,
-                 slp: bool = False) -> None:
+                 slp: bool = False, lanes: bool = False) -> None:
         self.source = source
         self.slp = slp
+        self.lanes = lanes  # emit its loops over flights as vector code (else LLVM vectorises them)
         self.name = name
         self.digest = digest
         self.folder = folder
@@ -1287,12 +1470,13 @@ class Kernel:
         self._names: list[str] | None = None
         self._counters: dict[tuple, Any] = {}
         self.compile_seconds = 0.0
+        self.widths: dict[tuple, int] = {}  # argument types -> its loops over flights' vector width
 
     def _key(self, argtypes: tuple) -> str:
         import llvmlite.binding as llvm
 
         h = hashlib.sha256(self.source.encode())
-        h.update(repr((self.name, argtypes, self.slp)).encode())
+        h.update(repr((self.name, argtypes, self.slp, lane_width() if self.lanes else 0)).encode())
         h.update(_self_digest().encode())
         h.update(llvm.get_host_cpu_name().encode())
         h.update(llvm.get_host_cpu_features().flatten().encode())
@@ -1316,15 +1500,23 @@ class Kernel:
             path = None if self.folder is None else self.folder / f"{self.digest}-{key}.o"
             meta = None if path is None else path.with_suffix(".meta")
             if symbol in _loaded:  # another Kernel of this source loaded it in this process
-                address, counter, written, sig = _loaded[symbol]
+                address, counter, written, sig, width = _loaded[symbol]
             elif path is not None and path.is_file() and meta is not None and meta.is_file():
                 obj = path.read_bytes()
-                written, sig = _parse_meta(meta.read_text())
+                written, sig, width = _parse_meta(meta.read_text())
             else:
                 if self._module is None:
                     self._module = Module(self.source)
-                comp = Compiler(self._module, symbol)
-                argc, res = comp.entry(self.name, argtypes, symbol)
+                width = lane_width() if self.lanes else 0
+                try:
+                    comp = Compiler(self._module, symbol, width)
+                    argc, res = comp.entry(self.name, argtypes, symbol)
+                except NativeError:
+                    if not width:
+                        raise
+                    width = 0  # a loop over flights it cannot write as vectors: LLVM's, then
+                    comp = Compiler(self._module, symbol)
+                    argc, res = comp.entry(self.name, argtypes, symbol)
                 sig = (tuple(_C_NAMES[a] for a in argc), _C_NAMES[res])
                 written = comp.written[symbol]
                 mod = llvm.parse_assembly(str(comp.module))
@@ -1332,7 +1524,9 @@ class Kernel:
                 mod.data_layout = str(target.target_data)
                 mod.verify()
                 pto = llvm.create_pipeline_tuning_options(speed_level=3)
-                pto.loop_vectorization = True
+                # LLVM's loop vectoriser is two thirds of a batch kernel's compile when it
+                # vectorises the loops over flights; with them written as vectors it has none
+                pto.loop_vectorization = not width
                 # off by default (numba's): a batch kernel's loops over flights are vectorised
                 # already; a one-flight kernel's straight-line code gains x1.2-1.25 from it
                 pto.slp_vectorization = self.slp
@@ -1341,7 +1535,7 @@ class Kernel:
                 obj = target.emit_object(mod)
                 if path is not None and meta is not None:
                     path.parent.mkdir(parents=True, exist_ok=True)
-                    for p, data in ((meta, _format_meta(written, sig).encode()), (path, obj)):
+                    for p, data in ((meta, _format_meta(written, sig, width).encode()), (path, obj)):
                         tmp = p.with_suffix(f"{p.suffix}.{threading.get_ident()}.tmp")
                         tmp.write_bytes(data)
                         tmp.replace(p)
@@ -1352,7 +1546,8 @@ class Kernel:
                 counter = engine.get_function_address(f"{symbol}_allocations")
                 if not address or not counter:
                     raise RuntimeError(f"native: {symbol} did not load")
-                _loaded[symbol] = (address, counter, written, sig)
+                _loaded[symbol] = (address, counter, written, sig, width)
+            self.widths[argtypes] = width
             proto = ctypes.CFUNCTYPE(_C_TYPES[sig[1]], *(_C_TYPES[a] for a in sig[0]))
             self._counters[argtypes] = ctypes.CFUNCTYPE(None, ctypes.c_void_p)(counter)
             got = (proto(address), frozenset(written), argtypes)
@@ -1420,18 +1615,28 @@ _C_NAMES = {None: "void", ctypes.c_void_p: "p", ctypes.c_int64: "i64", ctypes.c_
             ctypes.c_double: "f64", ctypes.c_bool: "b1"}
 
 
-def _format_meta(written: set[str], sig: tuple) -> str:
-    return "\n".join([" ".join(sorted(written)), " ".join(sig[0]), sig[1]]) + "\n"
+def _format_meta(written: set[str], sig: tuple, width: int) -> str:
+    return "\n".join([" ".join(sorted(written)), " ".join(sig[0]), sig[1], str(width)]) + "\n"
 
 
-def _parse_meta(text: str) -> tuple[set[str], tuple]:
+def _parse_meta(text: str) -> tuple[set[str], tuple, int]:
     lines = text.split("\n")
-    return set(lines[0].split()), (tuple(lines[1].split()), lines[2])
+    return set(lines[0].split()), (tuple(lines[1].split()), lines[2]), int(lines[3])
 
 
 def load(source: str, digest: str, folder: Path | None, names: tuple[str, ...],
-         slp: bool = False) -> dict[str, Kernel]:
+         slp: bool = False, lanes: bool = False) -> dict[str, Kernel]:
     """The named functions of a generated module, each compiled on its first call (`slp`:
     with LLVM's SLP vectoriser, which packs independent scalar operations of straight-line
-    code into vector instructions)."""
-    return {n: Kernel(source, n, digest, folder, slp) for n in names}
+    code into vector instructions; `lanes`: a batch kernel, its loops over flights written
+    as vector code)."""
+    return {n: Kernel(source, n, digest, folder, slp, lanes) for n in names}
+
+
+def lane_width() -> int:
+    """Flights per vector instruction on this host: 8 with AVX-512, 4 with AVX, else 2."""
+    import llvmlite.binding as llvm
+
+    _llvm()
+    features = llvm.get_host_cpu_features().flatten().split(",")
+    return 8 if "+avx512f" in features else 4 if "+avx" in features else 2
