@@ -1255,9 +1255,10 @@ def lane_rows(n_state: int, n_bool: int, n_stage: int = 0) -> dict[str, int]:
     failure code and step, the sums (metrics.SUMS), a late measurement's staged ring entries
     (its true state and an input), the configuration-only values (pro), then (fly_block
     sizes them) the rings of the last delay + 1 estimator steps' true states and inputs. One
-    array, so that LLVM sees every access as mem[row lanes + l] with a constant row, proves
-    them independent and vectorises each block's loop over the flights (in separate arrays
-    it needs a runtime check per pair and gives up)."""
+    array, every access mem[row lanes + l] with a constant row: engine/native.py writes each
+    block's loop over the flights as vector loads and stores of it, and LLVM proves them
+    independent (in separate arrays, its loop vectoriser, numba's backend, needed a runtime
+    check per pair and gave up)."""
     rows = {"st": 0, "bst": n_state, "rs": n_state + n_bool}
     rows["fcode"] = rows["rs"] + len(ROW_VALUES)
     rows["fstep"] = rows["fcode"] + 1

@@ -23,10 +23,20 @@ calls), and numba's semantics where Python's and C's differ:
 - a negative array index counts from the end.
 tests/test_native.py checks every kernel of the suite's scenarios bitwise against numba's.
 
+A batch kernel's loops over flights (`for l in range(W)`, every access `a[c + l]`, straight-line
+bodies: engine/generate.py's lanes) are written as vector code: each value that differs
+between flights is a vector of `lane_width()` lanes (4 with AVX2, 8 with AVX-512), `a[c + l]`
+a vector load or store, scalars splat where they meet one, helpers (vmath's sin, cos, atan)
+specialised for vector arguments. LLVM's loop vectoriser, which did this before, is then off:
+it was two thirds of a UKF batch kernel's compile (its analysis grows faster than the loop).
+The same IEEE operation in every lane, so the numbers are the scalar loop's to the bit
+(tests/test_native.py, at 2, 4 and 8 lanes). A loop it cannot write so (a branch on a flight's
+value, an index other than c + l) makes the kernel compile as before, with LLVM's vectoriser.
+
 Arrays (float64, int64, uint64, bool; C-contiguous) and the kernels' record of arrays
 (a NamedTuple) are passed as pointers and shapes. The kernels' array arguments must not
 overlap where one is written (the wrapper checks it): each is declared `noalias`, which is
-what lets LLVM vectorise a batch kernel's loops over flights without runtime checks.
+what lets LLVM keep a batch kernel's loads and stores apart without runtime checks.
 
 Compiled object code is cached on disk (engine/jit.py's cache folder, native/) under a digest
 of the source, the argument types, this module, llvmlite's version and the host CPU; a later
