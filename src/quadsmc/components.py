@@ -219,6 +219,18 @@ def resolve(group: str, kind: str) -> Any:
     """
     ep_group, builtins, roles = GROUPS[group]
     if kind in builtins:
+        return _resolve_builtin(group, kind)
+    return _resolve(group, kind)
+
+
+@cache  # quadsmc's own kinds: a batch resolves two per flight (0.03 ms each through importlib)
+def _resolve_builtin(group: str, kind: str) -> Any:
+    return _resolve(group, kind)
+
+
+def _resolve(group: str, kind: str) -> Any:
+    ep_group, builtins, roles = GROUPS[group]
+    if kind in builtins:
         obj = _import_path(builtins[kind], group)
     elif ":" in kind or kind.endswith(".py"):
         obj = _import_path(kind, group)
@@ -261,6 +273,10 @@ def spec_model(group: str, kind: str, base: type[ComponentSpec]) -> type[Compone
 # (29 us a key; the whole scenario's dump in the key cost 0.18 ms, more than most records).
 _RECORDS: dict[tuple, Any] = {}
 _RECORDS_KEPT = 16
+# repr(spec) of the last sections keyed (0.09 ms each): a batch's flights share their section
+# objects (a seed sweep copies the scenario, not its sections); kept alive here, so an id
+# cannot be another object's while it is a key
+_SPEC_TEXT: dict[int, tuple[ComponentSpec, str]] = {}
 _records_lock = threading.Lock()
 
 
@@ -268,7 +284,15 @@ def _record_key(group: str, spec: ComponentSpec, ctx: BuildContext) -> tuple:
     """Every field of the context but the scenario (a field added later is keyed too)."""
     values = tuple(np.asarray(v).tobytes() if isinstance(v, np.ndarray) else v
                    for f in fields(ctx) if f.name != "scenario" for v in (getattr(ctx, f.name),))
-    return (group, spec.kind, repr(spec), values)
+    with _records_lock:
+        hit = _SPEC_TEXT.get(id(spec))
+    if hit is None or hit[0] is not spec:
+        hit = (spec, repr(spec))
+        with _records_lock:
+            if len(_SPEC_TEXT) >= 4 * _RECORDS_KEPT:
+                _SPEC_TEXT.pop(next(iter(_SPEC_TEXT)))
+            _SPEC_TEXT[id(spec)] = hit
+    return (group, spec.kind, hit[1], values)
 
 
 def _built_in_record(group: str, spec: ComponentSpec, ctx: BuildContext,
