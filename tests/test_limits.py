@@ -164,3 +164,35 @@ def test_no_fly_renders_the_document_from_nothing_stored(tmp_path):
     assert text.count("not flown") == len(lm.ROWS) * cells + 2 * boundaries
     assert "below the nominal level" not in text  # a search not begun says so, not a verdict
     assert (tmp_path / "limits" / "boundaries.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_cells_compiled_ahead_are_the_ones_flown_in_the_order_flown(monkeypatch, tmp_path):
+    """compiling_ahead plans every long-flight cell and each boundary search's two ends, with
+    their flight counts, in the order long_cells and boundaries fly them (a cell planned out of
+    order would compile after it is needed, one missing not at all)."""
+    planned = {}
+
+    class Recorder:
+        def __init__(self, settings, runs, *args) -> None:
+            planned["settings"], planned["runs"] = settings, runs
+
+    monkeypatch.setattr(rb, "_Ahead", Recorder)
+    lm.compiling_ahead(7, 11, 0, tmp_path)
+    flown: list[tuple[list[str], int]] = []
+
+    def cell(runs):
+        def fly(settings, label, tracked=False):
+            flown.append((settings, runs))
+            return rb.Cell(runs, 1.0, {"p50": 0.5, "p95": 0.6, "mean": 0.5}, 0.0, {}, 0.0,
+                           {str(lm.TRACK_CM): 1.0})
+        return fly
+
+    lm.long_cells(cell(7))
+    n_long = len(flown)
+    lm.boundaries(cell(11))
+    ends = []  # each search's first two points: its bracket's ends (the whole bracket holds here)
+    for k in range(n_long, len(flown), 2):
+        ends += flown[k:k + 2]
+    assert planned["settings"] == [s for s, _ in flown[:n_long] + ends]
+    assert planned["runs"] == [n for _, n in flown[:n_long] + ends]
+    assert n_long == len(lm.ROWS) * sum(len(v[1]) for v in lm.LONG_FACTORS.values())

@@ -523,11 +523,14 @@ def limits(
     from quadsmc import limits as lm
 
     t0 = time.perf_counter()
-    with _cells_run(out_file, fresh, no_fly, threads, workers, scheduler) as (folder, fly_batch):
+    with _cells_run(out_file, fresh, no_fly, threads, workers, scheduler) as (folder, fly_batch), \
+            lm.compiling_ahead(runs, boundary_runs, seed, folder, fresh, not no_fly, fly_batch,
+                               _say) as ahead:
         cells = lm.long_cells(lm.cell_function(runs, seed, folder, fresh=fresh, fly=not no_fly,
-                                               batch=fly_batch, progress=_say))
+                                               batch=fly_batch, progress=_say, ahead=ahead))
         edges = lm.boundaries(lm.cell_function(boundary_runs, seed, folder, fresh=fresh,
-                                               fly=not no_fly, batch=fly_batch, progress=_say))
+                                               fly=not no_fly, batch=fly_batch, progress=_say,
+                                               ahead=ahead))
     elapsed = time.perf_counter() - t0
     command = (f"quadsmc limits --runs {runs} --boundary-runs {boundary_runs} --seed {seed} "
                f"--out {out_file}")

@@ -221,10 +221,11 @@ def remove_stale(folder: Path, keep: set[str]) -> list[Path]:
 class _Ahead:
     """The batch kernels of the cells still to fly, compiling in child processes beside the
     flights of the cells before them (engine.batch.sweeps_ahead; their compiles were most of
-    a run's time); `wait(settings)` before a cell flies. Nothing when `fly` is off or the
-    batches fly on a cluster (its workers compile their own)."""
+    a run's time); `wait(settings)` before a cell flies. `runs`: the flights of every cell, or
+    of each. Nothing when `fly` is off or the batches fly on a cluster (its workers compile
+    their own)."""
 
-    def __init__(self, settings: list[list[str]], runs: int, duration: float, seed: int,
+    def __init__(self, settings: list[list[str]], runs: int | list[int], duration: float, seed: int,
                  fresh: bool, folder: Path | None, progress: Callable[[str], None] | None,
                  fly: bool = True, batch: BatchFn | None = None) -> None:
         from quadsmc.engine.batch import sweeps_ahead
@@ -233,12 +234,14 @@ class _Ahead:
         if not fly or getattr(batch, "remote", False):
             return
         folder = cache_folder() if folder is None else folder
-        todo = [s for s in dict.fromkeys(tuple(s) for s in settings)
-                if fresh or not (folder / f"{_cell_digest(list(s), runs, duration, seed)}.json").exists()]
+        counts = [runs] * len(settings) if isinstance(runs, int) else runs
+        planned = dict.fromkeys(zip(map(tuple, settings), counts, strict=True))
+        todo = [(s, n) for s, n in planned
+                if fresh or not (folder / f"{_cell_digest(list(s), n, duration, seed)}.json").exists()]
         if todo:
-            self._ahead, jobs = sweeps_ahead([cell_scenario(list(s), duration) for s in todo],
-                                             runs, notice=progress)
-            self._job = dict(zip(todo, jobs, strict=True))
+            self._ahead, jobs = sweeps_ahead([cell_scenario(list(s), duration) for s, _ in todo],
+                                             [n for _, n in todo], notice=progress)
+            self._job = {s: j for (s, _), j in zip(todo, jobs, strict=True)}
 
     def wait(self, settings: list[str]) -> None:
         job = self._job.get(tuple(settings))

@@ -306,10 +306,11 @@ def _compile_sweep_main() -> None:
         _compile_lanes(gen, None)
 
 
-def sweeps_ahead(bases: Sequence[Scenario], runs: int, processes: int | None = None,
+def sweeps_ahead(bases: Sequence[Scenario], runs: int | Sequence[int], processes: int | None = None,
                  notice: Callable[[str], None] | None = None
                  ) -> tuple[CompileAhead | None, list[int | None]]:
-    """The batch kernels that seed sweeps of `runs` flights of each of `bases` will fly, set to
+    """The batch kernels that seed sweeps of `runs` flights (one count, or one per base) of each
+    of `bases` will fly, set to
     compile in child processes (CompileAhead, `processes` at a time, default one per core),
     each new structure once, in the order of `bases`, where the steps all the sweeps of a
     structure fly pay for its compile (by "auto"'s rule, engine.single.worth_compiling; a
@@ -322,15 +323,18 @@ def sweeps_ahead(bases: Sequence[Scenario], runs: int, processes: int | None = N
     from quadsmc.engine.generate import is_compiled
     from quadsmc.engine.single import compile_estimate, worth_compiling
 
+    counts = [runs] * len(bases) if isinstance(runs, int) else list(runs)
+    if len(counts) != len(bases):
+        raise ValueError(f"runs: {len(counts)} counts for {len(bases)} sweeps")
     structures: dict[str, tuple[Scenario, int]] = {}
     steps: dict[str, int] = {}  # what each structure will fly, over all the sweeps
     digests: list[str | None] = []
-    for base in bases:
+    for base, n_runs in zip(bases, counts, strict=True):
         gen = _sweep_program(base)
         digests.append(None if gen is None or is_compiled(gen) else gen.digest)
         if digests[-1] is not None:
             structures.setdefault(gen.digest, (base, gen.n_ops))
-            steps[gen.digest] = steps.get(gen.digest, 0) + runs * base.n_steps
+            steps[gen.digest] = steps.get(gen.digest, 0) + n_runs * base.n_steps
     pending = [d for d, v in structures.items() if worth_compiling(v[1], steps[d], "lanes")]
     if len(pending) < 2:
         return None, [None] * len(bases)
