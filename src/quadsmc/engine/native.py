@@ -52,6 +52,7 @@ import hashlib
 import math
 import re
 import threading
+from functools import cache
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -477,6 +478,7 @@ def _const_int(e: ast.expr) -> int | None:
 
 # -- code generation -------------------------------------------------------------------------
 
+@cache  # called per instruction emitted
 def _ir():  # noqa: ANN202 - llvmlite.ir, imported where it is needed
     from llvmlite import ir
     return ir
@@ -672,10 +674,19 @@ class FunctionEmitter:
         self.lane_base: Any = None  # in a loop over flights: the index of its first lane
         self.view_base: dict[str, str] = {}  # a view's array, for the arguments it writes
         names = [a.arg for a in fn.args.args]
+        # A loop over flights' own values (assigned at its top, never read before) are kept as
+        # SSA values, not in stack slots: LLVM's SROA made registers of them anyway, and most
+        # of a batch kernel's IR was the slots' loads and stores. Such a name touched anywhere
+        # else is refused (the kernel then compiles as before).
+        self.ssa: dict[str, Val] = {}  # the current loop over flights' values
+        self.ssa_ever: set[str] = set()
+        self.read: set[str] = set()  # names read from their slot so far
+        self.lane_top = False  # emitting a statement at the top of a loop over flights
         for name, t in env.items():
             if isinstance(t, ArrT | RecT):
                 continue
-            self.slots[name] = self.b.alloca(comp.lt(t), name=name)
+            if name in names:
+                self.slots[name] = self.b.alloca(comp.lt(t), name=name)
         for name, v in zip(names, args, strict=True):
             if isinstance(v, ArrV | RecV):
                 self.arrays[name] = v
@@ -895,7 +906,7 @@ class FunctionEmitter:
         i = b.load(counter)
         b.cbranch(b.icmp_signed("<" if step > 0 else ">", i, stop), body, after)
         b.position_at_end(body)
-        b.store(self.cast(Val(I64, i), self.env[s.target.id]).v, self.slots[s.target.id])
+        b.store(self.cast(Val(I64, i), self.env[s.target.id]).v, self.slot(s.target.id))
         self.loops.append(_Loop(latch, after))
         self.block(s.body)
         self.loops.pop()
@@ -924,17 +935,28 @@ class FunctionEmitter:
         b.cbranch(b.icmp_signed("<", i, stop), body, after)
         b.position_at_end(body)
         lanes = b.add(self.splat(Val(I64, i), VI64).v, ir.Constant(self.c.lt(VI64), list(range(w))))
-        b.store(lanes, self.slots[LANE])
+        b.store(lanes, self.slot(LANE))
         saved, self.lane_base = self.lane_base, i
-        self.loops.append(_Loop(None, None))  # break / continue: refused by the Typer's check below
-        self.block(s.body)
+        self.loops.append(_Loop(None, None))  # break / continue: refused in stmt
+        for st in s.body:
+            self.lane_top = isinstance(st, ast.Assign)
+            self.stmt(st)
+            self.lane_top = False
         self.loops.pop()
         self.lane_base = saved
+        self.ssa.clear()  # its values are this loop's
         if b.block.is_terminated:
             raise NativeError(f"line {s.lineno}: a loop over flights that jumps")
         b.store(b.add(b.load(counter), ir.Constant(self.c.i64, w)), counter)
         b.branch(head)
         b.position_at_end(after)
+
+    def slot(self, name: str) -> Any:
+        """A variable's stack slot, made (in the entry block) where it is first used."""
+        slot = self.slots.get(name)
+        if slot is None:
+            slot = self.slots[name] = self._entry_alloca(self.c.lt(self.env[name]), name)
+        return slot
 
     def _entry_alloca(self, ty: Any, name: str) -> Any:
         here = self.b.block
@@ -1043,10 +1065,16 @@ class FunctionEmitter:
 
     def store(self, target: ast.expr, v: Val) -> None:
         if isinstance(target, ast.Name):
-            if target.id == "_" and target.id not in self.slots:
+            if target.id == "_" and target.id not in self.env:
                 return
             t = self.env[target.id]
-            self.b.store(self.cast(v, t).v, self.slots[target.id])
+            if self.lane_top and target.id not in self.read and target.id not in self.slots:
+                self.ssa[target.id] = self.cast(v, t)
+                self.ssa_ever.add(target.id)
+                return
+            if target.id in self.ssa_ever:
+                raise NativeError(f"line {target.lineno}: {target.id}, a flight's value, assigned again")
+            self.b.store(self.cast(v, t).v, self.slot(target.id))
         elif isinstance(target, ast.Subscript):
             arr, ptr, lanes = self.element(target)
             if isinstance(target.value, ast.Name):
@@ -1108,8 +1136,14 @@ class FunctionEmitter:
             t = B1 if isinstance(e.value, bool) else I64 if isinstance(e.value, int) else F64
             return self.const(t, e.value)
         if isinstance(e, ast.Name):
-            if e.id in self.slots:
-                return Val(self.env[e.id], b.load(self.slots[e.id]))
+            v = self.ssa.get(e.id)
+            if v is not None:
+                return v
+            if e.id in self.ssa_ever:
+                raise NativeError(f"line {e.lineno}: {e.id}, a flight's value, read outside its loop")
+            if e.id in self.env and not isinstance(self.env[e.id], ArrT | RecT):
+                self.read.add(e.id)
+                return Val(self.env[e.id], b.load(self.slot(e.id)))
             what = self.c.mod.names.get(e.id)
             if what is not None and what[0] == "const":
                 return self.const(what[1], what[2])
