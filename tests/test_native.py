@@ -260,6 +260,7 @@ def probe(x, flags, out, bout, n):
         out[l + 32] = math.sqrt(abs(a)) / (b - 0.5) + (-a) + (flags[l] + 0.5)
         out[48 + l + 0] = select(math.isfinite(c / (b - b)), 1.0, 2.0) + l
         out[64 + l] = 1.0 * n + select(flags[l] & (a > 0.0), a, -b)
+        out[80 + l] = 1.0 * math.floor(b * 3.0)
         bout[l] = (a < b) | flags[l]
         bout[16 + l] = not (0.0 < a < b)
 """
@@ -276,14 +277,16 @@ def test_loops_over_flights_as_vector_code_give_the_scalar_loops_numbers_to_the_
     import numba
 
     rng = np.random.default_rng(3)
-    x = np.concatenate([rng.normal(size=32), [0.0, -0.0, math.inf, math.nan]])
-    x[5], x[16 + 5] = x[16 + 5], x[5]
+    x = np.concatenate([rng.normal(size=32) * 3.0, [0.0, -0.0, math.inf, math.nan]])
+    # the specials where the loop reads them: -0.0 and 0.0, NaN, both infinities, 2^63 (in
+    # math.floor's int64 and back, as a lane vector without the conversions)
+    x[[3, 20, 7, 25, 9, 27, 12]] = [-0.0, math.nan, math.inf, -math.inf, 3.1e18, -0.0, 0.0]
     flags = rng.random(16) < 0.5
     outs = {}
     for vector in (True, False):
         monkeypatch.setattr(native, "lane_width", lambda: width)
         k = native.load(LANES_PROBE, f"lanes-probe-{width}", None, ("probe",), lanes=vector)["probe"]
-        out, bout = np.full(80, -1.0), np.zeros(32, dtype=bool)
+        out, bout = np.full(96, -1.0), np.zeros(32, dtype=bool)
         k(x, flags, out, bout, 7)
         assert list(k.widths.values()) == [width if vector else 0]
         outs[vector] = (out.tobytes(), bout.tobytes())
@@ -291,7 +294,7 @@ def test_loops_over_flights_as_vector_code_give_the_scalar_loops_numbers_to_the_
     exec(compile(LANES_PROBE, "lanes_probe", "exec"), ns)  # noqa: S102 - our own source
     jit = numba.njit(error_model="numpy")
     ns["_twice"] = jit(ns["_twice"])
-    out, bout = np.full(80, -1.0), np.zeros(32, dtype=bool)
+    out, bout = np.full(96, -1.0), np.zeros(32, dtype=bool)
     jit(ns["probe"])(x, flags, out, bout, 7)
     assert outs[True] == outs[False] == (out.tobytes(), bout.tobytes())
 
@@ -303,6 +306,6 @@ def test_a_loop_over_flights_it_cannot_write_as_vectors_is_left_to_llvm() -> Non
                               "        bout[l] = (a < b) | flags[l]\n"
                               "        out[(l * 2) % 16] = out[(l * 2) % 16]")
     k = native.load(src, "lanes-probe-fallback", None, ("probe",), lanes=True)["probe"]
-    out, bout = np.zeros(80), np.zeros(32, dtype=bool)
+    out, bout = np.zeros(96), np.zeros(32, dtype=bool)
     k(np.linspace(-1.0, 1.0, 36), np.zeros(16, dtype=bool), out, bout, 3)
     assert list(k.widths.values()) == [0]

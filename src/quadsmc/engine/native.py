@@ -467,6 +467,13 @@ def _lane_rest(e: ast.expr) -> ast.expr | None:
     return None
 
 
+def _straight(fn: ast.FunctionDef) -> bool:
+    """A function of assignments and one return at the end: no branch, no loop."""
+    body = fn.body
+    ok = (ast.Assign, ast.AugAssign, ast.Expr, ast.Pass)
+    return all(isinstance(st, ok) for st in body[:-1]) and isinstance(body[-1], (*ok, ast.Return))
+
+
 def _const_int(e: ast.expr) -> int | None:
     if isinstance(e, ast.Constant) and type(e.value) is int:
         return e.value
@@ -682,6 +689,10 @@ class FunctionEmitter:
         self.ssa_ever: set[str] = set()
         self.read: set[str] = set()  # names read from their slot so far
         self.lane_top = False  # emitting a statement at the top of a loop over flights
+        # a lane vector of int64 made by fptosi of an integral float (math.floor), and that
+        # float: converted back, it is the float itself (AVX2 has no vector int64 conversions:
+        # LLVM does them lane by lane)
+        self.integral: dict[int, tuple[Any, Val]] = {}
         for name, t in env.items():
             if isinstance(t, ArrT | RecT):
                 continue
@@ -726,6 +737,9 @@ class FunctionEmitter:
             if not is_vec(v.t):
                 return self.splat(self.cast(v, elem(t)), t)
             et, ev, dst = elem(t), elem(v.t), self.c.lt(t)
+            hit = self.integral.get(id(v.v))
+            if et == F64 and hit is not None and hit[0] is v.v:
+                return Val(t, self._integral_float(hit[1].v))
             if et == F64:
                 return Val(t, b.sitofp(v.v, dst) if ev == I64 else b.uitofp(v.v, dst))
             if et in (I64, U64):
@@ -759,6 +773,15 @@ class FunctionEmitter:
             return self.truth(v)
         raise NativeError(f"cannot cast {v.t} to {t}")
 
+    def _integral_float(self, f: Any) -> Any:
+        """sitofp(fptosi(f)) for an integral float vector f, without the conversions: f where
+        it is within int64 (plus 0.0: -0.0 comes back as +0.0), else -2^63, x86's integer
+        indefinite (NaN and the infinities included)."""
+        b = self.b
+        fits = b.fcmp_ordered("<", b.call(self.c.intrinsic("llvm.fabs", VF64), [f]),
+                              self.const(VF64, 2.0**63).v)
+        return b.select(fits, b.fadd(f, self.const(VF64, 0.0).v), self.const(VF64, -(2.0**63)).v)
+
     def truth(self, v: Val) -> Val:
         ir = _ir()
         if is_vec(v.t):
@@ -777,7 +800,13 @@ class FunctionEmitter:
 
     # -- statements
     def emit(self) -> None:
-        self.block(self.fn.body)
+        if self.c.width and _straight(self.fn):  # a helper of the loops over flights: SSA too
+            for st in self.fn.body:
+                self.lane_top = isinstance(st, ast.Assign)
+                self.stmt(st)
+                self.lane_top = False
+        else:
+            self.block(self.fn.body)
         if self.b.block in self.dead:
             self.b.unreachable()
         elif not self.b.block.is_terminated:
@@ -1388,7 +1417,10 @@ class FunctionEmitter:
                 if elem(a.t) != F64:
                     return self.cast(a, it)
                 f = self._math(name, [a])
-                return Val(it, b.fptosi(f.v, self.c.lt(it)))
+                iv = b.fptosi(f.v, self.c.lt(it))
+                if is_vec(it):
+                    self.integral[id(iv)] = (iv, f)
+                return Val(it, iv)
             if name in _MATH_F:
                 return self._math(name, args)
             raise NativeError(f"line {e.lineno}: {d}")
