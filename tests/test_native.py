@@ -309,3 +309,23 @@ def test_a_loop_over_flights_it_cannot_write_as_vectors_is_left_to_llvm() -> Non
     out, bout = np.zeros(96), np.zeros(32, dtype=bool)
     k(np.linspace(-1.0, 1.0, 36), np.zeros(16, dtype=bool), out, bout, 3)
     assert list(k.widths.values()) == [0]
+
+
+def test_the_suites_batch_kernels_are_vector_code_not_the_fallback() -> None:
+    """The batch kernel of the default flight compiles its loops over flights as vectors of
+    the host's width: a construct generate.py starts to write that the vector path refuses
+    would otherwise fall back to LLVM's vectoriser unseen (the same numbers, compiled slower)."""
+    from quadsmc.engine import batch, lanes
+    from quadsmc.engine.fill import kernels as engine_kernels
+    from quadsmc.engine.generate import compile_generated, generate
+    from quadsmc.scenario import load_scenario
+    from quadsmc.sim import build
+
+    for args in (["paper", "simulation.duration=0.5", "metrics.settle_time=0.1"],
+                 ["robust_rigid", "simulation.duration=0.5", "metrics.settle_time=0.1",
+                  "sensors.sample_every=2", "sensors.delay=4"]):
+        sc = load_scenario(args[0], args[1:])
+        gen = generate(build(sc, engine_kernels(), draw_in_kernel=True), False, lanes=lanes.LANES)
+        kernel, _ = compile_generated(gen, "native")
+        kernel.compile(batch._LANES_ARGS)
+        assert list(kernel.widths.values()) == [native.lane_width()], args
