@@ -176,7 +176,7 @@ def test_the_cells_compiled_ahead_are_the_ones_flown_in_the_order_flown(monkeypa
         def __init__(self, settings, runs, *args) -> None:
             planned["settings"], planned["runs"] = settings, runs
 
-    monkeypatch.setattr(rb, "_Ahead", Recorder)
+    monkeypatch.setattr(rb, "CellsAhead", Recorder)
     lm.compiling_ahead(7, 11, 0, tmp_path)
     flown: list[tuple[list[str], int]] = []
 

@@ -217,8 +217,7 @@ def resolve(group: str, kind: str) -> Any:
 
     Checks that it names the functions of its group; raises a one-line ComponentError.
     """
-    ep_group, builtins, roles = GROUPS[group]
-    if kind in builtins:
+    if kind in GROUPS[group][1]:
         return _resolve_builtin(group, kind)
     return _resolve(group, kind)
 

@@ -166,7 +166,7 @@ CellFn = Callable[[list[str], str, bool], "rb.Cell | None"]
 def cell_function(runs: int, seed: int, folder: Path, fresh: bool = False, fly: bool = True,
                   batch: rb.BatchFn | None = None,
                   progress: Callable[[str], None] | None = None,
-                  ahead: rb._Ahead | None = None) -> CellFn:
+                  ahead: rb.CellsAhead | None = None) -> CellFn:
     """(settings, label, tracked) -> the cell (stored in `folder`, flown if missing and `fly`),
     as robustness.py keeps its own; `tracked`: a stored cell without its tracking shares (kept
     since 2026-12-13) is flown again. `progress` is told each cell by its label; `ahead`
@@ -194,16 +194,16 @@ LongKey = tuple[str, float, str, str, bool, str]
 
 def compiling_ahead(runs: int, boundary_runs: int, seed: int, folder: Path, fresh: bool = False,
                     fly: bool = True, batch: rb.BatchFn | None = None,
-                    progress: Callable[[str], None] | None = None) -> rb._Ahead:
+                    progress: Callable[[str], None] | None = None) -> rb.CellsAhead:
     """The batch kernels of the cells known before any flies, compiling beside the flights of
-    the cells before them (robustness._Ahead): every long-flight cell, in the order flown, then
+    the cells before them (robustness.CellsAhead): every long-flight cell, in the order flown, then
     each boundary search's two ends (the points between depend on what the ends give; a
     wind, mass or outlier level is a parameter of its end's kernel, a delay a new structure)."""
     settings = [long_settings(f, v, row) for f, (_, levels, _) in LONG_FACTORS.items()
                 for row in ROWS for v in levels]
     ends = [boundary_settings(f, v, row) for row in BOUNDARY_ROWS for f in (*BRACKETS, "delay")
             for v in bracket(f)]
-    return rb._Ahead([*settings, *ends], [runs] * len(settings) + [boundary_runs] * len(ends), 6.0,
+    return rb.CellsAhead([*settings, *ends], [runs] * len(settings) + [boundary_runs] * len(ends), 6.0,
                      seed, fresh, folder, progress, fly, batch)
 
 

@@ -218,7 +218,7 @@ def remove_stale(folder: Path, keep: set[str]) -> list[Path]:
     return stale
 
 
-class _Ahead:
+class CellsAhead:
     """The batch kernels of the cells still to fly, compiling in child processes beside the
     flights of the cells before them (engine.batch.sweeps_ahead; their compiles were most of
     a run's time); `wait(settings)` before a cell flies. `runs`: the flights of every cell, or
@@ -248,7 +248,7 @@ class _Ahead:
         if self._ahead is not None and job is not None:
             self._ahead.wait(job)
 
-    def __enter__(self) -> _Ahead:
+    def __enter__(self) -> CellsAhead:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -280,7 +280,7 @@ def tables(runs: int, duration: float, seed: int = 0,
     total = len({tuple(settings) for _, settings in configs})
     # the paper's EKF first: the rows the tables exist for are done first if a long run stops
     order = sorted(configs, key=lambda ks: ks[0][5] != "paper")
-    with _Ahead([s for _, s in order], runs, duration, seed, fresh, folder, progress, fly,
+    with CellsAhead([s for _, s in order], runs, duration, seed, fresh, folder, progress, fly,
                 batch) as ahead:
         for key, settings in order:
             if tuple(settings) not in done:
@@ -347,7 +347,7 @@ def ablation(runs: int, duration: float, seed: int = 0, progress: Callable[[str]
     for a cell not stored yet when `fly` is off."""
     configs = ablation_configs()
     out = []
-    with _Ahead([s for _, s in configs], runs, duration, seed, fresh, folder, progress, fly,
+    with CellsAhead([s for _, s in configs], runs, duration, seed, fresh, folder, progress, fly,
                 batch) as ahead:
         for k, (label, settings) in enumerate(configs, 1):
             ahead.wait(settings)

@@ -309,9 +309,9 @@ def _compile_sweep_main() -> None:
 def sweeps_ahead(bases: Sequence[Scenario], runs: int | Sequence[int], processes: int | None = None,
                  notice: Callable[[str], None] | None = None
                  ) -> tuple[CompileAhead | None, list[int | None]]:
-    """The batch kernels that seed sweeps of `runs` flights (one count, or one per base) of each
-    of `bases` will fly, set to
-    compile in child processes (CompileAhead, `processes` at a time, default one per core),
+    """The batch kernels that seed sweeps of `runs` flights (one count, or one per base) of
+    each of `bases` will fly, set to compile in child processes (CompileAhead, `processes` at a
+    time, default one per core),
     each new structure once, in the order of `bases`, where the steps all the sweeps of a
     structure fly pay for its compile (by "auto"'s rule, engine.single.worth_compiling; a
     batch alone sees only its own). Returns the compiler (None with fewer than two new
