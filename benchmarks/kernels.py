@@ -1,4 +1,7 @@
-"""Cost of each compiled kernel, called 20000 times from a compiled loop (ns per call).
+"""Cost of each compiled kernel, called 20000 times from a compiled loop (ns per call), the
+heap blocks it takes per call (numba's NRT statistics), and the generic compiled loop's blocks
+per step on the default flight (the difference of a 2 s and a 1 s flight, so that what the
+loop takes once is left out): what an allocation-free generic tier has to remove.
 
     python benchmarks/kernels.py
 """
@@ -9,13 +12,36 @@ import time
 
 import numba
 import numpy as np
+from numba.core.runtime import _nrt_python, rtsys
 
 import quadsmc
 from quadsmc.engine.jit import compiled
 from quadsmc.sim import build
 
 
+def _blocks() -> int:
+    return rtsys.get_allocation_stats().alloc
+
+
+def generic_blocks_per_step() -> float:
+    """Heap blocks per step of the generic compiled loop on the default flight."""
+    from quadsmc.engine.fill import kernels as engine_kernels
+    from quadsmc.engine.single import fly_records
+
+    taken = []
+    for seconds in (1.0, 2.0):
+        sc = quadsmc.load_scenario("paper", [f"simulation.duration={seconds}", "metrics.settle_time=0"])
+        flight = build(sc, engine_kernels())
+        fly_records(flight, "generic")  # compiled (or loaded) outside the count
+        before = _blocks()
+        fly_records(flight, "generic")
+        taken.append((_blocks() - before, flight.timing.n_steps))
+    (a, na), (b, nb) = taken
+    return (b - a) / (nb - na)
+
+
 def main() -> None:
+    _nrt_python.memsys_enable_stats()
     K = compiled()
     fl = build(quadsmc.load_scenario("paper"))
     p = fl.p
@@ -51,9 +77,12 @@ def main() -> None:
                 fn(*args)
         loop(10, args)
         n = 20000
+        before = _blocks()
         t = time.perf_counter()
         loop(n, args)
-        print(f"{name:20s} {(time.perf_counter() - t) / n * 1e9:8.0f} ns")
+        ns = (time.perf_counter() - t) / n * 1e9
+        print(f"{name:20s} {ns:8.0f} ns  {(_blocks() - before) / n:5.1f} heap blocks")
+    print(f"generic compiled loop, default flight: {generic_blocks_per_step():.1f} heap blocks per step")
 
 
 if __name__ == "__main__":
