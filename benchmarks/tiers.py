@@ -83,7 +83,7 @@ def single(repeats: int) -> dict:
         if after is not None:
             out["gen_nees_pass_us"] = best_after / n * 1e6
         out[f"{key}_ops"] = gen.n_ops
-    loop = compiled_loop(fl.functions())
+    loop = compiled_loop(fl.loop_functions())
     run(fl, loop)
     out["generic_us"] = min(_cpu(lambda: run(fl, loop)) for _ in range(repeats)) / n * 1e6
     t = time.perf_counter()

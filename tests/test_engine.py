@@ -9,9 +9,7 @@ import numpy as np
 import pytest
 
 import quadsmc
-from quadsmc.components import plain
 from quadsmc.engine import flight_seeds, simulate_batch, simulate_fast
-from quadsmc.loop import bind
 from quadsmc.scenario import load_scenario
 
 pytestmark = pytest.mark.slow  # compiles component sets and flies on the engine
@@ -124,14 +122,14 @@ def test_a_flight_that_raises_fails_the_same_way_on_both_paths():
     from dataclasses import replace
 
     from quadsmc.engine.single import fly_compiled
-    from quadsmc.sim import build, finish, run
+    from quadsmc.sim import build, finish, python_loop, run
 
     sc = load_scenario("paper", ["simulation.duration=1.0", "metrics.settle_time=0.5"])
     cp = build(sc)
     est = replace(cp.estimator, cfg=cp.estimator.cfg._replace(R=-np.eye(6)))  # S not positive-definite
     cp = replace(cp, estimator=est)
     fast = fly_compiled(cp, sc).metrics
-    slow = finish(sc, cp, *run(cp, bind({k: plain(v) for k, v in cp.functions().items()}))).metrics
+    slow = finish(sc, cp, *run(cp, python_loop(cp))).metrics
     for m in (fast, slow):
         assert m["failed"] and m["failure_reason"].startswith("LinAlgError")
         assert m["failure_time_s"] == 0.0

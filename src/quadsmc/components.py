@@ -70,6 +70,11 @@ from pydantic import BaseModel, ConfigDict, Field
 
 CONTROLLER_FUNCTIONS = ("init", "step")
 ESTIMATOR_FUNCTIONS = ("init", "predict", "update", "output")
+# The functions that write into their outputs, which a component may add to its value-returning
+# ones (all of its group's, or none): the loop then flies it without a heap block a step.
+CONTROLLER_INTO = ("work", "step_into")
+ESTIMATOR_INTO = ("work", "predict_into", "update_into", "output_into", "copy_into")
+INTO = {"controller": CONTROLLER_INTO, "estimator": ESTIMATOR_INTO}
 
 # Built-in kinds by import path, so that naming a kind imports only its own module.
 BUILTIN_CONTROLLERS: dict[str, str] = {
@@ -142,6 +147,10 @@ class Built:
             return functions[name]
         except KeyError:
             raise AttributeError(name) from None
+
+    def into(self, name: str) -> Callable | None:
+        """The function of that name that writes into its outputs (INTO), or None."""
+        return self.functions.get(name)
 
 
 def _load_file(path: str) -> Any:
@@ -244,11 +253,26 @@ def _resolve(group: str, kind: str) -> Any:
         except Exception as exc:  # noqa: BLE001
             raise ComponentError(f"{group}.kind: cannot load entry point {kind!r} "
                                  f"({first_line(exc)})") from None
+    functions_of(group, obj, f"{group}.kind: {kind!r}")
+    return obj
+
+
+def functions_of(group: str, obj: Any, who: str) -> dict[str, Callable]:
+    """A component's functions by name: its group's value-returning ones (all required) and
+    those that write into their outputs (INTO: all or none). `who` names it in the one-line
+    ComponentError."""
+    roles = GROUPS[group][2]
     missing = [r for r in roles if not callable(getattr(obj, r, None))]
     if missing:
-        raise ComponentError(f"{group}.kind: {kind!r} does not define {', '.join(missing)} "
+        raise ComponentError(f"{who} does not define {', '.join(missing)} "
                              f"(a {group} needs {', '.join(roles)})")
-    return obj
+    into = INTO[group]
+    has = [r for r in into if callable(getattr(obj, r, None))]
+    if has and len(has) < len(into):
+        raise ComponentError(f"{who} defines {', '.join(has)} but not "
+                             f"{', '.join(r for r in into if r not in has)} (functions that "
+                             f"write into their outputs: all of {', '.join(into)}, or none)")
+    return {r: getattr(obj, r) for r in (*roles, *has)}
 
 
 @cache
@@ -312,8 +336,7 @@ def build_component(group: str, spec: ComponentSpec, ctx: BuildContext) -> Built
     """Resolve the spec's kind and make the component's configuration record (a built-in
     kind's from the last few made, when one was made from the same section and context)."""
     obj = resolve(group, spec.kind)
-    roles = GROUPS[group][2]
-    fns = {r: getattr(obj, r) for r in roles}
+    fns = functions_of(group, obj, f"{group}.kind: {spec.kind!r}")
     record = getattr(obj, "record", None)
     try:
         if record is not None and spec.kind in GROUPS[group][1]:

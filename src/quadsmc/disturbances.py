@@ -35,18 +35,34 @@ def disturbance(t: float, table: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def wrench_to_accel(wrench: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """(force [N], generalised torque [N m]) -> the generalised acceleration D of model.f."""
+    """(force [N], generalised torque [N m]) -> the generalised acceleration D of model.f
+    (`wrench_to_accel_into`)."""
     D = np.empty(6)
-    D[0:3] = wrench[0:3] / p[P_M]
-    D[3] = wrench[3] / p[P_IZZ]
-    D[4] = wrench[4] / p[P_IYY]
-    D[5] = wrench[5] / p[P_IXX]
+    wrench_to_accel_into(wrench, p, D)
     return D
 
 
+def wrench_to_accel_into(wrench: np.ndarray, p: np.ndarray, D: np.ndarray) -> None:
+    """`wrench_to_accel` written into D (6)."""
+    for i in range(3):
+        D[i] = wrench[i] / p[P_M]
+    D[3] = wrench[3] / p[P_IZZ]
+    D[4] = wrench[4] / p[P_IYY]
+    D[5] = wrench[5] / p[P_IXX]
+
+
 def disturbance_wrench(t: float, table: np.ndarray) -> np.ndarray:
-    """Sum of the table's disturbances at time t: (force x, y, z [N], torque psi, theta, phi [N m])."""
-    wrench = np.zeros(6)
+    """Sum of the table's disturbances at time t: (force x, y, z [N], torque psi, theta, phi [N m])
+    (`disturbance_wrench_into`)."""
+    wrench = np.empty(6)
+    disturbance_wrench_into(t, table, wrench)
+    return wrench
+
+
+def disturbance_wrench_into(t: float, table: np.ndarray, wrench: np.ndarray) -> None:
+    """`disturbance_wrench` written into wrench (6)."""
+    for j in range(6):
+        wrench[j] = 0.0
     for r in range(table.shape[0]):
         kind = int(table[r, COL_KIND])
         t0, T = table[r, COL_START], table[r, COL_DURATION]
@@ -59,8 +75,8 @@ def disturbance_wrench(t: float, table: np.ndarray) -> np.ndarray:
         else:
             s = select((t0 <= t) & (t <= t0 + T),
                        0.5 * (1.0 - math.cos(2.0 * math.pi * (t - t0) / T)), 0.0)
-        wrench += s * table[r, COL_FORCE:COL_FORCE + 6]
-    return wrench
+        for j in range(6):
+            wrench[j] = wrench[j] + s * table[r, COL_FORCE + j]
 
 
 class _Dist(BaseModel):

@@ -30,6 +30,36 @@ def cholesky(A: np.ndarray) -> np.ndarray:
     return np.linalg.cholesky(A)
 
 
+def matmul_into(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """out = A @ B (`matmul`) written into out (not A or B)."""
+    out[...] = A @ B
+
+
+def matmul_nt_into(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """out = A @ B.T (`matmul_nt`) written into out (not A or B)."""
+    out[...] = A @ B.T
+
+
+def cholesky_into(A: np.ndarray, L: np.ndarray) -> None:
+    """`cholesky` written into L (n x n; not A)."""
+    L[...] = np.linalg.cholesky(A)
+
+
+def cho_solve_into(L: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """`cho_solve` written into out (B's shape; not L or B)."""
+    out[...] = scipy.linalg.cho_solve((L, True), B)
+
+
+def solve_lower_into(L: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """`solve_lower` written into out (b's size; not b)."""
+    out[...] = scipy.linalg.solve_triangular(L, b, lower=True)
+
+
+def sum_squares(w: np.ndarray) -> float:
+    """sum of w_i^2 (numpy's summation in Python, left to right compiled, as np.sum(w * w))."""
+    return float(np.sum(w * w))
+
+
 def matmul3(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """A @ b for a 3 x 3 A, written out (the same arithmetic in Python and compiled)."""
     out = np.empty(3)
@@ -39,24 +69,32 @@ def matmul3(A: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def solve3(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """x with A x = b for a 3 x 3 A, by the adjugate (Cramer's rule); raises if A is singular."""
-    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
-    c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
-    c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
-    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
+    """x with A x = b for a 3 x 3 A, by the adjugate (Cramer's rule); raises if A is singular
+    (`solve3_entries`)."""
+    x = np.empty(3)
+    x[0], x[1], x[2] = solve3_entries(A[0, 0], A[0, 1], A[0, 2], A[1, 0], A[1, 1], A[1, 2],
+                                      A[2, 0], A[2, 1], A[2, 2], b[0], b[1], b[2])
+    return x
+
+
+def solve3_entries(a00: float, a01: float, a02: float, a10: float, a11: float, a12: float,
+                   a20: float, a21: float, a22: float, b0: float, b1: float, b2: float
+                   ) -> tuple[float, float, float]:
+    """`solve3` on A's entries row by row and b's: the three values of x."""
+    c00 = a11 * a22 - a12 * a21
+    c01 = a12 * a20 - a10 * a22
+    c02 = a10 * a21 - a11 * a20
+    det = a00 * c00 + a01 * c01 + a02 * c02
     if det == 0.0:
         raise np.linalg.LinAlgError("Singular matrix")
-    c10 = A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]
-    c11 = A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]
-    c12 = A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]
-    c20 = A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]
-    c21 = A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]
-    c22 = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
-    x = np.empty(3)
-    x[0] = (c00 * b[0] + c10 * b[1] + c20 * b[2]) / det
-    x[1] = (c01 * b[0] + c11 * b[1] + c21 * b[2]) / det
-    x[2] = (c02 * b[0] + c12 * b[1] + c22 * b[2]) / det
-    return x
+    c10 = a02 * a21 - a01 * a22
+    c11 = a00 * a22 - a02 * a20
+    c12 = a01 * a20 - a00 * a21
+    c20 = a01 * a12 - a02 * a11
+    c21 = a02 * a10 - a00 * a12
+    c22 = a00 * a11 - a01 * a10
+    return ((c00 * b0 + c10 * b1 + c20 * b2) / det, (c01 * b0 + c11 * b1 + c21 * b2) / det,
+            (c02 * b0 + c12 * b1 + c22 * b2) / det)
 
 
 def cho_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
@@ -84,49 +122,78 @@ def register_overloads() -> None:
     def _matmul(A, B):
         if isinstance(B, types.Array) and B.ndim == 1:
             def impl(A, B):
+                out = np.empty(A.shape[0])
+                matmul_into(A, B, out)
+                return out
+            return impl
+
+        def impl2(A, B):
+            out = np.empty((A.shape[0], B.shape[1]))
+            matmul_into(A, B, out)
+            return out
+        return impl2
+
+    @overload(matmul_into, jit_options={"cache": True})
+    def _matmul_into(A, B, out):
+        if isinstance(B, types.Array) and B.ndim == 1:
+            def impl(A, B, out):
                 n, k = A.shape
-                out = np.zeros(n)
                 for i in range(n):
                     s = 0.0
                     for j in range(k):
                         s += A[i, j] * B[j]
                     out[i] = s
-                return out
             return impl
 
-        def impl2(A, B):
+        def impl2(A, B, out):
             n, k = A.shape
             m = B.shape[1]
-            out = np.zeros((n, m))
             for i in range(n):
+                for c in range(m):
+                    out[i, c] = 0.0
                 for j in range(k):
                     a = A[i, j]
                     if a != 0.0:
                         for c in range(m):
                             out[i, c] += a * B[j, c]
-            return out
         return impl2
 
     @overload(matmul_nt, jit_options={"cache": True})
     def _matmul_nt(A, B):
         def impl(A, B):
+            out = np.empty((A.shape[0], B.shape[0]))
+            matmul_nt_into(A, B, out)
+            return out
+        return impl
+
+    @overload(matmul_nt_into, jit_options={"cache": True})
+    def _matmul_nt_into(A, B, out):
+        def impl(A, B, out):
             n, k = A.shape
             m = B.shape[0]
-            out = np.empty((n, m))
             for i in range(n):  # rows of both factors are contiguous: a dot product each
                 for c in range(m):
                     s = 0.0
                     for j in range(k):
                         s += A[i, j] * B[c, j]
                     out[i, c] = s
-            return out
         return impl
 
     @overload(cholesky, jit_options={"cache": True})
     def _cholesky(A):
         def impl(A):
+            L = np.empty((A.shape[0], A.shape[0]))
+            cholesky_into(A, L)
+            return L
+        return impl
+
+    @overload(cholesky_into, jit_options={"cache": True})
+    def _cholesky_into(A, L):
+        def impl(A, L):
             n = A.shape[0]
-            L = np.zeros((n, n))
+            for i in range(n):
+                for j in range(n):
+                    L[i, j] = 0.0
             for j in range(n):
                 s = A[j, j]
                 for k in range(j):
@@ -140,14 +207,23 @@ def register_overloads() -> None:
                     for k in range(j):
                         s -= L[i, k] * L[j, k]
                     L[i, j] = s / d
-            return L
         return impl
 
     @overload(cho_solve, jit_options={"cache": True})
     def _cho_solve(L, B):
         def impl(L, B):
+            Z = np.empty(B.shape)
+            cho_solve_into(L, B, Z)
+            return Z
+        return impl
+
+    @overload(cho_solve_into, jit_options={"cache": True})
+    def _cho_solve_into(L, B, Z):
+        def impl(L, B, Z):
             n, k = B.shape
-            Z = B.copy()
+            for i in range(n):
+                for c in range(k):
+                    Z[i, c] = B[i, c]
             for i in range(n):  # L Z = B, all columns at once (rows are contiguous)
                 for j in range(i):
                     a = L[i, j]
@@ -164,20 +240,34 @@ def register_overloads() -> None:
                 d = L[i, i]
                 for c in range(k):
                     Z[i, c] /= d
-            return Z
         return impl
 
     @overload(solve_lower, jit_options={"cache": True})
     def _solve_lower(L, b):
         def impl(L, b):
+            x = np.empty(b.size)
+            solve_lower_into(L, b, x)
+            return x
+        return impl
+
+    @overload(solve_lower_into, jit_options={"cache": True})
+    def _solve_lower_into(L, b, x):
+        def impl(L, b, x):
             n = b.size
-            x = np.empty(n)
             for i in range(n):
                 s = b[i]
                 for j in range(i):
                     s -= L[i, j] * x[j]
                 x[i] = s / L[i, i]
-            return x
+        return impl
+
+    @overload(sum_squares, jit_options={"cache": True})
+    def _sum_squares(w):
+        def impl(w):
+            s = 0.0
+            for i in range(w.size):
+                s += w[i] * w[i]
+            return s
         return impl
 
     _registered = True

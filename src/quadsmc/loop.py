@@ -65,13 +65,32 @@ from typing import NamedTuple
 import numpy as np
 
 from quadsmc.envelope import FAIL_NONE, envelope_violation
-from quadsmc.estimation.quadrotor import nees
-from quadsmc.mixer import mix, unmix
+from quadsmc.estimation.quadrotor import nees_into
+from quadsmc.mixer import mix_into, unmix_into
+from quadsmc.ops import put, put2, put_row
 from quadsmc.params import P_G
-from quadsmc.sensors import imu_truth, measure
+from quadsmc.sensors import imu_truth, measure_into
 
-ROLES = ("ctrl_init", "ctrl_step", "est_init", "est_predict", "est_update", "est_output",
-         "plant_init", "plant_step", "ref_step")
+# The components' functions by the names the loop calls them (`loop_roles` makes them):
+#   ctrl_init(cc, X_hat) -> z; ctrl_work(cc, z) -> (z', work)
+#   ctrl_step(cc, z, t, X_hat, R, d_hat, z', U, S, att, work) -> (new z, limited)
+#   est_init(ec) -> s; est_work(ec, s) -> (s', work); est_output(ec, s, X) -> (X_hat, d_hat, P)
+#   est_predict(ec, s, u, s', work) -> new s
+#   est_update(ec, s, y, s', innovation, work) -> (new s, nis, accepted, present)
+#   est_output_into(ec, s, X, X_hat, d_hat, P); est_copy(ec, s, s') -> a copy of s
+#   plant_init(pc, X, w) -> s; plant_work(pc, s) -> (s', work)
+#   plant_step(pc, s, w, t, wind, dt, s', s_now, U, D, work) -> new s
+#   ref_step(rc, t, R)
+# Outputs are written into the arrays given (made once per flight); a new state is written
+# into s' (a second state of the same shape, the one the loop does not hold) and returned, so
+# that the loop swaps the two. The init and the value-returning est_output run once per flight.
+ROLES = ("ctrl_init", "ctrl_work", "ctrl_step", "est_init", "est_work", "est_predict",
+         "est_update", "est_output", "est_output_into", "est_copy", "plant_init", "plant_work",
+         "plant_step", "ref_step")
+# The components' own value-returning functions by role (components.py's protocol), which a
+# component without functions that write into their outputs is flown by, through `ADAPTERS`.
+VALUE_ROLES = ("ctrl_init", "ctrl_step", "est_init", "est_predict", "est_update", "est_output",
+               "plant_init", "plant_step", "ref_step")
 
 
 class Timing(NamedTuple):
@@ -129,24 +148,45 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
     """Fly tm.n_steps; fill `out`; status = [rows written, envelope failure code].
 
     cc, ec, pc, rc: the controller's, estimator's, plant's and reference's records; p: the
-    nominal vehicle (the mixer's); tick(n) is called every 500 steps when not None.
+    nominal vehicle (the mixer's); tick(n) is called every 500 steps when not None. Every
+    array the steps write is made here, before the first step (ROLES: the components write
+    into them), so that a step takes no heap block of its own.
     """
     dt = tm.dt
     X = inp.X0.copy()
+    X_next = inp.X0.copy()  # the next step's state, swapped with X
     es = est_init(ec)  # noqa: F821 - bound by `bind`
-    now = es  # with late measurements: es is the delayed filter, `now` its propagation to t
-    X_hat, d_out, P = est_output(ec, es, X)  # noqa: F821
+    es_spare, ews = est_work(ec, es)  # noqa: F821
+    X_hat0, d0, P0 = est_output(ec, es, X)  # noqa: F821 - the outputs' shapes, once
+    X_hat, d_out, P = X_hat0.copy(), d0.copy(), P0.copy()
+    late = tm.delay > 0 and tm.compensate
+    # with late measurements: es is the delayed filter, `now` its propagation to t
+    now, now_spare = es, es_spare
+    if late:
+        now = est_work(ec, es)[0]  # noqa: F821
+        now_spare = est_work(ec, es)[0]  # noqa: F821
     zero6 = np.zeros(6)
     d_hat = d_out if d_out.size == 6 else zero6
     z = ctrl_init(cc, X_hat)  # noqa: F821
+    z_spare, cws = ctrl_work(cc, z)  # noqa: F821
+    R = np.zeros((4, 5))
     ref_row = np.zeros(12)
     U_cmd = np.zeros(4)
     U_est = np.zeros(4)
     S = np.zeros(6)
+    att = np.zeros((3, 3))
     w = np.zeros(4)
     sat = False
     lim = False
     s_plant = plant_init(pc, X, w)  # noqa: F821
+    s_spare, pws = plant_work(pc, s_plant)  # noqa: F821
+    s_now = np.zeros(s_plant.size)
+    U = np.zeros(4)
+    D = np.zeros(6)
+    y = np.zeros(inp.sensor_idx.size)
+    nu = np.zeros(inp.sensor_idx.size)
+    nees_L = np.zeros(P.shape)
+    nees_work = np.zeros((2, X.size))
     no_wind = np.zeros(3)
     has_wind = inp.wind.shape[0] > 0
     has_noise = inp.plant_noise.shape[0] > 0
@@ -196,25 +236,27 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
                     imu_prev[6 + j] = U_in[j]
                 n_imu = 0
                 U_in = imu_prev
-            late = lag > 0 and tm.compensate
             if lag > 0:
-                X_ring[c % (lag + 1)] = X
+                put_row(X_ring, c % (lag + 1), X)
                 if c > 0:
-                    U_ring[(c - 1) % (lag + 1)] = U_in
+                    put_row(U_ring, (c - 1) % (lag + 1), U_in)
             i = c - lag  # the step whose sample arrives now (c itself without a delay)
             ni = i * ee
             if late:  # the delayed filter steps to i, on the input the loop gave then
                 if i > 0:
-                    es = est_predict(ec, es, U_ring[(i - 1) % (lag + 1)])  # noqa: F821
+                    es_new = est_predict(ec, es, U_ring[(i - 1) % (lag + 1)], es_spare, ews)  # noqa: F821
+                    es_spare, es = es, es_new
             elif n > 0:  # on time, or the naive filter, which takes a late sample as current
-                es = est_predict(ec, es, U_in)  # noqa: F821
+                es_new = est_predict(ec, es, U_in, es_spare, ews)  # noqa: F821
+                es_spare, es = es, es_new
             fused = False
             if i >= 0 and ni % tm.sample_every == 0:
-                y = measure(X_ring[i % (lag + 1)] if lag > 0 else X, inp.sensor_idx,
-                            inp.sensor_noise[ni // tm.sample_every])
-                es, nu, nis, ok, present = est_update(ec, es, y)  # noqa: F821
-                out.y[ni] = y
-                out.innovation[ni] = nu
+                measure_into(X_ring[i % (lag + 1)] if lag > 0 else X, inp.sensor_idx,
+                             inp.sensor_noise[ni // tm.sample_every], y)
+                es_new, nis, ok, present = est_update(ec, es, y, es_spare, nu, ews)  # noqa: F821
+                es_spare, es = es, es_new
+                put_row(out.y, ni, y)
+                put_row(out.innovation, ni, nu)
                 out.nis[ni] = nis
                 out.rejected[ni] = (not ok) and present > 0
                 fused = True
@@ -226,14 +268,17 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
                         if delays[j] < lag and mj >= 0 and (mj * ee) % tm.sample_every == 0:
                             again = True
                 if again:  # propagated again from the delayed filter over the inputs since
-                    now = es
+                    now_new = est_copy(ec, es, now_spare)  # noqa: F821
+                    now_spare, now = now, now_new
                     s0 = max(i, 0)
                     for m in range(s0, c + 1):
                         if m > s0:
-                            now = est_predict(ec, now, U_ring[(m - 1) % (lag + 1)])  # noqa: F821
+                            now_new = est_predict(ec, now, U_ring[(m - 1) % (lag + 1)],  # noqa: F821
+                                                  now_spare, ews)
+                            now_spare, now = now, now_new
                         if mixed and m > i and (m * ee) % tm.sample_every == 0:
-                            y = measure(X_ring[m % (lag + 1)], inp.sensor_idx,
-                                        inp.sensor_noise[m * ee // tm.sample_every])
+                            measure_into(X_ring[m % (lag + 1)], inp.sensor_idx,
+                                         inp.sensor_noise[m * ee // tm.sample_every], y)
                             arrived = 0
                             for j in range(delays.size):
                                 if delays[j] > c - m:
@@ -241,21 +286,22 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
                                 elif not np.isnan(y[j]):
                                     arrived += 1
                             if arrived > 0:  # the entries that arrived, fused at their time
-                                now = est_update(ec, now, y)[0]  # noqa: F821
+                                now_new = est_update(ec, now, y, now_spare, nu, ews)[0]  # noqa: F821
+                                now_spare, now = now, now_new
                 elif c > 0:  # nothing fused: the same predictions, one more than last step
-                    now = est_predict(ec, now, U_ring[(c - 1) % (lag + 1)])  # noqa: F821
-                X_hat, d_out, P = est_output(ec, now, X)  # noqa: F821
+                    now_new = est_predict(ec, now, U_ring[(c - 1) % (lag + 1)], now_spare, ews)  # noqa: F821
+                    now_spare, now = now, now_new
+                est_output_into(ec, now, X, X_hat, d_out, P)  # noqa: F821
             else:
-                X_hat, d_out, P = est_output(ec, es, X)  # noqa: F821
-            if d_out.size == 6:
-                d_hat = d_out
+                est_output_into(ec, es, X, X_hat, d_out, P)  # noqa: F821
             if P.shape[0] > 0:
-                out.nees[n] = nees(X, X_hat, P)
+                out.nees[n] = nees_into(X, X_hat, P, nees_L, nees_work)
         if n % ce == 0:
-            R = ref_step(rc, t)  # noqa: F821
-            U_cmd, S, att, z, lim = ctrl_step(cc, z, t, X_hat, R, d_hat)  # noqa: F821
-            w, sat = mix(U_cmd, X_hat, p)
-            U_est = unmix(w, X_hat, p)  # what the rotors give, as far as the vehicle knows
+            ref_step(rc, t, R)  # noqa: F821
+            z_new, lim = ctrl_step(cc, z, t, X_hat, R, d_hat, z_spare, U_cmd, S, att, cws)  # noqa: F821
+            z_spare, z = z, z_new
+            sat = mix_into(U_cmd, X_hat, p, w)
+            unmix_into(w, X_hat, p, U_est)  # what the rotors give, as far as the vehicle knows
             for i in range(3):
                 ref_row[2 * i] = R[i, 0]
                 ref_row[2 * i + 1] = R[i, 1]
@@ -267,28 +313,31 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
                 U_mean[j] += (U_est[j] - U_mean[j]) / n_mean
         if n == 0:
             s_plant = plant_init(pc, X, w)  # noqa: F821 - the rotors start at their first command
-        s_now, s_plant, U, D = plant_step(pc, s_plant, w, t, inp.wind[n] if has_wind else no_wind,  # noqa: F821
-                                          dt)
-        out.X[n] = X
-        out.X_hat[n] = X_hat
-        out.reference[n] = ref_row
-        out.U_cmd[n] = U_cmd
-        out.U[n] = U
-        out.rotor_speeds[n] = s_now[12:16]
-        out.S[n] = S
-        out.disturbance[n] = D
+        s_new = plant_step(pc, s_plant, w, t, inp.wind[n] if has_wind else no_wind, dt,  # noqa: F821
+                           s_spare, s_now, U, D, pws)
+        s_spare, s_plant = s_plant, s_new
+        put_row(out.X, n, X)
+        put_row(out.X_hat, n, X_hat)
+        put_row(out.reference, n, ref_row)
+        put_row(out.U_cmd, n, U_cmd)
+        put_row(out.U, n, U)
+        for j in range(4):
+            out.rotor_speeds[n, j] = s_now[12 + j]
+        put_row(out.S, n, S)
+        put_row(out.disturbance, n, D)
         out.saturated[n] = sat
         out.limited[n] = lim
         if P.shape[0] > 0:
             for i in range(12):
                 out.P_diag[n, i] = P[i, i]
         if d_out.size == 6:
-            out.d_hat[n] = d_hat
+            put_row(out.d_hat, n, d_hat)
         if has_noise:
             for i in range(12):
                 s_plant[i] += inp.plant_noise[n, i]
-        X_before = X
-        X = s_plant[0:12].copy()
+        for i in range(12):
+            X_next[i] = s_plant[i]
+        X_before, X, X_next = X, X_next, X
         if ie > 0:
             inc = imu_truth(X_before, X, dt, g)
             for j in range(6):
@@ -307,24 +356,124 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
                 tick(n + 1)
 
 
+class Adapted(NamedTuple):
+    """A loop role flown by an adapter (`ADAPTERS`) around a component's value-returning
+    function (`value`; None for the adapters of work and copy, which need none)."""
+
+    template: Callable
+    value: Callable | None
+
+
+def _adapt_work(cfg, s):  # noqa: ANN001, ANN202 - numba types the adapters
+    return s, ()  # a value-returning component writes nothing: its own state is its "spare"
+
+
+def _adapt_ctrl_step(cc, z, t, X_hat, R, d_hat, zn, U, S, att, work):  # noqa: ANN001, ANN202
+    U2, S2, att2, z2, limited = value(cc, z, t, X_hat, R, d_hat)  # noqa: F821 - bound by `bind`
+    put(U, U2)
+    put(S, S2)
+    put2(att, att2)
+    return z2, limited
+
+
+def _adapt_est_predict(ec, s, u, sn, work):  # noqa: ANN001, ANN202
+    return value(ec, s, u)  # noqa: F821
+
+
+def _adapt_est_update(ec, s, y, sn, nu, work):  # noqa: ANN001, ANN202
+    s2, nu2, nis, ok, present = value(ec, s, y)  # noqa: F821
+    put(nu, nu2)
+    return s2, nis, ok, present
+
+
+def _adapt_est_output(ec, s, X, X_hat, d_hat, P):  # noqa: ANN001, ANN202
+    X_hat2, d_hat2, P2 = value(ec, s, X)  # noqa: F821
+    put(X_hat, X_hat2)
+    put(d_hat, d_hat2)
+    put2(P, P2)
+
+
+def _adapt_est_copy(ec, s, sn):  # noqa: ANN001, ANN202
+    return s  # a value-returning estimator never writes into a state it is given
+
+
+def _adapt_plant_step(pc, s, w, t, wind, dt, sn, s_now, U, D, work):  # noqa: ANN001, ANN202
+    s0, s1, U2, D2 = value(pc, s, w, t, wind, dt)  # noqa: F821
+    put(s_now, s0)
+    put(U, U2)
+    put(D, D2)
+    return s1
+
+
+def _adapt_ref_step(rc, t, R):  # noqa: ANN001, ANN202
+    put2(R, value(rc, t))  # noqa: F821
+
+
+# loop role -> (adapter, the value role it calls)
+ADAPTERS: dict[str, tuple[Callable, str | None]] = {
+    "ctrl_work": (_adapt_work, None), "ctrl_step": (_adapt_ctrl_step, "ctrl_step"),
+    "est_work": (_adapt_work, None), "est_predict": (_adapt_est_predict, "est_predict"),
+    "est_update": (_adapt_est_update, "est_update"),
+    "est_output_into": (_adapt_est_output, "est_output"), "est_copy": (_adapt_est_copy, None),
+    "plant_work": (_adapt_work, None), "plant_step": (_adapt_plant_step, "plant_step"),
+    "ref_step": (_adapt_ref_step, "ref_step"),
+}
+
+
+def loop_roles(values: dict[str, Callable], into: dict[str, Callable | None]
+               ) -> dict[str, Callable | Adapted]:
+    """The loop's ROLES from the components' value-returning functions (VALUE_ROLES) and the
+    functions that write into their outputs (`into`, by loop role; None where a component has
+    none: that role is flown by its adapter around the value function)."""
+    roles: dict[str, Callable | Adapted] = {}
+    for role in ROLES:
+        fn = into.get(role)
+        if fn is not None:
+            roles[role] = fn
+        elif role in ADAPTERS:
+            template, value_role = ADAPTERS[role]
+            roles[role] = Adapted(template, None if value_role is None else values[value_role])
+        else:
+            roles[role] = values[role]
+    return roles
+
+
+def adapter(a: Adapted, value: Callable | None, ops: dict[str, Callable]) -> types.FunctionType:
+    """The adapter `a.template` calling `value` (a's value function, or its compiled twin) and
+    the element copies `ops` (put, put2: plain or compiled)."""
+    g = {**a.template.__globals__, **ops, "value": value}
+    fn = types.FunctionType(a.template.__code__, g, a.template.__name__)
+    fn.__qualname__ = a.template.__qualname__
+    fn.__module__ = a.template.__module__
+    return fn
+
+
 def bind(functions: dict[str, Callable], kernels: dict[str, Callable] | None = None,
          tag: str = "") -> types.FunctionType:
     """`run_flight` with its component names (ROLES) bound to `functions`.
 
-    `kernels` replaces the loop's own callees (mix, measure, ...) by name: the engine passes
-    their compiled twins. `tag` makes the copy's qualified name unique (numba keys its on-disk
-    cache by it, so each set of components gets its own cached loop).
+    `kernels` replaces the loop's own callees (mix_into, measure_into, ...) by name: the engine
+    passes their compiled twins. `tag` makes the copy's qualified name unique (numba keys its
+    on-disk cache by it, so each set of components gets its own cached loop). An `Adapted`
+    role is bound to its adapter around the plain value function (the Python path's; the
+    engine compiles its adapters itself, engine/jit.py).
     """
     g = dict(globals())
     if kernels:
         g.update({k: v for k, v in kernels.items() if k in g})
-    g.update(functions)
+    g.update({role: adapter(fn, fn.value and plain_function(fn.value), {"put": put, "put2": put2})
+              if isinstance(fn, Adapted) else fn for role, fn in functions.items()})
     fn = types.FunctionType(run_flight.__code__, g, run_flight.__name__, run_flight.__defaults__,
                             run_flight.__closure__)
     fn.__qualname__ = f"run_flight_{tag}" if tag else run_flight.__qualname__
     fn.__module__ = run_flight.__module__
     fn.__doc__ = run_flight.__doc__
     return fn
+
+
+def plain_function(fn: Callable) -> Callable:
+    """The plain-Python function behind a numba dispatcher (the function itself otherwise)."""
+    return getattr(fn, "py_func", fn)
 
 
 def tag_of(parts: list[tuple[str, ...]]) -> str:

@@ -63,7 +63,15 @@ def thrust_axis_partials(X: np.ndarray, rotated: bool) -> tuple[float, float, fl
 
 
 def f(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, rotated: bool = False) -> np.ndarray:
-    """Xdot = f(X, U) + D: the state equations (14), from eq. 3 and 11.
+    """Xdot = f(X, U) + D: the state equations (14), from eq. 3 and 11 (`f_into`)."""
+    Xd = np.empty(N_STATE)
+    f_into(X, U, p, D, rotated, Xd)
+    return Xd
+
+
+def f_into(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, rotated: bool,
+           Xd: np.ndarray) -> None:
+    """`f` written into Xd (12; not X itself).
 
     m xdd = -u sin(theta), m ydd = u cos(theta) sin(phi), m zdd = u cos(theta) cos(phi) - m g,
     psidd = tau_psi, thetadd = tau_theta, phidd = tau_phi.
@@ -72,7 +80,6 @@ def f(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, rotated: bool 
     m = p[P_M]
     u = U[U_THRUST]
     ax, ay, az = thrust_axis(X, rotated)
-    Xd = np.empty(N_STATE)
     Xd[X_X] = X[X_XD]
     Xd[X_XD] = u * ax / m + D[0]
     Xd[X_Y] = X[X_YD]
@@ -85,7 +92,6 @@ def f(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, rotated: bool 
     Xd[X_THETAD] = U[U_TAU_THETA] + D[4]
     Xd[X_PHI] = X[X_PHID]
     Xd[X_PHID] = U[U_TAU_PHI] + D[5]
-    return Xd
 
 
 def dfdX(X: np.ndarray, U: np.ndarray, p: np.ndarray, rotated: bool = False) -> np.ndarray:
@@ -109,21 +115,52 @@ def dfdU(X: np.ndarray, U: np.ndarray, p: np.ndarray, rotated: bool = False) -> 
 
 def rk4_step(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, h: float,
              rotated: bool = False) -> np.ndarray:
-    """One classical fourth-order Runge-Kutta step of eq. 14, U and D held over the step."""
-    k1 = f(X, U, p, D, rotated)
-    k2 = f(X + 0.5 * h * k1, U, p, D, rotated)
-    k3 = f(X + 0.5 * h * k2, U, p, D, rotated)
-    k4 = f(X + h * k3, U, p, D, rotated)
-    return X + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    """One classical fourth-order Runge-Kutta step of eq. 14, U and D held over the step
+    (`rk4_step_into`)."""
+    out = np.empty(N_STATE)
+    rk4_step_into(X, U, p, D, h, rotated, out, np.empty((4, N_STATE)))
+    return out
+
+
+def rk4_step_into(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, h: float,
+                  rotated: bool, out: np.ndarray, kv: np.ndarray) -> None:
+    """`rk4_step` written into out (12; not X), with kv (4, 12) as scratch for the stages'
+    derivatives. out holds each stage's state on the way, so no other scratch is needed:
+
+        k1 = f(X), k2 = f(X + h/2 k1), k3 = f(X + h/2 k2), k4 = f(X + h k3),
+        X+ = X + h/6 (k1 + 2 k2 + 2 k3 + k4)
+    """
+    k1, k2, k3, k4 = kv[0], kv[1], kv[2], kv[3]
+    hh = 0.5 * h
+    f_into(X, U, p, D, rotated, k1)
+    for i in range(N_STATE):
+        out[i] = X[i] + hh * k1[i]
+    f_into(out, U, p, D, rotated, k2)
+    for i in range(N_STATE):
+        out[i] = X[i] + hh * k2[i]
+    f_into(out, U, p, D, rotated, k3)
+    for i in range(N_STATE):
+        out[i] = X[i] + h * k3[i]
+    f_into(out, U, p, D, rotated, k4)
+    h6 = h / 6.0
+    for i in range(N_STATE):
+        out[i] = X[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
 def dfdX_matmul(X: np.ndarray, U: np.ndarray, p: np.ndarray, M: np.ndarray,
                 rotated: bool = False) -> np.ndarray:
     """dfdX(X, U, p) @ M, using the Jacobian's structure (at most 15 non-zeros) instead of a
-    dense product."""
+    dense product (`dfdX_matmul_into`)."""
+    out = np.empty((N_STATE, M.shape[1]))
+    dfdX_matmul_into(X, U, p, M, rotated, out)
+    return out
+
+
+def dfdX_matmul_into(X: np.ndarray, U: np.ndarray, p: np.ndarray, M: np.ndarray, rotated: bool,
+                     out: np.ndarray) -> None:
+    """`dfdX_matmul` written into out (12 x M's columns; not M)."""
     g = U[U_THRUST] / p[P_M]
     a1s, a1t, a1p, a3s, a3t, a3p, a5s, a5t, a5p = thrust_axis_partials(X, rotated)
-    out = np.empty((N_STATE, M.shape[1]))
     for c in range(M.shape[1]):
         ms, mt, mp = g * M[X_PSI, c], g * M[X_THETA, c], g * M[X_PHI, c]
         for i in range(0, N_STATE, 2):
@@ -134,47 +171,129 @@ def dfdX_matmul(X: np.ndarray, U: np.ndarray, p: np.ndarray, M: np.ndarray,
         out[X_PSID, c] = 0.0
         out[X_THETAD, c] = 0.0
         out[X_PHID, c] = 0.0
-    return out
+
+
+def jacobian_work(n_cols: int = 6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Scratch for `rk4_step_jacobian_into` and `rk4_step_jacobian_D_into`: (kv (4, 12),
+    km (5, 12, 12) whose first matrix is the identity and stays so, kd (4, 12, n_cols) whose
+    first is E, D's injection into the rate rows, and stays so)."""
+    km = np.zeros((5, N_STATE, N_STATE))
+    for i in range(N_STATE):
+        km[0, i, i] = 1.0
+    kd = np.zeros((4, N_STATE, n_cols))
+    for i in range(min(n_cols, 6)):
+        kd[0, 2 * i + 1, i] = 1.0
+    return np.empty((4, N_STATE)), km, kd
 
 
 def rk4_step_jacobian(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, h: float,
                       rotated: bool = False) -> np.ndarray:
-    """Exact Jacobian d rk4_step / d X of the discrete map, by the chain rule through the stages.
+    """Exact Jacobian d rk4_step / d X of the discrete map (`rk4_step_jacobian_into`)."""
+    out = np.empty((N_STATE, N_STATE))
+    kv, km, _ = jacobian_work(0)
+    rk4_step_jacobian_into(X, U, p, D, h, rotated, out, kv, km)
+    return out
+
+
+def rk4_step_jacobian_into(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, h: float,
+                           rotated: bool, out: np.ndarray, kv: np.ndarray, km: np.ndarray) -> None:
+    """d rk4_step / d X written into out (12 x 12), by the chain rule through the stages:
+
+        J1 = A(X), J2 = A(X2) (I + h/2 J1), J3 = A(X3) (I + h/2 J2), J4 = A(X4) (I + h J3),
+        F = I + h/6 (J1 + 2 J2 + 2 J3 + J4),   A = d f / d X at each stage's state.
 
     This is the F of eq. 16 done right (paper-notes, eq. 18 misprint): the Jacobian of the
     *discrete* map that the filter actually propagates, not of the continuous model.
+    kv, km: `jacobian_work`'s scratch (km[0] the identity).
     """
-    eye = np.eye(N_STATE)
-    k1 = f(X, U, p, D, rotated)
-    J1 = dfdX(X, U, p, rotated)
-    X2 = X + 0.5 * h * k1
-    k2 = f(X2, U, p, D, rotated)
-    J2 = dfdX_matmul(X2, U, p, eye + 0.5 * h * J1, rotated)
-    X3 = X + 0.5 * h * k2
-    k3 = f(X3, U, p, D, rotated)
-    J3 = dfdX_matmul(X3, U, p, eye + 0.5 * h * J2, rotated)
-    X4 = X + h * k3
-    J4 = dfdX_matmul(X4, U, p, eye + h * J3, rotated)
-    return eye + (h / 6.0) * (J1 + 2.0 * J2 + 2.0 * J3 + J4)
+    k1, k2, k3, Xs = kv[0], kv[1], kv[2], kv[3]
+    eye, J1, J2, J3, M = km[0], km[1], km[2], km[3], km[4]
+    hh = 0.5 * h
+    f_into(X, U, p, D, rotated, k1)
+    dfdX_matmul_into(X, U, p, eye, rotated, J1)
+    for i in range(N_STATE):
+        Xs[i] = X[i] + hh * k1[i]
+    f_into(Xs, U, p, D, rotated, k2)
+    _plus_scaled(eye, hh, J1, M)
+    dfdX_matmul_into(Xs, U, p, M, rotated, J2)
+    for i in range(N_STATE):
+        Xs[i] = X[i] + hh * k2[i]
+    f_into(Xs, U, p, D, rotated, k3)
+    _plus_scaled(eye, hh, J2, M)
+    dfdX_matmul_into(Xs, U, p, M, rotated, J3)
+    for i in range(N_STATE):
+        Xs[i] = X[i] + h * k3[i]
+    _plus_scaled(eye, h, J3, M)
+    dfdX_matmul_into(Xs, U, p, M, rotated, out)  # J4, combined in place below
+    h6 = h / 6.0
+    for i in range(N_STATE):
+        for j in range(N_STATE):
+            out[i, j] = eye[i, j] + h6 * (J1[i, j] + 2.0 * J2[i, j] + 2.0 * J3[i, j] + out[i, j])
+
+
+def _plus_scaled(A: np.ndarray, c: float, B: np.ndarray, out: np.ndarray) -> None:
+    """out = A + c B, element by element (numpy's order: c B first)."""
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            out[i, j] = A[i, j] + c * B[i, j]
 
 
 def rk4_step_jacobian_D(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray,
                         h: float, rotated: bool = False) -> np.ndarray:
-    """Exact Jacobian d rk4_step / d D (12 x 6) of the discrete map w.r.t. the additive
-    disturbance D, which enters eq. 14 on the rate rows (xd, yd, zd, psid, thetad, phid)."""
-    E = np.zeros((N_STATE, 6))
-    for i in range(6):
-        E[2 * i + 1, i] = 1.0
-    k1 = f(X, U, p, D, rotated)
-    G1 = E
-    X2 = X + 0.5 * h * k1
-    k2 = f(X2, U, p, D, rotated)
-    G2 = dfdX_matmul(X2, U, p, 0.5 * h * G1, rotated) + E
-    X3 = X + 0.5 * h * k2
-    G3 = dfdX_matmul(X3, U, p, 0.5 * h * G2, rotated) + E
-    X4 = X + h * f(X3, U, p, D, rotated)
-    G4 = dfdX_matmul(X4, U, p, h * G3, rotated) + E
-    return (h / 6.0) * (G1 + 2.0 * G2 + 2.0 * G3 + G4)
+    """Exact Jacobian d rk4_step / d D (12 x 6) of the discrete map (`rk4_step_jacobian_D_into`)."""
+    out = np.empty((N_STATE, 6))
+    kv, _, kd = jacobian_work(6)
+    rk4_step_jacobian_D_into(X, U, p, D, h, rotated, out, kv, kd)
+    return out
+
+
+def rk4_step_jacobian_D_into(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray,
+                             h: float, rotated: bool, out: np.ndarray, kv: np.ndarray,
+                             kd: np.ndarray) -> None:
+    """d rk4_step / d D (12 x 6) written into out: the additive disturbance D enters eq. 14 on
+    the rate rows (xd, yd, zd, psid, thetad, phid), E = d f / d D, and through the stages
+
+        G1 = E, G2 = A(X2) h/2 G1 + E, G3 = A(X3) h/2 G2 + E, G4 = A(X4) h G3 + E,
+        d X+ / d D = h/6 (G1 + 2 G2 + 2 G3 + G4).
+
+    kv, kd: `jacobian_work(6)`'s scratch (kd[0] is E).
+    """
+    k1, k2, k3, Xs = kv[0], kv[1], kv[2], kv[3]
+    E, G2, G3, M = kd[0], kd[1], kd[2], kd[3]
+    hh = 0.5 * h
+    f_into(X, U, p, D, rotated, k1)
+    for i in range(N_STATE):
+        Xs[i] = X[i] + hh * k1[i]
+    f_into(Xs, U, p, D, rotated, k2)
+    _scaled(hh, E, M)
+    dfdX_matmul_into(Xs, U, p, M, rotated, G2)
+    _add_in_place(G2, E)
+    for i in range(N_STATE):
+        Xs[i] = X[i] + hh * k2[i]
+    _scaled(hh, G2, M)
+    dfdX_matmul_into(Xs, U, p, M, rotated, G3)
+    _add_in_place(G3, E)
+    f_into(Xs, U, p, D, rotated, k3)
+    for i in range(N_STATE):
+        Xs[i] = X[i] + h * k3[i]
+    _scaled(h, G3, M)
+    dfdX_matmul_into(Xs, U, p, M, rotated, out)  # G4 - E, combined in place below
+    h6 = h / 6.0
+    for i in range(N_STATE):
+        for j in range(6):
+            out[i, j] = h6 * (E[i, j] + 2.0 * G2[i, j] + 2.0 * G3[i, j] + (out[i, j] + E[i, j]))
+
+
+def _scaled(c: float, B: np.ndarray, out: np.ndarray) -> None:
+    for i in range(B.shape[0]):
+        for j in range(B.shape[1]):
+            out[i, j] = c * B[i, j]
+
+
+def _add_in_place(A: np.ndarray, B: np.ndarray) -> None:
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            A[i, j] = A[i, j] + B[i, j]
 
 
 def euler_rate_matrix(eta: np.ndarray) -> np.ndarray:
@@ -193,63 +312,79 @@ def euler_rate_matrix(eta: np.ndarray) -> np.ndarray:
 
 
 def inertia_matrix(eta: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """J(eta) = W^T I W of eq. 8, the inertia matrix in Euler-angle coordinates, in closed form:
+    """J(eta) = W^T I W of eq. 8, the inertia matrix in Euler-angle coordinates (`inertia_entries`)."""
+    J = np.empty((3, 3))
+    (J[0, 0], J[0, 1], J[0, 2], J[1, 0], J[1, 1], J[1, 2],
+     J[2, 0], J[2, 1], J[2, 2]) = inertia_entries(eta[1], eta[2], p)
+    return J
+
+
+def inertia_entries(theta: float, phi: float, p: np.ndarray) -> tuple[float, ...]:
+    """J(eta) of eq. 8 row by row (9 values; J depends on theta and phi only), in closed form:
 
     J = [[Ixx s_th^2 + Iyy c_th^2 s_ph^2 + Izz c_th^2 c_ph^2, (Iyy - Izz) c_th s_ph c_ph, -Ixx s_th],
          [(Iyy - Izz) c_th s_ph c_ph, Iyy c_ph^2 + Izz s_ph^2, 0],
          [-Ixx s_th, 0, Ixx]]
     """
-    st, ct = math.sin(eta[1]), math.cos(eta[1])
-    sp, cp = math.sin(eta[2]), math.cos(eta[2])
+    st, ct = math.sin(theta), math.cos(theta)
+    sp, cp = math.sin(phi), math.cos(phi)
     Ix, Iy, Iz = p[P_IXX], p[P_IYY], p[P_IZZ]
-    J = np.empty((3, 3))
-    J[0, 0] = Ix * st * st + Iy * ct * ct * sp * sp + Iz * ct * ct * cp * cp
-    J[0, 1] = J[1, 0] = (Iy - Iz) * ct * sp * cp
-    J[0, 2] = J[2, 0] = -Ix * st
-    J[1, 1] = Iy * cp * cp + Iz * sp * sp
-    J[1, 2] = J[2, 1] = 0.0
-    J[2, 2] = Ix
-    return J
+    j00 = Ix * st * st + Iy * ct * ct * sp * sp + Iz * ct * ct * cp * cp
+    j01 = (Iy - Iz) * ct * sp * cp
+    j02 = -Ix * st
+    j11 = Iy * cp * cp + Iz * sp * sp
+    return j00, j01, j02, j01, j11, 0.0, j02, 0.0, Ix
 
 
 def euler_rate_terms(eta: np.ndarray, etad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Body rates Omega = W(eta) etad and Wdot(eta, etad) etad, in closed form (eta = (psi, theta, phi))."""
-    st, ct = math.sin(eta[1]), math.cos(eta[1])
-    sp, cp = math.sin(eta[2]), math.cos(eta[2])
-    psd, thd, phd = etad[0], etad[1], etad[2]
+    """Body rates Omega = W(eta) etad and Wdot(eta, etad) etad, in closed form (eta = (psi, theta, phi))
+    (`euler_rate_entries`)."""
     om = np.empty(3)
-    om[0] = -st * psd + phd
-    om[1] = ct * sp * psd + cp * thd
-    om[2] = ct * cp * psd - sp * thd
     a = np.empty(3)
-    a[0] = -ct * thd * psd
-    a[1] = (-st * sp * thd + ct * cp * phd) * psd - sp * phd * thd
-    a[2] = (-st * cp * thd - ct * sp * phd) * psd - cp * phd * thd
+    om[0], om[1], om[2], a[0], a[1], a[2] = euler_rate_entries(eta[1], eta[2], etad[0], etad[1],
+                                                               etad[2])
     return om, a
 
 
+def euler_rate_entries(theta: float, phi: float, psd: float, thd: float, phd: float
+                       ) -> tuple[float, float, float, float, float, float]:
+    """(Omega, Wdot etad) of `euler_rate_terms` as six values, from theta, phi and the rates."""
+    st, ct = math.sin(theta), math.cos(theta)
+    sp, cp = math.sin(phi), math.cos(phi)
+    om0 = -st * psd + phd
+    om1 = ct * sp * psd + cp * thd
+    om2 = ct * cp * psd - sp * thd
+    a0 = -ct * thd * psd
+    a1 = (-st * sp * thd + ct * cp * phd) * psd - sp * phd * thd
+    a2 = (-st * cp * thd - ct * sp * phd) * psd - cp * phd * thd
+    return om0, om1, om2, a0, a1, a2
+
+
 def coriolis_vector(eta: np.ndarray, etad: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """C(eta, etad) etad of eq. 8, in closed form.
+    """C(eta, etad) etad of eq. 8, in closed form (`coriolis_entries`)."""
+    c = np.empty(3)
+    c[0], c[1], c[2] = coriolis_entries(eta[1], eta[2], etad[0], etad[1], etad[2], p)
+    return c
+
+
+def coriolis_entries(theta: float, phi: float, psd: float, thd: float, phd: float,
+                     p: np.ndarray) -> tuple[float, float, float]:
+    """C(eta, etad) etad of eq. 8 as three values.
 
     From the body-frame Euler equations I Omega_dot + Omega x I Omega = tau_b with
     Omega = W etad and the generalised torque tau = W^T tau_b:
     tau = J etadd + W^T (I Wdot etad + Omega x I Omega), so
     C etad = W^T (I Wdot etad + Omega x I Omega).
     """
-    st, ct = math.sin(eta[1]), math.cos(eta[1])
-    sp, cp = math.sin(eta[2]), math.cos(eta[2])
+    st, ct = math.sin(theta), math.cos(theta)
+    sp, cp = math.sin(phi), math.cos(phi)
     Ix, Iy, Iz = p[P_IXX], p[P_IYY], p[P_IZZ]
-    om, a = euler_rate_terms(eta, etad)
-    wx, wy, wz = om[0], om[1], om[2]
+    wx, wy, wz, a0, a1, a2 = euler_rate_entries(theta, phi, psd, thd, phd)
     # b = I Wdot etad + Omega x I Omega
-    bx = Ix * a[0] + (Iz - Iy) * wy * wz
-    by = Iy * a[1] + (Ix - Iz) * wz * wx
-    bz = Iz * a[2] + (Iy - Ix) * wx * wy
-    c = np.empty(3)
-    c[0] = -st * bx + ct * sp * by + ct * cp * bz
-    c[1] = cp * by - sp * bz
-    c[2] = bx
-    return c
+    bx = Ix * a0 + (Iz - Iy) * wy * wz
+    by = Iy * a1 + (Ix - Iz) * wz * wx
+    bz = Iz * a2 + (Iy - Ix) * wx * wy
+    return -st * bx + ct * sp * by + ct * cp * bz, cp * by - sp * bz, bx
 
 
 def white_accel_covariance(density: np.ndarray, h: float) -> np.ndarray:

@@ -13,9 +13,9 @@ from typing import Literal, NamedTuple
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from quadsmc.disturbances import disturbance_wrench, wrench_to_accel
-from quadsmc.mixer import unmix
-from quadsmc.model import rk4_step
+from quadsmc.disturbances import disturbance_wrench_into, wrench_to_accel_into
+from quadsmc.mixer import unmix, unmix_into
+from quadsmc.model import rk4_step_into
 from quadsmc.params import (
     N_PARAMS,
     N_PLANT_PARAMS,
@@ -88,28 +88,62 @@ def plant_init(cfg: PlantConfig, X: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 def external_input(cfg: PlantConfig, t: float, wind: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The disturbance wrench at t and the generalised acceleration D it gives, wind force
-    k_t wind included (what the paper plant feels of the wind; the rigid body feels it as drag)."""
-    wrench = disturbance_wrench(t, cfg.table)
-    D = wrench_to_accel(wrench, cfg.pp)
+    k_t wind included (what the paper plant feels of the wind; the rigid body feels it as drag)
+    (`external_input_into`)."""
+    wrench, D = np.empty(6), np.empty(6)
+    external_input_into(cfg, t, wind, wrench, D)
+    return wrench, D
+
+
+def external_input_into(cfg: PlantConfig, t: float, wind: np.ndarray, wrench: np.ndarray,
+                        D: np.ndarray) -> None:
+    """`external_input` written into wrench (6) and D (6)."""
+    disturbance_wrench_into(t, cfg.table, wrench)
+    wrench_to_accel_into(wrench, cfg.pp, D)
     kt_m = cfg.pp[P_KT] / cfg.pp[P_M]
     for i in range(3):
         D[i] += kt_m * wind[i]
-    return wrench, D
 
 
 def paper_plant_step(cfg: PlantConfig, s: np.ndarray, w_cmd: np.ndarray, t: float,
                      wind: np.ndarray, dt: float
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One RK4 step of eq. 14 with the rotors at their command. Returns (s as flown, new s,
-    the inputs U the rotors give at the start, the external generalised acceleration D)."""
-    s0 = s.copy()
-    s0[12:16] = w_cmd
-    _, D = external_input(cfg, t, wind)
-    U = unmix(w_cmd, s0[0:12], cfg.pp)
-    s1 = np.empty(16)
-    s1[0:12] = rk4_step(s0[0:12], U, cfg.pp, D, dt)
-    s1[12:16] = w_cmd
+    the inputs U the rotors give at the start, the external generalised acceleration D)
+    (`paper_plant_step_into`)."""
+    s1, work = plant_work(cfg, s)
+    s0, U, D = np.empty(16), np.empty(4), np.empty(6)
+    paper_plant_step_into(cfg, s, w_cmd, t, wind, dt, s1, s0, U, D, work)
     return s0, s1, U, D
+
+
+class PlantWork(NamedTuple):
+    """A plant's scratch (`plant_work`)."""
+
+    wrench: np.ndarray  # (6,)
+    kv: np.ndarray      # (4, 12) the RK4 stages'
+
+
+def plant_work(cfg: PlantConfig, s: np.ndarray) -> tuple[np.ndarray, PlantWork]:
+    """(a second state to write into, the scratch): what the loop makes once per flight."""
+    return s.copy(), PlantWork(np.empty(6), np.empty((4, 12)))
+
+
+def paper_plant_step_into(cfg: PlantConfig, s: np.ndarray, w_cmd: np.ndarray, t: float,
+                          wind: np.ndarray, dt: float, sn: np.ndarray, s_now: np.ndarray,
+                          U: np.ndarray, D: np.ndarray, work: PlantWork) -> np.ndarray:
+    """`paper_plant_step` written into sn (the new s, returned; not s), s_now (s as flown), U
+    and D."""
+    for i in range(12):
+        s_now[i] = s[i]
+    for i in range(4):
+        s_now[12 + i] = w_cmd[i]
+    external_input_into(cfg, t, wind, work.wrench, D)
+    unmix_into(w_cmd, s_now[0:12], cfg.pp, U)
+    rk4_step_into(s_now[0:12], U, cfg.pp, D, dt, False, sn[0:12], work.kv)
+    for i in range(4):
+        sn[12 + i] = w_cmd[i]
+    return sn
 
 
 def rigid_plant_step(cfg: PlantConfig, s: np.ndarray, w_cmd: np.ndarray, t: float,
@@ -129,6 +163,8 @@ class PaperPlant:
 
     init = staticmethod(plant_init)
     step = staticmethod(paper_plant_step)
+    work = staticmethod(plant_work)
+    step_into = staticmethod(paper_plant_step_into)
 
 
 class RigidBodyPlant:

@@ -27,19 +27,24 @@ Vec3 = tuple[float, float, float]
 
 
 def _quintic(t: float, t0: float, T: float) -> np.ndarray:
-    """Rest-to-rest blend s(t) in [0, 1] and its four derivatives: s = 10 r^3 - 15 r^4 + 6 r^5."""
+    """Rest-to-rest blend s(t) in [0, 1] and its four derivatives (`_quintic_entries`)."""
     s = np.empty(5)
+    s[0], s[1], s[2], s[3], s[4] = _quintic_entries(t, t0, T)
+    return s
+
+
+def _quintic_entries(t: float, t0: float, T: float) -> tuple[float, float, float, float, float]:
+    """s = 10 r^3 - 15 r^4 + 6 r^5, r = (t - t0) / T, and its four derivatives in t."""
     # r clipped to [0, 1] and the jerk and snap masked outside: the blend's values at rest,
     # without branches (the same numbers, and traceable: engine/trace.py)
     r_raw = (t - t0) / T
     moving = (r_raw > 0.0) & (r_raw < 1.0)
     r = min(max(r_raw, 0.0), 1.0)
-    s[0] = r**3 * (10.0 - 15.0 * r + 6.0 * r * r)
-    s[1] = 30.0 * r * r * (1.0 - r) ** 2 / T
-    s[2] = 60.0 * r * (1.0 - 3.0 * r + 2.0 * r * r) / T**2
-    s[3] = select(moving, 60.0 * (1.0 - 6.0 * r + 6.0 * r * r) / T**3, 0.0)
-    s[4] = select(moving, 360.0 * (2.0 * r - 1.0) / T**4, 0.0)
-    return s
+    return (r**3 * (10.0 - 15.0 * r + 6.0 * r * r),
+            30.0 * r * r * (1.0 - r) ** 2 / T,
+            60.0 * r * (1.0 - 3.0 * r + 2.0 * r * r) / T**2,
+            select(moving, 60.0 * (1.0 - 6.0 * r + 6.0 * r * r) / T**3, 0.0),
+            select(moving, 360.0 * (2.0 * r - 1.0) / T**4, 0.0))
 
 
 def _harmonic(A: float, w: float, ph: float, t: float, out: np.ndarray) -> None:
@@ -66,19 +71,38 @@ def reference_step(cfg: ReferenceConfig, t: float) -> np.ndarray:
     return reference(t, cfg.pos_kind, cfg.pos_prm, cfg.yaw_kind, cfg.yaw_prm)
 
 
+def reference_step_into(cfg: ReferenceConfig, t: float, R: np.ndarray) -> None:
+    """`reference_step` written into R (4 x 5)."""
+    reference_into(t, cfg.pos_kind, cfg.pos_prm, cfg.yaw_kind, cfg.yaw_prm, R)
+
+
 class Trajectory:
     """The packaged reference generators as a component."""
 
     step = staticmethod(reference_step)
+    step_into = staticmethod(reference_step_into)
 
 
 def reference(t: float, pos_kind: int, pp: np.ndarray, yaw_kind: int, yp: np.ndarray) -> np.ndarray:
-    """Reference rows x, y, z, psi with derivatives 0..4 at time t (see module docstring)."""
-    R = np.zeros((4, 5))
+    """Reference rows x, y, z, psi with derivatives 0..4 at time t (see module docstring)
+    (`reference_into`)."""
+    R = np.empty((4, 5))
+    reference_into(t, pos_kind, pp, yaw_kind, yp, R)
+    return R
+
+
+def reference_into(t: float, pos_kind: int, pp: np.ndarray, yaw_kind: int, yp: np.ndarray,
+                   R: np.ndarray) -> None:
+    """`reference` written into R (4 x 5)."""
+    for i in range(4):
+        for j in range(5):
+            R[i, j] = 0.0
     if pos_kind == POS_HOVER:
-        R[0:3, 0] = pp[0:3]
+        for i in range(3):
+            R[i, 0] = pp[i]
     elif pos_kind == POS_STEP:
-        R[0:3, 0] = pp[3:6] if t >= pp[6] else pp[0:3]
+        for i in range(3):
+            R[i, 0] = pp[3 + i] if t >= pp[6] else pp[i]
     elif pos_kind == POS_WAYPOINTS:
         n = int(pp[0])
         times = pp[1:1 + n]
@@ -87,19 +111,23 @@ def reference(t: float, pos_kind: int, pp: np.ndarray, yaw_kind: int, yp: np.nda
         while seg < n - 2 and t >= times[seg + 1]:
             seg += 1
         if n == 1 or t <= times[0]:
-            R[0:3, 0] = P[0:3]
+            for i in range(3):
+                R[i, 0] = P[i]
         elif t >= times[n - 1]:
-            R[0:3, 0] = P[3 * (n - 1):3 * n]
+            for i in range(3):
+                R[i, 0] = P[3 * (n - 1) + i]
         else:
-            s = _quintic(t, times[seg], times[seg + 1] - times[seg])
+            s = _quintic_entries(t, times[seg], times[seg + 1] - times[seg])
             for i in range(3):
                 a, b = P[3 * seg + i], P[3 * (seg + 1) + i]
-                R[i, :] = (b - a) * s
+                for j in range(5):
+                    R[i, j] = (b - a) * s[j]
                 R[i, 0] += a
     elif pos_kind == POS_CLIMB:
         R[0, 0], R[1, 0] = pp[0], pp[1]
-        s = _quintic(t, pp[4], pp[5])
-        R[2, :] = (pp[3] - pp[2]) * s
+        s = _quintic_entries(t, pp[4], pp[5])
+        for j in range(5):
+            R[2, j] = (pp[3] - pp[2]) * s[j]
         R[2, 0] += pp[2]
     elif pos_kind == POS_CIRCLE or pos_kind == POS_HELIX:
         cx, cy, z0, rad, w, ph = pp[0], pp[1], pp[2], pp[3], pp[4], pp[5]
@@ -122,7 +150,6 @@ def reference(t: float, pos_kind: int, pp: np.ndarray, yaw_kind: int, yp: np.nda
     else:
         R[3, 0] = yp[0]
         _harmonic(yp[1], 2.0 * math.pi * yp[2], yp[3] - 0.5 * math.pi, t, R[3])
-    return R
 
 
 class _Spec(BaseModel):

@@ -222,5 +222,13 @@ def selection_matrix(indices: np.ndarray) -> np.ndarray:
 
 
 def measure(X: np.ndarray, indices: np.ndarray, noise: np.ndarray) -> np.ndarray:
-    """One measurement: the selected states plus a pre-drawn noise sample."""
-    return X[indices] + noise
+    """One measurement: the selected states plus a pre-drawn noise sample (`measure_into`)."""
+    y = np.empty(indices.size)
+    measure_into(X, indices, noise, y)
+    return y
+
+
+def measure_into(X: np.ndarray, indices: np.ndarray, noise: np.ndarray, y: np.ndarray) -> None:
+    """`measure` written into y (the indices' size)."""
+    for j in range(indices.size):
+        y[j] = X[indices[j]] + noise[j]

@@ -21,18 +21,17 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from quadsmc.components import (
-    GROUPS,
     BuildContext,
     Built,
-    ComponentError,
     build_component,
     check_controller,
     check_estimator,
+    functions_of,
     plain,
 )
 from quadsmc.disturbances import encode_table
 from quadsmc.envelope import FAIL_NONE, failure_message
-from quadsmc.loop import Inputs, Records, Timing, bind
+from quadsmc.loop import Adapted, Inputs, Records, Timing, bind, loop_roles
 from quadsmc.metrics import flight_metrics
 from quadsmc.model import N_STATE
 from quadsmc.noise import Draws
@@ -92,6 +91,17 @@ class Flight:
         return {"ctrl_init": c.init, "ctrl_step": c.step, "est_init": e.init,
                 "est_predict": e.predict, "est_update": e.update, "est_output": e.output,
                 "plant_init": pl.init, "plant_step": pl.step, "ref_step": r.step}
+
+    def loop_functions(self) -> dict[str, Any]:
+        """The functions the loop calls, by its ROLES (loop.loop_roles): a component's that
+        write into their outputs where it has them, adapters around its others."""
+        c, e, pl, r = self.controller, self.estimator, self.plant, self.reference
+        into = {"ctrl_work": c.into("work"), "ctrl_step": c.into("step_into"),
+                "est_work": e.into("work"), "est_predict": e.into("predict_into"),
+                "est_update": e.into("update_into"), "est_output_into": e.into("output_into"),
+                "est_copy": e.into("copy_into"), "plant_work": pl.into("work"),
+                "plant_step": pl.into("step_into"), "ref_step": r.into("step_into")}
+        return loop_roles(self.functions(), into)
 
     def check(self, wrap: Callable[[Callable], Callable] = plain) -> None:
         """Run the controller and the estimator once and check their outputs' shapes (`wrap`:
@@ -159,14 +169,18 @@ def build_plant(scenario: Scenario) -> Built:
     """The scenario's true plant: `s = pl.init(pl.cfg, X, w)`, `pl.step(pl.cfg, s, w, t, wind, dt)`."""
     cfg = PlantConfig(scenario.plant.vector(scenario.vehicle), encode_table(scenario.disturbances))
     kind = scenario.plant.kind
-    return Built(kind, {"init": PLANTS[kind].init, "step": PLANTS[kind].step}, cfg)
+    plant = PLANTS[kind]
+    fns = {name: getattr(plant, name) for name in ("init", "step", "work", "step_into")
+           if hasattr(plant, name)}
+    return Built(kind, fns, cfg)
 
 
 def build_reference(scenario: Scenario) -> Built:
     """The scenario's reference: `r.step(r.cfg, t)` -> (4, 5)."""
     pk, pp = scenario.reference.position.encode()
     yk, yp = scenario.reference.yaw.encode()
-    return Built("trajectory", {"step": Trajectory.step}, ReferenceConfig(pk, pp, yk, yp))
+    return Built("trajectory", {"step": Trajectory.step, "step_into": Trajectory.step_into},
+                 ReferenceConfig(pk, pp, yk, yp))
 
 
 def build(scenario: Scenario, kernels: Any = None, controller: Any = None,
@@ -250,14 +264,11 @@ def _user_component(group: str, given: Any, spec: Any, ctx: BuildContext) -> Bui
     group's functions (its record made from the scenario's section when it has `record`)."""
     if given is None or isinstance(given, Built):
         return given
-    roles = GROUPS[group][2]
-    missing = [r for r in roles if not callable(getattr(given, r, None))]
-    if missing:
-        raise ComponentError(f"{group} {given!r} does not define {', '.join(missing)}")
+    fns = functions_of(group, given, f"{group} {given!r}")
     record = getattr(given, "record", None)
     cfg = record(spec, ctx) if record is not None else ()
     kind = getattr(given, "__name__", type(given).__name__)
-    return Built(kind, {r: getattr(given, r) for r in roles}, cfg)
+    return Built(kind, fns, cfg)
 
 
 def new_records(N: int, ny: int, dt: float) -> dict[str, np.ndarray]:
@@ -320,6 +331,12 @@ def finish(scenario: Scenario, flight: Flight, rec: dict[str, np.ndarray],
     return Result(scenario=scenario, arrays=rec, metrics=metrics)
 
 
+def python_loop(flight: Flight) -> Callable:
+    """loop.py's `run_flight` bound to the flight's components' plain functions."""
+    return bind({k: v if isinstance(v, Adapted) else plain(v)
+                 for k, v in flight.loop_functions().items()})
+
+
 def simulate(scenario: Scenario, progress: ProgressFn | None = None, controller: Any = None,
              estimator: Any = None) -> Result:
     """Fly the scenario on the plain-Python path and return its Result (arrays and metrics).
@@ -330,7 +347,7 @@ def simulate(scenario: Scenario, progress: ProgressFn | None = None, controller:
     """
     flight = build(scenario, controller=controller, estimator=estimator)
     flight.check()
-    loop = bind({k: plain(v) for k, v in flight.functions().items()})
+    loop = python_loop(flight)
     N = flight.n_steps
     last = [time.perf_counter()]
 

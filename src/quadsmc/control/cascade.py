@@ -34,8 +34,8 @@ import numpy as np
 from quadsmc.control.command_filter import (
     command_filter_init,
     command_filter_matrices,
-    command_filter_output,
-    command_filter_step,
+    command_filter_output_into,
+    command_filter_step_into,
 )
 from quadsmc.ops import select
 from quadsmc.params import P_B, P_G, P_M, P_WMAX
@@ -47,33 +47,41 @@ LATCH = 5  # the position loop's latch at the end of a controller's state: count
 def latch(z: np.ndarray, zn: np.ndarray, v: np.ndarray, every: int) -> np.ndarray:
     """The position loop's output held over `every` control steps: v (4) when the latch in z's
     last LATCH entries opens (its counter is 0), the held values otherwise. Writes the latch's
-    next state into zn's last LATCH entries and returns the output in force (4)."""
+    next state into zn's last LATCH entries and returns the output in force (4) (`latch_into`)."""
+    bn = zn.size - LATCH
+    for j in range(LATCH - 1):
+        zn[bn + 1 + j] = v[j]
+    latch_into(z, zn, every)
+    out = np.empty(LATCH - 1)
+    for j in range(LATCH - 1):
+        out[j] = zn[bn + 1 + j]
+    return out
+
+
+def latch_into(z: np.ndarray, zn: np.ndarray, every: int) -> None:
+    """`latch` in place: zn's last LATCH - 1 entries hold the position loop's new output, which
+    the latch keeps when it opens and replaces by z's held values otherwise; zn's counter is
+    set. After it, zn's last LATCH - 1 entries are the output in force (z is not zn)."""
     b = z.size - LATCH
     bn = zn.size - LATCH
-    out = np.empty(LATCH - 1)
     if every == 1:  # a configuration branch, not the state's: every step is a position step
-        for j in range(LATCH - 1):
-            out[j] = v[j]
-            zn[bn + 1 + j] = v[j]
         zn[bn] = 0.0
-        return out
+        return
     due = z[b] < 0.5
     for j in range(LATCH - 1):
-        out[j] = select(due, v[j], z[b + 1 + j])
-        zn[bn + 1 + j] = out[j]
+        zn[bn + 1 + j] = select(due, zn[bn + 1 + j], z[b + 1 + j])
     nxt = z[b] + 1.0
     zn[bn] = select(nxt > every - 0.5, 0.0, nxt)
-    return out
 
 
 def latched_command(z: np.ndarray, zn: np.ndarray, u: float, theta_d: float, phi_d: float,
                     limited: bool, every: int) -> tuple[float, float, float, bool]:
-    """(u, theta_d, phi_d, limited) in force this control step (`latch`)."""
-    v = np.empty(LATCH - 1)
-    v[0], v[1], v[2] = u, theta_d, phi_d
-    v[3] = select(limited, 1.0, 0.0)
-    out = latch(z, zn, v, every)
-    return out[0], out[1], out[2], out[3] > 0.5
+    """(u, theta_d, phi_d, limited) in force this control step (`latch_into`)."""
+    bn = zn.size - LATCH
+    zn[bn + 1], zn[bn + 2], zn[bn + 3] = u, theta_d, phi_d
+    zn[bn + 4] = select(limited, 1.0, 0.0)
+    latch_into(z, zn, every)
+    return zn[bn + 1], zn[bn + 2], zn[bn + 3], zn[bn + 4] > 0.5
 
 
 def invert_acceleration(a: np.ndarray, X: np.ndarray, limits: np.ndarray, p: np.ndarray
@@ -118,11 +126,20 @@ def attitude_reference(z: np.ndarray, ref: np.ndarray, theta_d: float, phi_d: fl
     nothing measurable, at 100-250 Hz with a 50 rad/s filter it made the paper's scenario
     diverge (tests/test_smc.py, tests/test_sim.py).
     """
-    zn = command_filter_step(z, theta_d, phi_d, Ad, Bd)
-    att = np.empty((3, 3))
-    att[0, :] = ref[3, 0:3]
-    att[1:3, :] = command_filter_output(zn, theta_d, phi_d, wn, zeta)
+    att, zn = np.empty((3, 3)), np.empty(4)
+    attitude_reference_into(z, ref, theta_d, phi_d, wn, zeta, Ad, Bd, att, zn)
     return att, zn
+
+
+def attitude_reference_into(z: np.ndarray, ref: np.ndarray, theta_d: float, phi_d: float,
+                            wn: float, zeta: float, Ad: np.ndarray, Bd: np.ndarray,
+                            att: np.ndarray, zn: np.ndarray) -> None:
+    """`attitude_reference` written into att (3 x 3) and zn's first four entries (the command
+    filter's next state; z's first four are its state now, z is not zn)."""
+    command_filter_step_into(z, theta_d, phi_d, Ad, Bd, zn)
+    for j in range(3):
+        att[0, j] = ref[3, j]
+    command_filter_output_into(zn, theta_d, phi_d, wn, zeta, att[1:3])
 
 
 class CascadeConfig(NamedTuple):

@@ -48,18 +48,30 @@ def command_filter_output(z: np.ndarray, r_theta: float, r_phi: float, wn: float
                           zeta: float) -> np.ndarray:
     """Attitude references (2 x 3): rows theta, phi; columns value, first, second derivative."""
     out = np.empty((2, 3))
+    command_filter_output_into(z, r_theta, r_phi, wn, zeta, out)
+    return out
+
+
+def command_filter_output_into(z: np.ndarray, r_theta: float, r_phi: float, wn: float,
+                               zeta: float, out: np.ndarray) -> None:
+    """`command_filter_output` written into out (2 x 3)."""
     out[0, 0], out[0, 1] = z[0], z[1]
     out[0, 2] = wn * wn * (r_theta - z[0]) - 2.0 * zeta * wn * z[1]
     out[1, 0], out[1, 1] = z[2], z[3]
     out[1, 2] = wn * wn * (r_phi - z[2]) - 2.0 * zeta * wn * z[3]
-    return out
 
 
 def command_filter_step(z: np.ndarray, r_theta: float, r_phi: float, Ad: np.ndarray,
                         Bd: np.ndarray) -> np.ndarray:
     """Advance the filter state by one control step with inputs held (returns a new array)."""
     zn = np.empty(4)
+    command_filter_step_into(z, r_theta, r_phi, Ad, Bd, zn)
+    return zn
+
+
+def command_filter_step_into(z: np.ndarray, r_theta: float, r_phi: float, Ad: np.ndarray,
+                             Bd: np.ndarray, zn: np.ndarray) -> None:
+    """`command_filter_step` written into zn's first four entries (not z's)."""
     for j, r in ((0, r_theta), (2, r_phi)):  # written out: the same arithmetic compiled or not
         zn[j] = Ad[0, 0] * z[j] + Ad[0, 1] * z[j + 1] + Bd[0] * r
         zn[j + 1] = Ad[1, 0] * z[j] + Ad[1, 1] * z[j + 1] + Bd[1] * r
-    return zn

@@ -30,7 +30,12 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from quadsmc.components import BuildContext, ComponentSpec
-from quadsmc.control.cascade import LATCH, attitude_reference, invert_acceleration, latched_command
+from quadsmc.control.cascade import (
+    LATCH,
+    attitude_reference_into,
+    invert_acceleration,
+    latched_command,
+)
 from quadsmc.control.command_filter import (
     command_filter_init,
     command_filter_matrices,
@@ -77,12 +82,21 @@ def position_law(X: np.ndarray, ref: np.ndarray, k: np.ndarray, q: np.ndarray, l
     """
     S = np.empty(3)
     a = np.empty(3)
+    u, theta_d, phi_d, limited = position_law_into(X, ref, k, q, lam, kind, width, limits, p,
+                                                   d_hat, S, a)
+    return u, theta_d, phi_d, S, a, limited
+
+
+def position_law_into(X: np.ndarray, ref: np.ndarray, k: np.ndarray, q: np.ndarray,
+                      lam: np.ndarray, kind: int, width: float, limits: np.ndarray, p: np.ndarray,
+                      d_hat: np.ndarray, S: np.ndarray, a: np.ndarray
+                      ) -> tuple[float, float, float, bool]:
+    """`position_law` writing S (3) and a (3): returns (u, theta_d, phi_d, limited)."""
     for i in range(3):
         a[i], S[i] = smc_channel(X[2 * i], X[2 * i + 1], ref[i, 0], ref[i, 1], ref[i, 2],
                                  k[i], q[i], lam[i], kind, width)
         a[i] -= d_hat[i]
-    u, theta_d, phi_d, limited = invert_acceleration(a, X, limits, p)
-    return u, theta_d, phi_d, S, a, limited
+    return invert_acceleration(a, X, limits, p)
 
 
 def attitude_law(X: np.ndarray, ref: np.ndarray, k: np.ndarray, q: np.ndarray, lam: np.ndarray,
@@ -95,12 +109,19 @@ def attitude_law(X: np.ndarray, ref: np.ndarray, k: np.ndarray, q: np.ndarray, l
     """
     tau = np.empty(3)
     S = np.empty(3)
+    attitude_law_into(X, ref, k, q, lam, kind, width, d_hat, tau, S)
+    return tau, S
+
+
+def attitude_law_into(X: np.ndarray, ref: np.ndarray, k: np.ndarray, q: np.ndarray,
+                      lam: np.ndarray, kind: int, width: float, d_hat: np.ndarray,
+                      tau: np.ndarray, S: np.ndarray) -> None:
+    """`attitude_law` written into tau (3) and S (3)."""
     for j in range(3):
         i = 3 + j
         tau[j], S[j] = smc_channel(X[6 + 2 * j], X[7 + 2 * j], ref[j, 0], ref[j, 1], ref[j, 2],
                                    k[i], q[i], lam[i], kind, width)
         tau[j] -= d_hat[i]
-    return tau, S
 
 
 def controller_step(z: np.ndarray, X: np.ndarray, ref: np.ndarray, k: np.ndarray, q: np.ndarray,
@@ -113,22 +134,30 @@ def controller_step(z: np.ndarray, X: np.ndarray, ref: np.ndarray, k: np.ndarray
     z: the command-filter state (4), then the position loop's latch (cascade.LATCH; `every`
     control steps per position step, cascade.latch); ref is the (4, >=3) reference for x, y,
     z, psi. Returns (U_cmd[4], S[6], attitude reference (3 x 3) for psi, theta, phi, new z,
-    limited). S is the surfaces' value at this step, also between position steps.
+    limited). S is the surfaces' value at this step, also between position steps
+    (`controller_step_into`).
     """
-    u, theta_d, phi_d, S_pos, _, limited = position_law(X, ref, k, q, lam, kind, width, limits, p,
-                                                        d_hat)
-    zn = np.empty(4 + LATCH)
-    u, theta_d, phi_d, limited = latched_command(z, zn, u, theta_d, phi_d, limited, every)
-    att, zf = attitude_reference(z[0:4], ref, theta_d, phi_d, wn, zeta, Ad, Bd)
-    zn[0:4] = zf
-    tau, S_att = attitude_law(X, att, k, q, lam, kind, width, d_hat)
-    U = np.empty(4)
-    U[0] = u
-    U[1:4] = tau
-    S = np.empty(6)
-    S[0:3] = S_pos
-    S[3:6] = S_att
+    zn, U, S, att, a = np.empty(4 + LATCH), np.empty(4), np.empty(6), np.empty((3, 3)), np.empty(3)
+    limited = controller_step_into(z, X, ref, k, q, lam, kind, width, limits, wn, zeta, Ad, Bd, p,
+                                   d_hat, every, zn, U, S, att, a)
     return U, S, att, zn, limited
+
+
+def controller_step_into(z: np.ndarray, X: np.ndarray, ref: np.ndarray, k: np.ndarray,
+                         q: np.ndarray, lam: np.ndarray, kind: int, width: float,
+                         limits: np.ndarray, wn: float, zeta: float, Ad: np.ndarray,
+                         Bd: np.ndarray, p: np.ndarray, d_hat: np.ndarray, every: int,
+                         zn: np.ndarray, U: np.ndarray, S: np.ndarray, att: np.ndarray,
+                         a: np.ndarray) -> bool:
+    """`controller_step` written into zn (the new z; not z), U (4), S (6) and att (3 x 3), with
+    a (3) as scratch; returns limited."""
+    u, theta_d, phi_d, limited = position_law_into(X, ref, k, q, lam, kind, width, limits, p,
+                                                   d_hat, S[0:3], a)
+    u, theta_d, phi_d, limited = latched_command(z, zn, u, theta_d, phi_d, limited, every)
+    attitude_reference_into(z, ref, theta_d, phi_d, wn, zeta, Ad, Bd, att, zn)
+    attitude_law_into(X, att, k, q, lam, kind, width, d_hat, U[1:4], S[3:6])
+    U[0] = u
+    return limited
 
 
 class SMCSpec(ComponentSpec):
@@ -215,6 +244,21 @@ def smc_step(cfg: SMCConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np
                            cfg.wn, cfg.zeta, cfg.Ad, cfg.Bd, cfg.p, d_hat, cfg.every)
 
 
+def smc_work(cfg: SMCConfig, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(a second state to write into, the scratch: the commanded acceleration a (3))."""
+    return z.copy(), np.empty(3)
+
+
+def smc_step_into(cfg: SMCConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
+                  d_hat: np.ndarray, zn: np.ndarray, U: np.ndarray, S: np.ndarray,
+                  att: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, bool]:
+    """`smc_step` written into zn (returned), U, S and att (`controller_step_into`)."""
+    limited = controller_step_into(z, X_hat, ref, cfg.k, cfg.q, cfg.lam, cfg.kind, cfg.width,
+                                   cfg.limits, cfg.wn, cfg.zeta, cfg.Ad, cfg.Bd, cfg.p, d_hat,
+                                   cfg.every, zn, U, S, att, a)
+    return zn, limited
+
+
 class SMC:
     """The paper's sliding-mode controller as a component (see components.py).
 
@@ -226,6 +270,8 @@ class SMC:
     Config = SMCSpec
     init = staticmethod(smc_init)
     step = staticmethod(smc_step)
+    work = staticmethod(smc_work)
+    step_into = staticmethod(smc_step_into)
 
     @staticmethod
     def record(spec: SMCSpec, ctx: BuildContext) -> SMCConfig:

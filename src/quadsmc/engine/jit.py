@@ -24,18 +24,26 @@ from typing import Any
 # (module, kernel names), callees before callers is not required: globals are resolved when a
 # kernel is first compiled, after every dispatcher exists.
 KERNELS: dict[str, tuple[str, ...]] = {
-    "quadsmc.linalg": ("matmul3", "solve3"),
-    "quadsmc.ops": ("select",),
-    "quadsmc.model": ("thrust_axis", "thrust_axis_partials", "f", "dfdX", "dfdX_matmul", "rk4_step",
-                      "rk4_step_jacobian", "rk4_step_jacobian_D", "euler_rate_matrix", "euler_rate_terms",
-                      "inertia_matrix", "coriolis_vector"),
-    "quadsmc.mixer": ("generalized_torques", "normalized_inputs", "rotor_forces", "forces_to_wrench",
-                      "mix", "unmix"),
-    "quadsmc.control.command_filter": ("command_filter_init", "command_filter_output", "command_filter_step"),
-    "quadsmc.control.smc": ("switch", "smc_channel", "position_law", "attitude_law",
-                            "controller_step", "smc_init", "smc_step"),
-    "quadsmc.control.cascade": ("latch", "latched_command", "invert_acceleration",
-                                "attitude_reference", "surfaces",
+    "quadsmc.linalg": ("matmul3", "solve3", "solve3_entries"),
+    "quadsmc.ops": ("select", "put_row", "put", "put2"),
+    "quadsmc.model": ("thrust_axis", "thrust_axis_partials", "f", "f_into", "dfdX", "dfdX_matmul",
+                      "dfdX_matmul_into", "rk4_step", "rk4_step_into", "jacobian_work",
+                      "rk4_step_jacobian", "rk4_step_jacobian_into", "_plus_scaled",
+                      "rk4_step_jacobian_D", "rk4_step_jacobian_D_into", "_scaled", "_add_in_place",
+                      "euler_rate_matrix", "euler_rate_terms", "euler_rate_entries",
+                      "inertia_matrix", "inertia_entries", "coriolis_vector", "coriolis_entries"),
+    "quadsmc.mixer": ("generalized_torques", "torque_entries", "normalized_inputs",
+                      "normalized_inputs_into", "rotor_forces", "rotor_force_entries",
+                      "forces_to_wrench", "wrench_entries", "mix", "mix_into", "unmix", "unmix_into"),
+    "quadsmc.control.command_filter": ("command_filter_init", "command_filter_output",
+                                       "command_filter_output_into", "command_filter_step",
+                                       "command_filter_step_into"),
+    "quadsmc.control.smc": ("switch", "smc_channel", "position_law", "position_law_into",
+                            "attitude_law", "attitude_law_into", "controller_step",
+                            "controller_step_into", "smc_init", "smc_step", "smc_work",
+                            "smc_step_into"),
+    "quadsmc.control.cascade": ("latch", "latch_into", "latched_command", "invert_acceleration",
+                                "attitude_reference", "attitude_reference_into", "surfaces",
                                 "thrust_and_attitude_reference", "filter_at_rest"),
     "quadsmc.control.fl": ("fl_init", "fl_step"),
     "quadsmc.control.backstepping": ("backstepping_channel", "bs_init", "bs_step"),
@@ -43,18 +51,26 @@ KERNELS: dict[str, tuple[str, ...]] = {
     "quadsmc.control.sta": ("sta_channel", "sta_init", "sta_step"),
     "quadsmc.control.lqr": ("lqr_init", "lqr_step"),
     "quadsmc.control.se3": ("se3_init", "desired_rotation", "attitude_error", "se3_step"),
-    "quadsmc.references": ("reference", "_quintic", "_harmonic", "reference_step"),
-    "quadsmc.disturbances": ("disturbance", "disturbance_wrench", "wrench_to_accel"),
-    "quadsmc.plant": ("plant_init", "external_input", "paper_plant_step", "rigid_plant_step"),
-    "quadsmc.sensors": ("measure", "imu_truth"),
+    "quadsmc.references": ("reference", "reference_into", "_quintic", "_quintic_entries",
+                           "_harmonic", "reference_step", "reference_step_into"),
+    "quadsmc.disturbances": ("disturbance", "disturbance_wrench", "disturbance_wrench_into",
+                             "wrench_to_accel", "wrench_to_accel_into"),
+    "quadsmc.plant": ("plant_init", "plant_work", "external_input", "external_input_into",
+                      "paper_plant_step", "paper_plant_step_into", "rigid_plant_step"),
+    "quadsmc.sensors": ("measure", "measure_into", "imu_truth"),
     "quadsmc.envelope": ("envelope_violation",),
     "quadsmc.wind": ("filter_series",),
     "quadsmc.noise": ("philox", "_log_unit", "_sin_kernel", "_cos_kernel", "normal_pair", "uniform"),
     "quadsmc.rigid_body": ("rotation_matrix", "rigid_body_derivative", "rigid_body_rk4_step"),
-    "quadsmc.estimation.ekf": ("symmetrize", "covariance_predict", "joseph_update", "ekf_update"),
-    "quadsmc.estimation.quadrotor": ("nees", "finite_difference_update", "ekf_process",
-                                     "ekf_process_jacobian", "ekf_init", "ekf_predict",
-                                     "ekf_correct", "ekf_output", "no_innovation", "oracle_init",
+    "quadsmc.estimation.ekf": ("symmetrize", "update_work", "covariance_predict",
+                               "covariance_predict_into", "joseph_update", "joseph_update_into",
+                               "_copy_state", "ekf_update", "ekf_update_into"),
+    "quadsmc.estimation.quadrotor": ("nees", "nees_into", "finite_difference_update",
+                                     "ekf_process", "ekf_process_into", "ekf_process_jacobian",
+                                     "ekf_process_jacobian_into", "ekf_init", "ekf_work",
+                                     "ekf_predict", "ekf_predict_into", "ekf_correct",
+                                     "ekf_correct_into", "ekf_output", "ekf_output_into",
+                                     "ekf_copy", "no_innovation", "oracle_init",
                                      "hold_predict", "oracle_update", "oracle_output", "fd_init",
                                      "fd_update", "fd_output"),
     "quadsmc.estimation.ukf": ("sigma_points", "ukf_predict", "ukf_correct"),
@@ -233,15 +249,24 @@ def _clone(fn: types.FunctionType, g: dict) -> types.FunctionType:
 _loops: dict[str, Callable] = {}
 
 
-def _loop_tag(functions: dict[str, Callable]) -> str:
+def _loop_tag(functions: dict[str, Any]) -> str:
     from quadsmc import loop
     from quadsmc.components import source_digest_parts
 
-    return loop.tag_of([(role, *source_digest_parts(functions[role])) for role in loop.ROLES])
+    parts = []
+    for role in loop.ROLES:
+        fn = functions[role]
+        if isinstance(fn, loop.Adapted):
+            parts.append((role, "adapted", fn.template.__name__,
+                          *(source_digest_parts(fn.value) if fn.value is not None else ())))
+        else:
+            parts.append((role, *source_digest_parts(fn)))
+    return loop.tag_of(parts)
 
 
-def loop_is_compiled(functions: dict[str, Callable]) -> bool:
-    """Whether the generic loop for these components is compiled in this process or cached."""
+def loop_is_compiled(functions: dict[str, Any]) -> bool:
+    """Whether the generic loop for these components (the loop's roles, Flight.loop_functions)
+    is compiled in this process or cached."""
     tag = _loop_tag(functions)
     if tag in _loops:
         return True
@@ -249,8 +274,9 @@ def loop_is_compiled(functions: dict[str, Callable]) -> bool:
     return root.is_dir() and any(root.glob(f"*/loop.run_flight_{tag}-*.nbc"))
 
 
-def compiled_loop(functions: dict[str, Callable]) -> Callable:
-    """loop.run_flight bound to the compiled twins of `functions` (by role), compiled
+def compiled_loop(functions: dict[str, Any]) -> Callable:
+    """loop.run_flight bound to the compiled twins of `functions` (the loop's roles,
+    Flight.loop_functions; an adapter compiled around its value function's twin), compiled
     with numba (nogil, cached on disk under a name digested from the components' code)."""
     numba = numba_module()
 
@@ -261,8 +287,17 @@ def compiled_loop(functions: dict[str, Callable]) -> Callable:
         fn = _loops.get(tag)
     if fn is not None:
         return fn
-    twins = {role: jit_function(functions[role]) for role in loop.ROLES}
-    kernels = vars(compiled())
+    K = compiled()
+    ops = {"put": K.put, "put2": K.put2}
+
+    def twin(fn: Any) -> Callable:
+        if isinstance(fn, loop.Adapted):
+            value = jit_function(fn.value) if fn.value is not None else None
+            return _with_cache_dir(lambda: numba.njit(cache=True)(loop.adapter(fn, value, ops)))
+        return jit_function(fn)
+
+    twins = {role: twin(functions[role]) for role in loop.ROLES}
+    kernels = vars(K)
     bound = loop.bind(twins, kernels, tag)
     fn = _with_cache_dir(lambda: numba.njit(cache=True, nogil=True)(bound))
     with _lock:

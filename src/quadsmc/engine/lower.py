@@ -161,7 +161,66 @@ def nees(X: np.ndarray, X_hat: np.ndarray, P: np.ndarray) -> Any:
     return _sum([v * v for v in w])
 
 
+# The forms that write into their outputs (the kernels' `_into` twins): the same nodes, stored.
+def matmul_into(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    out[...] = matmul(A, B)
+
+
+def matmul_nt_into(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    out[...] = matmul_nt(A, B)
+
+
+def cholesky_into(A: np.ndarray, L: np.ndarray) -> None:
+    L[...] = cholesky(A)
+
+
+def solve_lower_into(L: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    out[...] = solve_lower(L, b)
+
+
+def cho_solve_into(L: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    out[...] = cho_solve(L, B)
+
+
+def sum_squares(w: np.ndarray) -> Any:
+    return _sum([v * v for v in w])
+
+
+def covariance_predict_into(Fm: np.ndarray, P: np.ndarray, Q: np.ndarray, out: np.ndarray,
+                            work: np.ndarray) -> None:
+    out[...] = covariance_predict(Fm, P, Q)
+
+
+def joseph_update_into(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray,
+                       R: np.ndarray, gate: Any, x_out: np.ndarray, P_out: np.ndarray,
+                       work: Any) -> tuple[Any, Any]:
+    x_new, P_new, _, nis, ok = _update(x, P, nu, Hm, R, gate)
+    x_out[...] = x_new
+    P_out[...] = P_new
+    return nis, ok
+
+
+def ekf_update_into(x: np.ndarray, P: np.ndarray, y: np.ndarray, y_pred: np.ndarray,
+                    Hm: np.ndarray, R: np.ndarray, gates: np.ndarray, x_out: np.ndarray,
+                    P_out: np.ndarray, nu_out: np.ndarray, work: Any) -> tuple:
+    x_new, P_new, nu, _, nis, ok, k = ekf_update(x, P, y, y_pred, Hm, R, gates)
+    x_out[...] = x_new
+    P_out[...] = P_new
+    nu_out[...] = nu
+    return nis, ok, k
+
+
+def nees_into(X: np.ndarray, X_hat: np.ndarray, P: np.ndarray, L: np.ndarray, work: np.ndarray) -> Any:
+    return nees(X, X_hat, P)
+
+
 LOWERED = {"matmul": matmul, "matmul_nt": matmul_nt, "cholesky": cholesky,
            "solve_lower": solve_lower, "cho_solve": cho_solve,
            "covariance_predict": covariance_predict, "joseph_update": joseph_update,
-           "ekf_update": ekf_update, "nees": nees}
+           "ekf_update": ekf_update, "nees": nees,
+           "matmul_into": matmul_into, "matmul_nt_into": matmul_nt_into,
+           "cholesky_into": cholesky_into, "solve_lower_into": solve_lower_into,
+           "cho_solve_into": cho_solve_into, "sum_squares": sum_squares,
+           "covariance_predict_into": covariance_predict_into,
+           "joseph_update_into": joseph_update_into, "ekf_update_into": ekf_update_into,
+           "nees_into": nees_into}

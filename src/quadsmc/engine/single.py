@@ -26,7 +26,7 @@ def engine_wrap(fn):  # noqa: ANN001, ANN201
 def compile_loop(flight: Flight) -> None:
     """Compile (or load) the loop for the flight's components: a flight of no steps."""
     empty = replace(flight, timing=flight.timing._replace(n_steps=0))
-    run(empty, compiled_loop(flight.functions()))
+    run(empty, compiled_loop(flight.loop_functions()))
 
 
 TIERS = ("auto", "generated", "generic", "prefer", "soonest")
@@ -57,7 +57,7 @@ def worth_compiling(n_ops: int, steps: int, kind: str = "generated") -> bool:
 
 def fly_compiled(flight: Flight, scenario: Scenario) -> Result:
     """Fly a built flight on the loop compiled for its components (the generic tier)."""
-    return finish(scenario, flight, *run(flight, compiled_loop(flight.functions())))
+    return finish(scenario, flight, *run(flight, compiled_loop(flight.loop_functions())))
 
 
 Notice = Callable[[str], None]
@@ -85,7 +85,7 @@ def decide_tier(flight: Flight, tier: str = "auto", planned_steps: int | None = 
     if tier == "prefer":
         return gen, "generated"
     if tier == "soonest" and not is_compiled(gen):
-        if loop_is_compiled(flight.functions()):
+        if loop_is_compiled(flight.loop_functions()):
             return None, ("generic (the generated kernel of this structure is not compiled; "
                           "the generic loop is)")
         return gen, "generated"  # compiles in about a tenth of the generic loop's time
@@ -102,7 +102,7 @@ def _cheaper_than_the_loop(flight: Flight, gen: Any, kind: str) -> bool:
     """Whether "auto" compiles this generated kernel for a flight too short to pay for it: the
     components' generic loop is not compiled, the kernel costs less to compile than the loop,
     and this process has not yet spent the loop's compile on such kernels (then it is counted)."""
-    if loop_is_compiled(flight.functions()):
+    if loop_is_compiled(flight.loop_functions()):
         return False
     cost, loop = compile_estimate(kind, gen.n_ops), compile_estimate("generic")
     with _cheap_lock:
@@ -150,12 +150,12 @@ def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = 
             if cold:
                 remember_compile("generated", seconds, gen.n_ops, gen.digest)
             return rec, failure, "generated", seconds
-    cold = not loop_is_compiled(flight.functions())
+    cold = not loop_is_compiled(flight.loop_functions())
     if notice is not None and cold:
         notice(f"compiling the engine's loop for {flight.controller.kind} + "
                f"{flight.estimator.kind} once (about {compile_estimate('generic'):.0f} s)")
     t0 = time.perf_counter()
-    loop = compiled_loop(flight.functions())
+    loop = compiled_loop(flight.loop_functions())
     rec, failure = run(flight, loop)
     seconds = time.perf_counter() - t0
     if cold:

@@ -27,39 +27,135 @@ from typing import NamedTuple
 
 import numpy as np
 
-from quadsmc.linalg import cho_solve, cholesky, matmul, matmul_nt, solve_lower
+from quadsmc.linalg import (
+    cho_solve_into,
+    cholesky_into,
+    matmul_into,
+    matmul_nt_into,
+    solve_lower_into,
+    sum_squares,
+)
 
 
 def symmetrize(P: np.ndarray) -> np.ndarray:
     return 0.5 * (P + P.T)
 
 
+class UpdateWork(NamedTuple):
+    """Scratch of `ekf_update_into` for n states and m measured entries (`update_work`)."""
+
+    idx: np.ndarray   # (m,) int64: the entries present
+    nu: np.ndarray    # (m,) their innovations
+    H: np.ndarray     # (m, n) their rows of H
+    R: np.ndarray     # (m, m) their block of R
+    HP: np.ndarray    # (m, n)
+    S: np.ndarray     # (m, m)
+    L: np.ndarray     # (m, m)
+    w: np.ndarray     # (m,)
+    Z: np.ndarray     # (m, n)
+    K: np.ndarray     # (n, m)
+    SK: np.ndarray    # (m, n)
+    A: np.ndarray     # (n, n)
+    B: np.ndarray     # (n, n)
+    dx: np.ndarray    # (n,)
+
+
+def update_work(n: int, m: int) -> UpdateWork:
+    """Scratch for `ekf_update_into` (made once, by whoever steps the filter)."""
+    return UpdateWork(np.zeros(m, dtype=np.int64), np.empty(m), np.empty((m, n)), np.empty((m, m)),
+                      np.empty((m, n)), np.empty((m, m)), np.empty((m, m)), np.empty(m),
+                      np.empty((m, n)), np.empty((n, m)), np.empty((m, n)), np.empty((n, n)),
+                      np.empty((n, n)), np.empty(n))
+
+
 def covariance_predict(Fm: np.ndarray, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
-    """eq. 18: P- = F P F^T + Q, symmetrised. F P F^T is taken as F (F P)^T (P is symmetric),
-    so both products have F on the left, where `matmul` skips its zeros."""
-    return symmetrize(matmul(Fm, matmul(Fm, P).T.copy()) + Q)
+    """eq. 18: P- = F P F^T + Q, symmetrised (`covariance_predict_into`)."""
+    n = P.shape[0]
+    out = np.empty((n, n))
+    covariance_predict_into(Fm, P, Q, out, np.empty((2, n, n)))
+    return out
+
+
+def covariance_predict_into(Fm: np.ndarray, P: np.ndarray, Q: np.ndarray, out: np.ndarray,
+                            work: np.ndarray) -> None:
+    """eq. 18 written into out (n x n; not P), work (2, n, n) scratch. F P F^T is taken as
+    F (F P)^T (P is symmetric), so both products have F on the left, where `matmul` skips
+    its zeros; then out = (M + M^T) / 2 with M = F (F P)^T + Q."""
+    n = P.shape[0]
+    FP, T = work[0], work[1]
+    matmul_into(Fm, P, FP)
+    for i in range(n):
+        for j in range(n):
+            T[i, j] = FP[j, i]
+    matmul_into(Fm, T, FP)
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = 0.5 * ((FP[i, j] + Q[i, j]) + (FP[j, i] + Q[j, i]))
 
 
 def joseph_update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, R: np.ndarray,
                   gate: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, bool]:
-    """eq. 19-21 on the entries present: returns (x+, P+, S, NIS, accepted).
+    """eq. 19-21 on the entries present: returns (x+, P+, S, NIS, accepted) (`joseph_update_into`)."""
+    m, n = Hm.shape
+    x_new, P_new = np.empty(n), np.empty((n, n))
+    work = update_work(n, m)
+    nis, ok = joseph_update_into(x, P, nu, Hm, R, gate, x_new, P_new, work)
+    return x_new, P_new, work.S.copy(), nis, ok
 
-    nu, Hm and R hold only the measured rows. `gate` is the NIS threshold (inf: no gating).
-    The Joseph form (I - K H) P (I - K H)^T + K R K^T is evaluated expanded, as
+
+def joseph_update_into(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray,
+                       R: np.ndarray, gate: float, x_out: np.ndarray, P_out: np.ndarray,
+                       work: UpdateWork) -> tuple[float, bool]:
+    """eq. 19-21 on the entries present, written into x_out, P_out (not x, P): (NIS, accepted).
+
+    nu, Hm and R hold only the measured rows (k of them; work's arrays are sized for at least
+    k). `gate` is the NIS threshold (inf: no gating); a rejected sample leaves the prior in
+    x_out, P_out. The Joseph form (I - K H) P (I - K H)^T + K R K^T is evaluated expanded, as
     P - G - G^T + K S K^T with G = K (H P), symmetrised: the same expression for any K (the
     gain's rounding error stays second order, as in the Joseph form), at n^2 m cost, not n^3.
+    S K^T = H P is solved with S's Cholesky factor (P, S symmetric): no explicit inverse.
     """
-    HP = matmul(Hm, P)
-    S = symmetrize(matmul_nt(HP, Hm) + R)
-    L = cholesky(S)
-    w = solve_lower(L, nu)  # NIS = nu^T S^-1 nu = |L^-1 nu|^2
-    nis = float(np.sum(w * w))
+    k, n = Hm.shape
+    HP, S, L, w = work.HP[0:k], work.S[0:k, 0:k], work.L[0:k, 0:k], work.w[0:k]
+    Z, K, SK, A, B = work.Z[0:k], work.K[:, 0:k], work.SK[0:k], work.A, work.B
+    matmul_into(Hm, P, HP)
+    matmul_nt_into(HP, Hm, S)
+    for i in range(k):
+        for j in range(i + 1):
+            v = 0.5 * ((S[i, j] + R[i, j]) + (S[j, i] + R[j, i]))
+            S[i, j] = v
+            S[j, i] = v
+    cholesky_into(S, L)
+    solve_lower_into(L, nu, w)  # NIS = nu^T S^-1 nu = |L^-1 nu|^2
+    nis = sum_squares(w)
     if nis > gate:
-        return x, P, S, nis, False
-    K = cho_solve(L, HP).T.copy()  # S K^T = H P (P, S symmetric): no explicit inverse
-    # symmetrize(P - 2 G + K S K^T) = P - G - G^T + K S K^T for a symmetric P
-    P_new = symmetrize(P - 2.0 * matmul(K, HP) + matmul(K, matmul_nt(S, K)))
-    return x + matmul(K, nu), P_new, S, nis, True
+        _copy_state(x, P, x_out, P_out)
+        return nis, False
+    cho_solve_into(L, HP, Z)
+    for i in range(n):
+        for j in range(k):
+            K[i, j] = Z[j, i]
+    matmul_into(K, HP, A)     # G = K H P
+    matmul_nt_into(S, K, SK)
+    matmul_into(K, SK, B)     # K S K^T
+    for i in range(n):
+        for j in range(i + 1):
+            # symmetrize(P - 2 G + K S K^T) = P - G - G^T + K S K^T for a symmetric P
+            v = 0.5 * (((P[i, j] - 2.0 * A[i, j]) + B[i, j]) + ((P[j, i] - 2.0 * A[j, i]) + B[j, i]))
+            P_out[i, j] = v
+            P_out[j, i] = v
+    matmul_into(K, nu, work.dx)
+    for i in range(n):
+        x_out[i] = x[i] + work.dx[i]
+    return nis, True
+
+
+def _copy_state(x: np.ndarray, P: np.ndarray, x_out: np.ndarray, P_out: np.ndarray) -> None:
+    for i in range(x.size):
+        x_out[i] = x[i]
+    for i in range(P.shape[0]):
+        for j in range(P.shape[1]):
+            P_out[i, j] = P[i, j]
 
 
 def ekf_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, y_pred: np.ndarray, Hm: np.ndarray,
@@ -68,24 +164,47 @@ def ekf_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, y_pred: np.ndarray, 
     """eq. 19-21 with missing entries: fuse the entries of y that are not NaN.
 
     y_pred = h(x-), Hm = H(x-) (full m rows), gates[j] = NIS threshold with j entries present.
-    Returns (x+, P+, innovation (NaN where missing), S (present rows), NIS, accepted, present).
+    Returns (x+, P+, innovation (NaN where missing), S (present rows), NIS, accepted, present)
+    (`ekf_update_into`).
     """
+    m, n = Hm.shape
+    x_new, P_new, nu = np.empty(n), np.empty((n, n)), np.empty(m)
+    work = update_work(n, m)
+    nis, ok, k = ekf_update_into(x, P, y, y_pred, Hm, R, gates, x_new, P_new, nu, work)
+    return x_new, P_new, nu, work.S[0:k, 0:k].copy(), nis, ok, k
+
+
+def ekf_update_into(x: np.ndarray, P: np.ndarray, y: np.ndarray, y_pred: np.ndarray,
+                    Hm: np.ndarray, R: np.ndarray, gates: np.ndarray, x_out: np.ndarray,
+                    P_out: np.ndarray, nu_out: np.ndarray, work: UpdateWork
+                    ) -> tuple[float, bool, int]:
+    """`ekf_update` written into x_out, P_out (not x, P) and nu_out (the innovation, NaN where
+    missing), `update_work(n, m)` as scratch: returns (NIS, accepted, entries present). With
+    nothing present, or the sample rejected, the prior is written."""
     m = y.size
-    nu_full = y - y_pred
-    idx = np.empty(m, dtype=np.int64)
+    for i in range(m):
+        nu_out[i] = y[i] - y_pred[i]
     k = 0
     for i in range(m):
         if not math.isnan(y[i]):
-            idx[k] = i
+            work.idx[k] = i
             k += 1
     if k == 0:
-        return x, P, nu_full, np.zeros((0, 0)), math.nan, False, 0
-    if k == m:  # everything present: no copies
-        x_new, P_new, S, nis, ok = joseph_update(x, P, nu_full, Hm, R, gates[k])
-        return x_new, P_new, nu_full, S, nis, ok, k
-    idx = idx[:k]
-    x_new, P_new, S, nis, ok = joseph_update(x, P, nu_full[idx], Hm[idx], R[idx][:, idx], gates[k])
-    return x_new, P_new, nu_full, S, nis, ok, k
+        _copy_state(x, P, x_out, P_out)
+        return math.nan, False, 0
+    if k == m:  # everything present: no gather
+        nis, ok = joseph_update_into(x, P, nu_out, Hm, R, gates[k], x_out, P_out, work)
+        return nis, ok, k
+    idx = work.idx
+    for a in range(k):
+        work.nu[a] = nu_out[idx[a]]
+        for c in range(Hm.shape[1]):
+            work.H[a, c] = Hm[idx[a], c]
+        for b in range(k):
+            work.R[a, b] = R[idx[a], idx[b]]
+    nis, ok = joseph_update_into(x, P, work.nu[0:k], work.H[0:k], work.R[0:k, 0:k], gates[k],
+                                 x_out, P_out, work)
+    return nis, ok, k
 
 
 class EKFState(NamedTuple):

@@ -24,12 +24,20 @@ from quadsmc.estimation.ekf import (
     EKFState,
     ExtendedKalmanFilter,
     UpdateInfo,
-    covariance_predict,
-    ekf_update,
+    UpdateWork,
+    covariance_predict_into,
+    ekf_update_into,
     gate_thresholds,
+    update_work,
 )
-from quadsmc.linalg import cholesky, matmul, solve_lower
-from quadsmc.model import rk4_step, rk4_step_jacobian, rk4_step_jacobian_D, white_accel_covariance
+from quadsmc.linalg import cholesky_into, matmul_into, solve_lower_into, sum_squares
+from quadsmc.model import (
+    jacobian_work,
+    rk4_step_into,
+    rk4_step_jacobian_D_into,
+    rk4_step_jacobian_into,
+    white_accel_covariance,
+)
 from quadsmc.ops import select
 from quadsmc.sensors import NoiseStd, selection_matrix
 
@@ -214,20 +222,68 @@ def ekf_init(cfg: EKFConfig) -> tuple[np.ndarray, np.ndarray]:
     return cfg.x0.copy(), cfg.P0.copy()
 
 
+class EKFWork(NamedTuple):
+    """The EKF component's scratch, made once per flight (`ekf_work`)."""
+
+    F: np.ndarray        # (n, n) the process Jacobian
+    kv: np.ndarray       # model.jacobian_work's
+    km: np.ndarray
+    kd: np.ndarray
+    cov: np.ndarray      # (2, n, n) covariance_predict_into's
+    y_pred: np.ndarray   # (m,)
+    update: UpdateWork
+    zero6: np.ndarray    # the D of a filter without disturbance states
+
+
+def ekf_work(cfg: EKFConfig, s: tuple[np.ndarray, np.ndarray]
+             ) -> tuple[tuple[np.ndarray, np.ndarray], EKFWork]:
+    """(a second state to write into, the scratch): what the loop makes once per flight."""
+    n, m = cfg.x0.size, cfg.C.shape[0]
+    kv, km, kd = jacobian_work(6)
+    work = EKFWork(np.eye(n), kv, km, kd, np.empty((2, n, n)), np.empty(m), update_work(n, m),
+                   np.zeros(6))
+    return (s[0].copy(), s[1].copy()), work
+
+
 def ekf_predict(cfg: EKFConfig, s: tuple[np.ndarray, np.ndarray], U: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
-    """eq. 16, 18: x- = f(x+, U), P- = F P+ F^T + Q, F the exact Jacobian at the posterior."""
+    """eq. 16, 18 (`ekf_predict_into`)."""
+    sn, work = ekf_work(cfg, s)
+    return ekf_predict_into(cfg, s, U, sn, work)
+
+
+def ekf_predict_into(cfg: EKFConfig, s: tuple[np.ndarray, np.ndarray], U: np.ndarray,
+                     sn: tuple[np.ndarray, np.ndarray], work: EKFWork
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """eq. 16, 18: x- = f(x+, U), P- = F P+ F^T + Q, F the exact Jacobian at the posterior;
+    written into sn (returned)."""
     x, P = s
-    Fm = ekf_process_jacobian(x, U, cfg.p, cfg.dt, cfg.n_dist, cfg.rotated)
-    return ekf_process(x, U, cfg.p, cfg.dt, cfg.n_dist, cfg.rotated), covariance_predict(Fm, P, cfg.Q)
+    ekf_process_jacobian_into(x, U, cfg.p, cfg.dt, cfg.n_dist, cfg.rotated, work.F, work.kv,
+                              work.km, work.kd, work.zero6)
+    ekf_process_into(x, U, cfg.p, cfg.dt, cfg.n_dist, cfg.rotated, sn[0], work.kv, work.zero6)
+    covariance_predict_into(work.F, P, cfg.Q, sn[1], work.cov)
+    return sn
 
 
 def ekf_correct(cfg: EKFConfig, s: tuple[np.ndarray, np.ndarray], y: np.ndarray
                 ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, float, bool, int]:
-    """eq. 17, 19-21 with missing entries and gating (ekf.ekf_update)."""
+    """eq. 17, 19-21 with missing entries and gating (`ekf_correct_into`)."""
+    sn, work = ekf_work(cfg, s)
+    nu = np.empty(y.size)
+    sn, nis, ok, present = ekf_correct_into(cfg, s, y, sn, nu, work)
+    return sn, nu, nis, ok, present
+
+
+def ekf_correct_into(cfg: EKFConfig, s: tuple[np.ndarray, np.ndarray], y: np.ndarray,
+                     sn: tuple[np.ndarray, np.ndarray], nu: np.ndarray, work: EKFWork
+                     ) -> tuple[tuple[np.ndarray, np.ndarray], float, bool, int]:
+    """eq. 17, 19-21 with missing entries and gating (ekf.ekf_update_into), written into sn
+    (returned; the prior when nothing is fused) and nu."""
     x, P = s
-    xn, Pn, nu, _, nis, ok, present = ekf_update(x, P, y, matmul(cfg.C, x), cfg.C, cfg.R, cfg.gates)
-    return (xn, Pn), nu, nis, ok, present
+    matmul_into(cfg.C, x, work.y_pred)
+    nis, ok, present = ekf_update_into(x, P, y, work.y_pred, cfg.C, cfg.R, cfg.gates, sn[0], sn[1],
+                                       nu, work.update)
+    return sn, nis, ok, present
 
 
 def ekf_output(cfg: EKFConfig, s: tuple[np.ndarray, np.ndarray], X: np.ndarray
@@ -235,6 +291,29 @@ def ekf_output(cfg: EKFConfig, s: tuple[np.ndarray, np.ndarray], X: np.ndarray
     x, P = s
     d_hat = x[12:18].copy() if cfg.n_dist > 0 else np.zeros(0)
     return x[0:12].copy(), d_hat, P[0:12, 0:12]
+
+
+def ekf_output_into(cfg: EKFConfig, s: tuple[np.ndarray, np.ndarray], X: np.ndarray,
+                    X_hat: np.ndarray, d_hat: np.ndarray, P_out: np.ndarray) -> None:
+    """`ekf_output` written into X_hat (12), d_hat (6 or 0) and P_out (12 x 12)."""
+    x, P = s
+    for i in range(12):
+        X_hat[i] = x[i]
+        for j in range(12):
+            P_out[i, j] = P[i, j]
+    for i in range(d_hat.size):
+        d_hat[i] = x[12 + i]
+
+
+def ekf_copy(cfg: EKFConfig, s: tuple[np.ndarray, np.ndarray], sn: tuple[np.ndarray, np.ndarray]
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """s copied into sn (returned)."""
+    for i in range(s[0].size):
+        sn[0][i] = s[0][i]
+    for i in range(s[1].shape[0]):
+        for j in range(s[1].shape[1]):
+            sn[1][i, j] = s[1][i, j]
+    return sn
 
 
 class EKF:
@@ -249,6 +328,11 @@ class EKF:
     predict = staticmethod(ekf_predict)
     update = staticmethod(ekf_correct)
     output = staticmethod(ekf_output)
+    work = staticmethod(ekf_work)
+    predict_into = staticmethod(ekf_predict_into)
+    update_into = staticmethod(ekf_correct_into)
+    output_into = staticmethod(ekf_output_into)
+    copy_into = staticmethod(ekf_copy)
 
     @staticmethod
     def record(spec: EstimatorSpec, ctx: BuildContext) -> EKFConfig:
@@ -336,27 +420,41 @@ def ekf_process(x: np.ndarray, U: np.ndarray, p: np.ndarray, dt: float, n_dist: 
                 rotated: bool = False) -> np.ndarray:
     """The EKF's process model: one RK4 step of eq. 14 (with `rotated`, the thrust along the
     rigid body's R e3: model.thrust_axis); with n_dist = 6 the state carries the additive
-    disturbance D (x[12:18]) as a random walk that enters eq. 14."""
-    out = x.copy()
-    D = np.zeros(6)
-    if n_dist > 0:
-        D[:] = x[12:18]
-    out[0:12] = rk4_step(x[0:12], U, p, D, dt, rotated)
+    disturbance D (x[12:18]) as a random walk that enters eq. 14 (`ekf_process_into`)."""
+    out = np.empty(x.size)
+    ekf_process_into(x, U, p, dt, n_dist, rotated, out, np.empty((4, 12)), np.zeros(6))
     return out
+
+
+def ekf_process_into(x: np.ndarray, U: np.ndarray, p: np.ndarray, dt: float, n_dist: int,
+                     rotated: bool, out: np.ndarray, kv: np.ndarray, zero6: np.ndarray) -> None:
+    """`ekf_process` written into out (not x); kv (4, 12) scratch, zero6 six zeros (the D of a
+    filter without disturbance states)."""
+    D = x[12:18] if n_dist > 0 else zero6
+    for i in range(12, x.size):
+        out[i] = x[i]
+    rk4_step_into(x[0:12], U, p, D, dt, rotated, out[0:12], kv)
 
 
 def ekf_process_jacobian(x: np.ndarray, U: np.ndarray, p: np.ndarray, dt: float,
                          n_dist: int, rotated: bool = False) -> np.ndarray:
     """Exact Jacobian of `ekf_process` (the discrete map, at the posterior)."""
-    n = 12 + n_dist
-    D = np.zeros(6)
-    if n_dist > 0:
-        D[:] = x[12:18]
-    F = np.eye(n)
-    F[0:12, 0:12] = rk4_step_jacobian(x[0:12], U, p, D, dt, rotated)
-    if n_dist > 0:
-        F[0:12, 12:18] = rk4_step_jacobian_D(x[0:12], U, p, D, dt, rotated)
+    F = np.eye(12 + n_dist)
+    kv, km, kd = jacobian_work(6)
+    ekf_process_jacobian_into(x, U, p, dt, n_dist, rotated, F, kv, km, kd, np.zeros(6))
     return F
+
+
+def ekf_process_jacobian_into(x: np.ndarray, U: np.ndarray, p: np.ndarray, dt: float,
+                              n_dist: int, rotated: bool, F: np.ndarray, kv: np.ndarray,
+                              km: np.ndarray, kd: np.ndarray, zero6: np.ndarray) -> None:
+    """`ekf_process_jacobian` written into F (n x n), which must hold the identity outside its
+    first 12 rows (the random walk's; as `ekf_work` makes it); kv, km, kd: model.jacobian_work(6);
+    zero6: six zeros (the D of a filter without disturbance states)."""
+    D = x[12:18] if n_dist > 0 else zero6
+    rk4_step_jacobian_into(x[0:12], U, p, D, dt, rotated, F[0:12, 0:12], kv, km)
+    if n_dist > 0:
+        rk4_step_jacobian_D_into(x[0:12], U, p, D, dt, rotated, F[0:12, 12:18], kv, kd)
 
 
 def finite_difference_update(X: np.ndarray, last: np.ndarray, y: np.ndarray, indices: np.ndarray,
@@ -380,5 +478,15 @@ def finite_difference_update(X: np.ndarray, last: np.ndarray, y: np.ndarray, ind
 
 def nees(X: np.ndarray, X_hat: np.ndarray, P: np.ndarray) -> float:
     """Normalised estimation error squared e^T P^-1 e (chi-square with 12 dof if consistent)."""
-    w = solve_lower(cholesky(P), X - X_hat)
-    return float(np.sum(w * w))
+    return nees_into(X, X_hat, P, np.empty(P.shape), np.empty((2, X.size)))
+
+
+def nees_into(X: np.ndarray, X_hat: np.ndarray, P: np.ndarray, L: np.ndarray,
+              work: np.ndarray) -> float:
+    """`nees` with scratch L (P's shape, its Cholesky factor) and work (2, 12): |L^-1 e|^2."""
+    e, w = work[0], work[1]
+    for i in range(X.size):
+        e[i] = X[i] - X_hat[i]
+    cholesky_into(P, L)
+    solve_lower_into(L, e, w)
+    return sum_squares(w)
