@@ -39,6 +39,22 @@ Plant (the true vehicle; state s[16] = X in eq. 12 order, then four rotor speeds
 Reference
     step(cfg, t) -> ref (4, 5)
 
+Allocation-free (optional; all of a group's, or none): the value-returning functions above take
+fresh arrays for what they return, and compiled, each array is a heap block. A component that
+also defines these is flown by the generic loop without any (loop.py ROLES): the loop makes
+every output once per flight and passes it in, and keeps two states, passing the one it does
+not hold (s') for the new state to be written into and returned.
+    Controller: work(cfg, z) -> (z', work)            a second state, and the step's scratch
+        step_into(cfg, z, t, X_hat, ref, d_hat, z', U, S, att, work) -> (z', limited)
+    Estimator: work(cfg, s) -> (s', work)
+        predict_into(cfg, s, u, s', work) -> s'
+        update_into(cfg, s, y, s', innovation, work) -> (s', nis, accepted, present)
+        output_into(cfg, s, X, X_hat, d_hat, P)       writes the three (d_hat, P: output's shapes)
+        copy_into(cfg, s, s') -> s'                   s copied into s'
+The built-in SMC and EKF define them, with their value-returning functions as thin wrappers
+that make the arrays and call them (one source); a component without them is flown through
+adapters around its value-returning functions (loop.ADAPTERS: its own heap blocks remain).
+
 A component class also has `Config` (a pydantic model: its section of the scenario, beside
 `kind`; optional) and `record(config, ctx) -> cfg` (a NamedTuple of floats, ints, bools and
 arrays, made once per flight from the validated section and the `BuildContext`). Scenarios

@@ -60,6 +60,60 @@ def sum_squares(w: np.ndarray) -> float:
     return float(np.sum(w * w))
 
 
+def put(dst: np.ndarray, src: np.ndarray) -> None:
+    """dst[:] = src (1-D, one size)."""
+    dst[...] = src
+
+
+def put2(dst: np.ndarray, src: np.ndarray) -> None:
+    """dst[:, :] = src (2-D, one shape)."""
+    dst[...] = src
+
+
+def put_row(A: np.ndarray, n: int, v: np.ndarray) -> None:
+    """A[n, :] = v."""
+    A[n] = v
+
+
+def transpose_into(A: np.ndarray, out: np.ndarray) -> None:
+    """out = A^T (not A)."""
+    out[...] = A.T
+
+
+def add_into(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """out = A + B (out may be A or B)."""
+    np.add(A, B, out=out)
+
+
+def scaled_into(c: float, B: np.ndarray, out: np.ndarray) -> None:
+    """out = c B."""
+    np.multiply(c, B, out=out)
+
+
+def plus_scaled_into(A: np.ndarray, c: float, B: np.ndarray, out: np.ndarray) -> None:
+    """out = A + c B (numpy's order: c B first; out may not be B)."""
+    np.add(A, c * B, out=out)
+
+
+def rk4_combine_into(X: np.ndarray | None, h6: float, k1: np.ndarray, k2: np.ndarray,
+                     k3: np.ndarray, k4: np.ndarray, out: np.ndarray) -> None:
+    """out = X + h6 (k1 + 2 k2 + 2 k3 + k4) (without X when it is None); k4 may be out."""
+    v = h6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    out[...] = v if X is None else X + v
+
+
+def sym_sum_into(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """out = (T + T^T) / 2 with T = A + B (out may be A)."""
+    T = A + B
+    out[...] = 0.5 * (T + T.T)
+
+
+def sym_joseph_into(P: np.ndarray, G: np.ndarray, KSK: np.ndarray, out: np.ndarray) -> None:
+    """out = (T + T^T) / 2 with T = P - 2 G + KSK (the Joseph form, estimation/ekf.py)."""
+    T = P - 2.0 * G + KSK
+    out[...] = 0.5 * (T + T.T)
+
+
 def matmul3(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """A @ b for a 3 x 3 A, written out (the same arithmetic in Python and compiled)."""
     out = np.empty(3)
@@ -259,6 +313,115 @@ def register_overloads() -> None:
                 for j in range(i):
                     s -= L[i, j] * x[j]
                 x[i] = s / L[i, i]
+        return impl
+
+    @overload(put, jit_options={"cache": True})
+    def _put(dst, src):
+        def impl(dst, src):
+            for i in range(src.shape[0]):
+                dst[i] = src[i]
+        return impl
+
+    @overload(put2, jit_options={"cache": True})
+    def _put2(dst, src):
+        def impl(dst, src):
+            for i in range(src.shape[0]):
+                for j in range(src.shape[1]):
+                    dst[i, j] = src[i, j]
+        return impl
+
+    @overload(put_row, jit_options={"cache": True})
+    def _put_row(A, n, v):
+        def impl(A, n, v):
+            for i in range(v.size):
+                A[n, i] = v[i]
+        return impl
+
+    @overload(transpose_into, jit_options={"cache": True})
+    def _transpose_into(A, out):
+        def impl(A, out):
+            for i in range(out.shape[0]):
+                for j in range(out.shape[1]):
+                    out[i, j] = A[j, i]
+        return impl
+
+    def _elementwise(ndim, one, two):
+        return one if ndim == 1 else two
+
+    @overload(add_into, jit_options={"cache": True})
+    def _add_into(A, B, out):
+        def one(A, B, out):
+            for i in range(out.shape[0]):
+                out[i] = A[i] + B[i]
+
+        def two(A, B, out):
+            for i in range(out.shape[0]):
+                for j in range(out.shape[1]):
+                    out[i, j] = A[i, j] + B[i, j]
+        return _elementwise(out.ndim, one, two)
+
+    @overload(scaled_into, jit_options={"cache": True})
+    def _scaled_into(c, B, out):
+        def one(c, B, out):
+            for i in range(out.shape[0]):
+                out[i] = c * B[i]
+
+        def two(c, B, out):
+            for i in range(out.shape[0]):
+                for j in range(out.shape[1]):
+                    out[i, j] = c * B[i, j]
+        return _elementwise(out.ndim, one, two)
+
+    @overload(plus_scaled_into, jit_options={"cache": True})
+    def _plus_scaled_into(A, c, B, out):
+        def one(A, c, B, out):
+            for i in range(out.shape[0]):
+                out[i] = A[i] + c * B[i]
+
+        def two(A, c, B, out):
+            for i in range(out.shape[0]):
+                for j in range(out.shape[1]):
+                    out[i, j] = A[i, j] + c * B[i, j]
+        return _elementwise(out.ndim, one, two)
+
+    @overload(rk4_combine_into, jit_options={"cache": True})
+    def _rk4_combine_into(X, h6, k1, k2, k3, k4, out):
+        if isinstance(X, types.NoneType):
+            def none2(X, h6, k1, k2, k3, k4, out):
+                for i in range(out.shape[0]):
+                    for j in range(out.shape[1]):
+                        out[i, j] = h6 * (k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j] + k4[i, j])
+            return none2
+
+        def one(X, h6, k1, k2, k3, k4, out):
+            for i in range(out.shape[0]):
+                out[i] = X[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+        def two(X, h6, k1, k2, k3, k4, out):
+            for i in range(out.shape[0]):
+                for j in range(out.shape[1]):
+                    out[i, j] = X[i, j] + h6 * (k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j] + k4[i, j])
+        return _elementwise(out.ndim, one, two)
+
+    @overload(sym_sum_into, jit_options={"cache": True})
+    def _sym_sum_into(A, B, out):
+        def impl(A, B, out):
+            for i in range(out.shape[0]):
+                for j in range(i + 1):
+                    v = 0.5 * ((A[i, j] + B[i, j]) + (A[j, i] + B[j, i]))
+                    out[i, j] = v
+                    out[j, i] = v
+        return impl
+
+    @overload(sym_joseph_into, jit_options={"cache": True})
+    def _sym_joseph_into(P, G, KSK, out):
+        def impl(P, G, KSK, out):
+            for i in range(out.shape[0]):
+                for j in range(i + 1):
+                    v = 0.5 * (((P[i, j] - 2.0 * G[i, j]) + KSK[i, j])
+                               + ((P[j, i] - 2.0 * G[j, i]) + KSK[j, i]))
+                    out[i, j] = v
+                    out[j, i] = v
         return impl
 
     @overload(sum_squares, jit_options={"cache": True})

@@ -66,10 +66,10 @@ import numpy as np
 
 from quadsmc.envelope import FAIL_NONE, envelope_violation
 from quadsmc.estimation.quadrotor import nees_into
+from quadsmc.linalg import put, put2, put_row
 from quadsmc.mixer import mix_into, unmix_into
-from quadsmc.ops import put, put2, put_row
 from quadsmc.params import P_G
-from quadsmc.sensors import imu_truth, measure_into
+from quadsmc.sensors import imu_truth_into, measure_into
 
 # The components' functions by the names the loop calls them (`loop_roles` makes them):
 #   ctrl_init(cc, X_hat) -> z; ctrl_work(cc, z) -> (z', work)
@@ -208,6 +208,7 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
     U_prev = np.zeros(4)
     n_mean = 0
     imu_sum = np.zeros(6)  # the ideal IMU's increments over its current sample
+    inc = np.zeros(6)
     imu_mean = np.zeros(6)  # the mean of the IMU samples over the estimator's period
     imu_prev = np.zeros(10)  # the IMU's mean (6), then the period's input as U_in (4)
     n_imu = 0
@@ -339,7 +340,7 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
             X_next[i] = s_plant[i]
         X_before, X, X_next = X, X_next, X
         if ie > 0:
-            inc = imu_truth(X_before, X, dt, g)
+            imu_truth_into(X_before, X, dt, g, inc)
             for j in range(6):
                 imu_sum[j] += inc[j]
             if (n + 1) % ie == 0:  # a sample is complete: its mean, noise and bias
@@ -438,10 +439,9 @@ def loop_roles(values: dict[str, Callable], into: dict[str, Callable | None]
     return roles
 
 
-def adapter(a: Adapted, value: Callable | None, ops: dict[str, Callable]) -> types.FunctionType:
-    """The adapter `a.template` calling `value` (a's value function, or its compiled twin) and
-    the element copies `ops` (put, put2: plain or compiled)."""
-    g = {**a.template.__globals__, **ops, "value": value}
+def adapter(a: Adapted, value: Callable | None) -> types.FunctionType:
+    """The adapter `a.template` calling `value` (a's value function, or its compiled twin)."""
+    g = {**a.template.__globals__, "value": value}
     fn = types.FunctionType(a.template.__code__, g, a.template.__name__)
     fn.__qualname__ = a.template.__qualname__
     fn.__module__ = a.template.__module__
@@ -461,7 +461,7 @@ def bind(functions: dict[str, Callable], kernels: dict[str, Callable] | None = N
     g = dict(globals())
     if kernels:
         g.update({k: v for k, v in kernels.items() if k in g})
-    g.update({role: adapter(fn, fn.value and plain_function(fn.value), {"put": put, "put2": put2})
+    g.update({role: adapter(fn, fn.value and plain_function(fn.value))
               if isinstance(fn, Adapted) else fn for role, fn in functions.items()})
     fn = types.FunctionType(run_flight.__code__, g, run_flight.__name__, run_flight.__defaults__,
                             run_flight.__closure__)

@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from quadsmc.linalg import add_into, plus_scaled_into, rk4_combine_into, scaled_into
 from quadsmc.params import P_G, P_IXX, P_IYY, P_IZZ, P_M
 
 N_STATE = 12
@@ -133,18 +134,13 @@ def rk4_step_into(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, h:
     k1, k2, k3, k4 = kv[0], kv[1], kv[2], kv[3]
     hh = 0.5 * h
     f_into(X, U, p, D, rotated, k1)
-    for i in range(N_STATE):
-        out[i] = X[i] + hh * k1[i]
+    plus_scaled_into(X, hh, k1, out)
     f_into(out, U, p, D, rotated, k2)
-    for i in range(N_STATE):
-        out[i] = X[i] + hh * k2[i]
+    plus_scaled_into(X, hh, k2, out)
     f_into(out, U, p, D, rotated, k3)
-    for i in range(N_STATE):
-        out[i] = X[i] + h * k3[i]
+    plus_scaled_into(X, h, k3, out)
     f_into(out, U, p, D, rotated, k4)
-    h6 = h / 6.0
-    for i in range(N_STATE):
-        out[i] = X[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    rk4_combine_into(X, h / 6.0, k1, k2, k3, k4, out)
 
 
 def dfdX_matmul(X: np.ndarray, U: np.ndarray, p: np.ndarray, M: np.ndarray,
@@ -211,31 +207,18 @@ def rk4_step_jacobian_into(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.nd
     hh = 0.5 * h
     f_into(X, U, p, D, rotated, k1)
     dfdX_matmul_into(X, U, p, eye, rotated, J1)
-    for i in range(N_STATE):
-        Xs[i] = X[i] + hh * k1[i]
+    plus_scaled_into(X, hh, k1, Xs)
     f_into(Xs, U, p, D, rotated, k2)
-    _plus_scaled(eye, hh, J1, M)
+    plus_scaled_into(eye, hh, J1, M)
     dfdX_matmul_into(Xs, U, p, M, rotated, J2)
-    for i in range(N_STATE):
-        Xs[i] = X[i] + hh * k2[i]
+    plus_scaled_into(X, hh, k2, Xs)
     f_into(Xs, U, p, D, rotated, k3)
-    _plus_scaled(eye, hh, J2, M)
+    plus_scaled_into(eye, hh, J2, M)
     dfdX_matmul_into(Xs, U, p, M, rotated, J3)
-    for i in range(N_STATE):
-        Xs[i] = X[i] + h * k3[i]
-    _plus_scaled(eye, h, J3, M)
-    dfdX_matmul_into(Xs, U, p, M, rotated, out)  # J4, combined in place below
-    h6 = h / 6.0
-    for i in range(N_STATE):
-        for j in range(N_STATE):
-            out[i, j] = eye[i, j] + h6 * (J1[i, j] + 2.0 * J2[i, j] + 2.0 * J3[i, j] + out[i, j])
-
-
-def _plus_scaled(A: np.ndarray, c: float, B: np.ndarray, out: np.ndarray) -> None:
-    """out = A + c B, element by element (numpy's order: c B first)."""
-    for i in range(A.shape[0]):
-        for j in range(A.shape[1]):
-            out[i, j] = A[i, j] + c * B[i, j]
+    plus_scaled_into(X, h, k3, Xs)
+    plus_scaled_into(eye, h, J3, M)
+    dfdX_matmul_into(Xs, U, p, M, rotated, out)  # J4, combined in place
+    rk4_combine_into(eye, h / 6.0, J1, J2, J3, out, out)
 
 
 def rk4_step_jacobian_D(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray,
@@ -262,53 +245,40 @@ def rk4_step_jacobian_D_into(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.
     E, G2, G3, M = kd[0], kd[1], kd[2], kd[3]
     hh = 0.5 * h
     f_into(X, U, p, D, rotated, k1)
-    for i in range(N_STATE):
-        Xs[i] = X[i] + hh * k1[i]
+    plus_scaled_into(X, hh, k1, Xs)
     f_into(Xs, U, p, D, rotated, k2)
-    _scaled(hh, E, M)
+    scaled_into(hh, E, M)
     dfdX_matmul_into(Xs, U, p, M, rotated, G2)
-    _add_in_place(G2, E)
-    for i in range(N_STATE):
-        Xs[i] = X[i] + hh * k2[i]
-    _scaled(hh, G2, M)
+    add_into(G2, E, G2)
+    plus_scaled_into(X, hh, k2, Xs)
+    scaled_into(hh, G2, M)
     dfdX_matmul_into(Xs, U, p, M, rotated, G3)
-    _add_in_place(G3, E)
+    add_into(G3, E, G3)
     f_into(Xs, U, p, D, rotated, k3)
-    for i in range(N_STATE):
-        Xs[i] = X[i] + h * k3[i]
-    _scaled(h, G3, M)
-    dfdX_matmul_into(Xs, U, p, M, rotated, out)  # G4 - E, combined in place below
-    h6 = h / 6.0
-    for i in range(N_STATE):
-        for j in range(6):
-            out[i, j] = h6 * (E[i, j] + 2.0 * G2[i, j] + 2.0 * G3[i, j] + (out[i, j] + E[i, j]))
-
-
-def _scaled(c: float, B: np.ndarray, out: np.ndarray) -> None:
-    for i in range(B.shape[0]):
-        for j in range(B.shape[1]):
-            out[i, j] = c * B[i, j]
-
-
-def _add_in_place(A: np.ndarray, B: np.ndarray) -> None:
-    for i in range(A.shape[0]):
-        for j in range(A.shape[1]):
-            A[i, j] = A[i, j] + B[i, j]
+    plus_scaled_into(X, h, k3, Xs)
+    scaled_into(h, G3, M)
+    dfdX_matmul_into(Xs, U, p, M, rotated, out)
+    add_into(out, E, out)  # G4
+    rk4_combine_into(None, h / 6.0, E, G2, G3, out, out)
 
 
 def euler_rate_matrix(eta: np.ndarray) -> np.ndarray:
     """W(eta) with body rates Omega = W(eta) eta_dot, eta = (psi, theta, phi) (ZYX Euler angles).
 
     eq. 2 prints eta = (phi, psi, theta); the order used throughout is (psi, theta, phi),
-    matching eq. 1 and 12 (paper-notes, eq. 2 misprint).
+    matching eq. 1 and 12 (paper-notes, eq. 2 misprint). (`euler_rate_matrix_entries`)
     """
-    st, ct = math.sin(eta[1]), math.cos(eta[1])
-    sp, cp = math.sin(eta[2]), math.cos(eta[2])
     W = np.empty((3, 3))
-    W[0, 0], W[0, 1], W[0, 2] = -st, 0.0, 1.0
-    W[1, 0], W[1, 1], W[1, 2] = ct * sp, cp, 0.0
-    W[2, 0], W[2, 1], W[2, 2] = ct * cp, -sp, 0.0
+    (W[0, 0], W[0, 1], W[0, 2], W[1, 0], W[1, 1], W[1, 2],
+     W[2, 0], W[2, 1], W[2, 2]) = euler_rate_matrix_entries(eta[1], eta[2])
     return W
+
+
+def euler_rate_matrix_entries(theta: float, phi: float) -> tuple[float, ...]:
+    """W(eta) row by row (9 values; it depends on theta and phi only)."""
+    st, ct = math.sin(theta), math.cos(theta)
+    sp, cp = math.sin(phi), math.cos(phi)
+    return -st, 0.0, 1.0, ct * sp, cp, 0.0, ct * cp, -sp, 0.0
 
 
 def inertia_matrix(eta: np.ndarray, p: np.ndarray) -> np.ndarray:

@@ -16,21 +16,3 @@ def select(c: bool, a: T, b: T) -> T:
     """a if c else b (both already evaluated)."""
     return a if c else b
 
-
-def put_row(A, n: int, v) -> None:  # noqa: ANN001 - numba types it
-    """A[n, :] = v, element by element (an array assignment in numba may take a heap block)."""
-    for i in range(v.size):
-        A[n, i] = v[i]
-
-
-def put(dst, src) -> None:  # noqa: ANN001
-    """dst[:] = src for 1-D arrays of one size, element by element."""
-    for i in range(src.shape[0]):
-        dst[i] = src[i]
-
-
-def put2(dst, src) -> None:  # noqa: ANN001
-    """dst[:, :] = src for 2-D arrays of one shape, element by element."""
-    for i in range(src.shape[0]):
-        for j in range(src.shape[1]):
-            dst[i, j] = src[i, j]

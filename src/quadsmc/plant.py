@@ -14,7 +14,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from quadsmc.disturbances import disturbance_wrench_into, wrench_to_accel_into
-from quadsmc.mixer import unmix, unmix_into
+from quadsmc.linalg import put
+from quadsmc.mixer import unmix_into
 from quadsmc.model import rk4_step_into
 from quadsmc.params import (
     N_PARAMS,
@@ -32,7 +33,7 @@ from quadsmc.params import (
     P_TAU_M,
     QuadParams,
 )
-from quadsmc.rigid_body import rigid_body_rk4_step
+from quadsmc.rigid_body import rigid_body_rk4_step_into
 
 
 class PlantSpec(BaseModel):
@@ -121,12 +122,13 @@ class PlantWork(NamedTuple):
     """A plant's scratch (`plant_work`)."""
 
     wrench: np.ndarray  # (6,)
-    kv: np.ndarray      # (4, 12) the RK4 stages'
+    kv: np.ndarray      # (4, 12) the paper plant's RK4 stages
+    rk: np.ndarray      # (6, 16) the rigid body's (rigid_body.rigid_body_rk4_step_into)
 
 
 def plant_work(cfg: PlantConfig, s: np.ndarray) -> tuple[np.ndarray, PlantWork]:
     """(a second state to write into, the scratch): what the loop makes once per flight."""
-    return s.copy(), PlantWork(np.empty(6), np.empty((4, 12)))
+    return s.copy(), PlantWork(np.empty(6), np.empty((4, 12)), np.empty((6, 16)))
 
 
 def paper_plant_step_into(cfg: PlantConfig, s: np.ndarray, w_cmd: np.ndarray, t: float,
@@ -150,12 +152,23 @@ def rigid_plant_step(cfg: PlantConfig, s: np.ndarray, w_cmd: np.ndarray, t: floa
                      wind: np.ndarray, dt: float
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One RK4 step of the rigid body (rigid_body.py), rotors lagging their command; returns as
-    `paper_plant_step` (U: what the rotors give at the start of the step)."""
-    s0 = s.copy()
-    wrench, D = external_input(cfg, t, wind)
-    U = unmix(s0[12:16], s0[0:12], cfg.pp)
-    s1 = rigid_body_rk4_step(s0, w_cmd, cfg.pp, wrench[0:3], wrench[3:6], wind, dt)
+    `paper_plant_step` (U: what the rotors give at the start of the step) (`rigid_plant_step_into`)."""
+    s1, work = plant_work(cfg, s)
+    s0, U, D = np.empty(16), np.empty(4), np.empty(6)
+    rigid_plant_step_into(cfg, s, w_cmd, t, wind, dt, s1, s0, U, D, work)
     return s0, s1, U, D
+
+
+def rigid_plant_step_into(cfg: PlantConfig, s: np.ndarray, w_cmd: np.ndarray, t: float,
+                          wind: np.ndarray, dt: float, sn: np.ndarray, s_now: np.ndarray,
+                          U: np.ndarray, D: np.ndarray, work: PlantWork) -> np.ndarray:
+    """`rigid_plant_step` written into sn (the new s, returned; not s), s_now, U and D."""
+    put(s_now, s)
+    external_input_into(cfg, t, wind, work.wrench, D)
+    unmix_into(s_now[12:16], s_now[0:12], cfg.pp, U)
+    rigid_body_rk4_step_into(s_now, w_cmd, cfg.pp, work.wrench[0:3], work.wrench[3:6], wind, dt,
+                             sn, work.rk)
+    return sn
 
 
 class PaperPlant:
@@ -172,6 +185,8 @@ class RigidBodyPlant:
 
     init = staticmethod(plant_init)
     step = staticmethod(rigid_plant_step)
+    work = staticmethod(plant_work)
+    step_into = staticmethod(rigid_plant_step_into)
 
 
 PLANTS = {"paper": PaperPlant, "rigid_body": RigidBodyPlant}

@@ -21,9 +21,9 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from quadsmc.model import euler_rate_terms
+from quadsmc.model import euler_rate_entries
 from quadsmc.noise import Draws
-from quadsmc.rigid_body import rotation_matrix
+from quadsmc.rigid_body import rotation_entries
 
 POSITION = (0, 2, 4)  # x, y, z in eq. 12's order
 LAYOUTS: dict[str, tuple[int, ...]] = {
@@ -192,26 +192,29 @@ def imu_errors(imu: Imu, n_samples: int, period: float, draws: Draws) -> np.ndar
 def imu_truth(X0: np.ndarray, X1: np.ndarray, dt: float, g: float) -> np.ndarray:
     """What an ideal integrating IMU reports over the plant step from X0 to X1 (eq. 12
     states): the mean specific force R^T (dv / dt + g e3) [m/s^2] and the mean body rates
-    W(eta_s) deta_s / dt [rad/s] (6), with R and W at the step's mid-point attitude."""
+    W(eta_s) deta_s / dt [rad/s] (6), with R and W at the step's mid-point attitude
+    (`imu_truth_into`)."""
+    out = np.empty(6)
+    imu_truth_into(X0, X1, dt, g, out)
+    return out
+
+
+def imu_truth_into(X0: np.ndarray, X1: np.ndarray, dt: float, g: float, out: np.ndarray) -> None:
+    """`imu_truth` written into out (6)."""
     psi = 0.5 * (X0[6] + X1[6])
     theta = 0.5 * (X0[8] + X1[8])
     phi = 0.5 * (X0[10] + X1[10])
-    R = rotation_matrix(psi, theta, phi)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_entries(psi, theta, phi)
     a0 = (X1[1] - X0[1]) / dt
     a1 = (X1[3] - X0[3]) / dt
     a2 = (X1[5] - X0[5]) / dt + g
-    out = np.empty(6)
-    for i in range(3):
-        out[i] = R[0, i] * a0 + R[1, i] * a1 + R[2, i] * a2
-    eta = np.empty(3)
-    eta[0], eta[1], eta[2] = psi, -theta, -phi
-    etad = np.empty(3)
-    etad[0] = (X1[6] - X0[6]) / dt
-    etad[1] = -(X1[8] - X0[8]) / dt
-    etad[2] = -(X1[10] - X0[10]) / dt
-    om = euler_rate_terms(eta, etad)[0]
-    out[3], out[4], out[5] = om[0], om[1], om[2]
-    return out
+    out[0] = r00 * a0 + r10 * a1 + r20 * a2
+    out[1] = r01 * a0 + r11 * a1 + r21 * a2
+    out[2] = r02 * a0 + r12 * a1 + r22 * a2
+    # the body rates in the standard angles eta_s = (psi, -theta, -phi)
+    out[3], out[4], out[5], _, _, _ = euler_rate_entries(-theta, -phi, (X1[6] - X0[6]) / dt,
+                                                         -(X1[8] - X0[8]) / dt,
+                                                         -(X1[10] - X0[10]) / dt)
 
 
 def selection_matrix(indices: np.ndarray) -> np.ndarray:

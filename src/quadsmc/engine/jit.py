@@ -25,12 +25,13 @@ from typing import Any
 # kernel is first compiled, after every dispatcher exists.
 KERNELS: dict[str, tuple[str, ...]] = {
     "quadsmc.linalg": ("matmul3", "solve3", "solve3_entries"),
-    "quadsmc.ops": ("select", "put_row", "put", "put2"),
+    "quadsmc.ops": ("select",),
     "quadsmc.model": ("thrust_axis", "thrust_axis_partials", "f", "f_into", "dfdX", "dfdX_matmul",
                       "dfdX_matmul_into", "rk4_step", "rk4_step_into", "jacobian_work",
-                      "rk4_step_jacobian", "rk4_step_jacobian_into", "_plus_scaled",
-                      "rk4_step_jacobian_D", "rk4_step_jacobian_D_into", "_scaled", "_add_in_place",
-                      "euler_rate_matrix", "euler_rate_terms", "euler_rate_entries",
+                      "rk4_step_jacobian", "rk4_step_jacobian_into", "rk4_step_jacobian_D",
+                      "rk4_step_jacobian_D_into",
+                      "euler_rate_matrix", "euler_rate_matrix_entries", "euler_rate_terms",
+                      "euler_rate_entries",
                       "inertia_matrix", "inertia_entries", "coriolis_vector", "coriolis_entries"),
     "quadsmc.mixer": ("generalized_torques", "torque_entries", "normalized_inputs",
                       "normalized_inputs_into", "rotor_forces", "rotor_force_entries",
@@ -56,12 +57,15 @@ KERNELS: dict[str, tuple[str, ...]] = {
     "quadsmc.disturbances": ("disturbance", "disturbance_wrench", "disturbance_wrench_into",
                              "wrench_to_accel", "wrench_to_accel_into"),
     "quadsmc.plant": ("plant_init", "plant_work", "external_input", "external_input_into",
-                      "paper_plant_step", "paper_plant_step_into", "rigid_plant_step"),
-    "quadsmc.sensors": ("measure", "measure_into", "imu_truth"),
+                      "paper_plant_step", "paper_plant_step_into", "rigid_plant_step",
+                      "rigid_plant_step_into"),
+    "quadsmc.sensors": ("measure", "measure_into", "imu_truth", "imu_truth_into"),
     "quadsmc.envelope": ("envelope_violation",),
     "quadsmc.wind": ("filter_series",),
     "quadsmc.noise": ("philox", "_log_unit", "_sin_kernel", "_cos_kernel", "normal_pair", "uniform"),
-    "quadsmc.rigid_body": ("rotation_matrix", "rigid_body_derivative", "rigid_body_rk4_step"),
+    "quadsmc.rigid_body": ("rotation_matrix", "rotation_entries", "rigid_body_derivative",
+                           "rigid_body_derivative_into", "rigid_body_rk4_step",
+                           "rigid_body_rk4_step_into"),
     "quadsmc.estimation.ekf": ("symmetrize", "update_work", "covariance_predict",
                                "covariance_predict_into", "joseph_update", "joseph_update_into",
                                "_copy_state", "ekf_update", "ekf_update_into"),
@@ -70,7 +74,12 @@ KERNELS: dict[str, tuple[str, ...]] = {
                                      "ekf_process_jacobian_into", "ekf_init", "ekf_work",
                                      "ekf_predict", "ekf_predict_into", "ekf_correct",
                                      "ekf_correct_into", "ekf_output", "ekf_output_into",
-                                     "ekf_copy", "no_innovation", "oracle_init",
+                                     "ekf_copy", "no_innovation", "no_innovation_into",
+                                     "finite_difference_update_into", "oracle_work",
+                                     "oracle_copy", "oracle_predict_into", "oracle_update_into",
+                                     "oracle_output_into", "fd_work", "fd_copy",
+                                     "fd_predict_into", "fd_update_into", "fd_output_into",
+                                     "oracle_init",
                                      "hold_predict", "oracle_update", "oracle_output", "fd_init",
                                      "fd_update", "fd_output"),
     "quadsmc.estimation.ukf": ("sigma_points", "ukf_predict", "ukf_correct"),
@@ -287,17 +296,14 @@ def compiled_loop(functions: dict[str, Any]) -> Callable:
         fn = _loops.get(tag)
     if fn is not None:
         return fn
-    K = compiled()
-    ops = {"put": K.put, "put2": K.put2}
-
     def twin(fn: Any) -> Callable:
         if isinstance(fn, loop.Adapted):
             value = jit_function(fn.value) if fn.value is not None else None
-            return _with_cache_dir(lambda: numba.njit(cache=True)(loop.adapter(fn, value, ops)))
+            return _with_cache_dir(lambda: numba.njit(cache=True)(loop.adapter(fn, value)))
         return jit_function(fn)
 
     twins = {role: twin(functions[role]) for role in loop.ROLES}
-    kernels = vars(K)
+    kernels = vars(compiled())
     bound = loop.bind(twins, kernels, tag)
     fn = _with_cache_dir(lambda: numba.njit(cache=True, nogil=True)(bound))
     with _lock:

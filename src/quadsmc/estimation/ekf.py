@@ -28,12 +28,18 @@ from typing import NamedTuple
 import numpy as np
 
 from quadsmc.linalg import (
+    add_into,
     cho_solve_into,
     cholesky_into,
     matmul_into,
     matmul_nt_into,
+    put,
+    put2,
     solve_lower_into,
     sum_squares,
+    sym_joseph_into,
+    sym_sum_into,
+    transpose_into,
 )
 
 
@@ -81,16 +87,11 @@ def covariance_predict_into(Fm: np.ndarray, P: np.ndarray, Q: np.ndarray, out: n
     """eq. 18 written into out (n x n; not P), work (2, n, n) scratch. F P F^T is taken as
     F (F P)^T (P is symmetric), so both products have F on the left, where `matmul` skips
     its zeros; then out = (M + M^T) / 2 with M = F (F P)^T + Q."""
-    n = P.shape[0]
     FP, T = work[0], work[1]
     matmul_into(Fm, P, FP)
-    for i in range(n):
-        for j in range(n):
-            T[i, j] = FP[j, i]
+    transpose_into(FP, T)
     matmul_into(Fm, T, FP)
-    for i in range(n):
-        for j in range(n):
-            out[i, j] = 0.5 * ((FP[i, j] + Q[i, j]) + (FP[j, i] + Q[j, i]))
+    sym_sum_into(FP, Q, out)
 
 
 def joseph_update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, R: np.ndarray,
@@ -120,11 +121,7 @@ def joseph_update_into(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndar
     Z, K, SK, A, B = work.Z[0:k], work.K[:, 0:k], work.SK[0:k], work.A, work.B
     matmul_into(Hm, P, HP)
     matmul_nt_into(HP, Hm, S)
-    for i in range(k):
-        for j in range(i + 1):
-            v = 0.5 * ((S[i, j] + R[i, j]) + (S[j, i] + R[j, i]))
-            S[i, j] = v
-            S[j, i] = v
+    sym_sum_into(S, R, S)
     cholesky_into(S, L)
     solve_lower_into(L, nu, w)  # NIS = nu^T S^-1 nu = |L^-1 nu|^2
     nis = sum_squares(w)
@@ -132,30 +129,20 @@ def joseph_update_into(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndar
         _copy_state(x, P, x_out, P_out)
         return nis, False
     cho_solve_into(L, HP, Z)
-    for i in range(n):
-        for j in range(k):
-            K[i, j] = Z[j, i]
+    transpose_into(Z, K)
     matmul_into(K, HP, A)     # G = K H P
     matmul_nt_into(S, K, SK)
     matmul_into(K, SK, B)     # K S K^T
-    for i in range(n):
-        for j in range(i + 1):
-            # symmetrize(P - 2 G + K S K^T) = P - G - G^T + K S K^T for a symmetric P
-            v = 0.5 * (((P[i, j] - 2.0 * A[i, j]) + B[i, j]) + ((P[j, i] - 2.0 * A[j, i]) + B[j, i]))
-            P_out[i, j] = v
-            P_out[j, i] = v
+    # symmetrize(P - 2 G + K S K^T) = P - G - G^T + K S K^T for a symmetric P
+    sym_joseph_into(P, A, B, P_out)
     matmul_into(K, nu, work.dx)
-    for i in range(n):
-        x_out[i] = x[i] + work.dx[i]
+    add_into(x, work.dx, x_out)
     return nis, True
 
 
 def _copy_state(x: np.ndarray, P: np.ndarray, x_out: np.ndarray, P_out: np.ndarray) -> None:
-    for i in range(x.size):
-        x_out[i] = x[i]
-    for i in range(P.shape[0]):
-        for j in range(P.shape[1]):
-            P_out[i, j] = P[i, j]
+    put(x_out, x)
+    put2(P_out, P)
 
 
 def ekf_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, y_pred: np.ndarray, Hm: np.ndarray,

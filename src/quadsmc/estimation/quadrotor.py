@@ -30,7 +30,7 @@ from quadsmc.estimation.ekf import (
     gate_thresholds,
     update_work,
 )
-from quadsmc.linalg import cholesky_into, matmul_into, solve_lower_into, sum_squares
+from quadsmc.linalg import cholesky_into, matmul_into, put, put2, solve_lower_into, sum_squares
 from quadsmc.model import (
     jacobian_work,
     rk4_step_into,
@@ -297,22 +297,16 @@ def ekf_output_into(cfg: EKFConfig, s: tuple[np.ndarray, np.ndarray], X: np.ndar
                     X_hat: np.ndarray, d_hat: np.ndarray, P_out: np.ndarray) -> None:
     """`ekf_output` written into X_hat (12), d_hat (6 or 0) and P_out (12 x 12)."""
     x, P = s
-    for i in range(12):
-        X_hat[i] = x[i]
-        for j in range(12):
-            P_out[i, j] = P[i, j]
-    for i in range(d_hat.size):
-        d_hat[i] = x[12 + i]
+    put(X_hat, x[0:12])
+    put2(P_out, P[0:12, 0:12])
+    put(d_hat, x[12:12 + d_hat.size])
 
 
 def ekf_copy(cfg: EKFConfig, s: tuple[np.ndarray, np.ndarray], sn: tuple[np.ndarray, np.ndarray]
              ) -> tuple[np.ndarray, np.ndarray]:
     """s copied into sn (returned)."""
-    for i in range(s[0].size):
-        sn[0][i] = s[0][i]
-    for i in range(s[1].shape[0]):
-        for j in range(s[1].shape[1]):
-            sn[1][i, j] = s[1][i, j]
+    put(sn[0], s[0])
+    put2(sn[1], s[1])
     return sn
 
 
@@ -356,6 +350,13 @@ def no_innovation(m: int) -> tuple[np.ndarray, float, bool, int]:
     return np.full(m, math.nan), math.nan, True, 0
 
 
+def no_innovation_into(nu: np.ndarray) -> tuple[float, bool, int]:
+    """`no_innovation` writing the innovation (NaNs) into nu: (nis, accepted, present)."""
+    for j in range(nu.size):
+        nu[j] = math.nan
+    return math.nan, True, 0
+
+
 def oracle_init(cfg: InitialEstimate) -> np.ndarray:
     return cfg.x0.copy()
 
@@ -375,6 +376,31 @@ def oracle_output(cfg: InitialEstimate, s: np.ndarray, X: np.ndarray
     return X.copy(), np.zeros(0), np.zeros((0, 0))
 
 
+def oracle_work(cfg: InitialEstimate, s: np.ndarray) -> tuple[np.ndarray, tuple]:
+    return s.copy(), ()
+
+
+def oracle_copy(cfg: InitialEstimate, s: np.ndarray, sn: np.ndarray) -> np.ndarray:
+    put(sn, s)
+    return sn
+
+
+def oracle_predict_into(cfg: InitialEstimate, s: np.ndarray, U: np.ndarray, sn: np.ndarray,
+                        work: tuple) -> np.ndarray:
+    return oracle_copy(cfg, s, sn)
+
+
+def oracle_update_into(cfg: InitialEstimate, s: np.ndarray, y: np.ndarray, sn: np.ndarray,
+                       nu: np.ndarray, work: tuple) -> tuple[np.ndarray, float, bool, int]:
+    nis, ok, present = no_innovation_into(nu)
+    return oracle_copy(cfg, s, sn), nis, ok, present
+
+
+def oracle_output_into(cfg: InitialEstimate, s: np.ndarray, X: np.ndarray, X_hat: np.ndarray,
+                       d_hat: np.ndarray, P: np.ndarray) -> None:
+    put(X_hat, X)
+
+
 class TrueState:
     """The oracle: the controller sees the true state (the loop hands it to `output`)."""
 
@@ -384,6 +410,11 @@ class TrueState:
     predict = staticmethod(hold_predict)
     update = staticmethod(oracle_update)
     output = staticmethod(oracle_output)
+    work = staticmethod(oracle_work)
+    predict_into = staticmethod(oracle_predict_into)
+    update_into = staticmethod(oracle_update_into)
+    output_into = staticmethod(oracle_output_into)
+    copy_into = staticmethod(oracle_copy)
 
 
 def fd_init(cfg: InitialEstimate) -> tuple[np.ndarray, np.ndarray]:
@@ -392,15 +423,47 @@ def fd_init(cfg: InitialEstimate) -> tuple[np.ndarray, np.ndarray]:
 
 def fd_update(cfg: InitialEstimate, s: tuple[np.ndarray, np.ndarray], y: np.ndarray
               ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, float, bool, int]:
-    X, last = finite_difference_update(s[0], s[1], y, cfg.indices, cfg.sensor_dt,
-                                       cfg.indices.size == 12)
-    nu, nis, ok, present = no_innovation(y.size)
-    return (X, last), nu, nis, ok, present
+    sn, _ = fd_work(cfg, s)
+    nu = np.empty(y.size)
+    sn, nis, ok, present = fd_update_into(cfg, s, y, sn, nu, ())
+    return sn, nu, nis, ok, present
 
 
 def fd_output(cfg: InitialEstimate, s: tuple[np.ndarray, np.ndarray], X: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return s[0].copy(), np.zeros(0), np.zeros((0, 0))
+
+
+def fd_work(cfg: InitialEstimate, s: tuple[np.ndarray, np.ndarray]
+            ) -> tuple[tuple[np.ndarray, np.ndarray], tuple]:
+    return (s[0].copy(), s[1].copy()), ()
+
+
+def fd_copy(cfg: InitialEstimate, s: tuple[np.ndarray, np.ndarray],
+            sn: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    put(sn[0], s[0])
+    put(sn[1], s[1])
+    return sn
+
+
+def fd_predict_into(cfg: InitialEstimate, s: tuple[np.ndarray, np.ndarray], U: np.ndarray,
+                    sn: tuple[np.ndarray, np.ndarray], work: tuple
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    return fd_copy(cfg, s, sn)
+
+
+def fd_update_into(cfg: InitialEstimate, s: tuple[np.ndarray, np.ndarray], y: np.ndarray,
+                   sn: tuple[np.ndarray, np.ndarray], nu: np.ndarray, work: tuple
+                   ) -> tuple[tuple[np.ndarray, np.ndarray], float, bool, int]:
+    finite_difference_update_into(s[0], s[1], y, cfg.indices, cfg.sensor_dt,
+                                  cfg.indices.size == 12, sn[0], sn[1])
+    nis, ok, present = no_innovation_into(nu)
+    return sn, nis, ok, present
+
+
+def fd_output_into(cfg: InitialEstimate, s: tuple[np.ndarray, np.ndarray], X: np.ndarray,
+                   X_hat: np.ndarray, d_hat: np.ndarray, P: np.ndarray) -> None:
+    put(X_hat, s[0])
 
 
 class FiniteDifference:
@@ -414,6 +477,11 @@ class FiniteDifference:
     predict = staticmethod(hold_predict)
     update = staticmethod(fd_update)
     output = staticmethod(fd_output)
+    work = staticmethod(fd_work)
+    predict_into = staticmethod(fd_predict_into)
+    update_into = staticmethod(fd_update_into)
+    output_into = staticmethod(fd_output_into)
+    copy_into = staticmethod(fd_copy)
 
 
 def ekf_process(x: np.ndarray, U: np.ndarray, p: np.ndarray, dt: float, n_dist: int,
@@ -461,9 +529,18 @@ def finite_difference_update(X: np.ndarray, last: np.ndarray, y: np.ndarray, ind
                              sensor_dt: float, full: bool) -> tuple[np.ndarray, np.ndarray]:
     """Measured entries replace the estimate; with a pose or position fix the rate of each
     measured value is (y - y_last) / sensor_dt. Missing (NaN) entries keep the old estimate,
-    and the next sample after a gap gives no rate."""
-    Xn = X.copy()
-    lastn = last.copy()
+    and the next sample after a gap gives no rate (`finite_difference_update_into`)."""
+    Xn, lastn = np.empty(X.size), np.empty(last.size)
+    finite_difference_update_into(X, last, y, indices, sensor_dt, full, Xn, lastn)
+    return Xn, lastn
+
+
+def finite_difference_update_into(X: np.ndarray, last: np.ndarray, y: np.ndarray,
+                                  indices: np.ndarray, sensor_dt: float, full: bool,
+                                  Xn: np.ndarray, lastn: np.ndarray) -> None:
+    """`finite_difference_update` written into Xn and lastn (not X, last)."""
+    put(Xn, X)
+    put(lastn, last)
     for j in range(y.size):
         if math.isnan(y[j]):
             lastn[j] = math.nan  # no rate across a gap
@@ -473,7 +550,6 @@ def finite_difference_update(X: np.ndarray, last: np.ndarray, y: np.ndarray, ind
         if not full:  # no rate from a gap: a select, not a branch (traceable, engine/trace.py)
             Xn[i + 1] = select(math.isnan(last[j]), Xn[i + 1], (y[j] - last[j]) / sensor_dt)
         lastn[j] = y[j]
-    return Xn, lastn
 
 
 def nees(X: np.ndarray, X_hat: np.ndarray, P: np.ndarray) -> float:
