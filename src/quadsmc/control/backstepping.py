@@ -22,9 +22,11 @@ from pydantic import Field
 from quadsmc.components import BuildContext
 from quadsmc.control.cascade import (
     CascadeConfig,
+    controller_work,
     filter_at_rest,
-    surfaces,
-    thrust_and_attitude_reference,
+    step_outputs,
+    surfaces_into,
+    thrust_and_attitude_reference_into,
 )
 from quadsmc.control.fair import BaselineSpec, Gains, backstepping_gains, gains_or, smc_poles
 
@@ -56,16 +58,26 @@ def bs_init(cfg: BacksteppingConfig, X_hat: np.ndarray) -> np.ndarray:
 
 def bs_step(cfg: BacksteppingConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
             d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
-    a = np.empty(3)
+    """One control step (`bs_step_into`)."""
+    U, S, att, zn, work = step_outputs(z)
+    zn, limited = bs_step_into(cfg, z, t, X_hat, ref, d_hat, zn, U, S, att, work)
+    return U, S, att, zn, limited
+
+
+def bs_step_into(cfg: BacksteppingConfig, z: np.ndarray, t: float, X_hat: np.ndarray,
+                 ref: np.ndarray, d_hat: np.ndarray, zn: np.ndarray, U: np.ndarray,
+                 S: np.ndarray, att: np.ndarray, work: np.ndarray) -> tuple[np.ndarray, bool]:
+    """`bs_step` written into zn (returned; not z), U, S and att."""
+    a = work[0:3]
     for i in range(3):
         a[i] = backstepping_channel(X_hat[2 * i], X_hat[2 * i + 1], ref[i, 0], ref[i, 1], ref[i, 2],
                                     cfg.a1[i], cfg.a2[i]) - d_hat[i]
-    zn = np.empty(z.size)
-    U, att, limited = thrust_and_attitude_reference(a, z, zn, X_hat, ref, cfg.cas)
+    limited = thrust_and_attitude_reference_into(a, z, zn, X_hat, ref, cfg.cas, U, att)
     for j in range(3):
         U[1 + j] = backstepping_channel(X_hat[6 + 2 * j], X_hat[7 + 2 * j], att[j, 0], att[j, 1],
                                         att[j, 2], cfg.a1[3 + j], cfg.a2[3 + j]) - d_hat[3 + j]
-    return U, surfaces(X_hat, ref, att, cfg.lam), att, zn, limited
+    surfaces_into(X_hat, ref, att, cfg.lam, S)
+    return zn, limited
 
 
 class Backstepping:
@@ -74,6 +86,8 @@ class Backstepping:
     Config = BacksteppingSpec
     init = staticmethod(bs_init)
     step = staticmethod(bs_step)
+    work = staticmethod(controller_work)
+    step_into = staticmethod(bs_step_into)
 
     @staticmethod
     def record(spec: BacksteppingSpec, ctx: BuildContext) -> BacksteppingConfig:

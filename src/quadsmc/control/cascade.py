@@ -169,12 +169,18 @@ def cascade_config(p: np.ndarray, dt: float, max_tilt: float = 0.6, az_min: floa
 def surfaces(X: np.ndarray, ref: np.ndarray, att: np.ndarray, lam: np.ndarray) -> np.ndarray:
     """The SMC's surfaces S_i = ed_i + lambda_i e_i (eq. 25) of the state against the position
     reference and the attitude reference: what a baseline reports as S, so that its S is
-    comparable with the SMC's it is matched to."""
+    comparable with the SMC's it is matched to (`surfaces_into`)."""
     S = np.empty(6)
+    surfaces_into(X, ref, att, lam, S)
+    return S
+
+
+def surfaces_into(X: np.ndarray, ref: np.ndarray, att: np.ndarray, lam: np.ndarray,
+                  S: np.ndarray) -> None:
+    """`surfaces` written into S (6)."""
     for i in range(3):
         S[i] = (X[2 * i + 1] - ref[i, 1]) + lam[i] * (X[2 * i] - ref[i, 0])
         S[3 + i] = (X[7 + 2 * i] - att[i, 1]) + lam[3 + i] * (X[6 + 2 * i] - att[i, 0])
-    return S
 
 
 def thrust_and_attitude_reference(a: np.ndarray, z: np.ndarray, zn: np.ndarray, X: np.ndarray,
@@ -183,14 +189,37 @@ def thrust_and_attitude_reference(a: np.ndarray, z: np.ndarray, zn: np.ndarray, 
     """The cascade for a commanded acceleration a: (U with the thrust set and the torques left
     to the attitude law, the attitude reference (3, 3), limited). z[0:4] is the command
     filter's state and z's last LATCH entries the position loop's latch; their next values are
-    written into zn (the caller's new state, of z's size)."""
+    written into zn (the caller's new state, of z's size) (`thrust_and_attitude_reference_into`)."""
+    U, att = np.empty(4), np.empty((3, 3))
+    limited = thrust_and_attitude_reference_into(a, z, zn, X, ref, cas, U, att)
+    return U, att, limited
+
+
+def thrust_and_attitude_reference_into(a: np.ndarray, z: np.ndarray, zn: np.ndarray,
+                                       X: np.ndarray, ref: np.ndarray, cas: CascadeConfig,
+                                       U: np.ndarray, att: np.ndarray) -> bool:
+    """`thrust_and_attitude_reference` written into U (4: the thrust, zero torques), att
+    (3 x 3) and zn (not z): returns limited."""
     u, theta_d, phi_d, limited = invert_acceleration(a, X, cas.limits, cas.p)
     u, theta_d, phi_d, limited = latched_command(z, zn, u, theta_d, phi_d, limited, cas.every)
-    att, zf = attitude_reference(z[0:4], ref, theta_d, phi_d, cas.wn, cas.zeta, cas.Ad, cas.Bd)
-    zn[0:4] = zf
-    U = np.zeros(4)
+    attitude_reference_into(z, ref, theta_d, phi_d, cas.wn, cas.zeta, cas.Ad, cas.Bd, att, zn)
     U[0] = u
-    return U, att, limited
+    for j in range(1, 4):
+        U[j] = 0.0
+    return limited
+
+
+def controller_work(cfg: tuple, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(a second state to write into, 12 entries of scratch): a controller's `work` (the
+    built-in controllers' allocation-free protocol, components.py)."""
+    return z.copy(), np.empty(12)
+
+
+def step_outputs(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                         np.ndarray]:
+    """Fresh (U, S, att, z', work) for a controller's value-returning step around its
+    step_into."""
+    return np.empty(4), np.empty(6), np.empty((3, 3)), np.empty(z.size), np.empty(12)
 
 
 def filter_at_rest(X_hat: np.ndarray, size: int) -> np.ndarray:

@@ -24,9 +24,11 @@ from pydantic import Field
 from quadsmc.components import BuildContext
 from quadsmc.control.cascade import (
     CascadeConfig,
+    controller_work,
     filter_at_rest,
-    surfaces,
-    thrust_and_attitude_reference,
+    step_outputs,
+    surfaces_into,
+    thrust_and_attitude_reference_into,
 )
 from quadsmc.control.fair import BaselineSpec, Gains, gains_or, pd_gains, smc_poles
 
@@ -52,16 +54,26 @@ def fl_init(cfg: FLConfig, X_hat: np.ndarray) -> np.ndarray:
 
 def fl_step(cfg: FLConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
             d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
-    a = np.empty(3)
+    """One control step (`fl_step_into`)."""
+    U, S, att, zn, work = step_outputs(z)
+    zn, limited = fl_step_into(cfg, z, t, X_hat, ref, d_hat, zn, U, S, att, work)
+    return U, S, att, zn, limited
+
+
+def fl_step_into(cfg: FLConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
+                 d_hat: np.ndarray, zn: np.ndarray, U: np.ndarray, S: np.ndarray,
+                 att: np.ndarray, work: np.ndarray) -> tuple[np.ndarray, bool]:
+    """`fl_step` written into zn (returned; not z), U, S and att."""
+    a = work[0:3]
     for i in range(3):
         e, ed = X_hat[2 * i] - ref[i, 0], X_hat[2 * i + 1] - ref[i, 1]
         a[i] = ref[i, 2] - cfg.kd[i] * ed - cfg.kp[i] * e - d_hat[i]
-    zn = np.empty(z.size)
-    U, att, limited = thrust_and_attitude_reference(a, z, zn, X_hat, ref, cfg.cas)
+    limited = thrust_and_attitude_reference_into(a, z, zn, X_hat, ref, cfg.cas, U, att)
     for j in range(3):
         e, ed = X_hat[6 + 2 * j] - att[j, 0], X_hat[7 + 2 * j] - att[j, 1]
         U[1 + j] = att[j, 2] - cfg.kd[3 + j] * ed - cfg.kp[3 + j] * e - d_hat[3 + j]
-    return U, surfaces(X_hat, ref, att, cfg.lam), att, zn, limited
+    surfaces_into(X_hat, ref, att, cfg.lam, S)
+    return zn, limited
 
 
 class FL:
@@ -70,6 +82,8 @@ class FL:
     Config = FLSpec
     init = staticmethod(fl_init)
     step = staticmethod(fl_step)
+    work = staticmethod(controller_work)
+    step_into = staticmethod(fl_step_into)
 
     @staticmethod
     def record(spec: FLSpec, ctx: BuildContext) -> FLConfig:

@@ -33,7 +33,15 @@ import numpy as np
 from pydantic import Field
 
 from quadsmc.components import BuildContext
-from quadsmc.control.cascade import LATCH, LIM_U_MAX, LIM_YAW_COMP, latch, surfaces
+from quadsmc.control.cascade import (
+    LATCH,
+    LIM_U_MAX,
+    LIM_YAW_COMP,
+    controller_work,
+    latch_into,
+    step_outputs,
+    surfaces_into,
+)
 from quadsmc.control.fair import BaselineSpec, smc_poles
 from quadsmc.model import dfdU, dfdX
 from quadsmc.params import P_G, P_M
@@ -114,8 +122,19 @@ def lqr_init(cfg: LQRConfig, X_hat: np.ndarray) -> np.ndarray:
 
 def lqr_step(cfg: LQRConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
              d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    """One control step (`lqr_step_into`)."""
+    U, S, att, zn, work = step_outputs(z)
+    zn, limited = lqr_step_into(cfg, z, t, X_hat, ref, d_hat, zn, U, S, att, work)
+    return U, S, att, zn, limited
+
+
+def lqr_step_into(cfg: LQRConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
+                  d_hat: np.ndarray, zn: np.ndarray, U: np.ndarray, S: np.ndarray,
+                  att: np.ndarray, work: np.ndarray) -> tuple[np.ndarray, bool]:
+    """`lqr_step` written into zn (returned; not z: the latch), U, S and att; work (12): the
+    error X_hat - X_ref in eq. 12 order."""
     g = cfg.g
-    E = np.empty(12)  # X_hat - X_ref, in eq. 12 order
+    E = work
     for i in range(3):
         E[2 * i] = X_hat[2 * i] - ref[i, 0]
         E[2 * i + 1] = X_hat[2 * i + 1] - ref[i, 1]
@@ -129,31 +148,31 @@ def lqr_step(cfg: LQRConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np
         ax, ay = c * ax + s * ay, -s * ax + c * ay
         jx, jy = c * jx + s * jy, -s * jx + c * jy
         sx, sy = c * sx + s * sy, -s * sx + c * sy
-    att = np.empty((3, 3))
     att[0, 0], att[0, 1], att[0, 2] = ref[3, 0], ref[3, 1], ref[3, 2]
     att[1, 0], att[1, 1], att[1, 2] = -ax / g, -jx / g, -sx / g
     att[2, 0], att[2, 1], att[2, 2] = ay / g, jy / g, sy / g
     for j in range(3):
         E[6 + 2 * j] = X_hat[6 + 2 * j] - att[j, 0]
         E[7 + 2 * j] = X_hat[7 + 2 * j] - att[j, 1]
-    V = np.empty(4)  # the position loop's part: feedforward and position-velocity feedback
-    V[0] = cfg.m * (g + ref[2, 2] - d_hat[2])
-    V[1], V[2], V[3] = att[0, 2] - d_hat[3], att[1, 2] - d_hat[4], att[2, 2] - d_hat[5]
+    # the position loop's part (feedforward and position-velocity feedback), into the latch
+    bn = zn.size - LATCH
+    zn[bn + 1] = cfg.m * (g + ref[2, 2] - d_hat[2])
+    zn[bn + 2], zn[bn + 3], zn[bn + 4] = att[0, 2] - d_hat[3], att[1, 2] - d_hat[4], att[2, 2] - d_hat[5]
     for r in range(4):
         acc = 0.0
         for c in range(6):
             acc += cfg.K[r, c] * E[c]
-        V[r] -= acc
-    zn = np.empty(LATCH)
-    U = latch(z, zn, V, cfg.every)
+        zn[bn + 1 + r] -= acc
+    latch_into(z, zn, cfg.every)
     for r in range(4):  # the attitude loop's part, at every control step
         acc = 0.0
         for c in range(6, 12):
             acc += cfg.K[r, c] * E[c]
-        U[r] -= acc
+        U[r] = zn[bn + 1 + r] - acc
     limited = (U[0] < 0.0) | (U[0] > cfg.limits[LIM_U_MAX])
     U[0] = min(max(U[0], 0.0), cfg.limits[LIM_U_MAX])
-    return U, surfaces(X_hat, ref, att, cfg.lam), att, zn, limited
+    surfaces_into(X_hat, ref, att, cfg.lam, S)
+    return zn, limited
 
 
 class LQR:
@@ -162,6 +181,8 @@ class LQR:
     Config = LQRSpec
     init = staticmethod(lqr_init)
     step = staticmethod(lqr_step)
+    work = staticmethod(controller_work)
+    step_into = staticmethod(lqr_step_into)
 
     @staticmethod
     def record(spec: LQRSpec, ctx: BuildContext) -> LQRConfig:

@@ -26,11 +26,12 @@ from pydantic import Field
 
 from quadsmc.components import BuildContext
 from quadsmc.control.cascade import (
-    LATCH,
     CascadeConfig,
+    controller_work,
     filter_at_rest,
-    surfaces,
-    thrust_and_attitude_reference,
+    step_outputs,
+    surfaces_into,
+    thrust_and_attitude_reference_into,
 )
 from quadsmc.control.fair import BaselineSpec, Gains, gains_or, pid_gains, smc_poles
 from quadsmc.ops import select
@@ -75,22 +76,32 @@ def pid_init(cfg: PIDConfig, X_hat: np.ndarray) -> np.ndarray:
 
 def pid_step(cfg: PIDConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
              d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
-    zn = np.empty(11 + LATCH)
-    a = np.empty(3)
+    """One control step (`pid_step_into`)."""
+    U, S, att, zn, work = step_outputs(z)
+    zn, limited = pid_step_into(cfg, z, t, X_hat, ref, d_hat, zn, U, S, att, work)
+    return U, S, att, zn, limited
+
+
+def pid_step_into(cfg: PIDConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
+                  d_hat: np.ndarray, zn: np.ndarray, U: np.ndarray, S: np.ndarray,
+                  att: np.ndarray, work: np.ndarray) -> tuple[np.ndarray, bool]:
+    """`pid_step` written into zn (returned; not z), U, S and att."""
+    a = work[0:3]
     freeze = z[10] > 0.0  # a bound was active at the previous step: hold the translational integrals
     for i in range(3):
         a[i], zn[4 + i] = pid_channel(X_hat[2 * i], X_hat[2 * i + 1], ref[i, 0], ref[i, 1],
                                       ref[i, 2], cfg.kp[i], cfg.kv[i], cfg.ki[i], z[4 + i], cfg.dt,
                                       cfg.i_limit[i], freeze)
         a[i] -= d_hat[i]
-    U, att, limited = thrust_and_attitude_reference(a, z, zn, X_hat, ref, cfg.cas)
+    limited = thrust_and_attitude_reference_into(a, z, zn, X_hat, ref, cfg.cas, U, att)
     for j in range(3):
         U[1 + j], zn[7 + j] = pid_channel(X_hat[6 + 2 * j], X_hat[7 + 2 * j], att[j, 0], att[j, 1],
                                           att[j, 2], cfg.kp[3 + j], cfg.kv[3 + j], cfg.ki[3 + j],
                                           z[7 + j], cfg.dt, cfg.i_limit[3 + j], False)
         U[1 + j] -= d_hat[3 + j]
     zn[10] = select(limited, 1.0, 0.0)
-    return U, surfaces(X_hat, ref, att, cfg.lam), att, zn, limited
+    surfaces_into(X_hat, ref, att, cfg.lam, S)
+    return zn, limited
 
 
 class PID:
@@ -99,6 +110,8 @@ class PID:
     Config = PIDSpec
     init = staticmethod(pid_init)
     step = staticmethod(pid_step)
+    work = staticmethod(controller_work)
+    step_into = staticmethod(pid_step_into)
 
     @staticmethod
     def record(spec: PIDSpec, ctx: BuildContext) -> PIDConfig:

@@ -33,6 +33,7 @@ from quadsmc.components import BuildContext, ComponentSpec
 from quadsmc.control.cascade import (
     LATCH,
     attitude_reference_into,
+    controller_work,
     invert_acceleration,
     latched_command,
 )
@@ -244,18 +245,14 @@ def smc_step(cfg: SMCConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np
                            cfg.wn, cfg.zeta, cfg.Ad, cfg.Bd, cfg.p, d_hat, cfg.every)
 
 
-def smc_work(cfg: SMCConfig, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(a second state to write into, the scratch: the commanded acceleration a (3))."""
-    return z.copy(), np.empty(3)
-
-
 def smc_step_into(cfg: SMCConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
                   d_hat: np.ndarray, zn: np.ndarray, U: np.ndarray, S: np.ndarray,
-                  att: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, bool]:
-    """`smc_step` written into zn (returned), U, S and att (`controller_step_into`)."""
+                  att: np.ndarray, work: np.ndarray) -> tuple[np.ndarray, bool]:
+    """`smc_step` written into zn (returned), U, S and att (`controller_step_into`); work:
+    cascade.controller_work's scratch."""
     limited = controller_step_into(z, X_hat, ref, cfg.k, cfg.q, cfg.lam, cfg.kind, cfg.width,
                                    cfg.limits, cfg.wn, cfg.zeta, cfg.Ad, cfg.Bd, cfg.p, d_hat,
-                                   cfg.every, zn, U, S, att, a)
+                                   cfg.every, zn, U, S, att, work[0:3])
     return zn, limited
 
 
@@ -270,7 +267,7 @@ class SMC:
     Config = SMCSpec
     init = staticmethod(smc_init)
     step = staticmethod(smc_step)
-    work = staticmethod(smc_work)
+    work = staticmethod(controller_work)
     step_into = staticmethod(smc_step_into)
 
     @staticmethod

@@ -28,10 +28,11 @@ from pydantic import Field
 
 from quadsmc.components import BuildContext
 from quadsmc.control.cascade import (
-    LATCH,
     CascadeConfig,
+    controller_work,
     filter_at_rest,
-    thrust_and_attitude_reference,
+    step_outputs,
+    thrust_and_attitude_reference_into,
 )
 from quadsmc.control.fair import BaselineSpec, Gains, gains_or, sta_gains
 from quadsmc.control.smc import SWITCHING_CODES, switch
@@ -73,15 +74,23 @@ def sta_init(cfg: STAConfig, X_hat: np.ndarray) -> np.ndarray:
 
 def sta_step(cfg: STAConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
              d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
-    zn = np.empty(10 + LATCH)
-    a = np.empty(3)
-    S = np.empty(6)
+    """One control step (`sta_step_into`)."""
+    U, S, att, zn, work = step_outputs(z)
+    zn, limited = sta_step_into(cfg, z, t, X_hat, ref, d_hat, zn, U, S, att, work)
+    return U, S, att, zn, limited
+
+
+def sta_step_into(cfg: STAConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
+                  d_hat: np.ndarray, zn: np.ndarray, U: np.ndarray, S: np.ndarray,
+                  att: np.ndarray, work: np.ndarray) -> tuple[np.ndarray, bool]:
+    """`sta_step` written into zn (returned; not z), U, S and att."""
+    a = work[0:3]
     for i in range(3):
         a[i], S[i], zn[4 + i] = sta_channel(X_hat[2 * i], X_hat[2 * i + 1], ref[i, 0], ref[i, 1],
                                             ref[i, 2], cfg.lam[i], cfg.alpha[i], cfg.beta[i],
                                             cfg.q[i], z[4 + i], cfg.dt, cfg.kind, cfg.width)
         a[i] -= d_hat[i]
-    U, att, limited = thrust_and_attitude_reference(a, z, zn, X_hat, ref, cfg.cas)
+    limited = thrust_and_attitude_reference_into(a, z, zn, X_hat, ref, cfg.cas, U, att)
     for j in range(3):
         i = 3 + j
         U[1 + j], S[i], zn[4 + i] = sta_channel(X_hat[6 + 2 * j], X_hat[7 + 2 * j], att[j, 0],
@@ -89,7 +98,7 @@ def sta_step(cfg: STAConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np
                                                 cfg.beta[i], cfg.q[i], z[4 + i], cfg.dt, cfg.kind,
                                                 cfg.width)
         U[1 + j] -= d_hat[i]
-    return U, S, att, zn, limited
+    return zn, limited
 
 
 class STA:
@@ -98,6 +107,8 @@ class STA:
     Config = STASpec
     init = staticmethod(sta_init)
     step = staticmethod(sta_step)
+    work = staticmethod(controller_work)
+    step_into = staticmethod(sta_step_into)
 
     @staticmethod
     def record(spec: STASpec, ctx: BuildContext) -> STAConfig:
