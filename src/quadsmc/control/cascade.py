@@ -215,11 +215,10 @@ def controller_work(cfg: tuple, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return z.copy(), np.empty(12)
 
 
-def step_outputs(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                         np.ndarray]:
-    """Fresh (U, S, att, z', work) for a controller's value-returning step around its
-    step_into."""
-    return np.empty(4), np.empty(6), np.empty((3, 3)), np.empty(z.size), np.empty(12)
+def step_outputs(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Fresh (U, S, att, z' of n entries, work) for a controller's value-returning step around
+    its step_into."""
+    return np.empty(4), np.empty(6), np.empty((3, 3)), np.empty(n), np.empty(12)
 
 
 def filter_at_rest(X_hat: np.ndarray, size: int) -> np.ndarray:

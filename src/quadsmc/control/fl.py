@@ -55,7 +55,7 @@ def fl_init(cfg: FLConfig, X_hat: np.ndarray) -> np.ndarray:
 def fl_step(cfg: FLConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
             d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
     """One control step (`fl_step_into`)."""
-    U, S, att, zn, work = step_outputs(z)
+    U, S, att, zn, work = step_outputs(z.size)
     zn, limited = fl_step_into(cfg, z, t, X_hat, ref, d_hat, zn, U, S, att, work)
     return U, S, att, zn, limited
 

@@ -123,7 +123,7 @@ def lqr_init(cfg: LQRConfig, X_hat: np.ndarray) -> np.ndarray:
 def lqr_step(cfg: LQRConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
              d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
     """One control step (`lqr_step_into`)."""
-    U, S, att, zn, work = step_outputs(z)
+    U, S, att, zn, work = step_outputs(LATCH)
     zn, limited = lqr_step_into(cfg, z, t, X_hat, ref, d_hat, zn, U, S, att, work)
     return U, S, att, zn, limited
 

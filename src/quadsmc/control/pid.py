@@ -26,6 +26,7 @@ from pydantic import Field
 
 from quadsmc.components import BuildContext
 from quadsmc.control.cascade import (
+    LATCH,
     CascadeConfig,
     controller_work,
     filter_at_rest,
@@ -77,7 +78,7 @@ def pid_init(cfg: PIDConfig, X_hat: np.ndarray) -> np.ndarray:
 def pid_step(cfg: PIDConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
              d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
     """One control step (`pid_step_into`)."""
-    U, S, att, zn, work = step_outputs(z)
+    U, S, att, zn, work = step_outputs(11 + LATCH)
     zn, limited = pid_step_into(cfg, z, t, X_hat, ref, d_hat, zn, U, S, att, work)
     return U, S, att, zn, limited
 

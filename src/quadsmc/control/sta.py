@@ -28,6 +28,7 @@ from pydantic import Field
 
 from quadsmc.components import BuildContext
 from quadsmc.control.cascade import (
+    LATCH,
     CascadeConfig,
     controller_work,
     filter_at_rest,
@@ -75,7 +76,7 @@ def sta_init(cfg: STAConfig, X_hat: np.ndarray) -> np.ndarray:
 def sta_step(cfg: STAConfig, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
              d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
     """One control step (`sta_step_into`)."""
-    U, S, att, zn, work = step_outputs(z)
+    U, S, att, zn, work = step_outputs(10 + LATCH)
     zn, limited = sta_step_into(cfg, z, t, X_hat, ref, d_hat, zn, U, S, att, work)
     return U, S, att, zn, limited
 
