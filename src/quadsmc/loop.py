@@ -359,10 +359,13 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
 
 class Adapted(NamedTuple):
     """A loop role flown by an adapter (`ADAPTERS`) around a component's value-returning
-    function (`value`; None for the adapters of work and copy, which need none)."""
+    function (`value`; None for the adapters of work and copy, which need none). `owner`: a
+    function of the component, which names the adapter's compiled copy (its types are the
+    component's: numba's cache of it must be the component's own)."""
 
     template: Callable
     value: Callable | None
+    owner: Callable
 
 
 def _adapt_work(cfg, s):  # noqa: ANN001, ANN202 - numba types the adapters
@@ -410,14 +413,18 @@ def _adapt_ref_step(rc, t, R):  # noqa: ANN001, ANN202
     put2(R, value(rc, t))  # noqa: F821
 
 
-# loop role -> (adapter, the value role it calls)
-ADAPTERS: dict[str, tuple[Callable, str | None]] = {
-    "ctrl_work": (_adapt_work, None), "ctrl_step": (_adapt_ctrl_step, "ctrl_step"),
-    "est_work": (_adapt_work, None), "est_predict": (_adapt_est_predict, "est_predict"),
-    "est_update": (_adapt_est_update, "est_update"),
-    "est_output_into": (_adapt_est_output, "est_output"), "est_copy": (_adapt_est_copy, None),
-    "plant_work": (_adapt_work, None), "plant_step": (_adapt_plant_step, "plant_step"),
-    "ref_step": (_adapt_ref_step, "ref_step"),
+# loop role -> (adapter, the value role it calls, a value role of the same component)
+ADAPTERS: dict[str, tuple[Callable, str | None, str]] = {
+    "ctrl_work": (_adapt_work, None, "ctrl_step"),
+    "ctrl_step": (_adapt_ctrl_step, "ctrl_step", "ctrl_step"),
+    "est_work": (_adapt_work, None, "est_predict"),
+    "est_predict": (_adapt_est_predict, "est_predict", "est_predict"),
+    "est_update": (_adapt_est_update, "est_update", "est_update"),
+    "est_output_into": (_adapt_est_output, "est_output", "est_output"),
+    "est_copy": (_adapt_est_copy, None, "est_predict"),
+    "plant_work": (_adapt_work, None, "plant_step"),
+    "plant_step": (_adapt_plant_step, "plant_step", "plant_step"),
+    "ref_step": (_adapt_ref_step, "ref_step", "ref_step"),
 }
 
 
@@ -432,18 +439,20 @@ def loop_roles(values: dict[str, Callable], into: dict[str, Callable | None]
         if fn is not None:
             roles[role] = fn
         elif role in ADAPTERS:
-            template, value_role = ADAPTERS[role]
-            roles[role] = Adapted(template, None if value_role is None else values[value_role])
+            template, value_role, owner = ADAPTERS[role]
+            roles[role] = Adapted(template, None if value_role is None else values[value_role],
+                                  values[owner])
         else:
             roles[role] = values[role]
     return roles
 
 
-def adapter(a: Adapted, value: Callable | None) -> types.FunctionType:
-    """The adapter `a.template` calling `value` (a's value function, or its compiled twin)."""
+def adapter(a: Adapted, value: Callable | None, tag: str = "") -> types.FunctionType:
+    """The adapter `a.template` calling `value` (a's value function, or its compiled twin);
+    `tag` makes its qualified name unique (numba's on-disk cache is keyed by it)."""
     g = {**a.template.__globals__, "value": value}
     fn = types.FunctionType(a.template.__code__, g, a.template.__name__)
-    fn.__qualname__ = a.template.__qualname__
+    fn.__qualname__ = f"{a.template.__qualname__}_{tag}" if tag else a.template.__qualname__
     fn.__module__ = a.template.__module__
     return fn
 

@@ -267,8 +267,7 @@ def _loop_tag(functions: dict[str, Any]) -> str:
     for role in loop.ROLES:
         fn = functions[role]
         if isinstance(fn, loop.Adapted):
-            parts.append((role, "adapted", fn.template.__name__,
-                          *(source_digest_parts(fn.value) if fn.value is not None else ())))
+            parts.append((role, "adapted", fn.template.__name__, *source_digest_parts(fn.owner)))
         else:
             parts.append((role, *source_digest_parts(fn)))
     return loop.tag_of(parts)
@@ -297,10 +296,13 @@ def compiled_loop(functions: dict[str, Any]) -> Callable:
         fn = _loops.get(tag)
     if fn is not None:
         return fn
+    from quadsmc.components import source_digest_parts
+
     def twin(fn: Any) -> Callable:
         if isinstance(fn, loop.Adapted):
             value = jit_function(fn.value) if fn.value is not None else None
-            return _with_cache_dir(lambda: numba.njit(cache=True)(loop.adapter(fn, value)))
+            own = loop.tag_of([(fn.template.__name__, *source_digest_parts(fn.owner))])
+            return _with_cache_dir(lambda: numba.njit(cache=True)(loop.adapter(fn, value, own)))
         return jit_function(fn)
 
     twins = {role: twin(functions[role]) for role in loop.ROLES}
