@@ -192,12 +192,11 @@ def register_overloads() -> None:
         if isinstance(B, types.Array) and B.ndim == 1:
             def impl(A, B, out):
                 n, k = A.shape
-                for i in range(n):  # each out[i] summed over j in order, the n sums side by side
-                    out[i] = 0.0
-                for j in range(k):
-                    b = B[j]
-                    for i in range(n):
-                        out[i] += A[i, j] * b
+                for i in range(n):
+                    s = 0.0
+                    for j in range(k):
+                        s += A[i, j] * B[j]
+                    out[i] = s
             return impl
 
         def impl2(A, B, out):
@@ -226,16 +225,12 @@ def register_overloads() -> None:
         def impl(A, B, out):
             n, k = A.shape
             m = B.shape[0]
-            # each out[i, c] summed over j in order from 0, as a dot product of the rows would
-            # be, but with the m sums of a row side by side: independent additions, not one
-            # chain of k dependent ones
-            for i in range(n):
+            for i in range(n):  # rows of both factors are contiguous: a dot product each
                 for c in range(m):
-                    out[i, c] = 0.0
-                for j in range(k):
-                    a = A[i, j]
-                    for c in range(m):
-                        out[i, c] += a * B[c, j]
+                    s = 0.0
+                    for j in range(k):
+                        s += A[i, j] * B[c, j]
+                    out[i, c] = s
         return impl
 
     @overload(cholesky, jit_options={"cache": True})
@@ -261,16 +256,11 @@ def register_overloads() -> None:
                     raise np.linalg.LinAlgError("Matrix is not positive definite")
                 d = np.sqrt(s)
                 L[j, j] = d
-                # L[i, j] = (A[i, j] - sum_k L[i, k] L[j, k]) / d, each sum in order of k, the
-                # rows i side by side (independent chains)
                 for i in range(j + 1, n):
-                    L[i, j] = A[i, j]
-                for k in range(j):
-                    ljk = L[j, k]
-                    for i in range(j + 1, n):
-                        L[i, j] -= L[i, k] * ljk
-                for i in range(j + 1, n):
-                    L[i, j] = L[i, j] / d
+                    s = A[i, j]
+                    for k in range(j):
+                        s -= L[i, k] * L[j, k]
+                    L[i, j] = s / d
         return impl
 
     @overload(cho_solve, jit_options={"cache": True})
