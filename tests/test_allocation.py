@@ -92,10 +92,20 @@ class HalfWay:
     step_into = staticmethod(SMC.step_into)  # without `work`
 
 
+def _short_step_into(cfg, z, t, X_hat, ref, d_hat, zn, U, S, att):  # no `work`
+    return zn, False
+
+
+class ShortStep(MySMC):
+    step_into = staticmethod(_short_step_into)
+
+
 def test_a_component_defines_all_of_its_into_functions_or_none():
     sc = quadsmc.load_scenario("paper", ["simulation.duration=0.1", "metrics.settle_time=0"])
     with pytest.raises(ComponentError, match="defines step_into but not work"):
         build(sc, controller=HalfWay)
+    with pytest.raises(ComponentError, match=r"step_into must take 11 arguments \(cfg, z, t, X_hat"):
+        build(sc, controller=ShortStep)  # named at the edge, not by numba's typing
     flight = build(sc, controller=MySMC)
     assert flight.loop_functions()["ctrl_step"] is SMC.step_into
     del MySMC.work, MySMC.step_into  # a value-returning one: adapted

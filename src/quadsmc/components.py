@@ -91,6 +91,15 @@ ESTIMATOR_FUNCTIONS = ("init", "predict", "update", "output")
 CONTROLLER_INTO = ("work", "step_into")
 ESTIMATOR_INTO = ("work", "predict_into", "update_into", "output_into", "copy_into")
 INTO = {"controller": CONTROLLER_INTO, "estimator": ESTIMATOR_INTO}
+# what the loop passes each of them (checked at the edge: numba's own message names neither)
+INTO_ARGS = {
+    "work": "cfg, state",
+    "step_into": "cfg, z, t, X_hat, ref, d_hat, z', U, S, att, work",
+    "predict_into": "cfg, s, u, s', work",
+    "update_into": "cfg, s, y, s', innovation, work",
+    "output_into": "cfg, s, X, X_hat, d_hat, P",
+    "copy_into": "cfg, s, s'",
+}
 
 # Built-in kinds by import path, so that naming a kind imports only its own module.
 BUILTIN_CONTROLLERS: dict[str, str] = {
@@ -288,7 +297,24 @@ def functions_of(group: str, obj: Any, who: str) -> dict[str, Callable]:
         raise ComponentError(f"{who} defines {', '.join(has)} but not "
                              f"{', '.join(r for r in into if r not in has)} (functions that "
                              f"write into their outputs: all of {', '.join(into)}, or none)")
+    for r in has:
+        args = INTO_ARGS[r]
+        if not _takes(getattr(obj, r), args.count(",") + 1):
+            raise ComponentError(f"{who}: {r} must take {args.count(',') + 1} arguments ({args})")
     return {r: getattr(obj, r) for r in (*roles, *has)}
+
+
+def _takes(fn: Callable, n: int) -> bool:
+    """Whether fn can be called with n positional arguments (True when it cannot be told)."""
+    try:
+        sig = inspect.signature(plain(fn))
+    except (TypeError, ValueError):
+        return True
+    try:
+        sig.bind(*range(n))
+    except TypeError:
+        return False
+    return True
 
 
 @cache
