@@ -102,6 +102,21 @@ def rk4_combine_into(X: np.ndarray | None, h6: float, k1: np.ndarray, k2: np.nda
     out[...] = v if X is None else X + v
 
 
+def sub_into(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """out = A - B (out may be A or B)."""
+    np.subtract(A, B, out=out)
+
+
+def add_outer_into(A: np.ndarray, c: float, d: np.ndarray, e: np.ndarray, out: np.ndarray) -> None:
+    """out = A + c d e^T (numpy's order: the outer product, times c, added; out may be A)."""
+    np.add(A, c * np.outer(d, e), out=out)
+
+
+def symmetrize_into(A: np.ndarray, out: np.ndarray) -> None:
+    """out = (A + A^T) / 2 (out may be A)."""
+    out[...] = 0.5 * (A + A.T)
+
+
 def sym_sum_into(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
     """out = (T + T^T) / 2 with T = A + B (out may be A)."""
     T = A + B
@@ -402,6 +417,36 @@ def register_overloads() -> None:
                 for j in range(out.shape[1]):
                     out[i, j] = X[i, j] + h6 * (k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j] + k4[i, j])
         return _elementwise(out.ndim, one, two)
+
+    @overload(sub_into, jit_options={"cache": True})
+    def _sub_into(A, B, out):
+        def one(A, B, out):
+            for i in range(out.shape[0]):
+                out[i] = A[i] - B[i]
+
+        def two(A, B, out):
+            for i in range(out.shape[0]):
+                for j in range(out.shape[1]):
+                    out[i, j] = A[i, j] - B[i, j]
+        return _elementwise(out.ndim, one, two)
+
+    @overload(add_outer_into, jit_options={"cache": True})
+    def _add_outer_into(A, c, d, e, out):
+        def impl(A, c, d, e, out):
+            for i in range(out.shape[0]):
+                for j in range(out.shape[1]):
+                    out[i, j] = A[i, j] + c * (d[i] * e[j])
+        return impl
+
+    @overload(symmetrize_into, jit_options={"cache": True})
+    def _symmetrize_into(A, out):
+        def impl(A, out):
+            for i in range(out.shape[0]):
+                for j in range(i + 1):
+                    v = 0.5 * (A[i, j] + A[j, i])
+                    out[i, j] = v
+                    out[j, i] = v
+        return impl
 
     @overload(sym_sum_into, jit_options={"cache": True})
     def _sym_sum_into(A, B, out):

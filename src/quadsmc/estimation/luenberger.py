@@ -26,10 +26,11 @@ from quadsmc.components import BuildContext
 from quadsmc.estimation.quadrotor import (
     EstimatorBase,
     ProcessModel,
-    ekf_process,
-    no_innovation,
+    ekf_process_into,
+    no_innovation_into,
     rotated_thrust,
 )
+from quadsmc.linalg import put
 
 
 class LuenbergerSpec(EstimatorBase):
@@ -63,27 +64,62 @@ def lu_init(cfg: LuenbergerConfig) -> np.ndarray:
 
 
 def lu_predict(cfg: LuenbergerConfig, s: np.ndarray, U: np.ndarray) -> np.ndarray:
-    return ekf_process(s, U, cfg.p, cfg.dt, 0, cfg.rotated)
+    """The model's RK4 step (`lu_predict_into`)."""
+    sn, work = lu_work(cfg, s)
+    return lu_predict_into(cfg, s, U, sn, work)
 
 
 def lu_correct(cfg: LuenbergerConfig, s: np.ndarray, y: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray, float, bool, int]:
-    x = s.copy()
-    for j in range(y.size):
-        if math.isnan(y[j]):
-            continue
-        i = cfg.idx[j]
-        e = y[j] - s[i]
-        x[i] += cfg.l1[j] * e
-        if cfg.l2[j] != 0.0:
-            x[i + 1] += cfg.l2[j] * e
-    nu, nis, ok, present = no_innovation(y.size)
-    return x, nu, nis, ok, present
+    """The fixed-gain correction (`lu_correct_into`)."""
+    sn, work = lu_work(cfg, s)
+    nu = np.empty(y.size)
+    sn, nis, ok, present = lu_correct_into(cfg, s, y, sn, nu, work)
+    return sn, nu, nis, ok, present
 
 
 def lu_output(cfg: LuenbergerConfig, s: np.ndarray, X: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return s.copy(), np.zeros(0), np.zeros((0, 0))
+
+
+def lu_work(cfg: LuenbergerConfig, s: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """(a second state to write into, the RK4 stages' scratch and six zeros: the D of eq. 14)."""
+    return s.copy(), (np.empty((4, 12)), np.zeros(6))
+
+
+def lu_predict_into(cfg: LuenbergerConfig, s: np.ndarray, U: np.ndarray, sn: np.ndarray,
+                    work: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """`lu_predict` written into sn (returned; not s)."""
+    ekf_process_into(s, U, cfg.p, cfg.dt, 0, cfg.rotated, sn, work[0], work[1])
+    return sn
+
+
+def lu_correct_into(cfg: LuenbergerConfig, s: np.ndarray, y: np.ndarray, sn: np.ndarray,
+                    nu: np.ndarray, work: tuple[np.ndarray, np.ndarray]
+                    ) -> tuple[np.ndarray, float, bool, int]:
+    """`lu_correct` written into sn (returned; not s) and nu (NaNs: no innovation is formed)."""
+    put(sn, s)
+    for j in range(y.size):
+        if math.isnan(y[j]):
+            continue
+        i = cfg.idx[j]
+        e = y[j] - s[i]
+        sn[i] += cfg.l1[j] * e
+        if cfg.l2[j] != 0.0:
+            sn[i + 1] += cfg.l2[j] * e
+    nis, ok, present = no_innovation_into(nu)
+    return sn, nis, ok, present
+
+
+def lu_output_into(cfg: LuenbergerConfig, s: np.ndarray, X: np.ndarray, X_hat: np.ndarray,
+                   d_hat: np.ndarray, P: np.ndarray) -> None:
+    put(X_hat, s)
+
+
+def lu_copy(cfg: LuenbergerConfig, s: np.ndarray, sn: np.ndarray) -> np.ndarray:
+    put(sn, s)
+    return sn
 
 
 class Luenberger:
@@ -94,6 +130,11 @@ class Luenberger:
     predict = staticmethod(lu_predict)
     update = staticmethod(lu_correct)
     output = staticmethod(lu_output)
+    work = staticmethod(lu_work)
+    predict_into = staticmethod(lu_predict_into)
+    update_into = staticmethod(lu_correct_into)
+    output_into = staticmethod(lu_output_into)
+    copy_into = staticmethod(lu_copy)
 
     @staticmethod
     def record(spec: LuenbergerSpec, ctx: BuildContext) -> LuenbergerConfig:

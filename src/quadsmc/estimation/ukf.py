@@ -27,15 +27,33 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from quadsmc.components import BuildContext
-from quadsmc.estimation.ekf import gate_thresholds, symmetrize
+from quadsmc.estimation.ekf import gate_thresholds
 from quadsmc.estimation.quadrotor import (
     EstimatorSpec,
+    ekf_copy,
     ekf_init,
     ekf_output,
-    ekf_process,
+    ekf_output_into,
+    ekf_process_into,
     rotated_thrust,
 )
-from quadsmc.linalg import cho_solve, cholesky, matmul, matmul_nt, solve_lower
+from quadsmc.linalg import (
+    add_into,
+    add_outer_into,
+    cho_solve_into,
+    cholesky_into,
+    matmul_into,
+    matmul_nt_into,
+    plus_scaled_into,
+    put,
+    put2,
+    scaled_into,
+    solve_lower_into,
+    sub_into,
+    sum_squares,
+    symmetrize_into,
+    transpose_into,
+)
 
 
 class UKFSpec(EstimatorSpec):
@@ -81,84 +99,177 @@ def merwe_weights(n: int, alpha: float, beta: float, kappa: float) -> tuple[np.n
 
 
 def sigma_points(x: np.ndarray, P: np.ndarray, scale: float) -> np.ndarray:
-    """(2n + 1, n): x, x + L_k, x - L_k with L L^T = scale P."""
+    """(2n + 1, n): x, x + L_k, x - L_k with L L^T = scale P (`sigma_points_into`)."""
     n = x.size
-    L = cholesky(scale * P)
     chi = np.empty((2 * n + 1, n))
-    chi[0] = x
+    sigma_points_into(x, P, scale, chi, np.empty((n, n)), np.empty((n, n)))
+    return chi
+
+
+def sigma_points_into(x: np.ndarray, P: np.ndarray, scale: float, chi: np.ndarray,
+                      SP: np.ndarray, L: np.ndarray) -> None:
+    """`sigma_points` written into chi (2n + 1, n), SP and L (n, n) scratch."""
+    n = x.size
+    scaled_into(scale, P, SP)
+    cholesky_into(SP, L)
+    put(chi[0], x)
     for k in range(n):
         for i in range(n):
             chi[1 + k, i] = x[i] + L[i, k]
             chi[1 + n + k, i] = x[i] - L[i, k]
-    return chi
+
+
+class UKFWork(NamedTuple):
+    """The UKF's scratch, for n states and m measured entries (`ukf_work`)."""
+
+    chi: np.ndarray     # (2n + 1, n) sigma points
+    chi_f: np.ndarray   # (2n + 1, n) through the process model
+    SP: np.ndarray      # (n, n)
+    L: np.ndarray       # (n, n)
+    M: np.ndarray       # (n, n)
+    d: np.ndarray       # (n,)
+    kv: np.ndarray      # (4, 12) the RK4 stages
+    zero6: np.ndarray   # the D of a filter without disturbance states
+    rows: np.ndarray    # (m,) int64 entries present
+    Y: np.ndarray       # (2n + 1, m)
+    yh: np.ndarray      # (m,)
+    S: np.ndarray       # (m, m)
+    Pxy: np.ndarray     # (n, m)
+    dy: np.ndarray      # (m,)
+    nu: np.ndarray      # (m,)
+    Ls: np.ndarray      # (m, m)
+    w: np.ndarray       # (m,)
+    PxyT: np.ndarray    # (m, n)
+    Z: np.ndarray       # (m, n)
+    K: np.ndarray       # (n, m)
+    KS: np.ndarray      # (n, m)
+    dx: np.ndarray      # (n,)
+
+
+def ukf_work(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray]
+             ) -> tuple[tuple[np.ndarray, np.ndarray], UKFWork]:
+    """(a second state to write into, the scratch): what the loop makes once per flight."""
+    n, m = cfg.x0.size, cfg.idx.size
+    ns = 2 * n + 1
+    work = UKFWork(np.empty((ns, n)), np.empty((ns, n)), np.empty((n, n)), np.empty((n, n)),
+                   np.empty((n, n)), np.empty(n), np.empty((4, 12)), np.zeros(6),
+                   np.zeros(m, dtype=np.int64), np.empty((ns, m)), np.empty(m), np.empty((m, m)),
+                   np.empty((n, m)), np.empty(m), np.empty(m), np.empty((m, m)), np.empty(m),
+                   np.empty((m, n)), np.empty((m, n)), np.empty((n, m)), np.empty((n, m)),
+                   np.empty(n))
+    return (s[0].copy(), s[1].copy()), work
 
 
 def ukf_predict(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray], U: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The unscented prediction (`ukf_predict_into`)."""
+    sn, work = ukf_work(cfg, s)
+    return ukf_predict_into(cfg, s, U, sn, work)
+
+
+def ukf_predict_into(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray], U: np.ndarray,
+                     sn: tuple[np.ndarray, np.ndarray], work: UKFWork
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The sigma points through the process model (the EKF's RK4 step), their weighted mean
+    and covariance plus Q, written into sn (returned; not s)."""
     x, P = s
-    chi = sigma_points(x, P, cfg.scale)
+    xm, Pm = sn
+    chi, chi_f, M, d = work.chi, work.chi_f, work.M, work.d
+    sigma_points_into(x, P, cfg.scale, chi, work.SP, work.L)
     m, n = chi.shape
-    chi_f = np.empty((m, n))
     for j in range(m):
-        chi_f[j] = ekf_process(chi[j], U, cfg.p, cfg.dt, cfg.n_dist, cfg.rotated)
-    xm = np.zeros(n)
+        ekf_process_into(chi[j], U, cfg.p, cfg.dt, cfg.n_dist, cfg.rotated, chi_f[j], work.kv,
+                         work.zero6)
+    for i in range(n):
+        xm[i] = 0.0
     for j in range(m):
-        xm += cfg.Wm[j] * chi_f[j]
-    Pm = cfg.Q.copy()
+        plus_scaled_into(xm, cfg.Wm[j], chi_f[j], xm)
+    put2(M, cfg.Q)
     for j in range(m):
-        d = chi_f[j] - xm
-        Pm += cfg.Wc[j] * np.outer(d, d)
-    return xm, symmetrize(Pm)
+        sub_into(chi_f[j], xm, d)
+        add_outer_into(M, cfg.Wc[j], d, d, M)
+    symmetrize_into(M, Pm)
+    return sn
 
 
 def ukf_correct(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray], y: np.ndarray
                 ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, float, bool, int]:
+    """The unscented update (`ukf_correct_into`)."""
+    sn, work = ukf_work(cfg, s)
+    nu = np.empty(y.size)
+    sn, nis, ok, present = ukf_correct_into(cfg, s, y, sn, nu, work)
+    return sn, nu, nis, ok, present
+
+
+def ukf_correct_into(cfg: UKFConfig, s: tuple[np.ndarray, np.ndarray], y: np.ndarray,
+                     sn: tuple[np.ndarray, np.ndarray], nu_full: np.ndarray, work: UKFWork
+                     ) -> tuple[tuple[np.ndarray, np.ndarray], float, bool, int]:
+    """The entries of y present fused through the sigma points (K = Pxy S^-1 by a Cholesky
+    solve), written into sn (returned; the prior when nothing is fused) and nu_full (NaN where
+    missing): (sn, NIS, accepted, present)."""
     x, P = s
     my = y.size
-    nu_full = np.full(my, math.nan)
-    rows = np.empty(my, dtype=np.int64)
+    for i in range(my):
+        nu_full[i] = math.nan
     k = 0
     for i in range(my):
         if not math.isnan(y[i]):
-            rows[k] = i
+            work.rows[k] = i
             k += 1
     if k == 0:
-        return s, nu_full, math.nan, False, 0
-    rows = rows[:k]
-    chi = sigma_points(x, P, cfg.scale)
+        put(sn[0], x)
+        put2(sn[1], P)
+        return sn, math.nan, False, 0
+    rows = work.rows[0:k]
+    chi = work.chi
+    sigma_points_into(x, P, cfg.scale, chi, work.SP, work.L)
     m, n = chi.shape
-    Y = np.empty((m, k))
+    Y, yh, S, Pxy = work.Y[:, 0:k], work.yh[0:k], work.S[0:k, 0:k], work.Pxy[:, 0:k]
+    dy, nu, dx = work.dy[0:k], work.nu[0:k], work.d
     for j in range(m):
         for r in range(k):
             Y[j, r] = chi[j, cfg.idx[rows[r]]]
-    yh = np.zeros(k)
+    for r in range(k):
+        yh[r] = 0.0
     for j in range(m):
-        yh += cfg.Wm[j] * Y[j]
-    S = np.empty((k, k))
+        plus_scaled_into(yh, cfg.Wm[j], Y[j], yh)
     for a in range(k):
         for b in range(k):
             S[a, b] = cfg.R[rows[a], rows[b]]
-    Pxy = np.zeros((n, k))
+    for i in range(n):
+        for r in range(k):
+            Pxy[i, r] = 0.0
     for j in range(m):
-        dy = Y[j] - yh
-        S += cfg.Wc[j] * np.outer(dy, dy)
-        Pxy += cfg.Wc[j] * np.outer(chi[j] - x, dy)
-    S = symmetrize(S)
-    nu = np.empty(k)
+        sub_into(Y[j], yh, dy)
+        add_outer_into(S, cfg.Wc[j], dy, dy, S)
+        sub_into(chi[j], x, dx)
+        add_outer_into(Pxy, cfg.Wc[j], dx, dy, Pxy)
+    symmetrize_into(S, S)
     for r in range(k):
         nu[r] = y[rows[r]] - yh[r]
         nu_full[rows[r]] = nu[r]
-    L = cholesky(S)
-    w = solve_lower(L, nu)
-    nis = float(np.sum(w * w))
+    L = work.Ls[0:k, 0:k]
+    cholesky_into(S, L)
+    w = work.w[0:k]
+    solve_lower_into(L, nu, w)
+    nis = sum_squares(w)
     if nis > cfg.gates[k]:
-        return s, nu_full, nis, False, k
-    K = cho_solve(L, Pxy.T.copy()).T.copy()  # S K^T = Pxy^T
+        put(sn[0], x)
+        put2(sn[1], P)
+        return sn, nis, False, k
+    PxyT, Z, K, KS = work.PxyT[0:k], work.Z[0:k], work.K[:, 0:k], work.KS[:, 0:k]
+    transpose_into(Pxy, PxyT)
+    cho_solve_into(L, PxyT, Z)  # S K^T = Pxy^T
+    transpose_into(Z, K)
     # linalg's products, not `@`: numba's `@` is BLAS, whose summation order is not the
     # loops' (the generated tier's), and the sigma points spread the difference
-    x_new = x + matmul(K, nu)
-    P_new = symmetrize(P - matmul_nt(matmul(K, S), K))
-    return (x_new, P_new), nu_full, nis, True, k
+    matmul_into(K, nu, work.dx)
+    add_into(x, work.dx, sn[0])
+    matmul_into(K, S, KS)
+    matmul_nt_into(KS, K, work.M)
+    sub_into(P, work.M, work.M)
+    symmetrize_into(work.M, sn[1])
+    return sn, nis, True, k
 
 
 class UKF:
@@ -169,6 +280,11 @@ class UKF:
     predict = staticmethod(ukf_predict)
     update = staticmethod(ukf_correct)
     output = staticmethod(ekf_output)
+    work = staticmethod(ukf_work)
+    predict_into = staticmethod(ukf_predict_into)
+    update_into = staticmethod(ukf_correct_into)
+    output_into = staticmethod(ekf_output_into)
+    copy_into = staticmethod(ekf_copy)
 
     @staticmethod
     def record(spec: UKFSpec, ctx: BuildContext) -> UKFConfig:
