@@ -50,15 +50,17 @@ from quadsmc.control.cascade import (
     LIM_MAX_TILT,
     LIM_U_MAX,
     LIM_YAW_COMP,
-    latch,
-    surfaces,
+    controller_work,
+    latch_into,
+    step_outputs,
+    surfaces_into,
 )
 from quadsmc.control.fair import BaselineSpec, gains_or, pd_gains, smc_poles
-from quadsmc.linalg import solve3
-from quadsmc.model import euler_rate_matrix, euler_rate_terms, thrust_axis
+from quadsmc.linalg import solve3_entries
+from quadsmc.model import euler_rate_entries, euler_rate_matrix_entries, thrust_axis
 from quadsmc.ops import select
 from quadsmc.params import P_G, P_M
-from quadsmc.rigid_body import rotation_matrix
+from quadsmc.rigid_body import rotation_entries
 
 Vec3 = tuple[float, float, float]
 
@@ -95,47 +97,64 @@ def se3_init(cfg: SE3Config, X_hat: np.ndarray) -> np.ndarray:
 
 
 def desired_rotation(F: np.ndarray, psi_d: float) -> np.ndarray:
-    """R_d = [b1_d b2_d b3_d] for the thrust direction F (nonzero) and the heading psi_d."""
-    n = math.sqrt(F[0] * F[0] + F[1] * F[1] + F[2] * F[2])
-    b3 = np.empty(3)
-    for i in range(3):
-        b3[i] = F[i] / n
-    c1, s1 = math.cos(psi_d), math.sin(psi_d)
-    # b3 x (c1, s1, 0)
-    b2 = np.empty(3)
-    b2[0], b2[1], b2[2] = -b3[2] * s1, b3[2] * c1, b3[0] * s1 - b3[1] * c1
-    n2 = math.sqrt(b2[0] * b2[0] + b2[1] * b2[1] + b2[2] * b2[2])
-    for i in range(3):
-        b2[i] /= n2
+    """R_d = [b1_d b2_d b3_d] for the thrust direction F (nonzero) and the heading psi_d
+    (`desired_rotation_entries`)."""
     Rd = np.empty((3, 3))
-    Rd[0, 0] = b2[1] * b3[2] - b2[2] * b3[1]
-    Rd[1, 0] = b2[2] * b3[0] - b2[0] * b3[2]
-    Rd[2, 0] = b2[0] * b3[1] - b2[1] * b3[0]
-    for i in range(3):
-        Rd[i, 1] = b2[i]
-        Rd[i, 2] = b3[i]
+    (Rd[0, 0], Rd[0, 1], Rd[0, 2], Rd[1, 0], Rd[1, 1], Rd[1, 2],
+     Rd[2, 0], Rd[2, 1], Rd[2, 2]) = desired_rotation_entries(F[0], F[1], F[2], psi_d)
     return Rd
 
 
+def desired_rotation_entries(f0: float, f1: float, f2: float, psi_d: float) -> tuple[float, ...]:
+    """`desired_rotation` row by row (9 values)."""
+    n = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+    b30, b31, b32 = f0 / n, f1 / n, f2 / n
+    c1, s1 = math.cos(psi_d), math.sin(psi_d)
+    # b3 x (c1, s1, 0)
+    b20, b21, b22 = -b32 * s1, b32 * c1, b30 * s1 - b31 * c1
+    n2 = math.sqrt(b20 * b20 + b21 * b21 + b22 * b22)
+    b20, b21, b22 = b20 / n2, b21 / n2, b22 / n2
+    return (b21 * b32 - b22 * b31, b20, b30,
+            b22 * b30 - b20 * b32, b21, b31,
+            b20 * b31 - b21 * b30, b22, b32)
+
+
 def attitude_error(Rd: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """e_R = vee(R_d^T R - R^T R_d) / 2 (Lee et al. eq. 10)."""
-    E = np.zeros((3, 3))
-    for i in range(3):
-        for j in range(3):
-            for k in range(3):
-                E[i, j] += Rd[k, i] * R[k, j]
+    """e_R = vee(R_d^T R - R^T R_d) / 2 (Lee et al. eq. 10) (`attitude_error_entries`)."""
     eR = np.empty(3)
-    eR[0] = 0.5 * (E[2, 1] - E[1, 2])
-    eR[1] = 0.5 * (E[0, 2] - E[2, 0])
-    eR[2] = 0.5 * (E[1, 0] - E[0, 1])
+    eR[0], eR[1], eR[2] = attitude_error_entries(
+        (Rd[0, 0], Rd[0, 1], Rd[0, 2], Rd[1, 0], Rd[1, 1], Rd[1, 2], Rd[2, 0], Rd[2, 1], Rd[2, 2]),
+        (R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2], R[2, 0], R[2, 1], R[2, 2]))
     return eR
+
+
+def _rdt_r(Rd: tuple, R: tuple, i: int, j: int) -> float:
+    """(R_d^T R)[i, j], summed from zero in order of k."""
+    return 0.0 + Rd[i] * R[j] + Rd[3 + i] * R[3 + j] + Rd[6 + i] * R[6 + j]
+
+
+def attitude_error_entries(Rd: tuple, R: tuple) -> tuple[float, float, float]:
+    """`attitude_error` for R_d and R given row by row (9 values each)."""
+    return (0.5 * (_rdt_r(Rd, R, 2, 1) - _rdt_r(Rd, R, 1, 2)),
+            0.5 * (_rdt_r(Rd, R, 0, 2) - _rdt_r(Rd, R, 2, 0)),
+            0.5 * (_rdt_r(Rd, R, 1, 0) - _rdt_r(Rd, R, 0, 1)))
 
 
 def se3_step(cfg: SE3Config, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
              d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    """One control step (`se3_step_into`)."""
+    U, S, att, zn, work = step_outputs(LATCH)
+    zn, limited = se3_step_into(cfg, z, t, X_hat, ref, d_hat, zn, U, S, att, work)
+    return U, S, att, zn, limited
+
+
+def se3_step_into(cfg: SE3Config, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np.ndarray,
+                  d_hat: np.ndarray, zn: np.ndarray, U: np.ndarray, S: np.ndarray,
+                  att: np.ndarray, work: np.ndarray) -> tuple[np.ndarray, bool]:
+    """`se3_step` written into zn (returned; not z: the latch), U, S and att."""
     m, g, lim = cfg.m, cfg.g, cfg.limits
     limited = False
-    F = np.empty(3)
+    F = work[0:3]
     for i in range(3):
         e, ed = X_hat[2 * i] - ref[i, 0], X_hat[2 * i + 1] - ref[i, 1]
         F[i] = m * (ref[i, 2] - cfg.kx[i] * e - cfg.kv[i] * ed - d_hat[i])
@@ -150,12 +169,11 @@ def se3_step(cfg: SE3Config, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np
     F[0] *= scale
     F[1] *= scale
     # the position loop ends here: F_d is held between its steps (multirate, cascade.latch)
-    v = np.empty(LATCH - 1)
-    v[0], v[1], v[2], v[3] = F[0], F[1], F[2], select(limited, 1.0, 0.0)
-    zn = np.empty(LATCH)
-    held = latch(z, zn, v, cfg.every)
-    F[0], F[1], F[2] = held[0], held[1], held[2]
-    limited = held[3] > 0.5
+    bn = zn.size - LATCH
+    zn[bn + 1], zn[bn + 2], zn[bn + 3], zn[bn + 4] = F[0], F[1], F[2], select(limited, 1.0, 0.0)
+    latch_into(z, zn, cfg.every)
+    F[0], F[1], F[2] = zn[bn + 1], zn[bn + 2], zn[bn + 3]
+    limited = zn[bn + 4] > 0.5
     rotated = lim[LIM_YAW_COMP] > 0.0
     ax, ay, az = thrust_axis(X_hat, rotated)
     f = F[0] * ax + F[1] * ay + F[2] * az
@@ -164,45 +182,41 @@ def se3_step(cfg: SE3Config, z: np.ndarray, t: float, X_hat: np.ndarray, ref: np
     if not rotated:  # the paper's plant: its thrust is Rz(-psi) R e3
         cs, sn = math.cos(X_hat[6]), math.sin(X_hat[6])
         F[0], F[1] = cs * F[0] - sn * F[1], sn * F[0] + cs * F[1]
-    Rd = desired_rotation(F, ref[3, 0])
-    R = rotation_matrix(X_hat[6], X_hat[8], X_hat[10])
-    eR = attitude_error(Rd, R)
-    eta_s = np.empty(3)
-    eta_s[0], eta_s[1], eta_s[2] = X_hat[6], -X_hat[8], -X_hat[10]
-    etad_s = np.empty(3)
-    etad_s[0], etad_s[1], etad_s[2] = X_hat[7], -X_hat[9], -X_hat[11]
-    W, wdot_terms = euler_rate_terms(eta_s, etad_s)
+    Rd = desired_rotation_entries(F[0], F[1], F[2], ref[3, 0])
+    R = rotation_entries(X_hat[6], X_hat[8], X_hat[10])
+    eR0, eR1, eR2 = attitude_error_entries(Rd, R)
+    # body rates and Wdot etad in the standard angles eta_s = (psi, -theta, -phi)
+    W0, W1, W2, wt0, wt1, wt2 = euler_rate_entries(-X_hat[8], -X_hat[10], X_hat[7], -X_hat[9],
+                                                   -X_hat[11])
     # W_d = (0, 0, psi_d_dot) in the desired frame, seen in the body frame: R^T R_d W_d
-    Wd = np.zeros(3)
-    for k in range(3):
-        for i in range(3):
-            Wd[k] += R[i, k] * Rd[i, 2] * ref[3, 1]
-    acc = np.empty(3)
-    acc[0] = -cfg.kr[0] * eR[0] - cfg.kw[0] * (W[0] - Wd[0]) - (W[1] * Wd[2] - W[2] * Wd[1])
-    acc[1] = -cfg.kr[1] * eR[1] - cfg.kw[1] * (W[1] - Wd[1]) - (W[2] * Wd[0] - W[0] * Wd[2])
-    acc[2] = -cfg.kr[2] * eR[2] - cfg.kw[2] * (W[2] - Wd[2]) - (W[0] * Wd[1] - W[1] * Wd[0])
-    for k in range(3):
-        acc[k] -= wdot_terms[k]
-    etadd_s = solve3(euler_rate_matrix(eta_s), acc)
-    U = np.empty(4)
+    r = ref[3, 1]
+    Wd0 = 0.0 + R[0] * Rd[2] * r + R[3] * Rd[5] * r + R[6] * Rd[8] * r
+    Wd1 = 0.0 + R[1] * Rd[2] * r + R[4] * Rd[5] * r + R[7] * Rd[8] * r
+    Wd2 = 0.0 + R[2] * Rd[2] * r + R[5] * Rd[5] * r + R[8] * Rd[8] * r
+    acc0 = -cfg.kr[0] * eR0 - cfg.kw[0] * (W0 - Wd0) - (W1 * Wd2 - W2 * Wd1) - wt0
+    acc1 = -cfg.kr[1] * eR1 - cfg.kw[1] * (W1 - Wd1) - (W2 * Wd0 - W0 * Wd2) - wt1
+    acc2 = -cfg.kr[2] * eR2 - cfg.kw[2] * (W2 - Wd2) - (W0 * Wd1 - W1 * Wd0) - wt2
+    w00, w01, w02, w10, w11, w12, w20, w21, w22 = euler_rate_matrix_entries(-X_hat[8], -X_hat[10])
+    e0, e1, e2 = solve3_entries(w00, w01, w02, w10, w11, w12, w20, w21, w22, acc0, acc1, acc2)
     U[0] = f
-    U[1] = etadd_s[0] - d_hat[3]
-    U[2] = -etadd_s[1] - d_hat[4]
-    U[3] = -etadd_s[2] - d_hat[5]
+    U[1] = e0 - d_hat[3]
+    U[2] = -e1 - d_hat[4]
+    U[3] = -e2 - d_hat[5]
     # the attitude reference in the paper's angles: R_d's (its yaw is psi_d only when level),
     # the rates from W_d, no acceleration
-    att = np.zeros((3, 3))
-    att[0, 0], att[0, 1] = math.atan2(Rd[1, 0], Rd[0, 0]), ref[3, 1]
-    theta_s = -math.asin(max(-1.0, min(1.0, Rd[2, 0])))
-    phi_s = math.atan2(Rd[2, 1], Rd[2, 2])
+    for i in range(3):
+        for j in range(3):
+            att[i, j] = 0.0
+    att[0, 0], att[0, 1] = math.atan2(Rd[3], Rd[0]), ref[3, 1]
+    theta_s = -math.asin(max(-1.0, min(1.0, Rd[6])))
+    phi_s = math.atan2(Rd[7], Rd[8])
     att[1, 0], att[2, 0] = -theta_s, -phi_s
-    eta_ds = np.empty(3)
-    eta_ds[0], eta_ds[1], eta_ds[2] = att[0, 0], theta_s, phi_s
-    Wdd = np.zeros(3)
-    Wdd[2] = ref[3, 1]
-    rates = solve3(euler_rate_matrix(eta_ds), Wdd)
-    att[1, 1], att[2, 1] = -rates[1], -rates[2]
-    return U, surfaces(X_hat, ref, att, cfg.lam), att, zn, limited
+    w00, w01, w02, w10, w11, w12, w20, w21, w22 = euler_rate_matrix_entries(theta_s, phi_s)
+    _, rate1, rate2 = solve3_entries(w00, w01, w02, w10, w11, w12, w20, w21, w22, 0.0, 0.0,
+                                     ref[3, 1])
+    att[1, 1], att[2, 1] = -rate1, -rate2
+    surfaces_into(X_hat, ref, att, cfg.lam, S)
+    return zn, limited
 
 
 class SE3:
@@ -211,6 +225,8 @@ class SE3:
     Config = SE3Spec
     init = staticmethod(se3_init)
     step = staticmethod(se3_step)
+    work = staticmethod(controller_work)
+    step_into = staticmethod(se3_step_into)
 
     @staticmethod
     def record(spec: SE3Spec, ctx: BuildContext) -> SE3Config:
