@@ -51,9 +51,10 @@ not hold (s') for the new state to be written into and returned.
         update_into(cfg, s, y, s', innovation, work) -> (s', nis, accepted, present)
         output_into(cfg, s, X, X_hat, d_hat, P)       writes the three (d_hat, P: output's shapes)
         copy_into(cfg, s, s') -> s'                   s copied into s'
-The built-in SMC and EKF define them, with their value-returning functions as thin wrappers
-that make the arrays and call them (one source); a component without them is flown through
-adapters around its value-returning functions (loop.ADAPTERS: its own heap blocks remain).
+Every built-in controller and estimator but the INS defines them, with its value-returning
+functions as thin wrappers that make the arrays and call them (one source); a component
+without them is flown through adapters around its value-returning functions (loop.ADAPTERS:
+its own heap blocks remain).
 
 A component class also has `Config` (a pydantic model: its section of the scenario, beside
 `kind`; optional) and `record(config, ctx) -> cfg` (a NamedTuple of floats, ints, bools and
