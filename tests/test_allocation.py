@@ -72,6 +72,17 @@ def test_generic_loop_takes_no_heap_block_a_step(sets):
     assert blocks_per_step("paper", sets) == 0.0
 
 
+@pytest.mark.parametrize("name, sets", [
+    ("robust_rigid", ["estimator={kind='ukf'}"]),
+    ("paper", ["controller={kind='se3'}", "estimator={kind='ukf'}",
+               "sensors.faults.dropout_fraction=0.2"]),
+    ("paper", ["controller={kind='pid'}", "estimator={kind='luenberger'}", "sensors.delay=5"]),
+], ids=["rigid-body-ukf", "se3-ukf-dropouts", "pid-luenberger-delayed"])
+def test_the_other_built_in_components_take_none_either(name, sets):
+    # every built-in set: python benchmarks/allocations.py (each compiles its own loop)
+    assert blocks_per_step(name, sets) == 0.0
+
+
 class MySMC:
     """A user's controller written as the allocation-free protocol asks: the SMC's functions
     under the user's own class (what a research variant starts from)."""
