@@ -51,7 +51,9 @@ def test_ukf_missing_entries_fuse_what_is_there():
     s = e.init(e.cfg)
     y = np.full(idx.size, math.nan)
     s2, nu, nis, ok, present = e.update(e.cfg, s, y)
-    assert present == 0 and not ok and s2 is s
+    assert present == 0 and not ok and np.isnan(nu).all() and math.isnan(nis)
+    # nothing fused: the prior, to the bit (a new state: the value form wraps update_into)
+    assert np.array_equal(s2[0], s[0]) and np.array_equal(s2[1], s[1])
     y[0] = 0.5  # x alone: only x and the states correlated with it move
     s3, nu, nis, ok, present = e.update(e.cfg, s, y)
     assert present == 1 and ok and s3[0][0] > 0 and np.isnan(nu[1:]).all()
