@@ -64,6 +64,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from quadsmc.components import plain
 from quadsmc.envelope import FAIL_NONE, envelope_violation
 from quadsmc.estimation.quadrotor import nees_into
 from quadsmc.linalg import put, put2, put_row
@@ -470,7 +471,7 @@ def bind(functions: dict[str, Callable], kernels: dict[str, Callable] | None = N
     g = dict(globals())
     if kernels:
         g.update({k: v for k, v in kernels.items() if k in g})
-    g.update({role: adapter(fn, fn.value and plain_function(fn.value))
+    g.update({role: adapter(fn, fn.value and plain(fn.value))
               if isinstance(fn, Adapted) else fn for role, fn in functions.items()})
     fn = types.FunctionType(run_flight.__code__, g, run_flight.__name__, run_flight.__defaults__,
                             run_flight.__closure__)
@@ -478,11 +479,6 @@ def bind(functions: dict[str, Callable], kernels: dict[str, Callable] | None = N
     fn.__module__ = run_flight.__module__
     fn.__doc__ = run_flight.__doc__
     return fn
-
-
-def plain_function(fn: Callable) -> Callable:
-    """The plain-Python function behind a numba dispatcher (the function itself otherwise)."""
-    return getattr(fn, "py_func", fn)
 
 
 def tag_of(parts: list[tuple[str, ...]]) -> str:

@@ -87,18 +87,11 @@ def plant_init(cfg: PlantConfig, X: np.ndarray, w: np.ndarray) -> np.ndarray:
     return s
 
 
-def external_input(cfg: PlantConfig, t: float, wind: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The disturbance wrench at t and the generalised acceleration D it gives, wind force
-    k_t wind included (what the paper plant feels of the wind; the rigid body feels it as drag)
-    (`external_input_into`)."""
-    wrench, D = np.empty(6), np.empty(6)
-    external_input_into(cfg, t, wind, wrench, D)
-    return wrench, D
-
-
 def external_input_into(cfg: PlantConfig, t: float, wind: np.ndarray, wrench: np.ndarray,
                         D: np.ndarray) -> None:
-    """`external_input` written into wrench (6) and D (6)."""
+    """The disturbance wrench at t and the generalised acceleration D it gives, wind force
+    k_t wind included (what the paper plant feels of the wind; the rigid body feels it as
+    drag), written into wrench (6) and D (6)."""
     disturbance_wrench_into(t, cfg.table, wrench)
     wrench_to_accel_into(wrench, cfg.pp, D)
     kt_m = cfg.pp[P_KT] / cfg.pp[P_M]

@@ -26,13 +26,6 @@ YAW_CONSTANT, YAW_RAMP, YAW_SINUSOID = range(3)
 Vec3 = tuple[float, float, float]
 
 
-def _quintic(t: float, t0: float, T: float) -> np.ndarray:
-    """Rest-to-rest blend s(t) in [0, 1] and its four derivatives (`_quintic_entries`)."""
-    s = np.empty(5)
-    s[0], s[1], s[2], s[3], s[4] = _quintic_entries(t, t0, T)
-    return s
-
-
 def _quintic_entries(t: float, t0: float, T: float) -> tuple[float, float, float, float, float]:
     """s = 10 r^3 - 15 r^4 + 6 r^5, r = (t - t0) / T, and its four derivatives in t."""
     # r clipped to [0, 1] and the jerk and snap masked outside: the blend's values at rest,

@@ -43,10 +43,6 @@ from quadsmc.linalg import (
 )
 
 
-def symmetrize(P: np.ndarray) -> np.ndarray:
-    return 0.5 * (P + P.T)
-
-
 class UpdateWork(NamedTuple):
     """Scratch of `ekf_update_into` for n states and m measured entries (`update_work`)."""
 
