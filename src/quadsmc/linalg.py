@@ -129,6 +129,22 @@ def sym_joseph_into(P: np.ndarray, G: np.ndarray, KSK: np.ndarray, out: np.ndarr
     out[...] = 0.5 * (T + T.T)
 
 
+def borrowed(x: object) -> object:
+    """x itself in Python. Compiled: x with each of its arrays (in tuples and records too,
+    recursively) replaced by a view of the same memory that holds no reference to it.
+
+    numba counts the references to an array with atomic operations, at every call that takes
+    it and every temporary made of it: in the generic loop, hundreds a step (`run_flight`).
+    A view without an owner is skipped by that count (its reference is null). The caller
+    must keep x itself alive while the views are used (`keep_alive`, after their last use).
+    """
+    return x
+
+
+def keep_alive(x: object) -> None:
+    """Marks x as used here: the arrays `borrowed` made views of live at least until this point."""
+
+
 def matmul3(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """A @ b for a 3 x 3 A, written out (the same arithmetic in Python and compiled)."""
     out = np.empty(3)
@@ -185,7 +201,8 @@ def register_overloads() -> None:
     if _registered:
         return
     from numba import types
-    from numba.extending import overload
+    from numba.core import cgutils
+    from numba.extending import intrinsic, overload
 
     @overload(matmul, jit_options={"cache": True})
     def _matmul(A, B):
@@ -468,6 +485,37 @@ def register_overloads() -> None:
                     out[i, j] = v
                     out[j, i] = v
         return impl
+
+    @intrinsic
+    def _without_owner(typingctx, x):  # noqa: ANN001, ANN202 - numba's intrinsic protocol
+        def codegen(context, builder, sig, args):  # noqa: ANN001, ANN202
+            ary = context.make_array(sig.args[0])(context, builder, value=args[0])
+            view = context.make_array(sig.return_type)(context, builder)
+            for field in ("nitems", "itemsize", "data", "shape", "strides"):
+                setattr(view, field, getattr(ary, field))
+            view.meminfo = cgutils.get_null_value(view.meminfo.type)
+            view.parent = cgutils.get_null_value(view.parent.type)
+            return view._getvalue()
+        return x(x), codegen
+
+    @overload(borrowed)
+    def _borrowed(x):
+        if isinstance(x, types.Array):
+            return lambda x: _without_owner(x)
+        if isinstance(x, types.BaseTuple):  # a tuple or record: its fields, borrowed
+            items = ", ".join(f"borrowed(x[{i}])" for i in range(len(x)))
+            if isinstance(x, (types.NamedTuple, types.NamedUniTuple)):
+                body, scope = f"cls({items})", {"cls": x.instance_class}
+            else:
+                body, scope = f"({items}{',' if len(x) == 1 else ''})", {}
+            scope["borrowed"] = borrowed
+            exec(f"def impl(x):\n    return {body}\n", scope)
+            return scope["impl"]
+        return lambda x: x
+
+    @overload(keep_alive)
+    def _keep_alive(x):
+        return lambda x: None
 
     @overload(sum_squares, jit_options={"cache": True})
     def _sum_squares(w):

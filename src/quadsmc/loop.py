@@ -67,7 +67,7 @@ import numpy as np
 from quadsmc.components import plain
 from quadsmc.envelope import FAIL_NONE, envelope_violation
 from quadsmc.estimation.quadrotor import nees_into
-from quadsmc.linalg import put, put2, put_row
+from quadsmc.linalg import borrowed, keep_alive, put, put2, put_row
 from quadsmc.mixer import mix_into, unmix_into
 from quadsmc.params import P_G
 from quadsmc.sensors import imu_truth_into, measure_into
@@ -213,11 +213,23 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
     imu_mean = np.zeros(6)  # the mean of the IMU samples over the estimator's period
     imu_prev = np.zeros(10)  # the IMU's mean (6), then the period's input as U_in (4)
     n_imu = 0
+    # Every array the steps touch, through views that hold no reference (linalg.borrowed:
+    # numba's atomic reference counts, hundreds a step, were a fifth of the step); `held`
+    # keeps what they view alive until the loop is left.
+    held = (cc, ec, pc, rc, p, inp, out, X, X_next, es, es_spare, ews, X_hat, d_out, P, now,
+        now_spare, zero6, d_hat, z, z_spare, cws, R, ref_row, U_cmd, U_est, S, att, w, s_plant,
+        s_spare, pws, s_now, U, D, y, nu, nees_L, nees_work, no_wind, delays, U_ring, X_ring,
+        U_mean, U_prev, imu_sum, inc, imu_mean, imu_prev)
+    (cc, ec, pc, rc, p, inp, out, X, X_next, es, es_spare, ews, X_hat, d_out, P, now, now_spare,
+        zero6, d_hat, z, z_spare, cws, R, ref_row, U_cmd, U_est, S, att, w, s_plant, s_spare, pws,
+        s_now, U, D, y, nu, nees_L, nees_work, no_wind, delays, U_ring, X_ring, U_mean, U_prev,
+        imu_sum, inc, imu_mean, imu_prev) = borrowed(held)
     for n in range(tm.n_steps):
         if n > 0:
             code = envelope_violation(X, ref_row, tm.envelope_tilt, tm.envelope_error)
             if code != FAIL_NONE:
                 status[1] = code
+                keep_alive(held)
                 return
         t = n * dt
         if n % ee == 0:
@@ -356,6 +368,7 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
         if tick is not None:
             if (n + 1) % 500 == 0:
                 tick(n + 1)
+    keep_alive(held)
 
 
 class Adapted(NamedTuple):
