@@ -129,6 +129,29 @@ def sym_joseph_into(P: np.ndarray, G: np.ndarray, KSK: np.ndarray, out: np.ndarr
     out[...] = 0.5 * (T + T.T)
 
 
+def selection_into(H: np.ndarray, sel: np.ndarray) -> bool:
+    """Whether every row of H selects one entry (a single 1.0, the rest 0.0); if so, sel[a]
+    is row a's column. A measurement of entries of the state has such an H: then H P is a
+    gather of P's rows (`rows_into`) and H P H^T of its entries (`block_into`)."""
+    nz = H != 0.0
+    if not (np.all(nz.sum(axis=1) == 1) and np.all(H[nz] == 1.0)):
+        return False
+    sel[0:H.shape[0]] = np.argmax(nz, axis=1)
+    return True
+
+
+def rows_into(P: np.ndarray, sel: np.ndarray, out: np.ndarray) -> None:
+    """out[a, :] = P[sel[a], :] for the rows of out: H P for a selection H (`selection_into`),
+    as the product gives it (0.0 + P[sel[a], c]: a product's sum starts at 0.0)."""
+    out[...] = 0.0 + P[sel[0:out.shape[0]]]
+
+
+def block_into(P: np.ndarray, sel: np.ndarray, out: np.ndarray) -> None:
+    """out[a, b] = P[sel[a], sel[b]]: H P H^T for a selection H, as the products give it."""
+    idx = sel[0:out.shape[0]]
+    out[...] = 0.0 + P[np.ix_(idx, idx)]
+
+
 def borrowed(x: object) -> object:
     """x itself in Python. Compiled: x with each of its arrays (in tuples and records too,
     recursively) replaced by a view of the same memory that holds no reference to it.
@@ -484,6 +507,42 @@ def register_overloads() -> None:
                                + ((P[j, i] - 2.0 * G[j, i]) + KSK[j, i]))
                     out[i, j] = v
                     out[j, i] = v
+        return impl
+
+    @overload(selection_into, jit_options={"cache": True})
+    def _selection_into(H, sel):
+        def impl(H, sel):
+            k, n = H.shape
+            for a in range(k):
+                col = -1
+                for j in range(n):
+                    h = H[a, j]
+                    if h != 0.0:
+                        if h != 1.0 or col >= 0:
+                            return False
+                        col = j
+                if col < 0:
+                    return False
+                sel[a] = col
+            return True
+        return impl
+
+    @overload(rows_into, jit_options={"cache": True})
+    def _rows_into(P, sel, out):
+        def impl(P, sel, out):
+            for a in range(out.shape[0]):
+                r = sel[a]
+                for c in range(out.shape[1]):
+                    out[a, c] = 0.0 + P[r, c]
+        return impl
+
+    @overload(block_into, jit_options={"cache": True})
+    def _block_into(P, sel, out):
+        def impl(P, sel, out):
+            for a in range(out.shape[0]):
+                r = sel[a]
+                for b in range(out.shape[1]):
+                    out[a, b] = 0.0 + P[r, sel[b]]
         return impl
 
     @intrinsic

@@ -192,7 +192,8 @@ def rk4_step_jacobian(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray
 
 
 def rk4_step_jacobian_into(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.ndarray, h: float,
-                           rotated: bool, out: np.ndarray, kv: np.ndarray, km: np.ndarray) -> None:
+                           rotated: bool, out: np.ndarray, kv: np.ndarray, km: np.ndarray,
+                           x_out: np.ndarray | None = None) -> None:
     """d rk4_step / d X written into out (12 x 12), by the chain rule through the stages:
 
         J1 = A(X), J2 = A(X2) (I + h/2 J1), J3 = A(X3) (I + h/2 J2), J4 = A(X4) (I + h J3),
@@ -200,7 +201,9 @@ def rk4_step_jacobian_into(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.nd
 
     This is the F of eq. 16 done right (paper-notes, eq. 18 misprint): the Jacobian of the
     *discrete* map that the filter actually propagates, not of the continuous model.
-    kv, km: `jacobian_work`'s scratch (km[0] the identity).
+    kv, km: `jacobian_work`'s scratch (km[0] the identity). With x_out (12; not X), the step
+    itself is written there too, from the same stages: `rk4_step_into`'s operations (its k4
+    taken in x_out), so the filter's predict evaluates them once.
     """
     k1, k2, k3, Xs = kv[0], kv[1], kv[2], kv[3]
     eye, J1, J2, J3, M = km[0], km[1], km[2], km[3], km[4]
@@ -216,6 +219,9 @@ def rk4_step_jacobian_into(X: np.ndarray, U: np.ndarray, p: np.ndarray, D: np.nd
     plus_scaled_into(eye, hh, J2, M)
     dfdX_matmul_into(Xs, U, p, M, rotated, J3)
     plus_scaled_into(X, h, k3, Xs)
+    if x_out is not None:
+        f_into(Xs, U, p, D, rotated, x_out)  # k4
+        rk4_combine_into(X, h / 6.0, k1, k2, k3, x_out, x_out)
     plus_scaled_into(eye, h, J3, M)
     dfdX_matmul_into(Xs, U, p, M, rotated, out)  # J4, combined in place
     rk4_combine_into(eye, h / 6.0, J1, J2, J3, out, out)

@@ -29,12 +29,15 @@ import numpy as np
 
 from quadsmc.linalg import (
     add_into,
+    block_into,
     cho_solve_into,
     cholesky_into,
     matmul_into,
     matmul_nt_into,
     put,
     put2,
+    rows_into,
+    selection_into,
     solve_lower_into,
     sum_squares,
     sym_joseph_into,
@@ -47,6 +50,7 @@ class UpdateWork(NamedTuple):
     """Scratch of `ekf_update_into` for n states and m measured entries (`update_work`)."""
 
     idx: np.ndarray   # (m,) int64: the entries present
+    sel: np.ndarray   # (m,) int64: the column each row of H selects, when it is a selection
     nu: np.ndarray    # (m,) their innovations
     H: np.ndarray     # (m, n) their rows of H
     R: np.ndarray     # (m, m) their block of R
@@ -64,7 +68,8 @@ class UpdateWork(NamedTuple):
 
 def update_work(n: int, m: int) -> UpdateWork:
     """Scratch for `ekf_update_into` (made once, by whoever steps the filter)."""
-    return UpdateWork(np.zeros(m, dtype=np.int64), np.empty(m), np.empty((m, n)), np.empty((m, m)),
+    return UpdateWork(np.zeros(m, dtype=np.int64), np.zeros(m, dtype=np.int64), np.empty(m),
+                      np.empty((m, n)), np.empty((m, m)),
                       np.empty((m, n)), np.empty((m, m)), np.empty((m, m)), np.empty(m),
                       np.empty((m, n)), np.empty((n, m)), np.empty((m, n)), np.empty((n, n)),
                       np.empty((n, n)), np.empty(n))
@@ -111,12 +116,18 @@ def joseph_update_into(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndar
     P - G - G^T + K S K^T with G = K (H P), symmetrised: the same expression for any K (the
     gain's rounding error stays second order, as in the Joseph form), at n^2 m cost, not n^3.
     S K^T = H P is solved with S's Cholesky factor (P, S symmetric): no explicit inverse.
+    When H selects entries of the state (each row a single 1.0), H P and H P H^T are gathers
+    of P, which give the products' numbers without their multiplications by zero.
     """
     k, n = Hm.shape
     HP, S, L, w = work.HP[0:k], work.S[0:k, 0:k], work.L[0:k, 0:k], work.w[0:k]
     Z, K, SK, A, B = work.Z[0:k], work.K[:, 0:k], work.SK[0:k], work.A, work.B
-    matmul_into(Hm, P, HP)
-    matmul_nt_into(HP, Hm, S)
+    if selection_into(Hm, work.sel):
+        rows_into(P, work.sel, HP)
+        block_into(P, work.sel, S)
+    else:
+        matmul_into(Hm, P, HP)
+        matmul_nt_into(HP, Hm, S)
     sym_sum_into(S, R, S)
     cholesky_into(S, L)
     solve_lower_into(L, nu, w)  # NIS = nu^T S^-1 nu = |L^-1 nu|^2

@@ -259,8 +259,7 @@ def ekf_predict_into(cfg: EKFConfig, s: tuple[np.ndarray, np.ndarray], U: np.nda
     written into sn (returned)."""
     x, P = s
     ekf_process_jacobian_into(x, U, cfg.p, cfg.dt, cfg.n_dist, cfg.rotated, work.F, work.kv,
-                              work.km, work.kd, work.zero6)
-    ekf_process_into(x, U, cfg.p, cfg.dt, cfg.n_dist, cfg.rotated, sn[0], work.kv, work.zero6)
+                              work.km, work.kd, work.zero6, sn[0])
     covariance_predict_into(work.F, P, cfg.Q, sn[1], work.cov)
     return sn
 
@@ -515,12 +514,19 @@ def ekf_process_jacobian(x: np.ndarray, U: np.ndarray, p: np.ndarray, dt: float,
 
 def ekf_process_jacobian_into(x: np.ndarray, U: np.ndarray, p: np.ndarray, dt: float,
                               n_dist: int, rotated: bool, F: np.ndarray, kv: np.ndarray,
-                              km: np.ndarray, kd: np.ndarray, zero6: np.ndarray) -> None:
+                              km: np.ndarray, kd: np.ndarray, zero6: np.ndarray,
+                              x_out: np.ndarray | None = None) -> None:
     """`ekf_process_jacobian` written into F (n x n), which must hold the identity outside its
     first 12 rows (the random walk's; as `ekf_work` makes it); kv, km, kd: model.jacobian_work(6);
-    zero6: six zeros (the D of a filter without disturbance states)."""
+    zero6: six zeros (the D of a filter without disturbance states). With x_out (n; not x),
+    `ekf_process` is written there too, from the Jacobian's own RK4 stages."""
     D = x[12:18] if n_dist > 0 else zero6
-    rk4_step_jacobian_into(x[0:12], U, p, D, dt, rotated, F[0:12, 0:12], kv, km)
+    if x_out is not None:
+        for i in range(12, x.size):
+            x_out[i] = x[i]
+        rk4_step_jacobian_into(x[0:12], U, p, D, dt, rotated, F[0:12, 0:12], kv, km, x_out[0:12])
+    else:
+        rk4_step_jacobian_into(x[0:12], U, p, D, dt, rotated, F[0:12, 0:12], kv, km)
     if n_dist > 0:
         rk4_step_jacobian_D_into(x[0:12], U, p, D, dt, rotated, F[0:12, 12:18], kv, kd)
 
