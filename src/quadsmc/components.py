@@ -77,7 +77,7 @@ import sys
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, fields
-from functools import cache
+from functools import cache, lru_cache
 from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
@@ -305,6 +305,7 @@ def functions_of(group: str, obj: Any, who: str) -> dict[str, Callable]:
     return {r: getattr(obj, r) for r in (*roles, *has)}
 
 
+@lru_cache(maxsize=1024)  # inspect's signature is 20 us; a batch builds every flight's components
 def _takes(fn: Callable, n: int) -> bool:
     """Whether fn can be called with n positional arguments (True when it cannot be told)."""
     try:
