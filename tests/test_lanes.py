@@ -196,6 +196,56 @@ def test_seed_overrides_skip_validation_and_give_the_validated_scenario() -> Non
         assert _seeded(base, ov) is None  # validated in full (and refused there if bad)
 
 
+def _same(a, b) -> bool:  # noqa: ANN001 - flights, records, arrays, values
+    import dataclasses
+
+    if dataclasses.is_dataclass(a):
+        return type(a) is type(b) and all(_same(getattr(a, f.name), getattr(b, f.name))
+                                          for f in dataclasses.fields(a))
+    if isinstance(a, np.ndarray):
+        return isinstance(b, np.ndarray) and a.shape == b.shape and a.dtype == b.dtype \
+            and np.array_equal(a, b, equal_nan=True)
+    if isinstance(a, tuple):
+        return isinstance(b, tuple) and len(a) == len(b) and all(map(_same, a, b))
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    return a is b or a == b
+
+
+@pytest.mark.parametrize(("name", "sets", "reused"), [
+    ("paper", [], True),
+    ("robust_rigid", [], True),
+    ("paper", ["wind.mean=[1.0, 0.5, 0.0]", "wind.dryden.enabled=true"], True),
+    ("paper", ["sensors.faults.outlier_fraction=0.05"], True),
+    ("paper", ["wind.gusts=[{start=0.2, duration=0.3, amplitude=[1.0, 0.0, 0.0]}]"], False),
+    ("paper", ["sensors.imu.enabled=true", "estimator={kind='ins'}"], False),
+    ("paper", ["sensors.faults.dropout_fraction=0.1"], False),
+])
+def test_a_seed_sweeps_flights_are_the_first_one_with_their_own_draws(name, sets, reused) -> None:  # noqa: ANN001
+    """A batch builds one flight of a seed sweep and makes the others from it with their own
+    draw spec (sim.reseeded): each is field for field the flight build() makes; where the
+    seed draws more than the kernel draws (a wind series, the IMU's errors, dropouts), it is
+    built."""
+    from quadsmc.engine import flight_seeds
+    from quadsmc.engine.batch import batch_scenarios
+    from quadsmc.scenario import load_scenario
+    from quadsmc.sim import build, draws_in_kernel, reseeded
+
+    base = load_scenario(name, [*sets, "simulation.duration=1", "metrics.settle_time=0"])
+    scenarios, like = batch_scenarios(base, [[f"simulation.seed={s}"] for s in flight_seeds(3, 4)])
+    assert all(like)
+    first = build(scenarios[0], draw_in_kernel=draws_in_kernel(scenarios[0]))
+    for sc in scenarios[1:]:
+        made = reseeded(first, sc)
+        assert (made is not None) == reused
+        if made is not None:
+            built = build(sc, draw_in_kernel=True)
+            assert _same(made, built)
+            assert made.draws.seed == sc.simulation.seed != first.draws.seed
+            assert not _same(made.draws.dryden_start, first.draws.dryden_start) or \
+                made.draws.dryden_start.size == 0
+
+
 @pytest.mark.slow
 def test_flights_that_differ_only_in_their_seed_share_a_program_and_give_the_same_rows() -> None:
     """A batch of seeds flies the base's program for each (only the draws differ); a draw with

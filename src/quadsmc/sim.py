@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -232,6 +232,24 @@ def build(scenario: Scenario, kernels: Any = None, controller: Any = None,
     spec = _draw_spec(scenario, draws, wind_in_kernel) if draw_in_kernel else None
     return Flight(ctrl, estm, build_plant(scenario), build_reference(scenario), ctx.p, timing,
                   inputs, spec)
+
+
+def reseeded(flight: Flight, scenario: Scenario, kernels: Any = None) -> Flight | None:
+    """`build(scenario, kernels, draw_in_kernel=True)`, made from `flight`: the flight built so
+    from a scenario that differs from this one in simulation.seed alone, whose components are
+    not built from draws (engine/batch.py's like_base). When the seed draws nothing but what
+    the kernel draws itself, the components, first state and inputs are flight's and only the
+    draw spec is this seed's (a seed sweep's build, 0.14 ms a flight, is then a few us);
+    None when it draws more (a wind series, the IMU's errors, a sampled initial error, noise
+    the kernel does not draw): build it."""
+    wind = scenario.wind
+    if (flight.draws is None or not draws_in_kernel(scenario) or scenario.sensors.imu.enabled
+            or scenario.estimator.sample_initial_error
+            or (wind.active and not wind_drawn_in_kernel(wind))):
+        return None
+    draws = Draws(scenario.simulation.seed,
+                  *((kernels.fill_normals, kernels.fill_uniforms) if kernels else ()))
+    return replace(flight, draws=_draw_spec(scenario, draws, wind_drawn_in_kernel(wind)))
 
 
 def _draw_spec(scenario: Scenario, draws: Draws, wind_in_kernel: bool) -> DrawSpec:

@@ -28,7 +28,7 @@ from quadsmc.scenario import (
     available_memory,
     validate_scenario,
 )
-from quadsmc.sim import build, draws_in_kernel, finish
+from quadsmc.sim import build, draws_in_kernel, finish, reseeded
 
 # the batch kernel's arguments (engine/lanes.py fly_block): params, mem, wacc, noise, wind,
 # plant noise, dt, the steps it flies (first, last), n0, wlen, nwin, the sensor delay (lag)
@@ -146,11 +146,15 @@ def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
     open_blocks: dict[tuple, tuple[list[int], list[Any], list[Any]]] = {}
     ready: dict[str, bool] = {}  # a program's digest -> whether its blocks fly in lanes
     shared = None  # the program of the flights like the base
+    first = None  # the first of them, built: the others are it with their own seed
     for i in todo:
         sc = scenarios[i]
-        # the batch kernel draws the sensor and plant noise itself: not drawn here
-        flight = build(sc, engine_kernels(), draw_in_kernel=draws_in_kernel(sc))
         same = i < len(like_base) and like_base[i]
+        # the batch kernel draws the sensor and plant noise itself: not drawn here
+        flight = reseeded(first, sc, engine_kernels()) if same and first is not None else None
+        if flight is None:
+            flight = build(sc, engine_kernels(), draw_in_kernel=draws_in_kernel(sc))
+            first = flight if same and first is None else first
         try:
             if same and shared is not None:
                 _check_flyable(flight)
