@@ -173,8 +173,9 @@ def test_auto_compiles_a_generated_kernel_only_when_its_steps_pay_for_it(monkeyp
     from quadsmc.engine import single
 
     monkeypatch.setattr(single, "compile_estimate", lambda kind, n_ops=1: 30.0)
-    assert not single.worth_compiling(7000, 1_200_000)  # 12 s saved, 30 s to compile
-    assert single.worth_compiling(7000, 3_000_000)
+    assert not single.worth_compiling(7000, 1_200_000)  # 7 s saved, 30 s to compile
+    assert not single.worth_compiling(7000, 4_500_000)  # 27 s saved
+    assert single.worth_compiling(7000, 6_000_000)  # 36 s
     monkeypatch.setattr(single, "compile_estimate", lambda kind, n_ops=1: 2.0)
     assert not single.worth_compiling(7000, 500_000)  # never below COMPILE_AT_STEPS
     assert single.worth_compiling(7000, single.COMPILE_AT_STEPS)

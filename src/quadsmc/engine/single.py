@@ -31,8 +31,9 @@ def compile_loop(flight: Flight) -> None:
 
 TIERS = ("auto", "generated", "generic", "prefer", "soonest")
 # Compiling a new generated kernel takes 2-35 s (compile_estimate: this machine's last measured
-# rate per statement) and saves about 10 us per step against the generic loop (robust_rigid:
-# 4.4 against 16 us): in "auto" it is compiled when the steps a structure has to fly save at
+# rate per statement) and saves about 6 us per step against the generic loop (the default
+# flight: 1.0 against 7.1 us; robust_rigid in lanes 1.3 us per flight-step against 10.8 us
+# generic): in "auto" it is compiled when the steps a structure has to fly save at
 # least the compile's time, and never below COMPILE_AT_STEPS; a kernel already compiled is
 # always used. (A generated kernel serves one structure, the generic loop every structure of a
 # set of components: compiling one per structure for short flights would cost more than it
@@ -44,8 +45,8 @@ TIERS = ("auto", "generated", "generic", "prefer", "soonest")
 COMPILE_AT_STEPS = 1_000_000
 _cheap = {"seconds": 0.0}  # estimated compile time of the generated kernels "auto" chose so
 _cheap_lock = threading.Lock()
-SAVED_PER_STEP_S = 10e-6
-LANES_SAVED_PER_STEP_S = 15e-6  # robust_rigid: 16 us/step generic, 1.3 us per flight-step in lanes
+SAVED_PER_STEP_S = 6e-6
+LANES_SAVED_PER_STEP_S = 9.5e-6  # robust_rigid: 10.8 us/step generic, 1.3 per flight-step in lanes
 
 
 def worth_compiling(n_ops: int, steps: int, kind: str = "generated") -> bool:
