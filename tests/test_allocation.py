@@ -77,7 +77,8 @@ def test_generic_loop_takes_no_heap_block_a_step(sets):
     ("paper", ["controller={kind='se3'}", "estimator={kind='ukf'}",
                "sensors.faults.dropout_fraction=0.2"]),
     ("paper", ["controller={kind='pid'}", "estimator={kind='luenberger'}", "sensors.delay=5"]),
-], ids=["rigid-body-ukf", "se3-ukf-dropouts", "pid-luenberger-delayed"])
+    ("paper", ["sensors.imu.enabled=true", "estimator={kind='ins', estimate_disturbances=true}"]),
+], ids=["rigid-body-ukf", "se3-ukf-dropouts", "pid-luenberger-delayed", "ins-imu-disturbance"])
 def test_the_other_built_in_components_take_none_either(name, sets):
     # every built-in set: python benchmarks/allocations.py (each compiles its own loop)
     assert blocks_per_step(name, sets) == 0.0

@@ -49,9 +49,9 @@ not hold (s') for the new state to be written into and returned.
     Estimator: work(cfg, s) -> (s', work)
         predict_into(cfg, s, u, s', work) -> s'
         update_into(cfg, s, y, s', innovation, work) -> (s', nis, accepted, present)
-        output_into(cfg, s, X, X_hat, d_hat, P)       writes the three (d_hat, P: output's shapes)
+        output_into(cfg, s, X, X_hat, d_hat, P, work) writes the three (d_hat, P: output's shapes)
         copy_into(cfg, s, s') -> s'                   s copied into s'
-Every built-in controller and estimator but the INS defines them, with its value-returning
+Every built-in controller and estimator defines them, with its value-returning
 functions as thin wrappers that make the arrays and call them (one source); a component
 without them is flown through adapters around its value-returning functions (loop.ADAPTERS:
 its own heap blocks remain).
@@ -98,7 +98,7 @@ INTO_ARGS = {
     "step_into": "cfg, z, t, X_hat, ref, d_hat, z', U, S, att, work",
     "predict_into": "cfg, s, u, s', work",
     "update_into": "cfg, s, y, s', innovation, work",
-    "output_into": "cfg, s, X, X_hat, d_hat, P",
+    "output_into": "cfg, s, X, X_hat, d_hat, P, work",
     "copy_into": "cfg, s, s'",
 }
 

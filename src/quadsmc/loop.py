@@ -78,7 +78,7 @@ from quadsmc.sensors import imu_truth_into, measure_into
 #   est_init(ec) -> s; est_work(ec, s) -> (s', work); est_output(ec, s, X) -> (X_hat, d_hat, P)
 #   est_predict(ec, s, u, s', work) -> new s
 #   est_update(ec, s, y, s', innovation, work) -> (new s, nis, accepted, present)
-#   est_output_into(ec, s, X, X_hat, d_hat, P); est_copy(ec, s, s') -> a copy of s
+#   est_output_into(ec, s, X, X_hat, d_hat, P, work); est_copy(ec, s, s') -> a copy of s
 #   plant_init(pc, X, w) -> s; plant_work(pc, s) -> (s', work)
 #   plant_step(pc, s, w, t, wind, dt, s', s_now, U, D, work) -> new s
 #   ref_step(rc, t, R)
@@ -305,9 +305,9 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
                 elif c > 0:  # nothing fused: the same predictions, one more than last step
                     now_new = est_predict(ec, now, U_ring[(c - 1) % (lag + 1)], now_spare, ews)  # noqa: F821
                     now_spare, now = now, now_new
-                est_output_into(ec, now, X, X_hat, d_out, P)  # noqa: F821
+                est_output_into(ec, now, X, X_hat, d_out, P, ews)  # noqa: F821
             else:
-                est_output_into(ec, es, X, X_hat, d_out, P)  # noqa: F821
+                est_output_into(ec, es, X, X_hat, d_out, P, ews)  # noqa: F821
             if P.shape[0] > 0:
                 out.nees[n] = nees_into(X, X_hat, P, nees_L, nees_work)
         if n % ce == 0:
@@ -404,7 +404,7 @@ def _adapt_est_update(ec, s, y, sn, nu, work):  # noqa: ANN001, ANN202
     return s2, nis, ok, present
 
 
-def _adapt_est_output(ec, s, X, X_hat, d_hat, P):  # noqa: ANN001, ANN202
+def _adapt_est_output(ec, s, X, X_hat, d_hat, P, work):  # noqa: ANN001, ANN202
     X_hat2, d_hat2, P2 = value(ec, s, X)  # noqa: F821
     put(X_hat, X_hat2)
     put(d_hat, d_hat2)

@@ -90,10 +90,13 @@ KERNELS: dict[str, tuple[str, ...]] = {
     "quadsmc.estimation.luenberger": ("lu_init", "lu_predict", "lu_correct", "lu_output",
                                       "lu_work", "lu_predict_into", "lu_correct_into",
                                       "lu_output_into", "lu_copy"),
-    "quadsmc.estimation.ins": ("ins_derivative", "ins_step", "ins_step_jacobian", "rate_map",
-                               "ins_process_noise", "ins_init", "ins_disturbance", "ins_predict",
-                               "ins_correct",
-                               "ins_output"),
+    "quadsmc.estimation.ins": ("ins_derivative", "ins_derivative_into", "ins_step",
+                               "ins_step_into", "ins_jacobian_work", "ins_step_jacobian",
+                               "ins_step_jacobian_into", "rate_map", "rate_map_into",
+                               "ins_process_noise", "ins_process_noise_into", "ins_init",
+                               "ins_work", "ins_disturbance", "ins_disturbance_into",
+                               "ins_predict", "ins_predict_into", "ins_correct",
+                               "ins_correct_into", "ins_output", "ins_output_into", "ins_copy"),
 }
 
 

@@ -49,12 +49,25 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from quadsmc.components import BuildContext
-from quadsmc.estimation.ekf import covariance_predict, ekf_update, gate_thresholds
+from quadsmc.estimation.ekf import (
+    UpdateWork,
+    covariance_predict_into,
+    ekf_update_into,
+    gate_thresholds,
+    update_work,
+)
 from quadsmc.estimation.quadrotor import EstimatorBase, rotated_thrust
-from quadsmc.linalg import matmul
+from quadsmc.linalg import (
+    matmul_into,
+    matmul_nt_into,
+    plus_scaled_into,
+    put,
+    put2,
+    rk4_combine_into,
+)
 from quadsmc.model import thrust_axis
 from quadsmc.params import P_G, P_M
-from quadsmc.rigid_body import rotation_matrix
+from quadsmc.rigid_body import rotation_entries
 from quadsmc.sensors import NoiseStd
 
 N_INS = 15
@@ -148,9 +161,15 @@ def ins_config(spec: InsSpec, indices: np.ndarray, p: np.ndarray, dt: float,
 
 
 def ins_derivative(x: np.ndarray, imu: np.ndarray, g: float) -> np.ndarray:
-    """x_dot of the mechanisation (module docstring) for the IMU's (f_m, w_m); x may be complex
-    (complex-step differentiation), so every array is made like x and only np functions used."""
-    xd = np.zeros_like(x)
+    """x_dot of the mechanisation (module docstring) for the IMU's (f_m, w_m) (`ins_derivative_into`)."""
+    xd = np.empty_like(x)
+    ins_derivative_into(x, imu, g, xd)
+    return xd
+
+
+def ins_derivative_into(x: np.ndarray, imu: np.ndarray, g: float, xd: np.ndarray) -> None:
+    """`ins_derivative` written into xd (x's size and kind; not x). x may be complex (complex-
+    step differentiation): only operations defined on complex numbers are used."""
     psi, theta, phi = x[6], x[7], x[8]
     cs, ss = np.cos(psi), np.sin(psi)
     ct, st = np.cos(theta), -np.sin(theta)  # of -theta, -phi: the standard ZYX angles
@@ -168,64 +187,112 @@ def ins_derivative(x: np.ndarray, imu: np.ndarray, g: float) -> np.ndarray:
     xd[6] = a
     xd[7] = -(cp * w1 - sp * w2)
     xd[8] = -(w0 + st * a)
-    return xd
+    for i in range(9, x.size):  # the biases' random walks
+        xd[i] = 0.0
 
 
 def ins_step(x: np.ndarray, imu: np.ndarray, g: float, dt: float) -> np.ndarray:
-    """One classical RK4 step of the mechanisation with the IMU held over dt (x may be complex)."""
-    k1 = ins_derivative(x, imu, g)
-    k2 = ins_derivative(x + 0.5 * dt * k1, imu, g)
-    k3 = ins_derivative(x + 0.5 * dt * k2, imu, g)
-    k4 = ins_derivative(x + dt * k3, imu, g)
-    return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    """One classical RK4 step of the mechanisation with the IMU held over dt (`ins_step_into`)."""
+    out = np.empty_like(x)
+    ins_step_into(x, imu, g, dt, out, np.empty((4, x.size), dtype=x.dtype))
+    return out
+
+
+def ins_step_into(x: np.ndarray, imu: np.ndarray, g: float, dt: float, out: np.ndarray,
+                  kv: np.ndarray) -> None:
+    """`ins_step` written into out (not x), kv (4, n) of x's kind as scratch for the stages:
+    k1 = f(x), k2 = f(x + dt/2 k1), k3 = f(x + dt/2 k2), k4 = f(x + dt k3),
+    x+ = x + dt/6 (k1 + 2 k2 + 2 k3 + k4); out holds each stage's state on the way."""
+    k1, k2, k3, k4 = kv[0], kv[1], kv[2], kv[3]
+    hh = 0.5 * dt
+    ins_derivative_into(x, imu, g, k1)
+    plus_scaled_into(x, hh, k1, out)
+    ins_derivative_into(out, imu, g, k2)
+    plus_scaled_into(x, hh, k2, out)
+    ins_derivative_into(out, imu, g, k3)
+    plus_scaled_into(x, dt, k3, out)
+    ins_derivative_into(out, imu, g, k4)
+    rk4_combine_into(x, dt / 6.0, k1, k2, k3, k4, out)
+
+
+class JacobianWork(NamedTuple):
+    """`ins_step_jacobian_into`'s complex scratch (`ins_jacobian_work`)."""
+
+    xc: np.ndarray   # (15,) the perturbed state
+    col: np.ndarray  # (15,) its step
+    kv: np.ndarray   # (4, 15) the stages
+
+
+def ins_jacobian_work() -> JacobianWork:
+    return JacobianWork(np.zeros(N_INS, dtype=np.complex128), np.zeros(N_INS, dtype=np.complex128),
+                        np.zeros((4, N_INS), dtype=np.complex128))
 
 
 def ins_step_jacobian(x: np.ndarray, imu: np.ndarray, g: float, dt: float) -> np.ndarray:
-    """d ins_step / dx (15 x 15) by complex step: exact to rounding (module docstring)."""
+    """d ins_step / dx (15 x 15) by complex step: exact to rounding (`ins_step_jacobian_into`)."""
     F = np.empty((N_INS, N_INS))
-    xc = np.zeros(N_INS, dtype=np.complex128)
+    ins_step_jacobian_into(x, imu, g, dt, F, ins_jacobian_work())
+    return F
+
+
+def ins_step_jacobian_into(x: np.ndarray, imu: np.ndarray, g: float, dt: float, F: np.ndarray,
+                           work: JacobianWork) -> None:
+    """`ins_step_jacobian` written into F (15 x 15): column k is Im ins_step(x + i h e_k) / h."""
+    xc, col = work.xc, work.col
     for k in range(N_INS):
         for i in range(N_INS):
             xc[i] = x[i]
         xc[k] = x[k] + COMPLEX_STEP * 1j
-        col = ins_step(xc, imu, g, dt)
+        ins_step_into(xc, imu, g, dt, col, work.kv)
         for i in range(N_INS):
             F[i, k] = col[i].imag / COMPLEX_STEP
-    return F
 
 
 def rate_map(x: np.ndarray) -> np.ndarray:
     """M (3 x 3): the paper's angle rates (psid, thetad, phid) from body rates, at x's angles:
-    the matrix of the rows ins_derivative writes out for xd[6:9] (which must take complex x)."""
-    theta, phi = x[7], x[8]
-    ct, st = math.cos(theta), -math.sin(theta)
-    cp, sp = math.cos(phi), -math.sin(phi)
+    the matrix of the rows ins_derivative writes out for xd[6:9] (`rate_map_into`)."""
     M = np.empty((3, 3))
-    M[0, 0], M[0, 1], M[0, 2] = 0.0, sp / ct, cp / ct
-    M[1, 0], M[1, 1], M[1, 2] = 0.0, -cp, sp
-    M[2, 0], M[2, 1], M[2, 2] = -1.0, -st * sp / ct, -st * cp / ct
+    rate_map_into(x, M)
     return M
 
 
+def rate_map_into(x: np.ndarray, M: np.ndarray) -> None:
+    """`rate_map` written into M (3 x 3)."""
+    theta, phi = x[7], x[8]
+    ct, st = math.cos(theta), -math.sin(theta)
+    cp, sp = math.cos(phi), -math.sin(phi)
+    M[0, 0], M[0, 1], M[0, 2] = 0.0, sp / ct, cp / ct
+    M[1, 0], M[1, 1], M[1, 2] = 0.0, -cp, sp
+    M[2, 0], M[2, 1], M[2, 2] = -1.0, -st * sp / ct, -st * cp / ct
+
+
 def ins_process_noise(cfg: InsConfig, x: np.ndarray) -> np.ndarray:
-    """Q over one period (module docstring)."""
+    """Q over one period (module docstring; `ins_process_noise_into`)."""
+    Q = np.empty((N_INS, N_INS))
+    ins_process_noise_into(cfg, x, Q, np.empty((3, 3)))
+    return Q
+
+
+def ins_process_noise_into(cfg: InsConfig, x: np.ndarray, Q: np.ndarray, M: np.ndarray) -> None:
+    """`ins_process_noise` written into Q (15 x 15), M (3 x 3) scratch for the rate map."""
     dt = cfg.dt
     na, ng, ka, kg = cfg.noise[0], cfg.noise[1], cfg.noise[2], cfg.noise[3]
-    Q = np.zeros((N_INS, N_INS))
+    for i in range(N_INS):
+        for j in range(N_INS):
+            Q[i, j] = 0.0
     for i in range(3):
         Q[i, i] = na * dt ** 3 / 3.0
         Q[i, 3 + i] = Q[3 + i, i] = na * dt * dt / 2.0
         Q[3 + i, 3 + i] = na * dt
         Q[9 + i, 9 + i] = ka * dt
         Q[12 + i, 12 + i] = kg * dt
-    M = rate_map(x)
+    rate_map_into(x, M)
     for i in range(3):
         for j in range(3):
             acc = 0.0
             for k in range(3):
                 acc += M[i, k] * M[j, k]
             Q[6 + i, 6 + j] = ng * dt * acc
-    return Q
 
 
 InsState = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
@@ -236,47 +303,119 @@ def ins_init(cfg: InsConfig) -> InsState:
     return cfg.x0.copy(), cfg.P0.copy(), np.zeros(6), np.zeros(3)
 
 
+class InsWork(NamedTuple):
+    """The INS component's scratch, made once per flight (`ins_work`)."""
+
+    F: np.ndarray          # (15, 15) the process Jacobian
+    Q: np.ndarray          # (15, 15) the process noise
+    M: np.ndarray          # (3, 3) the rate map
+    cov: np.ndarray        # (2, 15, 15) covariance_predict_into's
+    jac: JacobianWork
+    kv: np.ndarray         # (4, 15) the real step's stages
+    y_pred: np.ndarray     # (m,)
+    update: UpdateWork
+    A: np.ndarray          # (12, 15) the output's map from the state
+    AP: np.ndarray         # (12, 15)
+    X12: np.ndarray        # (12,) zeros but the angles, for the disturbance's thrust axis
+
+
+def ins_work(cfg: InsConfig, s: InsState) -> tuple[InsState, InsWork]:
+    """(a second state to write into, the scratch): what the loop makes once per flight."""
+    m = cfg.H.shape[0]
+    work = InsWork(np.empty((N_INS, N_INS)), np.empty((N_INS, N_INS)), np.empty((3, 3)),
+                   np.empty((2, N_INS, N_INS)), ins_jacobian_work(), np.empty((4, N_INS)),
+                   np.empty(m), update_work(N_INS, m), np.zeros((12, N_INS)),
+                   np.empty((12, N_INS)), np.zeros(12))
+    return (s[0].copy(), s[1].copy(), s[2].copy(), s[3].copy()), work
+
+
 def ins_disturbance(cfg: InsConfig, x: np.ndarray, u: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """d low-pass filtered towards R (f_m - b_a) - a_axis U_1 / m (module docstring)."""
-    R = rotation_matrix(x[6], x[7], x[8])
-    X = np.zeros(12)
+    """d low-pass filtered towards R (f_m - b_a) - a_axis U_1 / m (`ins_disturbance_into`)."""
+    dn = np.empty(3)
+    ins_disturbance_into(cfg, x, u, d, dn, np.zeros(12))
+    return dn
+
+
+def ins_disturbance_into(cfg: InsConfig, x: np.ndarray, u: np.ndarray, d: np.ndarray,
+                         dn: np.ndarray, X: np.ndarray) -> None:
+    """`ins_disturbance` written into dn (3; not d); X: 12 zeros, where x's angles are put in
+    eq. 12 order for the model's thrust axis."""
+    R = rotation_entries(x[6], x[7], x[8])  # row by row, rigid_body.rotation_matrix's
     X[6], X[8], X[10] = x[6], x[7], x[8]
     axis = thrust_axis(X, cfg.rotated)
-    dn = np.empty(3)
     for i in range(3):
-        z = R[i, 0] * (u[0] - x[9]) + R[i, 1] * (u[1] - x[10]) + R[i, 2] * (u[2] - x[11])
+        z = R[3 * i] * (u[0] - x[9]) + R[3 * i + 1] * (u[1] - x[10]) + R[3 * i + 2] * (u[2] - x[11])
         z -= axis[i] * u[6] / cfg.m
         dn[i] = d[i] + cfg.alpha * (z - d[i])
-    return dn
 
 
 def ins_predict(cfg: InsConfig, s: InsState, u: np.ndarray) -> InsState:
     """x- = f(x+, imu), P- = F P+ F^T + Q, F the exact Jacobian at the posterior; u is the
-    IMU's mean (6) then the period's rotor input (4)."""
+    IMU's mean (6) then the period's rotor input (4) (`ins_predict_into`)."""
+    sn, work = ins_work(cfg, s)
+    return ins_predict_into(cfg, s, u, sn, work)
+
+
+def ins_predict_into(cfg: InsConfig, s: InsState, u: np.ndarray, sn: InsState,
+                     work: InsWork) -> InsState:
+    """`ins_predict` written into sn (returned)."""
     x, P, _, d = s
-    imu = u[0:6].copy()
-    Fm = ins_step_jacobian(x, imu, cfg.g, cfg.dt)
-    Q = ins_process_noise(cfg, x)
-    dn = ins_disturbance(cfg, x, u, d) if cfg.alpha > 0.0 else d
-    return ins_step(x, imu, cfg.g, cfg.dt), covariance_predict(Fm, P, Q), imu, dn
+    imu = sn[2]
+    for i in range(6):
+        imu[i] = u[i]
+    ins_step_jacobian_into(x, imu, cfg.g, cfg.dt, work.F, work.jac)
+    ins_process_noise_into(cfg, x, work.Q, work.M)
+    if cfg.alpha > 0.0:
+        ins_disturbance_into(cfg, x, u, d, sn[3], work.X12)
+    else:
+        put(sn[3], d)
+    ins_step_into(x, imu, cfg.g, cfg.dt, sn[0], work.kv)
+    covariance_predict_into(work.F, P, work.Q, sn[1], work.cov)
+    return sn
 
 
 def ins_correct(cfg: InsConfig, s: InsState, y: np.ndarray
                 ) -> tuple[InsState, np.ndarray, float, bool, int]:
-    """The pose update (estimation/ekf.py: Joseph form, missing entries, gating)."""
+    """The pose update (estimation/ekf.py: Joseph form, missing entries, gating;
+    `ins_correct_into`)."""
+    sn, work = ins_work(cfg, s)
+    nu = np.empty(y.size)
+    sn, nis, ok, present = ins_correct_into(cfg, s, y, sn, nu, work)
+    return sn, nu, nis, ok, present
+
+
+def ins_correct_into(cfg: InsConfig, s: InsState, y: np.ndarray, sn: InsState, nu: np.ndarray,
+                     work: InsWork) -> tuple[InsState, float, bool, int]:
+    """`ins_correct` written into sn (returned; the prior when nothing is fused) and nu."""
     x, P, imu, d = s
-    xn, Pn, nu, _, nis, ok, present = ekf_update(x, P, y, matmul(cfg.H, x), cfg.H, cfg.R, cfg.gates)
-    return (xn, Pn, imu, d), nu, nis, ok, present
+    matmul_into(cfg.H, x, work.y_pred)
+    nis, ok, present = ekf_update_into(x, P, y, work.y_pred, cfg.H, cfg.R, cfg.gates, sn[0],
+                                       sn[1], nu, work.update)
+    put(sn[2], imu)
+    put(sn[3], d)
+    return sn, nis, ok, present
 
 
 def ins_output(cfg: InsConfig, s: InsState, X: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """X_hat in eq. 12 order, the rates from the bias-corrected gyro, and its covariance; the
-    disturbance estimate (6, rotational part 0) when it is estimated."""
+    disturbance estimate (6, rotational part 0) when it is estimated (`ins_output_into`)."""
+    X_hat, P12 = np.empty(12), np.empty((12, 12))
+    d_hat = np.zeros(6 if cfg.alpha > 0.0 else 0)
+    ins_output_into(cfg, s, X, X_hat, d_hat, P12, ins_work(cfg, s)[1])
+    return X_hat, d_hat, P12
+
+
+def ins_output_into(cfg: InsConfig, s: InsState, X: np.ndarray, X_hat: np.ndarray,
+                    d_hat: np.ndarray, P12: np.ndarray, work: InsWork) -> None:
+    """`ins_output` written into X_hat (12), d_hat (6 or 0) and P12 (12 x 12); work: the
+    component's scratch (its A, AP and M)."""
     x, P, imu, d = s
-    M = rate_map(x)
-    X_hat = np.empty(12)
-    A = np.zeros((12, N_INS))
+    M, A = work.M, work.A
+    rate_map_into(x, M)
+    for i in range(12):
+        for j in range(N_INS):
+            A[i, j] = 0.0
     for i, j in EQ12_PAIRS:
         X_hat[i] = x[j]
         A[i, j] = 1.0
@@ -286,7 +425,8 @@ def ins_output(cfg: InsConfig, s: InsState, X: np.ndarray
             acc += M[r, k] * (imu[3 + k] - x[12 + k])
             A[7 + 2 * r, 12 + k] = -M[r, k]
         X_hat[7 + 2 * r] = acc
-    P12 = matmul(matmul(A, P), A.T)
+    matmul_into(A, P, work.AP)
+    matmul_nt_into(work.AP, A, P12)
     white = cfg.noise[1] / cfg.dt  # the gyro's white noise in the period's mean
     for r in range(3):
         for c in range(3):
@@ -294,11 +434,18 @@ def ins_output(cfg: InsConfig, s: InsState, X: np.ndarray
             for k in range(3):
                 acc += M[r, k] * M[c, k]
             P12[7 + 2 * r, 7 + 2 * c] += white * acc
-    if cfg.alpha > 0.0:
-        d_hat = np.zeros(6)
+    if d_hat.size == 6:
         d_hat[0], d_hat[1], d_hat[2] = d[0], d[1], d[2]
-        return X_hat, d_hat, P12
-    return X_hat, np.zeros(0), P12
+        d_hat[3], d_hat[4], d_hat[5] = 0.0, 0.0, 0.0
+
+
+def ins_copy(cfg: InsConfig, s: InsState, sn: InsState) -> InsState:
+    """s copied into sn (returned)."""
+    put(sn[0], s[0])
+    put2(sn[1], s[1])
+    put(sn[2], s[2])
+    put(sn[3], s[3])
+    return sn
 
 
 class INS:
@@ -310,6 +457,11 @@ class INS:
     predict = staticmethod(ins_predict)
     update = staticmethod(ins_correct)
     output = staticmethod(ins_output)
+    work = staticmethod(ins_work)
+    predict_into = staticmethod(ins_predict_into)
+    update_into = staticmethod(ins_correct_into)
+    output_into = staticmethod(ins_output_into)
+    copy_into = staticmethod(ins_copy)
 
     @staticmethod
     def record(spec: InsSpec, ctx: BuildContext) -> InsConfig:

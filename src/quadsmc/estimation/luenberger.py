@@ -113,7 +113,7 @@ def lu_correct_into(cfg: LuenbergerConfig, s: np.ndarray, y: np.ndarray, sn: np.
 
 
 def lu_output_into(cfg: LuenbergerConfig, s: np.ndarray, X: np.ndarray, X_hat: np.ndarray,
-                   d_hat: np.ndarray, P: np.ndarray) -> None:
+                   d_hat: np.ndarray, P: np.ndarray, work: tuple) -> None:
     put(X_hat, s)
 
 

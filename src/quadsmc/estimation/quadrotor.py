@@ -293,8 +293,8 @@ def ekf_output(cfg: EKFConfig, s: tuple[np.ndarray, np.ndarray], X: np.ndarray
 
 
 def ekf_output_into(cfg: EKFConfig, s: tuple[np.ndarray, np.ndarray], X: np.ndarray,
-                    X_hat: np.ndarray, d_hat: np.ndarray, P_out: np.ndarray) -> None:
-    """`ekf_output` written into X_hat (12), d_hat (6 or 0) and P_out (12 x 12)."""
+                    X_hat: np.ndarray, d_hat: np.ndarray, P_out: np.ndarray, work: tuple) -> None:
+    """`ekf_output` written into X_hat (12), d_hat (6 or 0) and P_out (12 x 12) (work: unused)."""
     x, P = s
     put(X_hat, x[0:12])
     put2(P_out, P[0:12, 0:12])
@@ -396,7 +396,7 @@ def oracle_update_into(cfg: InitialEstimate, s: np.ndarray, y: np.ndarray, sn: n
 
 
 def oracle_output_into(cfg: InitialEstimate, s: np.ndarray, X: np.ndarray, X_hat: np.ndarray,
-                       d_hat: np.ndarray, P: np.ndarray) -> None:
+                       d_hat: np.ndarray, P: np.ndarray, work: tuple) -> None:
     put(X_hat, X)
 
 
@@ -461,7 +461,7 @@ def fd_update_into(cfg: InitialEstimate, s: tuple[np.ndarray, np.ndarray], y: np
 
 
 def fd_output_into(cfg: InitialEstimate, s: tuple[np.ndarray, np.ndarray], X: np.ndarray,
-                   X_hat: np.ndarray, d_hat: np.ndarray, P: np.ndarray) -> None:
+                   X_hat: np.ndarray, d_hat: np.ndarray, P: np.ndarray, work: tuple) -> None:
     put(X_hat, s[0])
 
 
