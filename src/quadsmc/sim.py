@@ -249,7 +249,7 @@ def reseeded(flight: Flight, scenario: Scenario, kernels: Any = None) -> Flight 
         return None
     draws = Draws(scenario.simulation.seed,
                   *((kernels.fill_normals, kernels.fill_uniforms) if kernels else ()))
-    return replace(flight, draws=_draw_spec(scenario, draws, wind_drawn_in_kernel(wind)))
+    return replace(flight, draws=_seeded_spec(flight.draws, scenario, draws))
 
 
 def _draw_spec(scenario: Scenario, draws: Draws, wind_in_kernel: bool) -> DrawSpec:
@@ -259,15 +259,24 @@ def _draw_spec(scenario: Scenario, draws: Draws, wind_in_kernel: bool) -> DrawSp
     columns = tuple(j for j, i in enumerate(sens.indices.tolist()) if i in POSITION)
     outliers = fl.outlier_fraction > 0.0 and bool(columns)
     turbulence = wind_in_kernel and wind.dryden.enabled
-    V = wind_airspeed(wind)
-    return DrawSpec(
+    spec = DrawSpec(
         sim.seed, sens.std(), np.asarray(fl.bias, dtype=float)[sens.indices],
         pair_noise_factors(density, sim.dt) if density.any() else np.zeros((0, 4)),
         np.array([fl.outlier_fraction, fl.outlier_magnitude]) if outliers else np.zeros(0),
         columns if outliers else (),
         np.asarray(wind.mean, dtype=float) if wind_in_kernel else np.zeros(0),
-        dryden_factors(wind.dryden, V, sim.dt) if turbulence else np.zeros(0),
-        dryden_start(wind.dryden, V, sim.dt, draws) if turbulence else np.zeros(0))
+        dryden_factors(wind.dryden, wind_airspeed(wind), sim.dt) if turbulence else np.zeros(0))
+    return _seeded_spec(spec, scenario, draws)
+
+
+def _seeded_spec(spec: DrawSpec, scenario: Scenario, draws: Draws) -> DrawSpec:
+    """spec with what its seed draws: the seed, and the turbulence's first state (with
+    turbulence; the rest of a draw spec is the scenario's)."""
+    start = np.zeros(0)
+    if spec.dryden.size:
+        wind = scenario.wind
+        start = dryden_start(wind.dryden, wind_airspeed(wind), scenario.simulation.dt, draws)
+    return spec._replace(seed=scenario.simulation.seed, dryden_start=start)
 
 
 def draws_in_kernel(scenario: Scenario) -> bool:
