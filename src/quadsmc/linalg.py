@@ -546,31 +546,27 @@ def register_overloads() -> None:
         return impl
 
     @intrinsic
-    def _without_owner(typingctx, x):  # noqa: ANN001, ANN202 - numba's intrinsic protocol
+    def _views(typingctx, x):  # noqa: ANN001, ANN202 - numba's intrinsic protocol
+        """x with every array in it (through tuples and records) a view without an owner, in
+        one pass over the whole value."""
         def codegen(context, builder, sig, args):  # noqa: ANN001, ANN202
-            ary = context.make_array(sig.args[0])(context, builder, value=args[0])
-            view = context.make_array(sig.return_type)(context, builder)
-            for field in ("nitems", "itemsize", "data", "shape", "strides"):
-                setattr(view, field, getattr(ary, field))
-            view.meminfo = cgutils.get_null_value(view.meminfo.type)
-            view.parent = cgutils.get_null_value(view.parent.type)
-            return view._getvalue()
+            def view(ty, value):  # noqa: ANN001, ANN202
+                if isinstance(ty, types.Array):
+                    ary = context.make_array(ty)(context, builder, value=value)
+                    ary.meminfo = cgutils.get_null_value(ary.meminfo.type)
+                    ary.parent = cgutils.get_null_value(ary.parent.type)
+                    return ary._getvalue()
+                if isinstance(ty, types.BaseTuple):  # a tuple or record: its fields, in place
+                    for i, item in enumerate(ty.types):
+                        value = builder.insert_value(
+                            value, view(item, builder.extract_value(value, i)), i)
+                return value
+            return view(sig.args[0], args[0])
         return x(x), codegen
 
     @overload(borrowed)
     def _borrowed(x):
-        if isinstance(x, types.Array):
-            return lambda x: _without_owner(x)
-        if isinstance(x, types.BaseTuple):  # a tuple or record: its fields, borrowed
-            items = ", ".join(f"borrowed(x[{i}])" for i in range(len(x)))
-            if isinstance(x, (types.NamedTuple, types.NamedUniTuple)):
-                body, scope = f"cls({items})", {"cls": x.instance_class}
-            else:
-                body, scope = f"({items}{',' if len(x) == 1 else ''})", {}
-            scope["borrowed"] = borrowed
-            exec(f"def impl(x):\n    return {body}\n", scope)
-            return scope["impl"]
-        return lambda x: x
+        return lambda x: _views(x)
 
     @overload(keep_alive)
     def _keep_alive(x):
