@@ -239,7 +239,7 @@ def reseeded(flight: Flight, scenario: Scenario, kernels: Any = None) -> Flight 
     from a scenario that differs from this one in simulation.seed alone, whose components are
     not built from draws (engine/batch.py's like_base). When the seed draws nothing but what
     the kernel draws itself, the components, first state and inputs are flight's and only the
-    draw spec is this seed's (a seed sweep's build, 0.14 ms a flight, is then a few us);
+    draw spec is this seed's (a seed sweep's build, 0.14 ms a flight, is then about 12 us);
     None when it draws more (a wind series, the IMU's errors, a sampled initial error, noise
     the kernel does not draw): build it."""
     wind = scenario.wind
