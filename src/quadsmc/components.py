@@ -305,9 +305,20 @@ def functions_of(group: str, obj: Any, who: str) -> dict[str, Callable]:
     return {r: getattr(obj, r) for r in (*roles, *has)}
 
 
-@lru_cache(maxsize=1024)  # inspect's signature is 20 us; a batch builds every flight's components
 def _takes(fn: Callable, n: int) -> bool:
     """Whether fn can be called with n positional arguments (True when it cannot be told)."""
+    try:
+        return _takes_kept(fn, n)
+    except TypeError:  # a callable object that cannot be hashed: told each time
+        return _takes_now(fn, n)
+
+
+@lru_cache(maxsize=1024)  # inspect's signature is 20 us; a batch builds every flight's components
+def _takes_kept(fn: Callable, n: int) -> bool:
+    return _takes_now(fn, n)
+
+
+def _takes_now(fn: Callable, n: int) -> bool:
     try:
         sig = inspect.signature(plain(fn))
     except (TypeError, ValueError):
