@@ -216,6 +216,8 @@ def solve_lower(L: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 _registered = False
+# borrowed and keep_alive as numba intrinsics (register_overloads fills it)
+INTRINSICS: dict = {}
 
 
 def register_overloads() -> None:
@@ -564,13 +566,26 @@ def register_overloads() -> None:
             return view(sig.args[0], args[0])
         return x(x), codegen
 
+    @intrinsic
+    def _kept(typingctx, x):  # noqa: ANN001, ANN202
+        """A use of x that emits nothing: x is alive (not released) until here."""
+        def codegen(context, builder, sig, args):  # noqa: ANN001, ANN202
+            return context.get_dummy_value()
+        return types.none(x), codegen
+
     @overload(borrowed)
     def _borrowed(x):
         return lambda x: _views(x)
 
     @overload(keep_alive)
     def _keep_alive(x):
-        return lambda x: None
+        return lambda x: _kept(x)
+
+    # The intrinsics themselves, for a caller to bind in place of the two functions: a call of
+    # the overloads is a function of its own taking the whole value (in the generic loop, 49
+    # arrays and records flattened into arguments: 7 s of its compile), an intrinsic is code
+    # in the caller's body.
+    INTRINSICS.update(borrowed=_views, keep_alive=_kept)
 
     @overload(sum_squares, jit_options={"cache": True})
     def _sum_squares(w):

@@ -314,7 +314,9 @@ def compiled_loop(functions: dict[str, Any]) -> Callable:
         return jit_function(fn)
 
     twins = {role: twin(functions[role]) for role in loop.ROLES}
-    kernels = vars(compiled())
+    from quadsmc.linalg import INTRINSICS
+
+    kernels = {**vars(compiled()), **INTRINSICS}  # compiled() registered the intrinsics
     bound = loop.bind(twins, kernels, tag)
     fn = _with_cache_dir(lambda: numba.njit(cache=True, nogil=True)(bound))
     with _lock:
