@@ -267,6 +267,46 @@ def test_flights_that_differ_only_in_their_seed_share_a_program_and_give_the_sam
     assert 0 < tiers.count("generic") < tiers.count("lanes")
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("zero", [["wind.mean=[0.0, 0.0, 0.0]", "wind.dryden.enabled=false"],
+                                  ["sensors.faults.outlier_fraction=0.0"]],
+                         ids=["no-wind", "no-outliers"])
+def test_a_sweep_from_zero_flies_the_kernel_of_its_other_levels_to_the_bit(zero) -> None:  # noqa: ANN001
+    """simulate_batch's keep (robustness.KEEP): robust_rigid without wind (or without outliers)
+    flies the batch kernel of the flights with them (the same structure: one compile for a
+    sweep from zero) and gives, to the bit, the rows of the kernel made for it."""
+    from quadsmc.engine import flight_seeds, simulate_batch
+    from quadsmc.engine.batch import _sweep_program
+    from quadsmc.robustness import KEEP
+    from quadsmc.scenario import load_scenario
+
+    short = ["simulation.duration=1.0", "metrics.settle_time=0.5"]
+    nominal = load_scenario("robust_rigid", short)
+    base = load_scenario("robust_rigid", [*short, *zero])
+    kept = _sweep_program(base, KEEP).digest
+    assert kept == _sweep_program(nominal).digest == _sweep_program(nominal, KEEP).digest
+    assert kept != _sweep_program(base).digest
+    seeds = [[f"simulation.seed={s}"] for s in flight_seeds(5, 8)]
+    a = simulate_batch(base, seeds, tier="prefer", keep=KEEP)
+    b = simulate_batch(base, seeds, tier="prefer")
+    assert [e.split(" ")[0] for e in a.engines] == ["lanes"] * 8 == [e.split(" ")[0] for e in b.engines]
+    assert a.rows == b.rows
+    assert a.rows != simulate_batch(nominal, seeds, tier="prefer").rows  # the factor did change
+
+
+def test_keep_names_what_it_can_keep() -> None:
+    from quadsmc.scenario import load_scenario
+    from quadsmc.sim import build
+
+    sc = load_scenario("paper", ["simulation.duration=0.1", "metrics.settle_time=0"])
+    with pytest.raises(ValueError, match="keep: gusts is not one of outliers, wind"):
+        build(sc, draw_in_kernel=True, keep=frozenset({"gusts"}))
+    spec = build(sc, draw_in_kernel=True, keep=frozenset({"outliers", "wind"})).draws
+    assert spec.outliers.tolist() == [0.0, sc.sensors.faults.outlier_magnitude]
+    assert spec.wind_mean.tolist() == [0.0] * 3 and not spec.dryden.any() and spec.dryden.size == 21
+    assert spec.dryden_start.tolist() == [0.0] * 5
+
+
 def test_sweeps_compile_ahead_only_what_auto_would_compile() -> None:
     """engine.batch.sweeps_ahead: two seed sweeps of new structures too short to pay for a
     batch kernel (what simulate_batch in "auto" would fly on the generic loop) compile

@@ -121,13 +121,19 @@ def reduce_rows(rows: list[dict], seconds: float = 0.0) -> Cell:
 BatchFn = Callable[..., Any]  # simulate_batch's signature (or engine.distributed's, on a cluster)
 
 
+# The cells at zero wind and at no outliers fly the batch kernel of the cells with them
+# (simulate_batch's keep: the same numbers to the bit): 46 kernels to compile become 18.
+KEEP = frozenset({"outliers", "wind"})
+
+
 def run_cell(settings: list[str], runs: int, duration: float, seed: int,
              batch: BatchFn | None = None) -> Cell:
     """Fly one cell: `runs` seeded flights of `cell_scenario(settings, duration)` (`batch`: how
-    to fly them; default simulate_batch on this machine)."""
+    to fly them; default simulate_batch on this machine), with KEEP."""
     t = time.perf_counter()
     flown = (batch or simulate_batch)(cell_scenario(settings, duration),
-                                      [[f"simulation.seed={s}"] for s in flight_seeds(seed, runs)])
+                                      [[f"simulation.seed={s}"] for s in flight_seeds(seed, runs)],
+                                      keep=KEEP)
     return reduce_rows(flown.rows, time.perf_counter() - t)
 
 
@@ -240,7 +246,7 @@ class CellsAhead:
                 if fresh or not (folder / f"{_cell_digest(list(s), n, duration, seed)}.json").exists()]
         if todo:
             self._ahead, jobs = sweeps_ahead([cell_scenario(list(s), duration) for s, _ in todo],
-                                             [n for _, n in todo], notice=progress)
+                                             [n for _, n in todo], notice=progress, keep=KEEP)
             self._job = {s: j for (s, _), j in zip(todo, jobs, strict=True)}
 
     def wait(self, settings: list[str]) -> None:

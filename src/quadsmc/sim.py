@@ -40,9 +40,16 @@ from quadsmc.references import ReferenceConfig, Trajectory
 from quadsmc.results import Result
 from quadsmc.scenario import Scenario
 from quadsmc.sensors import POSITION, imu_errors, measurement_errors
+from quadsmc.wind import (
+    DRYDEN_FACTORS,
+    DRYDEN_STATES,
+    dryden_factors,
+    dryden_start,
+    filter_series,
+    wind_series,
+)
 from quadsmc.wind import airspeed as wind_airspeed
 from quadsmc.wind import drawn_in_kernel as wind_drawn_in_kernel
-from quadsmc.wind import dryden_factors, dryden_start, filter_series, wind_series
 
 ProgressFn = Callable[[int, int], None]
 
@@ -183,8 +190,17 @@ def build_reference(scenario: Scenario) -> Built:
                  ReferenceConfig(pk, pp, yk, yp))
 
 
+# What a kernel drawing a flight's noise can be asked to draw even where the flight has none
+# (build's `keep`): outliers at fraction 0 (the hit test never passes), wind of zero mean and
+# zero turbulence (its filters' factors and first state zero: the wind is +0.0 at every step,
+# and v - (+0.0) is v). The numbers are the same to the bit; the kernel's structure is that
+# of the flights with them, so that a study sweeping a factor from 0 compiles one kernel.
+KEEPABLE = frozenset({"outliers", "wind"})
+
+
 def build(scenario: Scenario, kernels: Any = None, controller: Any = None,
-          estimator: Any = None, draw_in_kernel: bool = False) -> Flight:
+          estimator: Any = None, draw_in_kernel: bool = False,
+          keep: frozenset[str] = frozenset()) -> Flight:
     """Build a flight from a scenario: components, inputs and every random draw.
 
     Every draw is quadsmc.noise's counter-based generator keyed by simulation.seed, one stream
@@ -194,8 +210,12 @@ def build(scenario: Scenario, kernels: Any = None, controller: Any = None,
     compiled twins (its `filter_series` and noise fillers; the numbers are the same without
     them). `controller` / `estimator` replace the scenario's with your own component classes
     (or Built components). draw_in_kernel: leave the sensor and plant noise undrawn (empty
-    arrays; Inputs.draws says what they are), for a kernel that draws them itself.
+    arrays; Inputs.draws says what they are), for a kernel that draws them itself; `keep`
+    (of KEEPABLE, with draw_in_kernel) the parts of its draws it keeps where the flight has none.
     """
+    if not keep <= KEEPABLE:
+        raise ValueError(f"keep: {', '.join(sorted(keep - KEEPABLE))} is not one of "
+                         f"{', '.join(sorted(KEEPABLE))}")
     sim = scenario.simulation
     X0 = initial_state(scenario)
     n_steps = scenario.n_steps
@@ -229,7 +249,7 @@ def build(scenario: Scenario, kernels: Any = None, controller: Any = None,
     timing = Timing(sim.dt, sim.control_every, sens.sample_every, n_steps, sim.envelope_tilt,
                     sim.envelope_error, int(delays.max()), sens.compensate_delay, ee, imu_every)
     inputs = Inputs(X0, sens.indices, sensor_noise, plant_noise, wind, imu_noise, delays)
-    spec = _draw_spec(scenario, draws, wind_in_kernel) if draw_in_kernel else None
+    spec = _draw_spec(scenario, draws, wind_in_kernel, keep) if draw_in_kernel else None
     return Flight(ctrl, estm, build_plant(scenario), build_reference(scenario), ctx.p, timing,
                   inputs, spec)
 
@@ -252,29 +272,33 @@ def reseeded(flight: Flight, scenario: Scenario, kernels: Any = None) -> Flight 
     return replace(flight, draws=_seeded_spec(flight.draws, scenario, draws))
 
 
-def _draw_spec(scenario: Scenario, draws: Draws, wind_in_kernel: bool) -> DrawSpec:
+def _draw_spec(scenario: Scenario, draws: Draws, wind_in_kernel: bool,
+               keep: frozenset[str] = frozenset()) -> DrawSpec:
     sim, sens, wind = scenario.simulation, scenario.sensors, scenario.wind
     density = np.array(scenario.plant_noise.accel_noise_density)
     fl = sens.faults
     columns = tuple(j for j, i in enumerate(sens.indices.tolist()) if i in POSITION)
-    outliers = fl.outlier_fraction > 0.0 and bool(columns)
+    outliers = (fl.outlier_fraction > 0.0 or "outliers" in keep) and bool(columns)
+    # a kept wind where the flight has none, or no turbulence: zero mean, zero filters
+    kept_wind = "wind" in keep and (wind_in_kernel or not wind.active)
     turbulence = wind_in_kernel and wind.dryden.enabled
+    mean = np.asarray(wind.mean, dtype=float) if wind_in_kernel else np.zeros(3 if kept_wind else 0)
     spec = DrawSpec(
         sim.seed, sens.std(), np.asarray(fl.bias, dtype=float)[sens.indices],
         pair_noise_factors(density, sim.dt) if density.any() else np.zeros((0, 4)),
         np.array([fl.outlier_fraction, fl.outlier_magnitude]) if outliers else np.zeros(0),
-        columns if outliers else (),
-        np.asarray(wind.mean, dtype=float) if wind_in_kernel else np.zeros(0),
-        dryden_factors(wind.dryden, wind_airspeed(wind), sim.dt) if turbulence else np.zeros(0))
+        columns if outliers else (), mean,
+        dryden_factors(wind.dryden, wind_airspeed(wind), sim.dt) if turbulence
+        else np.zeros(DRYDEN_FACTORS if kept_wind else 0))
     return _seeded_spec(spec, scenario, draws)
 
 
 def _seeded_spec(spec: DrawSpec, scenario: Scenario, draws: Draws) -> DrawSpec:
     """spec with what its seed draws: the seed, and the turbulence's first state (with
-    turbulence; the rest of a draw spec is the scenario's)."""
-    start = np.zeros(0)
-    if spec.dryden.size:
-        wind = scenario.wind
+    turbulence, zero for a kept one; the rest of a draw spec is the scenario's)."""
+    start = np.zeros(DRYDEN_STATES if spec.dryden.size else 0)
+    wind = scenario.wind
+    if spec.dryden.size and wind.active and not wind.gusts and wind.dryden.enabled:
         start = dryden_start(wind.dryden, wind_airspeed(wind), scenario.simulation.dt, draws)
     return spec._replace(seed=scenario.simulation.seed, dryden_start=start)
 

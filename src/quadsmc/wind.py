@@ -145,6 +145,7 @@ def dryden_series(spec: Dryden, V: float, h: float, n: int, draws: Draws,
 # where each axis's filter states start among the five (u: 1, v: 2, w: 2)
 _AXIS_STATES = (0, 1, 3)
 DRYDEN_STATES = 5
+DRYDEN_FACTORS = 21  # dryden_factors' length
 
 
 def dryden_start(spec: Dryden, V: float, h: float, draws: Draws) -> np.ndarray:

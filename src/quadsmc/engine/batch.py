@@ -126,7 +126,8 @@ def _fly_one(scenario: Scenario, record_every: int, keys: Sequence[str] | None, 
 
 
 def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
-                 notice: Callable[[str], None] | None, like_base: Sequence[bool] = ()
+                 notice: Callable[[str], None] | None, like_base: Sequence[bool] = (),
+                 keep: frozenset[str] = frozenset()
                  ) -> Iterator[tuple[list[int], list[Any], list[Any], Scenario]]:
     """The flights of `todo` built and grouped into blocks of the batch kernel (engine/lanes.py
     block_key), each as (indices, flights, programs, first scenario), a block as soon as it is
@@ -137,7 +138,7 @@ def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
     tiers compile each new structure's kernel here, before its first block flies. The
     flights marked in `like_base` share one program (its parameters and first state too: they
     differ from the batch's base only in draws their components do not see), each checked to
-    be flyable by it (a draw with a missing sample is not)."""
+    be flyable by it (a draw with a missing sample is not). keep: sim.build's."""
     from quadsmc.engine.fill import kernels as engine_kernels
     from quadsmc.engine.generate import _check_flyable, is_compiled, program_for
     from quadsmc.engine.lanes import LANES, block_key
@@ -153,7 +154,7 @@ def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
         # the batch kernel draws the sensor and plant noise itself: not drawn here
         flight = reseeded(first, sc, engine_kernels()) if same and first is not None else None
         if flight is None:
-            flight = build(sc, engine_kernels(), draw_in_kernel=draws_in_kernel(sc))
+            flight = build(sc, engine_kernels(), draw_in_kernel=draws_in_kernel(sc), keep=keep)
             first = flight if same and first is None else first
         try:
             if same and shared is not None:
@@ -227,7 +228,7 @@ def _fly_alone(scenario: Scenario, flight: Any) -> tuple[dict[str, Any], None, f
 
 def choose_tiers(scenarios: Sequence[Scenario], tier: str = "auto", compile_now: bool = False,
                  notice: Callable[[str], None] | None = None, lanes: bool = False,
-                 like_base: Sequence[bool] = ()) -> list[str]:
+                 like_base: Sequence[bool] = (), keep: frozenset[str] = frozenset()) -> list[str]:
     """The engine tier of each flight of a batch, decided once per set of components from its
     first flight (engine.single.decide_tier, with the steps of all its flights planned):
     "generic", or the tier asked for ("auto": the generated kernel where one is compiled for
@@ -236,7 +237,7 @@ def choose_tiers(scenarios: Sequence[Scenario], tier: str = "auto", compile_now:
     decided by the same rule. The user's components are checked here, up front. compile_now:
     compile what was chosen (before the threads, outside the flights' timing). like_base:
     the flights that fly the base's configuration (simulate_batch), whose batch kernel is the
-    shared-configuration one."""
+    shared-configuration one. keep: sim.build's, for the batch kernel."""
     from quadsmc.engine.fill import kernels as engine_kernels
     from quadsmc.engine.lanes import LANES
 
@@ -247,7 +248,8 @@ def choose_tiers(scenarios: Sequence[Scenario], tier: str = "auto", compile_now:
         first.setdefault(k, i)
     for kind, i in first.items():
         sc = scenarios[i]
-        flight = build(sc, engine_kernels(), draw_in_kernel=lanes and draws_in_kernel(sc))
+        flight = build(sc, engine_kernels(), draw_in_kernel=lanes and draws_in_kernel(sc),
+                       keep=keep if lanes else frozenset())
         flight.check(engine_wrap)
         planned = sum(s.n_steps for k, s in zip(kinds, scenarios, strict=True) if k == kind)
         gen, _ = decide_tier(flight, tier, planned_steps=planned, lanes=LANES if lanes else 0,
@@ -284,16 +286,16 @@ def _compile_lanes(gen: Any, notice: Callable[[str], None] | None) -> Any:
     return kernel
 
 
-def _sweep_program(base: Scenario) -> Any:
+def _sweep_program(base: Scenario, keep: frozenset[str] = frozenset()) -> Any:
     """The batch kernel's program a seed sweep of `base` flies (simulate_batch with seed-only
-    overrides: the shared-configuration kernel unless each seed draws the filter's start), or
-    None for flights that do not trace."""
+    overrides and `keep`: the shared-configuration kernel unless each seed draws the filter's
+    start), or None for flights that do not trace."""
     from quadsmc.engine.fill import kernels as engine_kernels
     from quadsmc.engine.generate import program_for
     from quadsmc.engine.lanes import LANES
     from quadsmc.engine.trace import TraceError
 
-    flight = build(base, engine_kernels(), draw_in_kernel=draws_in_kernel(base))
+    flight = build(base, engine_kernels(), draw_in_kernel=draws_in_kernel(base), keep=keep)
     try:
         return program_for(flight, lanes=LANES, shared=not base.estimator.sample_initial_error)
     except TraceError:
@@ -301,17 +303,18 @@ def _sweep_program(base: Scenario) -> Any:
 
 
 def _compile_sweep_main() -> None:
-    """A child of sweeps_ahead (CompileAhead): the scenario (JSON) on stdin."""
+    """A child of sweeps_ahead (CompileAhead): the scenario and `keep` (JSON) on stdin."""
     import json
     import sys
 
-    gen = _sweep_program(validate_scenario(json.loads(sys.stdin.read())))
+    job = json.loads(sys.stdin.read())
+    gen = _sweep_program(validate_scenario(job["scenario"]), frozenset(job["keep"]))
     if gen is not None:
         _compile_lanes(gen, None)
 
 
 def sweeps_ahead(bases: Sequence[Scenario], runs: int | Sequence[int], processes: int | None = None,
-                 notice: Callable[[str], None] | None = None
+                 notice: Callable[[str], None] | None = None, keep: frozenset[str] = frozenset()
                  ) -> tuple[CompileAhead | None, list[int | None]]:
     """The batch kernels that seed sweeps of `runs` flights (one count, or one per base) of
     each of `bases` will fly, set to compile in child processes (CompileAhead, `processes` at a
@@ -321,7 +324,8 @@ def sweeps_ahead(bases: Sequence[Scenario], runs: int | Sequence[int], processes
     batch alone sees only its own). Returns the compiler (None with fewer than two new
     structures: nothing to gain) and, for each base, the job its sweep waits for (None: none).
     Each compiles in a child interpreter (`python -c`, not multiprocessing: no main module to
-    re-import) into the shared on-disk cache, beside the flights of the sweeps before it."""
+    re-import) into the shared on-disk cache, beside the flights of the sweeps before it.
+    keep: sim.build's, as the sweeps will fly with it (simulate_batch's)."""
     import json
 
     from quadsmc.engine.generate import is_compiled
@@ -334,7 +338,7 @@ def sweeps_ahead(bases: Sequence[Scenario], runs: int | Sequence[int], processes
     steps: dict[str, int] = {}  # what each structure will fly, over all the sweeps
     digests: list[str | None] = []
     for base, n_runs in zip(bases, counts, strict=True):
-        gen = _sweep_program(base)
+        gen = _sweep_program(base, keep)
         digests.append(None if gen is None or is_compiled(gen) else gen.digest)
         if digests[-1] is not None:
             structures.setdefault(gen.digest, (base, gen.n_ops))
@@ -348,7 +352,8 @@ def sweeps_ahead(bases: Sequence[Scenario], runs: int | Sequence[int], processes
         notice(f"compiling the batch kernels of {len(pending)} structures, {n} at a time "
                f"(about {est:.0f} s)")
     job = {d: k for k, d in enumerate(pending)}
-    ahead = CompileAhead([json.dumps(structures[d][0].to_dict()) for d in pending],
+    ahead = CompileAhead([json.dumps({"scenario": structures[d][0].to_dict(), "keep": sorted(keep)})
+                          for d in pending],
                          "_compile_sweep_main", n)
     return ahead, [None if d is None else job.get(d) for d in digests]
 
@@ -500,7 +505,7 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
                    notice: Callable[[str], None] | None = None,
                    done: dict[int, tuple[dict[str, Any], float, str]] | None = None,
                    on_row: Callable[[int, dict[str, Any], float, str], None] | None = None,
-                   ) -> BatchResult:
+                   keep: frozenset[str] = frozenset()) -> BatchResult:
     """Fly len(overrides) variations of `base` (each a list of 'key=value' overrides).
 
     record_every > 0 keeps every record_every-th row of the time series (of `series_keys`
@@ -517,6 +522,10 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     started, lets those flying alone land (each is given to `on_row`), stops the blocks in
     lanes at their next segment (their flights fly again on resuming) and raises
     BatchInterrupted: within a flight's or a segment's time, not the batch's.
+
+    keep (sim.KEEPABLE): what the batch kernel draws even for flights without it, outliers
+    or wind, so that a sweep from zero flies the kernel of the sweep's other levels: the same
+    numbers to the bit, one compile fewer.
     """
     done = done or {}
     check_budget(len(overrides))
@@ -525,7 +534,7 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     # the tier is decided from every flight of the batch, flown or not: a resumed batch flies
     # on the tier the whole batch would (and so the same numbers)
     tiers = choose_tiers(scenarios, tier, compile_now=bool(todo), notice=notice,
-                         lanes=record_every == 0, like_base=like_base) if scenarios else []
+                         lanes=record_every == 0, like_base=like_base, keep=keep) if scenarios else []
     n = len(scenarios)
     workers = workers or min(os.cpu_count() or 1, max(len(todo), 1))
     rows: list[dict[str, Any] | None] = [None] * n
@@ -562,7 +571,7 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     try:
         if lane_todo:  # built here, flown in blocks in the pool while the next ones are built
             pending: list[Any] = []
-            for block in _lane_blocks(scenarios, lane_todo, tier, notice, like_base):
+            for block in _lane_blocks(scenarios, lane_todo, tier, notice, like_base, keep):
                 fut = pool.submit(_fly_lanes, *block, stop)
                 futures[fut] = block[0]
                 pending.append(fut)

@@ -61,9 +61,9 @@ def close_client(client: Any) -> None:
 
 
 def _chunk(base: dict, overrides: list[list[str]], tier: str, record_every: int,
-           series_keys: Sequence[str] | None) -> BatchResult:
+           series_keys: Sequence[str] | None, keep: frozenset[str] = frozenset()) -> BatchResult:
     return simulate_batch(validate_scenario(base), overrides, record_every, workers=1,
-                          series_keys=series_keys, tier=tier)
+                          series_keys=series_keys, tier=tier, keep=keep)
 
 
 def simulate_distributed(base: Scenario, overrides: Sequence[Sequence[str]], client: Any,
@@ -73,11 +73,12 @@ def simulate_distributed(base: Scenario, overrides: Sequence[Sequence[str]], cli
                          notice: Callable[[str], None] | None = None,
                          done: dict[int, tuple[dict[str, Any], float, str]] | None = None,
                          on_row: Callable[[int, dict[str, Any], float, str], None] | None = None,
-                         ) -> BatchResult:
+                         keep: frozenset[str] = frozenset()) -> BatchResult:
     """`simulate_batch` on a cluster (see the module docstring). chunk: flights per task
     (default: about four tasks per worker, at most 200 flights each). `done` and `on_row` as in
     simulate_batch: the flights already flown are taken as they are, and each landed chunk's
-    flights are given to `on_row` (to journal them) as the chunk lands; Ctrl-C cancels the
+    flights are given to `on_row` (to journal them) as the chunk lands, and `keep` is
+    simulate_batch's; Ctrl-C cancels the
     chunks not landed and raises BatchInterrupted. On a LocalCluster the kernels are compiled
     here first (`notice` is told), so that its workers load them from the cache."""
     done = done or {}
@@ -88,7 +89,8 @@ def simulate_distributed(base: Scenario, overrides: Sequence[Sequence[str]], cli
     local = getattr(client, "_quadsmc_cluster", None) is not None
     tiers = ["prefer" if t != "generic" else t for t in
              choose_tiers(scenarios, tier, lanes=record_every == 0, like_base=like_base,
-                          compile_now=local and len(done) < len(scenarios), notice=notice)]
+                          compile_now=local and len(done) < len(scenarios), notice=notice,
+                          keep=keep)]
     n = len(scenarios)
     rows: list[Any] = [None] * n
     series: list[Any] = [None] * n
@@ -109,7 +111,7 @@ def simulate_distributed(base: Scenario, overrides: Sequence[Sequence[str]], cli
             m += 1
         idx = todo[k:m]
         fut = client.submit(_chunk, data, [list(overrides[i]) for i in idx], tiers[idx[0]],
-                            record_every, series_keys, pure=False)
+                            record_every, series_keys, keep, pure=False)
         tasks.append((idx, fut))
         k = m
     from dask.distributed import as_completed
