@@ -61,7 +61,8 @@ class DrawSpec(NamedTuple):
     measured entries they move: sensors.measurement_errors; empty without), and the wind it
     makes (wind.drawn_in_kernel): its mean (3, empty without wind), the Dryden filters'
     factors (wind.dryden_factors, empty without turbulence) and their first state
-    (wind.dryden_start)."""
+    (wind.dryden_start); a part that build's `keep` keeps where the flight has none is there,
+    with zeros."""
 
     seed: int
     sensor_std: np.ndarray
@@ -298,7 +299,7 @@ def _seeded_spec(spec: DrawSpec, scenario: Scenario, draws: Draws) -> DrawSpec:
     turbulence, zero for a kept one; the rest of a draw spec is the scenario's)."""
     start = np.zeros(DRYDEN_STATES if spec.dryden.size else 0)
     wind = scenario.wind
-    if spec.dryden.size and wind.active and not wind.gusts and wind.dryden.enabled:
+    if spec.dryden.size and wind_drawn_in_kernel(wind) and wind.dryden.enabled:
         start = dryden_start(wind.dryden, wind_airspeed(wind), scenario.simulation.dt, draws)
     return spec._replace(seed=scenario.simulation.seed, dryden_start=start)
 

@@ -77,10 +77,10 @@ def simulate_distributed(base: Scenario, overrides: Sequence[Sequence[str]], cli
     """`simulate_batch` on a cluster (see the module docstring). chunk: flights per task
     (default: about four tasks per worker, at most 200 flights each). `done` and `on_row` as in
     simulate_batch: the flights already flown are taken as they are, and each landed chunk's
-    flights are given to `on_row` (to journal them) as the chunk lands, and `keep` is
-    simulate_batch's; Ctrl-C cancels the
-    chunks not landed and raises BatchInterrupted. On a LocalCluster the kernels are compiled
-    here first (`notice` is told), so that its workers load them from the cache."""
+    flights are given to `on_row` (to journal them) as the chunk lands; `keep` as in
+    simulate_batch. Ctrl-C cancels the chunks not landed and raises BatchInterrupted. On a
+    LocalCluster the kernels are compiled here first (`notice` is told), so that its workers
+    load them from the cache."""
     done = done or {}
     data = base.to_dict()
     scenarios, like_base = batch_scenarios(base, overrides)
