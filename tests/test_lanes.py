@@ -294,6 +294,42 @@ def test_a_sweep_from_zero_flies_the_kernel_of_its_other_levels_to_the_bit(zero)
     assert a.rows != simulate_batch(nominal, seeds, tier="prefer").rows  # the factor did change
 
 
+@pytest.mark.slow
+def test_a_flight_without_the_nees_is_the_same_flight_on_every_tier() -> None:
+    """metrics.nees = false (the robustness studies' cells): on the generic loop, the
+    generated kernel and the batch kernel, every record and metric of robust_rigid is the
+    flight's with the NEES, to the bit, but the NEES itself (NaN) and its mean (None); the
+    batch kernel without it is shorter (the factor of P is gone)."""
+    from quadsmc.engine import flight_seeds, simulate_batch, simulate_fast
+    from quadsmc.engine.batch import _sweep_program
+    from quadsmc.robustness import cell_scenario
+    from quadsmc.scenario import load_scenario
+
+    short = ["simulation.duration=1.0", "metrics.settle_time=0.5"]
+    with_nees = load_scenario("robust_rigid", short)
+    without = load_scenario("robust_rigid", [*short, "metrics.nees=false"])
+    for tier in ("generic", "generated"):
+        a, b = simulate_fast(with_nees, tier=tier), simulate_fast(without, tier=tier)
+        assert a.engine == b.engine == tier
+        assert np.isfinite(a.arrays["nees"][1:]).all() and np.isnan(b.arrays["nees"]).all()
+        for key, ref in a.arrays.items():
+            if key != "nees":
+                assert np.array_equal(b.arrays[key], ref, equal_nan=True), (tier, key)
+        assert b.metrics["nees_mean"] is None and a.metrics["nees_mean"] > 0
+        assert {k: v for k, v in b.metrics.items() if k != "nees_mean"} == \
+            {k: v for k, v in a.metrics.items() if k != "nees_mean"}
+    seeds = [[f"simulation.seed={s}"] for s in flight_seeds(3, 8)]
+    rows_a = simulate_batch(with_nees, seeds, tier="prefer").rows
+    batch = simulate_batch(without, seeds, tier="prefer")
+    assert [e.split(" ")[0] for e in batch.engines] == ["lanes"] * 8
+    for ra, rb in zip(rows_a, batch.rows, strict=True):
+        assert rb["nees_mean"] is None and ra["nees_mean"] > 0
+        assert {k: v for k, v in rb.items() if k != "nees_mean"} == \
+            {k: v for k, v in ra.items() if k != "nees_mean"}
+    assert _sweep_program(without).n_ops < _sweep_program(with_nees).n_ops
+    assert not cell_scenario([], 6.0).metrics.nees
+
+
 def test_keep_names_what_it_can_keep() -> None:
     from quadsmc.scenario import load_scenario
     from quadsmc.sim import build

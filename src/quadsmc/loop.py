@@ -107,6 +107,7 @@ class Timing(NamedTuple):
     compensate: bool = True  # fuse a late sample at its time of validity (else as if current)
     estimate_every: int = 1  # the estimator's period in plant steps
     imu_every: int = 0  # the IMU's period in plant steps; 0: no IMU, the estimator predicts on U
+    nees: bool = True  # the NEES at each estimator step (metrics.nees); False: NaN, P not factored
 
 
 class Inputs(NamedTuple):
@@ -308,7 +309,7 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
                 est_output_into(ec, now, X, X_hat, d_out, P, ews)  # noqa: F821
             else:
                 est_output_into(ec, es, X, X_hat, d_out, P, ews)  # noqa: F821
-            if P.shape[0] > 0:
+            if P.shape[0] > 0 and tm.nees:
                 out.nees[n] = nees_into(X, X_hat, P, nees_L, nees_work)
         if n % ce == 0:
             ref_step(rc, t, R)  # noqa: F821

@@ -99,10 +99,12 @@ def settle_time(duration: float) -> float:
 
 
 def cell_scenario(settings: list[str], duration: float) -> Scenario:
-    """robust_rigid shortened to `duration`, its scripted gust removed, with `settings`."""
+    """robust_rigid shortened to `duration`, its scripted gust removed, with `settings`;
+    without the NEES (metrics.nees = false), which a cell does not report: the factor of P
+    that computes it is a sixth of the batch kernel's step on the paper plant."""
     return load_scenario("robust_rigid", [f"simulation.duration={duration}",
                                           f"metrics.settle_time={settle_time(duration)}",
-                                          "disturbances=[]", *settings])
+                                          "metrics.nees=false", "disturbances=[]", *settings])
 
 
 def reduce_rows(rows: list[dict], seconds: float = 0.0) -> Cell:

@@ -178,6 +178,12 @@ class PlantNoise(_Section):
 
 class Metrics(_Section):
     settle_time: float = Field(2.0, ge=0.0, description="metrics skip the first settle_time [s]")
+    nees: bool = Field(
+        True, description="compute the NEES (e^T P^-1 e, the filter's consistency) at each "
+        "estimator step; false leaves it out, with nees_mean and the divergence test on it "
+        "(None), and the factorisation of P that computes it: a covariance that stops being "
+        "positive-definite then fails a flight only through its consequences (non-finite "
+        "numbers, the envelope). The robustness studies, which report neither, fly so")
 
 
 class Scenario(_Section):

@@ -248,7 +248,8 @@ def build(scenario: Scenario, kernels: Any = None, controller: Any = None,
     imu_noise = (imu_errors(imu, n_steps // imu.every, sim.dt * imu.every, draws)
                  if imu.enabled else np.zeros((0, 6)))
     timing = Timing(sim.dt, sim.control_every, sens.sample_every, n_steps, sim.envelope_tilt,
-                    sim.envelope_error, int(delays.max()), sens.compensate_delay, ee, imu_every)
+                    sim.envelope_error, int(delays.max()), sens.compensate_delay, ee, imu_every,
+                    scenario.metrics.nees)
     inputs = Inputs(X0, sens.indices, sensor_noise, plant_noise, wind, imu_noise, delays)
     spec = _draw_spec(scenario, draws, wind_in_kernel, keep) if draw_in_kernel else None
     return Flight(ctrl, estm, build_plant(scenario), build_reference(scenario), ctx.p, timing,

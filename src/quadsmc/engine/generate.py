@@ -798,7 +798,7 @@ def structure_key(flight: Any, lanes: int = 0, shared: bool = False
     inp = flight.inputs
     h = hashlib.sha256()
     for part in (tokens, lanes, bool(lanes) and shared, tm.control_every, tm.sample_every, tm.estimate_every,
-                 tm.delay > 0, tm.compensate,
+                 tm.delay > 0, tm.compensate, tm.nees,
                  inp.sensor_idx.tolist(),
                  inp.wind.shape[0] > 0, has_plant_noise(flight), _draw_structure(flight.draws),
                  list(lay.slots),
@@ -1089,7 +1089,9 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
             em.assign(V["dh"], d_out, L)
         if has_P:
             em.assign(V["Pm"], Pm, L)
-            if not nees_in_loop:
+            if not tm.nees:  # metrics.nees off: no NEES, no factor of P (the records' NaN)
+                pass
+            elif not nees_in_loop:
                 for j, nm in enumerate(_unique(V["Pm"].names)):
                     em.line(f"ppack[n, {j}] = {nm}", IE)
             else:
@@ -1199,7 +1201,7 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
         raise TraceError(f"the traced step has {em.n_ops} statements, more than the {MAX_OPS} the "
                          "generated tier compiles in reasonable time")
     after: list[str] = []
-    if has_P and not nees_in_loop:
+    if has_P and not nees_in_loop and tm.nees:
         after = _nees_after(g, plain_vars, init_values, tm.estimate_every)
     lines = ["import math", "", "import numpy as np", "from numba import njit", "", ""]
     if not lanes:
