@@ -81,3 +81,69 @@ def test_a_batch_not_started_is_left_to_itself_and_close_stops_the_children(fres
     assert compiles(fresh_cache) == []
     cache = fresh_cache.parent / "cache"
     assert not [p for p in cache.rglob("*") if ".tmp" in p.name]
+
+
+@pytest.fixture
+def forgotten(fresh_cache):
+    """fresh_cache, and this process's memory of the kernels it compiled or loaded forgotten
+    (is_compiled reads it): as in a new process."""
+    from quadsmc.engine import generate, native
+
+    generate._kernels.clear()
+    native._loaded.clear()
+    return fresh_cache
+
+
+def test_sweeps_compile_ahead_in_a_thread_of_this_process_what_their_batches_load(forgotten):
+    """The native backend: sweeps_ahead compiles in a thread (CompileThread), from the
+    programs it traced, into the on-disk cache; the sweeps then load their kernels (no
+    compile of their own) and give, to the bit, the rows of a batch that compiled its kernel
+    itself."""
+    from quadsmc.engine.batch import CompileThread, sweeps_ahead
+    from quadsmc.engine.generate import backend
+
+    if backend() != "native":
+        pytest.skip("the numba backend compiles ahead in children")
+    scs, ov = plans()
+    progs = [_sweep_program(sc) for sc in scs]
+    ahead, jobs = sweeps_ahead(scs, runs=[10**6, 10**6])
+    assert isinstance(ahead, CompileThread) and jobs == [0, 1]
+    with ahead:
+        ahead.wait(0)
+        assert on_disk(progs[0])
+        ahead.wait(1)
+        assert on_disk(progs[1])
+    logged = compiles(forgotten)
+    assert sorted(c["what"] for c in logged) == sorted(g.digest for g in progs)
+    assert {c["pid"] for c in logged} == {os.getpid()}  # this process, not children
+    rows = [simulate_batch(sc, ov, tier="prefer").rows for sc in scs]
+    assert len(compiles(forgotten)) == 2  # loaded from the cache
+    cache = forgotten.parent / "cache"
+    objects = list(cache.rglob("*.o"))
+    assert len(objects) >= 2
+    for p in objects:  # compiled again, by the batches themselves
+        p.unlink()
+    from quadsmc.engine import generate, native
+
+    generate._kernels.clear()
+    native._loaded.clear()
+    assert [simulate_batch(sc, ov, tier="prefer").rows for sc in scs] == rows
+    assert len(compiles(forgotten)) == 4
+
+
+def test_a_compile_thread_closed_drops_what_it_has_not_started(forgotten):
+    from quadsmc.engine.batch import CompileThread
+
+    scs, _ = plans()
+    progs = [_sweep_program(sc) for sc in scs]
+    with CompileThread(progs) as ahead:
+        t0 = time.perf_counter()
+        ahead.wait(1)  # queued behind 0: dropped, its sweep would compile it itself
+        assert time.perf_counter() - t0 < 0.5
+    ahead.wait(0)  # closed: returns at once, the compile under way finishes on its own
+    deadline = time.perf_counter() + 60
+    while ahead.pending(0) and time.perf_counter() < deadline:
+        time.sleep(0.1)
+    assert on_disk(progs[0]) and not on_disk(progs[1])
+    cache = forgotten.parent / "cache"
+    assert not [p for p in cache.rglob("*") if ".tmp" in p.name]

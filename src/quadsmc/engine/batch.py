@@ -315,7 +315,7 @@ def _compile_sweep_main() -> None:
 
 def sweeps_ahead(bases: Sequence[Scenario], runs: int | Sequence[int], processes: int | None = None,
                  notice: Callable[[str], None] | None = None, keep: frozenset[str] = frozenset()
-                 ) -> tuple[CompileAhead | None, list[int | None]]:
+                 ) -> tuple[CompileAhead | CompileThread | None, list[int | None]]:
     """The batch kernels that seed sweeps of `runs` flights (one count, or one per base) of
     each of `bases` will fly, set to compile in child processes (CompileAhead, `processes` at a
     time, default one per core),
@@ -323,38 +323,45 @@ def sweeps_ahead(bases: Sequence[Scenario], runs: int | Sequence[int], processes
     structure fly pay for its compile (by "auto"'s rule, engine.single.worth_compiling; a
     batch alone sees only its own). Returns the compiler (None with fewer than two new
     structures: nothing to gain) and, for each base, the job its sweep waits for (None: none).
-    Each compiles in a child interpreter (`python -c`, not multiprocessing: no main module to
-    re-import) into the shared on-disk cache, beside the flights of the sweeps before it.
+    With the native backend (the default) a thread of this process compiles them, one at a
+    time, from the programs traced here (CompileThread); with numba's, each compiles in a
+    child interpreter (`python -c`, not multiprocessing: no main module to re-import), into
+    the shared on-disk cache, beside the flights of the sweeps before it.
     keep: sim.build's, as the sweeps will fly with it (simulate_batch's)."""
     import json
 
-    from quadsmc.engine.generate import is_compiled
+    from quadsmc.engine.generate import backend, is_compiled
     from quadsmc.engine.single import compile_estimate, worth_compiling
 
     counts = [runs] * len(bases) if isinstance(runs, int) else list(runs)
     if len(counts) != len(bases):
         raise ValueError(f"runs: {len(counts)} counts for {len(bases)} sweeps")
-    structures: dict[str, tuple[Scenario, int]] = {}
+    structures: dict[str, tuple[Scenario, Any]] = {}
     steps: dict[str, int] = {}  # what each structure will fly, over all the sweeps
     digests: list[str | None] = []
     for base, n_runs in zip(bases, counts, strict=True):
         gen = _sweep_program(base, keep)
         digests.append(None if gen is None or is_compiled(gen) else gen.digest)
         if digests[-1] is not None:
-            structures.setdefault(gen.digest, (base, gen.n_ops))
+            structures.setdefault(gen.digest, (base, gen))
             steps[gen.digest] = steps.get(gen.digest, 0) + n_runs * base.n_steps
-    pending = [d for d, v in structures.items() if worth_compiling(v[1], steps[d], "lanes")]
+    pending = [d for d, v in structures.items() if worth_compiling(v[1].n_ops, steps[d], "lanes")]
     if len(pending) < 2:
         return None, [None] * len(bases)
-    n = min(processes or os.cpu_count() or 1, len(pending))
+    threaded = backend() == "native"
+    n = 1 if threaded else min(processes or os.cpu_count() or 1, len(pending))
     if notice is not None:
-        est = sum(compile_estimate("lanes", structures[d][1]) for d in pending) / n
-        notice(f"compiling the batch kernels of {len(pending)} structures, {n} at a time "
-               f"(about {est:.0f} s)")
+        est = sum(compile_estimate("lanes", structures[d][1].n_ops) for d in pending) / n
+        how = "in a thread, one at a time" if threaded else f"{n} at a time"
+        notice(f"compiling the batch kernels of {len(pending)} structures, {how} (about {est:.0f} s)")
     job = {d: k for k, d in enumerate(pending)}
-    ahead = CompileAhead([json.dumps({"scenario": structures[d][0].to_dict(), "keep": sorted(keep)})
-                          for d in pending],
-                         "_compile_sweep_main", n)
+    ahead: CompileAhead | CompileThread
+    if threaded:
+        ahead = CompileThread([structures[d][1] for d in pending])
+    else:
+        ahead = CompileAhead([json.dumps({"scenario": structures[d][0].to_dict(),
+                                          "keep": sorted(keep)}) for d in pending],
+                             "_compile_sweep_main", n)
     return ahead, [None if d is None else job.get(d) for d in digests]
 
 
@@ -484,6 +491,99 @@ class CompileAhead:
         self._thread.join()
 
     def __enter__(self) -> CompileAhead:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def write_lanes_object(gen: Any) -> None:
+    """A batch kernel's program compiled into the on-disk cache, not loaded (the native
+    backend: native.Kernel.write_object, the same kernel compile_generated makes); its
+    compile time remembered as _compile_lanes remembers it."""
+    from quadsmc.engine import native
+    from quadsmc.engine.generate import is_compiled
+    from quadsmc.engine.jit import cache_dir
+    from quadsmc.engine.single import remember_compile
+
+    if is_compiled(gen):
+        return
+    t0 = time.thread_time()
+    native.Kernel(gen.source, "kernel", gen.digest, cache_dir() / "native",
+                  lanes=True).write_object(_LANES_ARGS)
+    remember_compile("lanes", time.thread_time() - t0, gen.n_ops, gen.digest)
+
+
+class CompileThread:
+    """The batch kernels of sweeps still to fly, compiled one after another by a thread of
+    this process while the sweeps before them fly (sweeps_ahead, native backend): from the
+    programs the sweeps traced already, into the on-disk cache (write_lanes_object), where a
+    sweep's first block loads its kernel. A child interpreter per kernel (CompileAhead)
+    imports quadsmc and traces its sweep again first: about 2 s of CPU a kernel more, 36 s in
+    a robustness run of 18. LLVM runs here without the GIL (ctypes releases it) and in an
+    LLVM context of its own (native.Kernel.write_object). The interface is CompileAhead's:
+    `wait(k)` before flying sweep k, `pending(k)`, `close()`, a context manager; a kernel
+    that fails to compile here is left to its sweep, which compiles it (and says why)."""
+
+    def __init__(self, programs: Sequence[Any]) -> None:
+        from quadsmc.engine import native
+        from quadsmc.engine.generate import _vectoriser_options
+
+        native._llvm()
+        _vectoriser_options()  # process-wide LLVM options: set here, not beside a compile
+        self._programs = list(programs)
+        self._done = [threading.Event() for _ in self._programs]
+        self._queue = list(range(len(self._programs)))
+        self._running: int | None = None
+        self._lock = threading.Lock()
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="quadsmc-compile-ahead",
+                                        daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            with self._lock:
+                if self._closed or not self._queue:
+                    return
+                k = self._running = self._queue.pop(0)
+            try:
+                write_lanes_object(self._programs[k])
+            except Exception:  # noqa: BLE001 - the sweep compiles it itself, and raises there
+                pass
+            finally:
+                with self._lock:
+                    self._running = None
+                self._done[k].set()
+
+    @property
+    def size(self) -> int:
+        return len(self._programs)
+
+    def pending(self, k: int) -> bool:
+        """Whether sweep k's kernel is compiling (wait(k) would wait)."""
+        with self._lock:
+            return self._running == k
+
+    def wait(self, k: int) -> None:
+        """Return when sweep k may fly: its kernel is in the cache, or its compile was not
+        started (dropped from the queue: the sweep compiles it itself)."""
+        with self._lock:
+            if k in self._queue:
+                self._queue.remove(k)
+                self._done[k].set()
+        self._done[k].wait()
+
+    def close(self) -> None:
+        """Stop: the queue dropped. A compile under way finishes in its (daemon) thread: LLVM
+        cannot be stopped halfway, and what it writes lands atomically; nothing waits for it."""
+        with self._lock:
+            self._closed = True
+            self._queue.clear()
+        for ev in self._done:
+            ev.set()
+
+    def __enter__(self) -> CompileThread:
         return self
 
     def __exit__(self, *exc: object) -> None:

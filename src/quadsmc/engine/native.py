@@ -50,6 +50,7 @@ import ctypes
 import ctypes.util
 import hashlib
 import math
+import os
 import re
 import threading
 from functools import cache
@@ -1474,6 +1475,16 @@ _engine: Any = None
 _target: Any = None
 
 
+def _target_machine(llvm: Any) -> Any:
+    """A target machine for the host (AVX-512 preferred at 512 bits)."""
+    features = llvm.get_host_cpu_features().flatten()
+    if "+avx512f" in features.split(","):
+        features += ",-prefer-256-bit"
+    target = llvm.Target.from_default_triple()
+    return target.create_target_machine(cpu=llvm.get_host_cpu_name(), features=features,
+                                        opt=3, reloc="default", codemodel="jitdefault")
+
+
 def _llvm() -> tuple[Any, Any]:
     """LLVM's process-wide JIT and the host's target machine (AVX-512 preferred at 512 bits)."""
     global _engine, _target
@@ -1485,12 +1496,7 @@ def _llvm() -> tuple[Any, Any]:
         libm = ctypes.util.find_library("m")
         if libm:
             llvm.load_library_permanently(libm)
-        features = llvm.get_host_cpu_features().flatten()
-        if "+avx512f" in features.split(","):
-            features += ",-prefer-256-bit"
-        target = llvm.Target.from_default_triple()
-        _target = target.create_target_machine(cpu=llvm.get_host_cpu_name(), features=features,
-                                               opt=3, reloc="default", codemodel="jitdefault")
+        _target = _target_machine(llvm)
         backing = llvm.parse_assembly("")
         backing.triple = llvm.get_process_triple()
         _engine = llvm.create_mcjit_compiler(backing, _target)
@@ -1565,6 +1571,9 @@ class Kernel:
 
         if not isinstance(argtypes, tuple):
             raise TypeError(f"{self.name}: argument types are a tuple of native types, not {argtypes!r}")
+        got = self._compiled.get(argtypes)
+        if got is not None:  # compiled: not held up by another kernel's compile (write_object)
+            return got
         with _lock:
             got = self._compiled.get(argtypes)
             if got is not None:
@@ -1573,49 +1582,10 @@ class Kernel:
             engine, target = _llvm()
             key = self._key(argtypes)
             symbol = f"quadsmc_{self.name}_{key}"
-            path = None if self.folder is None else self.folder / f"{self.digest}-{key}.o"
-            meta = None if path is None else path.with_suffix(".meta")
             if symbol in _loaded:  # another Kernel of this source loaded it in this process
                 address, counter, written, sig, width = _loaded[symbol]
-            elif path is not None and path.is_file() and meta is not None and meta.is_file():
-                obj = path.read_bytes()
-                written, sig, width = _parse_meta(meta.read_text())
             else:
-                if self._module is None:
-                    self._module = Module(self.source)
-                width = lane_width() if self.lanes else 0
-                try:
-                    comp = Compiler(self._module, symbol, width)
-                    argc, res = comp.entry(self.name, argtypes, symbol)
-                except NativeError:
-                    if not width:
-                        raise
-                    width = 0  # a loop over flights it cannot write as vectors: LLVM's, then
-                    comp = Compiler(self._module, symbol)
-                    argc, res = comp.entry(self.name, argtypes, symbol)
-                sig = (tuple(_C_NAMES[a] for a in argc), _C_NAMES[res])
-                written = comp.written[symbol]
-                mod = llvm.parse_assembly(str(comp.module))
-                mod.triple = target.triple
-                mod.data_layout = str(target.target_data)
-                mod.verify()
-                pto = llvm.create_pipeline_tuning_options(speed_level=3)
-                # LLVM's loop vectoriser is two thirds of a batch kernel's compile when it
-                # vectorises the loops over flights; with them written as vectors it has none
-                pto.loop_vectorization = not width
-                # off by default (numba's): a batch kernel's loops over flights are vectorised
-                # already; a one-flight kernel's straight-line code gains x1.2-1.25 from it
-                pto.slp_vectorization = self.slp
-                pb = llvm.create_pass_builder(target, pto)
-                pb.getModulePassManager().run(mod, pb)
-                obj = target.emit_object(mod)
-                if path is not None and meta is not None:
-                    path.parent.mkdir(parents=True, exist_ok=True)
-                    for p, data in ((meta, _format_meta(written, sig, width).encode()), (path, obj)):
-                        tmp = p.with_suffix(f"{p.suffix}.{threading.get_ident()}.tmp")
-                        tmp.write_bytes(data)
-                        tmp.replace(p)
-            if symbol not in _loaded:
+                obj, written, sig, width = self._object(argtypes, key, symbol, target, None)
                 engine.add_object_file(llvm.ObjectFileRef.from_data(obj))
                 engine.finalize_object()
                 address = engine.get_function_address(symbol)
@@ -1630,6 +1600,73 @@ class Kernel:
             self._compiled[argtypes] = got
             self.compile_seconds += time.perf_counter() - t0
             return got
+
+    def write_object(self, argtypes: tuple) -> None:
+        """Compile for `argtypes` into the cache folder only (not loaded): what a later
+        `compile` of the same source, in this process or another, then loads in milliseconds.
+        Without the lock that `compile` holds, in an LLVM context and target machine of its
+        own, so a thread can compile the kernels of batches still to fly while this process
+        loads and flies others (batch.sweeps_ahead)."""
+        import llvmlite.binding as llvm
+
+        if self.folder is None:
+            raise ValueError(f"{self.name}: write_object needs a cache folder")
+        _llvm()  # the process-wide initialisation, and libm, first
+        target = _target_machine(llvm)
+        key = self._key(argtypes)
+        self._object(argtypes, key, f"quadsmc_{self.name}_{key}", target, llvm.create_context())
+
+    def _object(self, argtypes: tuple, key: str, symbol: str, target: Any, context: Any
+                ) -> tuple[bytes, set[str], tuple, int]:
+        """The object code of this kernel for `argtypes` (from the cache folder, or compiled
+        and written there atomically) and what it writes, its C signature and vector width."""
+        import llvmlite.binding as llvm
+
+        path = None if self.folder is None else self.folder / f"{self.digest}-{key}.o"
+        meta = None if path is None else path.with_suffix(".meta")
+        if path is not None and meta is not None and path.is_file() and meta.is_file():
+            written, sig, width = _parse_meta(meta.read_text())
+            return path.read_bytes(), written, sig, width
+        module = Module(self.source) if context is not None else self._parsed()
+        width = lane_width() if self.lanes else 0
+        try:
+            comp = Compiler(module, symbol, width)
+            argc, res = comp.entry(self.name, argtypes, symbol)
+        except NativeError:
+            if not width:
+                raise
+            width = 0  # a loop over flights it cannot write as vectors: LLVM's, then
+            comp = Compiler(module, symbol)
+            argc, res = comp.entry(self.name, argtypes, symbol)
+        sig = (tuple(_C_NAMES[a] for a in argc), _C_NAMES[res])
+        written = comp.written[symbol]
+        mod = (llvm.parse_assembly(str(comp.module)) if context is None
+               else llvm.parse_assembly(str(comp.module), context=context))
+        mod.triple = target.triple
+        mod.data_layout = str(target.target_data)
+        mod.verify()
+        pto = llvm.create_pipeline_tuning_options(speed_level=3)
+        # LLVM's loop vectoriser is two thirds of a batch kernel's compile when it
+        # vectorises the loops over flights; with them written as vectors it has none
+        pto.loop_vectorization = not width
+        # off by default (numba's): a batch kernel's loops over flights are vectorised
+        # already; a one-flight kernel's straight-line code gains x1.2-1.25 from it
+        pto.slp_vectorization = self.slp
+        pb = llvm.create_pass_builder(target, pto)
+        pb.getModulePassManager().run(mod, pb)
+        obj = target.emit_object(mod)
+        if path is not None and meta is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            for p, data in ((meta, _format_meta(written, sig, width).encode()), (path, obj)):
+                tmp = p.with_suffix(f"{p.suffix}.{os.getpid()}.{threading.get_ident()}.tmp")
+                tmp.write_bytes(data)
+                tmp.replace(p)
+        return obj, written, sig, width
+
+    def _parsed(self) -> Module:
+        if self._module is None:
+            self._module = Module(self.source)
+        return self._module
 
     def __call__(self, *args: Any) -> Any:
         argtypes = tuple(_type_of(a, f"{self.name} argument {i}") for i, a in enumerate(args))

@@ -221,7 +221,7 @@ def remember_compile(kind: str, seconds: float, n_ops: int = 1, what: str = "") 
             times = {}
         times[_rate_key(kind)] = seconds / (n_ops if kind in _PER_STATEMENT else 1)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
         tmp.write_text(json.dumps(times))
         os.replace(tmp, path)
     except (OSError, ValueError):
