@@ -96,9 +96,9 @@ def forgotten(fresh_cache):
 
 def test_sweeps_compile_ahead_in_a_thread_of_this_process_what_their_batches_load(forgotten):
     """The native backend: sweeps_ahead compiles in a thread (CompileThread), from the
-    programs it traced, into the on-disk cache; the sweeps then load their kernels (no
-    compile of their own) and give, to the bit, the rows of a batch that compiled its kernel
-    itself."""
+    programs it traced, into the on-disk cache, all but the first sweep's kernel, which that
+    sweep compiles itself meanwhile; the second sweep then loads its kernel, and both give,
+    to the bit, the rows of batches that compiled their kernels themselves."""
     from quadsmc.engine.batch import CompileThread, sweeps_ahead
     from quadsmc.engine.generate import backend
 
@@ -109,15 +109,16 @@ def test_sweeps_compile_ahead_in_a_thread_of_this_process_what_their_batches_loa
     ahead, jobs = sweeps_ahead(scs, runs=[10**6, 10**6])
     assert isinstance(ahead, CompileThread) and jobs == [0, 1]
     with ahead:
-        ahead.wait(0)
-        assert on_disk(progs[0])
+        t0 = time.perf_counter()
+        ahead.wait(0)  # left to its sweep
+        assert time.perf_counter() - t0 < 0.5 and not on_disk(progs[0])
         ahead.wait(1)
         assert on_disk(progs[1])
     logged = compiles(forgotten)
-    assert sorted(c["what"] for c in logged) == sorted(g.digest for g in progs)
-    assert {c["pid"] for c in logged} == {os.getpid()}  # this process, not children
+    assert [c["what"] for c in logged] == [progs[1].digest]
+    assert {c["pid"] for c in logged} == {os.getpid()}  # this process, not a child
     rows = [simulate_batch(sc, ov, tier="prefer").rows for sc in scs]
-    assert len(compiles(forgotten)) == 2  # loaded from the cache
+    assert [c["what"] for c in compiles(forgotten)] == [progs[1].digest, progs[0].digest]
     cache = forgotten.parent / "cache"
     objects = list(cache.rglob("*.o"))
     assert len(objects) >= 2
@@ -135,15 +136,20 @@ def test_a_compile_thread_closed_drops_what_it_has_not_started(forgotten):
     from quadsmc.engine.batch import CompileThread
 
     scs, _ = plans()
+    scs.append(load_scenario("paper", [*BASE, "controller.switching='sign'"]))
     progs = [_sweep_program(sc) for sc in scs]
+    assert len({g.digest for g in progs}) == 3
     with CompileThread(progs) as ahead:
+        deadline = time.perf_counter() + 10
+        while not ahead.pending(1) and time.perf_counter() < deadline:
+            time.sleep(0.01)  # the thread has started on 1 (0 is its sweep's own)
         t0 = time.perf_counter()
-        ahead.wait(1)  # queued behind 0: dropped, its sweep would compile it itself
+        ahead.wait(2)  # queued behind 1: dropped, its sweep would compile it itself
         assert time.perf_counter() - t0 < 0.5
-    ahead.wait(0)  # closed: returns at once, the compile under way finishes on its own
+    ahead.wait(1)  # closed: returns at once, the compile under way finishes on its own
     deadline = time.perf_counter() + 60
-    while ahead.pending(0) and time.perf_counter() < deadline:
+    while ahead.pending(1) and time.perf_counter() < deadline:
         time.sleep(0.1)
-    assert on_disk(progs[0]) and not on_disk(progs[1])
+    assert on_disk(progs[1]) and not on_disk(progs[0]) and not on_disk(progs[2])
     cache = forgotten.parent / "cache"
     assert not [p for p in cache.rglob("*") if ".tmp" in p.name]

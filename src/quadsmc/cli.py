@@ -489,7 +489,8 @@ def robustness(
     t0 = time.perf_counter()
     with _cells_run(out_file, fresh, no_fly, threads, workers, scheduler) as (folder, fly_batch):
         cells = rb.tables(runs, duration, seed, fresh=fresh, progress=_say, folder=folder,
-                          fly=not no_fly, batch=fly_batch)
+                          fly=not no_fly, batch=fly_batch,
+                          then=[s for _, s in rb.ablation_configs()])
         steps = rb.ablation(runs, duration, seed, fresh=fresh, progress=_say, folder=folder,
                             fly=not no_fly, batch=fly_batch)
     elapsed = time.perf_counter() - t0

@@ -29,7 +29,7 @@ import math
 import shutil
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -277,19 +277,21 @@ def table_configs() -> list[tuple[CellKey, list[str]]]:
 
 def tables(runs: int, duration: float, seed: int = 0,
            progress: Callable[[str], None] | None = None, fresh: bool = False,
-           folder: Path | None = None, fly: bool = True, batch: BatchFn | None = None
-           ) -> dict[CellKey, Cell]:
+           folder: Path | None = None, fly: bool = True, batch: BatchFn | None = None,
+           then: Sequence[list[str]] = ()) -> dict[CellKey, Cell]:
     """All cells of `table_configs`; the nominal point, common to the three sweeps, is flown
     once. Cells stored in `folder` (default `cache_folder()`) are reused unless `fresh`. With
-    `fly` off nothing is flown and the cells not stored yet are left out."""
+    `fly` off nothing is flown and the cells not stored yet are left out. `then`: the
+    settings of cells to be flown after these (the ablation's), whose batch kernels compile
+    ahead with the tables' (not after them, while a core waits)."""
     configs = table_configs()
     cells: dict[CellKey, Cell] = {}
     done: dict[tuple[str, ...], Cell | None] = {}
     total = len({tuple(settings) for _, settings in configs})
     # the paper's EKF first: the rows the tables exist for are done first if a long run stops
     order = sorted(configs, key=lambda ks: ks[0][5] != "paper")
-    with CellsAhead([s for _, s in order], runs, duration, seed, fresh, folder, progress, fly,
-                batch) as ahead:
+    with CellsAhead([*(s for _, s in order), *map(list, then)], runs, duration, seed, fresh,
+                    folder, progress, fly, batch) as ahead:
         for key, settings in order:
             if tuple(settings) not in done:
                 ahead.wait(settings)

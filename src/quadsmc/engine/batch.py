@@ -523,7 +523,9 @@ class CompileThread:
     a robustness run of 18. LLVM runs here without the GIL (ctypes releases it) and in an
     LLVM context of its own (native.Kernel.write_object). The interface is CompileAhead's:
     `wait(k)` before flying sweep k, `pending(k)`, `close()`, a context manager; a kernel
-    that fails to compile here is left to its sweep, which compiles it (and says why)."""
+    that fails to compile here is left to its sweep, which compiles it (and says why). The
+    first kernel is left to its sweep too, which compiles it while this thread compiles the
+    second: both cores busy from the start, not one waiting for a compile."""
 
     def __init__(self, programs: Sequence[Any]) -> None:
         from quadsmc.engine import native
@@ -533,7 +535,9 @@ class CompileThread:
         _vectoriser_options()  # process-wide LLVM options: set here, not beside a compile
         self._programs = list(programs)
         self._done = [threading.Event() for _ in self._programs]
-        self._queue = list(range(len(self._programs)))
+        self._queue = list(range(1, len(self._programs)))
+        if self._done:
+            self._done[0].set()
         self._running: int | None = None
         self._lock = threading.Lock()
         self._closed = False
