@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 
@@ -388,7 +388,35 @@ def _compile_batch_main() -> None:
         choose_tiers([validate_scenario(job["alone"])], compile_now=True)
 
 
-class CompileAhead:
+class _Queued:
+    """What CompileAhead and CompileThread share: compiles queued in the order the batches
+    will fly (`_queue`), an event per batch set when it may fly (`_done`), `wait`, and the
+    context manager that closes them."""
+
+    _queue: list[int]
+    _done: list[threading.Event]
+    _lock: threading.Lock
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def wait(self, k: int) -> None:
+        """Return when batch k may fly: its compile finished, or it was not started (dropped
+        from the queue: the batch compiles its kernel itself)."""
+        with self._lock:
+            if k in self._queue:
+                self._queue.remove(k)
+                self._done[k].set()
+        self._done[k].wait()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class CompileAhead(_Queued):
     """The kernels of batches still to fly, compiled by child interpreters while the batches
     before them fly (compare's combinations: each new structure is a compile of 2-35 s,
     which, done between the batches, left a core idle for minutes of a run).
@@ -466,15 +494,6 @@ class CompileAhead:
         with self._lock:
             return k in self._running
 
-    def wait(self, k: int) -> None:
-        """Return when batch k may fly: its child finished, or it was not started (dropped
-        from the queue: the batch compiles it itself)."""
-        with self._lock:
-            if k in self._queue:
-                self._queue.remove(k)
-                self._done[k].set()
-        self._done[k].wait()
-
     def close(self) -> None:
         """Stop: the queue dropped, the running children killed (their kernels are written to
         the cache atomically, so a killed compile leaves nothing half-written)."""
@@ -489,12 +508,6 @@ class CompileAhead:
         for ev in self._done:
             ev.set()
         self._thread.join()
-
-    def __enter__(self) -> CompileAhead:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def write_lanes_object(gen: Any) -> None:
@@ -514,7 +527,7 @@ def write_lanes_object(gen: Any) -> None:
     remember_compile("lanes", time.thread_time() - t0, gen.n_ops, gen.digest)
 
 
-class CompileThread:
+class CompileThread(_Queued):
     """The batch kernels of sweeps still to fly, compiled one after another by a thread of
     this process while the sweeps before them fly (sweeps_ahead, native backend): from the
     programs the sweeps traced already, into the on-disk cache (write_lanes_object), where a
@@ -569,15 +582,6 @@ class CompileThread:
         with self._lock:
             return self._running == k
 
-    def wait(self, k: int) -> None:
-        """Return when sweep k may fly: its kernel is in the cache, or its compile was not
-        started (dropped from the queue: the sweep compiles it itself)."""
-        with self._lock:
-            if k in self._queue:
-                self._queue.remove(k)
-                self._done[k].set()
-        self._done[k].wait()
-
     def close(self) -> None:
         """Stop: the queue dropped. A compile under way finishes in its (daemon) thread: LLVM
         cannot be stopped halfway, and what it writes lands atomically; nothing waits for it."""
@@ -586,12 +590,6 @@ class CompileThread:
             self._queue.clear()
         for ev in self._done:
             ev.set()
-
-    def __enter__(self) -> CompileThread:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 class BatchInterrupted(KeyboardInterrupt):
