@@ -532,9 +532,10 @@ class CompileThread(_Queued):
     this process while the sweeps before them fly (sweeps_ahead, native backend): from the
     programs the sweeps traced already, into the on-disk cache (write_lanes_object), where a
     sweep's first block loads its kernel. A child interpreter per kernel (CompileAhead)
-    imports quadsmc and traces its sweep again first: about 2 s of CPU a kernel more, 36 s in
-    a robustness run of 18. LLVM runs here without the GIL (ctypes releases it) and in an
-    LLVM context of its own (native.Kernel.write_object). The interface is CompileAhead's:
+    imports quadsmc and traces its sweep again first: 2 s of CPU a kernel more (measured with
+    the kernel cached); the robustness study's CPU went from 617 to 546 s. LLVM runs here
+    without the GIL (ctypes releases it) and in an LLVM context of its own
+    (native.Kernel.write_object). The interface is CompileAhead's:
     `wait(k)` before flying sweep k, `pending(k)`, `close()`, a context manager; a kernel
     that fails to compile here is left to its sweep, which compiles it (and says why). The
     first kernel is left to its sweep too, which compiles it while this thread compiles the

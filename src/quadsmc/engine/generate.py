@@ -1089,12 +1089,11 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
             em.assign(V["dh"], d_out, L)
         if has_P:
             em.assign(V["Pm"], Pm, L)
-            if not tm.nees:  # metrics.nees off: no NEES, no factor of P (the records' NaN)
-                pass
-            elif not nees_in_loop:
+            # metrics.nees off: no NEES and no factor of P (the records keep their NaN)
+            if tm.nees and not nees_in_loop:
                 for j, nm in enumerate(_unique(V["Pm"].names)):
                     em.line(f"ppack[n, {j}] = {nm}", IE)
-            else:
+            elif tm.nees:
                 # lanes: in the output's loop over flights (P is not stored: a local), on
                 # every row, a failure counted only on the rows the sums keep (as loop.py,
                 # whose NEES before settling is not a diagnostic's)

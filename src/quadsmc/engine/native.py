@@ -1627,7 +1627,7 @@ class Kernel:
         if path is not None and meta is not None and path.is_file() and meta.is_file():
             written, sig, width = _parse_meta(meta.read_text())
             return path.read_bytes(), written, sig, width
-        module = Module(self.source) if context is not None else self._parsed()
+        module = self._parsed()
         width = lane_width() if self.lanes else 0
         try:
             comp = Compiler(module, symbol, width)
@@ -1640,8 +1640,7 @@ class Kernel:
             argc, res = comp.entry(self.name, argtypes, symbol)
         sig = (tuple(_C_NAMES[a] for a in argc), _C_NAMES[res])
         written = comp.written[symbol]
-        mod = (llvm.parse_assembly(str(comp.module)) if context is None
-               else llvm.parse_assembly(str(comp.module), context=context))
+        mod = llvm.parse_assembly(str(comp.module), context=context)  # None: LLVM's global one
         mod.triple = target.triple
         mod.data_layout = str(target.target_data)
         mod.verify()
