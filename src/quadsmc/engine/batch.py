@@ -317,16 +317,16 @@ def sweeps_ahead(bases: Sequence[Scenario], runs: int | Sequence[int], processes
                  notice: Callable[[str], None] | None = None, keep: frozenset[str] = frozenset()
                  ) -> tuple[CompileAhead | CompileThread | None, list[int | None]]:
     """The batch kernels that seed sweeps of `runs` flights (one count, or one per base) of
-    each of `bases` will fly, set to compile in child processes (CompileAhead, `processes` at a
-    time, default one per core),
-    each new structure once, in the order of `bases`, where the steps all the sweeps of a
+    each of `bases` will fly, set to compile ahead (below: how), each new structure once, in
+    the order of `bases`, where the steps all the sweeps of a
     structure fly pay for its compile (by "auto"'s rule, engine.single.worth_compiling; a
     batch alone sees only its own). Returns the compiler (None with fewer than two new
     structures: nothing to gain) and, for each base, the job its sweep waits for (None: none).
     With the native backend (the default) a thread of this process compiles them, one at a
     time, from the programs traced here (CompileThread); with numba's, each compiles in a
-    child interpreter (`python -c`, not multiprocessing: no main module to re-import), into
-    the shared on-disk cache, beside the flights of the sweeps before it.
+    child interpreter (CompileAhead, `processes` at a time, default one per core; `python -c`,
+    not multiprocessing: no main module to re-import). Either way into the shared on-disk
+    cache, beside the flights of the sweeps before it.
     keep: sim.build's, as the sweeps will fly with it (simulate_batch's)."""
     import json
 
@@ -522,6 +522,8 @@ def write_lanes_object(gen: Any) -> None:
     if is_compiled(gen):
         return
     t0 = time.thread_time()
+    # compile_generated's kernel for gen (its folder, lanes, no SLP): the same cache key, or
+    # the sweep would compile it again (tests/test_compile_ahead.py counts the compiles)
     native.Kernel(gen.source, "kernel", gen.digest, cache_dir() / "native",
                   lanes=True).write_object(_LANES_ARGS)
     remember_compile("lanes", time.thread_time() - t0, gen.n_ops, gen.digest)
