@@ -415,3 +415,39 @@ def test_the_ukf_flies_in_lanes_as_on_its_own() -> None:
         rec, failure = run_generated(flight, gen, compile_generated(gen))
         _close(row, finish(sc, flight, rec, failure).metrics, 1e-11)
     assert len({r["position_rmse_m"] for r in got}) == 4
+
+
+@pytest.mark.parametrize("broken", ["R", "P0"])
+def test_a_covariance_that_is_not_positive_definite_fails_the_same_step_on_every_tier(broken) -> None:
+    """R not positive-definite: the update's factor of S fails at the first step. P0 not
+    positive-definite in two unmeasured states (S stays positive-definite): the NEES's factor
+    fails at the first step (without it, the flight would fly on an indefinite P). The generic
+    loop's Cholesky, the generated kernel's and the batch kernel's LDL^T elimination of P
+    (engine/lower.py) notice it at the same step, settled or not (simulate_batch flies a flight
+    the batch kernel gives back on another tier)."""
+    from dataclasses import replace
+
+    from quadsmc.engine.single import fly_records
+
+    def breaking(flight):
+        cfg = flight.estimator.cfg
+        if broken == "R":
+            cfg = cfg._replace(R=-np.eye(6))
+        else:
+            P0 = cfg.P0.copy()
+            P0[1, 1] = P0[3, 3] = -1.0
+            cfg = cfg._replace(P0=P0)
+        return replace(flight, estimator=replace(flight.estimator, cfg=cfg))
+
+    # (P0's flight without its NEES flies on an indefinite P until the tiers' roundings part)
+    for nees in (True, False) if broken == "R" else (True,):
+        ov = [f"metrics.nees={str(nees).lower()}"]
+        scs, flights = _flights([[*ov, f"simulation.seed={s}"] for s in range(2)], duration=1.0)
+        flights = [breaking(f) for f in flights]
+        # the batch kernel returns no row for a flight that fails at its first step
+        assert _block(flights) == [None, None]
+        for flight in flights:
+            for tier in ("generic", "generated"):
+                _, failure, flown, _ = fly_records(flight, tier=tier)
+                assert flown == tier
+                assert failure == ("LinAlgError: Matrix is not positive definite", 0.0), (tier, failure)

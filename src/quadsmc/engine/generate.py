@@ -1095,12 +1095,12 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
                     em.line(f"ppack[n, {j}] = {nm}", IE)
             elif tm.nees:
                 # lanes: in the output's loop over flights (P is not stored: a local), on
-                # every row, a failure counted only on the rows the sums keep (as loop.py,
-                # whose NEES before settling is not a diagnostic's)
+                # every row; its factor's failure fails the flight on any row, settled or not,
+                # as loop.py's nees_into raises (tests/test_lanes.py)
                 X, xh, Pm = seg("X", "xh", "Pm")
                 v = g.wrap(TK["nees"](X, xh, Pm))
                 em.compute([v], L)
-                check_failures(L, "keep" if lanes else "")
+                check_failures(L)
                 em.line(f"{rs('nees')} = {em.ref(v)}" if lanes else f"out.nees[n] = {em.ref(v)}", L)
         # reference, controller, mixer
         if ce > 1 and ce != ee:

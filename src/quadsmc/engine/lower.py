@@ -17,7 +17,10 @@ form the structure allows:
 - `cholesky` divides once per pivot (the solves multiply by the reciprocals) and records
   its failure (a non-positive pivot) as a condition the generated loop tests, where the
   compiled kernels raise numpy.linalg.LinAlgError.
-- `nees`: e^T P^-1 e by the same Cholesky factor.
+- `nees`: e^T P^-1 e as sum_k y_k^2 / d_k of P = U D U^T (U unit lower, y = U^-1 e), by
+  symmetric elimination of P's lower triangle: one division per pivot and no square root. The
+  Cholesky factor it replaces put a square root and a division on the chain from each pivot
+  to the next (measured: the paper's batch kernel x1.05-1.09, docs/benchmarks.md).
 
 The tests check the generated kernels against the pure path to 1e-12 (tests/test_generated.py).
 """
@@ -156,9 +159,25 @@ def ekf_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, y_pred: np.ndarray, 
 
 
 def nees(X: np.ndarray, X_hat: np.ndarray, P: np.ndarray) -> Any:
-    L, inv = _cholesky(P)
-    w = solve_lower(L, X - X_hat, inv)
-    return _sum([v * v for v in w])
+    """Right-looking: pivot k's reciprocal scales column k, which updates the trailing lower
+    triangle and e (its Schur complement); a non-positive pivot is a failure, as Cholesky's."""
+    g = _g()
+    n = P.shape[0]
+    A = [[P[i, j] for j in range(i + 1)] for i in range(n)]
+    e = list(X - X_hat)
+    terms = []
+    for k in range(n):
+        piv = A[k][k]
+        g.fail(~(g.wrap(piv) > 0.0))
+        r = 1.0 / piv
+        y = e[k]
+        terms.append(y * (y * r))
+        for i in range(k + 1, n):
+            gi = A[i][k] * r
+            e[i] = e[i] - gi * y
+            for j in range(k + 1, i + 1):
+                A[i][j] = A[i][j] - gi * A[j][k]
+    return _sum(terms)
 
 
 # The forms that write into their outputs (the kernels' `_into` twins): the same nodes, stored.
