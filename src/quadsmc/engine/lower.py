@@ -7,20 +7,23 @@ form the structure allows:
 - `covariance_predict`: P- = F P F^T + Q on the lower triangle only, from F P (F's structural
   zeros, found by the trace, drop out of both products): P- is symmetric by construction, one
   node per pair (i, j), (j, i), which the generated code stores once (78 of 144 entries).
-- `ekf_update`: the square-root form of the Joseph update. With S = H P H^T + R = L L^T and
-  W = L^-1 H P, the gain is K = W^T L^-1, so x+ = x- + W^T (L^-1 nu), NIS = |L^-1 nu|^2 and
-  P+ = P- - W^T W, which equals the Joseph form (I - K H) P (I - K H)^T + K R K^T for this
-  K in exact arithmetic (it is P - K H P - P H^T K^T + K S K^T with K S K^T = K H P), at about
-  a third of its flops. H is a selection, so H P is a row gather. A rejected sample (NIS above
-  the gate) keeps the prior, by selects. Missing entries (NaN) are not handled here: the
-  generated tier flies only flights without them (engine/generate.py checks).
-- `cholesky` divides once per pivot (the solves multiply by the reciprocals) and records
-  its failure (a non-positive pivot) as a condition the generated loop tests, where the
-  compiled kernels raise numpy.linalg.LinAlgError.
+- `ekf_update`: the Joseph update in LDL^T form. With S = H P H^T + R = U D U^T (U unit
+  lower), V = U^-1 H P and z = U^-1 nu, the gain is K = V^T D^-1 U^-1, so
+  x+ = x- + V^T D^-1 z, NIS = z^T D^-1 z and P+ = P- - V^T D^-1 V, which equals the Joseph
+  form (I - K H) P (I - K H)^T + K R K^T for this K in exact arithmetic (it is
+  P - K H P - P H^T K^T + K S K^T with K S K^T = K H P), at about a third of its flops. H is
+  a selection, so H P is a row gather. One division per pivot of S and no square root (the
+  Cholesky factor L = U D^1/2 it replaced put a square root and a division on the chain from
+  each pivot to the next; the paper's batch kernel x1.02-1.09, docs/benchmarks.md). A
+  rejected sample (NIS above the gate) keeps the prior, by selects. Missing entries (NaN) are
+  not handled here: the generated tier flies only flights without them (engine/generate.py
+  checks).
+- `cholesky` (the UKF's) records its failure (a non-positive pivot) as a condition the
+  generated loop tests, where the compiled kernels raise numpy.linalg.LinAlgError; so do the
+  LDL^T eliminations of the update and the NEES.
 - `nees`: e^T P^-1 e as sum_k y_k^2 / d_k of P = U D U^T (U unit lower, y = U^-1 e), by
-  symmetric elimination of P's lower triangle: one division per pivot and no square root. The
-  Cholesky factor it replaces put a square root and a division on the chain from each pivot
-  to the next (measured: the paper's batch kernel x1.05-1.09, docs/benchmarks.md).
+  symmetric elimination of P's lower triangle: one division per pivot and no square root
+  (the Cholesky factor it replaced: the paper's batch kernel x1.05-1.09, docs/benchmarks.md).
 
 The tests check the generated kernels against the pure path to 1e-12 (tests/test_generated.py).
 """
@@ -50,14 +53,13 @@ def matmul_nt(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     return matmul(A, B.T)
 
 
-def _cholesky(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Lower factor L of a symmetric A and the reciprocals of its diagonal (one division per
-    pivot; the solves multiply by them). A non-positive pivot is recorded as a failure."""
+def cholesky(A: np.ndarray) -> np.ndarray:
+    """Lower factor L of a symmetric A, each entry divided by its pivot as linalg.cholesky
+    divides (the UKF spreads it). A non-positive pivot is recorded as a failure."""
     g = _g()
     n = A.shape[0]
     L = np.empty((n, n), dtype=object)
     L.fill(g.const(0.0))
-    inv = np.empty(n, dtype=object)
     for j in range(n):
         s = A[j, j]
         for k in range(j):
@@ -65,31 +67,24 @@ def _cholesky(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         g.fail(~(g.wrap(s) > 0.0))
         d = g.unary("sqrt", s)
         L[j, j] = d
-        inv[j] = 1.0 / d
         for i in range(j + 1, n):
             s = A[i, j]
             for k in range(j):
                 s = s - L[i, k] * L[j, k]
-            L[i, j] = s / d  # the factor as linalg.cholesky divides (the UKF spreads it)
-    return L, inv
+            L[i, j] = s / d
+    return L
 
 
-def cholesky(A: np.ndarray) -> np.ndarray:
-    return _cholesky(A)[0]
-
-
-def solve_lower(L: np.ndarray, b: np.ndarray, inv: np.ndarray | None = None) -> np.ndarray:
-    """L x = b forward: each row divided by L's diagonal, as linalg.solve_lower does (the UKF's
-    gain, whose rounding its sigma points spread, is then the generic tier's to the ulp), or
-    multiplied by `inv` (the diagonal's reciprocals, _cholesky's: the EKF's structured update
-    and NEES, one division per row saved)."""
+def solve_lower(L: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """L x = b forward, each row divided by L's diagonal as linalg.solve_lower does (the UKF's
+    gain, whose rounding its sigma points spread, is then the generic tier's to the ulp)."""
     n = b.size
     x = np.empty(n, dtype=object)
     for i in range(n):
         s = b[i]
         for j in range(i):
             s = s - L[i, j] * x[j]
-        x[i] = s / L[i, i] if inv is None else s * inv[i]
+        x[i] = s / L[i, i]
     return x
 
 
@@ -118,6 +113,32 @@ def covariance_predict(Fm: np.ndarray, P: np.ndarray, Q: np.ndarray) -> np.ndarr
     return out
 
 
+def _ldl(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A = U D U^T (U unit lower, left-looking): U below its diagonal and D's reciprocals, one
+    division per pivot and no square root. A non-positive pivot is recorded as a failure."""
+    g = _g()
+    n = A.shape[0]
+    U = np.empty((n, n), dtype=object)
+    T = np.empty((n, n), dtype=object)  # T[i, j] = U[i, j] d_j
+    r = np.empty(n, dtype=object)
+    for j in range(n):
+        for i in range(j, n):
+            T[i, j] = A[i, j] - _sum([T[i, k] * U[j, k] for k in range(j)]) if j else A[i, j]
+        g.fail(~(g.wrap(T[j, j]) > 0.0))
+        r[j] = 1.0 / T[j, j]
+        for i in range(j + 1, n):
+            U[i, j] = T[i, j] * r[j]
+    return U, r
+
+
+def _solve_unit(U: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """U z = b forward, U unit lower: no division."""
+    z = np.empty(b.size, dtype=object)
+    for i in range(b.size):
+        z[i] = b[i] - _sum([U[i, j] * z[j] for j in range(i)]) if i else b[i]
+    return z
+
+
 def _update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, R: np.ndarray,
             gate: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any, Any]:
     g = _g()
@@ -127,20 +148,25 @@ def _update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, R: np.
     for i in range(m):
         for j in range(i + 1):
             S[i, j] = S[j, i] = _sum([HP[i, k] * Hm[j, k] for k in range(n)]) + R[i, j]
-    L, inv = _cholesky(S)
-    w = solve_lower(L, nu, inv)
-    nis = _sum([v * v for v in w])
-    W = np.empty((m, n), dtype=object)
+    U, r = _ldl(S)
+    z = _solve_unit(U, nu)
+    zr = [z[k] * r[k] for k in range(m)]
+    nis = _sum([z[k] * zr[k] for k in range(m)])
+    V = np.empty((m, n), dtype=object)
     for c in range(n):
-        W[:, c] = solve_lower(L, HP[:, c], inv)
+        V[:, c] = _solve_unit(U, HP[:, c])
+    Vr = np.empty((m, n), dtype=object)
+    for k in range(m):
+        for c in range(n):
+            Vr[k, c] = V[k, c] * r[k]
     ok = ~g.wrap(nis > gate)
     x_new = np.empty(n, dtype=object)
     for i in range(n):
-        x_new[i] = g.select(ok, x[i] + _sum([W[k, i] * w[k] for k in range(m)]), x[i])
+        x_new[i] = g.select(ok, x[i] + _sum([V[k, i] * zr[k] for k in range(m)]), x[i])
     P_new = np.empty((n, n), dtype=object)
     for i in range(n):
         for j in range(i + 1):
-            v = g.select(ok, P[i, j] - _sum([W[k, i] * W[k, j] for k in range(m)]), P[i, j])
+            v = g.select(ok, P[i, j] - _sum([Vr[k, i] * V[k, j] for k in range(m)]), P[i, j])
             P_new[i, j] = P_new[j, i] = v
     return x_new, P_new, S, nis, ok
 
