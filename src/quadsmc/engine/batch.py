@@ -653,13 +653,17 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     pool = ThreadPoolExecutor(max_workers=workers)
     stop = threading.Event()  # Ctrl-C: blocks in the air stop at their next segment
     futures: dict[Any, list[int]] = {}  # a future -> the flights it lands
+    flying: dict[Any, None] = {}  # the futures not landed yet, in the order they were submitted
     lane_todo = [i for i in todo if tiers[i] == "lanes"]
     for i in todo:
         if tiers[i] != "lanes":
-            futures[pool.submit(_fly_one, scenarios[i], record_every, series_keys, tiers[i])] = [i]
+            fut = pool.submit(_fly_one, scenarios[i], record_every, series_keys, tiers[i])
+            futures[fut] = [i]
+            flying[fut] = None
 
     def land(fut: Any) -> None:
         nonlocal count
+        del flying[fut]
         for i, (row, ser, sec, eng) in zip(futures[fut], fut.result(), strict=True):
             rows[i], series[i], seconds[i], engines[i] = row, ser, sec, eng
             count += 1
@@ -669,9 +673,8 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
                 progress(count, n)
 
     def land_finished() -> None:  # the blocks that landed while the next ones were built
-        for fut in [f for f in futures if f.done()]:
-            if rows[futures[fut][0]] is None:
-                land(fut)
+        for fut in [f for f in flying if f.done()]:  # not every future: a batch's blocks
+            land(fut)
 
     try:
         if lane_todo:  # built here, flown in blocks in the pool while the next ones are built
@@ -679,21 +682,20 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
             for block in _lane_blocks(scenarios, lane_todo, tier, notice, like_base, keep):
                 fut = pool.submit(_fly_lanes, *block, stop)
                 futures[fut] = block[0]
+                flying[fut] = None
                 pending.append(fut)
                 if len(pending) > 2 * workers:  # a block holds its flights' inputs: keep few
                     pending.pop(0).result()
                 land_finished()
-        for fut in as_completed(futures):
-            if rows[futures[fut][0]] is None:
-                land(fut)
+        for fut in as_completed(list(flying)):
+            land(fut)
     except KeyboardInterrupt:
         stop.set()
         for fut in futures:
             fut.cancel()  # those not started
         pool.shutdown(wait=True)  # those in the air land (a flight's time, or a segment's)
-        for fut in futures:
-            if fut.done() and not fut.cancelled() and rows[futures[fut][0]] is None \
-                    and fut.exception() is None:
+        for fut in list(flying):
+            if fut.done() and not fut.cancelled() and fut.exception() is None:
                 land(fut)
         raise BatchInterrupted(count, n) from None
     finally:
