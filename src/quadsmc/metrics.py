@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -186,8 +187,10 @@ def sums_start(windows: int) -> np.ndarray:
     return s
 
 
+@functools.lru_cache(maxsize=256)
 def settle_row(n_steps: int, dt: float, settle_time: float) -> int:
-    """The first row flight_metrics keeps (t = n dt >= settle_time, as sim.new_records)."""
+    """The first row flight_metrics keeps (t = n dt >= settle_time, as sim.new_records).
+    Cached: a batch asks it for every flight, and it counts over the flight's rows."""
     return int(np.count_nonzero(np.arange(n_steps) * dt < settle_time - 1e-12))
 
 
@@ -213,7 +216,7 @@ def metrics_from_sums(sums: np.ndarray, rows: int, n_steps: int, dt: float, sett
         "position_max_error_m": math.sqrt(v["e2max"]) if k else math.nan,
         "position_rmse_xyz_m": [rms("ex2"), rms("ey2"), rms("ez2")],
         "yaw_rmse_rad": rms("yaw2"),
-        "max_tilt_rad": float(np.arccos(np.clip(v["cmin"], -1.0, 1.0))),
+        "max_tilt_rad": float(np.arccos(min(max(v["cmin"], -1.0), 1.0))),  # np.clip's, a scalar's
         "thrust_total_variation_N_per_s": v["tv"] / span,
         "torque_rms_radps2": rms("tq2"),
         "rotor_saturation_fraction": v["sat"] / rows,

@@ -81,7 +81,8 @@ def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time:
     N, dt = tm.n_steps, tm.dt
     rows_at = lane_rows(gen.init.size, gen.binit.size, gen.ring_width)
     if gen.shared:  # one configuration for the block: its values once, not per flight
-        if any(p.digest != gen.digest or not np.array_equal(p.params, gen.params) for p in programs):
+        if any(p is not gen and (p.digest != gen.digest or not np.array_equal(p.params, gen.params))
+               for p in programs):
             raise ValueError("a shared-configuration block's flights must have one configuration")
         params = np.array(gen.params, dtype=float)
     else:
