@@ -148,11 +148,22 @@ def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
     ready: dict[str, bool] = {}  # a program's digest -> whether its blocks fly in lanes
     shared = None  # the program of the flights like the base
     first = None  # the first of them, built: the others are it with their own seed
+    first_key = None  # the block key of the flights reseeded from `first` (its own)
     for i in todo:
         sc = scenarios[i]
         same = i < len(like_base) and like_base[i]
         # the batch kernel draws the sensor and plant noise itself: not drawn here
         flight = reseeded(first, sc, engine_kernels()) if same and first is not None else None
+        if flight is not None and first_key is not None:
+            # first's inputs and timing, which it was checked flyable and keyed by
+            idx, fl, progs = open_blocks.setdefault(first_key, ([], [], []))
+            idx.append(i)
+            fl.append(flight)
+            progs.append(shared)
+            if len(idx) == LANES:
+                del open_blocks[first_key]
+                yield idx, fl, progs, sc
+            continue
         if flight is None:
             flight = build(sc, engine_kernels(), draw_in_kernel=draws_in_kernel(sc), keep=keep)
             first = flight if same and first is None else first
@@ -174,6 +185,8 @@ def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
             yield [i], [flight], [None], sc
             continue
         key = block_key(flight, gen, sc.metrics.settle_time)
+        if flight is first and gen is shared and ready[gen.digest]:
+            first_key = key
         idx, fl, progs = open_blocks.setdefault(key, ([], [], []))
         idx.append(i)
         fl.append(flight)
