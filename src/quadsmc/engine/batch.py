@@ -149,6 +149,18 @@ def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
     shared = None  # the program of the flights like the base
     first = None  # the first of them, built: the others are it with their own seed
     first_key = None  # the block key of the flights reseeded from `first` (its own)
+
+    def join(key: tuple, i: int, flight: Any, gen: Any) -> tuple | None:
+        """Flight i into its open block: the block, once it is full."""
+        idx, fl, progs = open_blocks.setdefault(key, ([], [], []))
+        idx.append(i)
+        fl.append(flight)
+        progs.append(gen)
+        if len(idx) < LANES:
+            return None
+        del open_blocks[key]
+        return idx, fl, progs
+
     for i in todo:
         sc = scenarios[i]
         same = i < len(like_base) and like_base[i]
@@ -156,13 +168,9 @@ def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
         flight = reseeded(first, sc, engine_kernels()) if same and first is not None else None
         if flight is not None and first_key is not None:
             # first's inputs and timing, which it was checked flyable and keyed by
-            idx, fl, progs = open_blocks.setdefault(first_key, ([], [], []))
-            idx.append(i)
-            fl.append(flight)
-            progs.append(shared)
-            if len(idx) == LANES:
-                del open_blocks[first_key]
-                yield idx, fl, progs, sc
+            full = join(first_key, i, flight, shared)
+            if full is not None:
+                yield (*full, sc)
             continue
         if flight is None:
             flight = build(sc, engine_kernels(), draw_in_kernel=draws_in_kernel(sc), keep=keep)
@@ -185,15 +193,11 @@ def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
             yield [i], [flight], [None], sc
             continue
         key = block_key(flight, gen, sc.metrics.settle_time)
-        if flight is first and gen is shared and ready[gen.digest]:
+        if flight is first and gen is shared:
             first_key = key
-        idx, fl, progs = open_blocks.setdefault(key, ([], [], []))
-        idx.append(i)
-        fl.append(flight)
-        progs.append(gen)
-        if len(idx) == LANES:
-            del open_blocks[key]
-            yield idx, fl, progs, sc
+        full = join(key, i, flight, gen)
+        if full is not None:
+            yield (*full, sc)
     for idx, fl, progs in open_blocks.values():
         yield idx, fl, progs, scenarios[idx[0]]
 
