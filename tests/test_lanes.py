@@ -442,7 +442,7 @@ def test_a_covariance_that_is_not_positive_definite_fails_the_same_step_on_every
     # (P0's flight without its NEES flies on an indefinite P until the tiers' roundings part)
     for nees in (True, False) if broken == "R" else (True,):
         ov = [f"metrics.nees={str(nees).lower()}"]
-        scs, flights = _flights([[*ov, f"simulation.seed={s}"] for s in range(2)], duration=1.0)
+        _, flights = _flights([[*ov, f"simulation.seed={s}"] for s in range(2)], duration=1.0)
         flights = [breaking(f) for f in flights]
         # the batch kernel returns no row for a flight that fails at its first step
         assert _block(flights) == [None, None]

@@ -216,7 +216,8 @@ def metrics_from_sums(sums: np.ndarray, rows: int, n_steps: int, dt: float, sett
         "position_max_error_m": math.sqrt(v["e2max"]) if k else math.nan,
         "position_rmse_xyz_m": [rms("ex2"), rms("ey2"), rms("ez2")],
         "yaw_rmse_rad": rms("yaw2"),
-        "max_tilt_rad": float(np.arccos(min(max(v["cmin"], -1.0), 1.0))),  # np.clip's, a scalar's
+        # clipped as np.clip clips (NaN stays NaN), without numpy's array path for one number
+        "max_tilt_rad": float(np.arccos(min(max(v["cmin"], -1.0), 1.0))),
         "thrust_total_variation_N_per_s": v["tv"] / span,
         "torque_rms_radps2": rms("tq2"),
         "rotor_saturation_fraction": v["sat"] / rows,

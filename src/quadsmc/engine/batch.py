@@ -138,7 +138,8 @@ def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
     tiers compile each new structure's kernel here, before its first block flies. The
     flights marked in `like_base` share one program (its parameters and first state too: they
     differ from the batch's base only in draws their components do not see), each checked to
-    be flyable by it (a draw with a missing sample is not). keep: sim.build's."""
+    be flyable by it (a draw with a missing sample is not; one reseeded from the first has the
+    first's inputs and timing, checked and keyed once). keep: sim.build's."""
     from quadsmc.engine.fill import kernels as engine_kernels
     from quadsmc.engine.generate import _check_flyable, is_compiled, program_for
     from quadsmc.engine.lanes import LANES, block_key
