@@ -101,7 +101,8 @@ def settle_time(duration: float) -> float:
 def cell_scenario(settings: list[str], duration: float) -> Scenario:
     """robust_rigid shortened to `duration`, its scripted gust removed, with `settings`;
     without the NEES (metrics.nees = false), which a cell does not report: the factor of P
-    that computes it is a sixth of the batch kernel's step on the paper plant."""
+    that computes it is about a tenth of the batch kernel's step on the paper plant (a sixth
+    as a Cholesky factor)."""
     return load_scenario("robust_rigid", [f"simulation.duration={duration}",
                                           f"metrics.settle_time={settle_time(duration)}",
                                           "metrics.nees=false", "disturbances=[]", *settings])
