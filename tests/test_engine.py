@@ -98,9 +98,10 @@ def test_montecarlo_cli_writes_and_reproduces(tmp_path):
     assert sorted(f.name for f in (tmp_path / "a" / "figures").iterdir()) == [
         "histograms.png", "vary_controller_k_0.png", "vary_vehicle_m.png"]
     # the compute cost per step is reported, and is a flight's loop time (a 2-s flight of
-    # 2000 steps at 1 to 1000 us/step), not the wall time of the whole command
+    # 2000 steps: its share of its block in lanes, 0.3-2 us/step, up to 1000 on its own), not
+    # the wall time of the whole command (seconds: thousands of us/step)
     us = summary["compute_us_per_step_median"]
-    assert 1.0 < us < 1000.0
+    assert 0.1 < us < 1000.0
     assert f"{us:.2f} us/step" in r1.stdout
 
 

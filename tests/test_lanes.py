@@ -111,6 +111,10 @@ def test_a_flight_is_the_same_in_any_lane_block_and_segmentation_and_draws_its_o
     c = _block(flights[:1])
     assert a[0] == b[2] == c[0]  # bitwise: the same floats
     assert a[2] == b[0]
+    # a full block flies all its lanes, a block of 3 the first vector's (lanes.lanes_flown)
+    assert lanes.lanes_flown(3) < lanes.LANES == lanes.lanes_flown(lanes.LANES)
+    full = _block([*flights, *flights[:1] * (lanes.LANES - len(flights))])
+    assert full[:3] == a and full[4] == b[1] and full[-1] == c[0]
     _, drawn = _flights(ov, duration=1.0, in_kernel=False)
     assert drawn[0].inputs.plant_noise.shape == (1000, 12) and drawn[0].draws is None
     assert drawn[0].inputs.wind.shape == (1000, 3)
@@ -177,7 +181,8 @@ def test_the_batch_kernel_allocates_nothing_per_step() -> None:
 
     def allocations(steps: int) -> tuple[int, int]:
         before = kernel.allocations()
-        kernel(params, mem.copy(), np.zeros(8 * LANES), noise, one, one, 1e-3, 0, steps, 0, 1000, 1, 0)
+        kernel(params, mem.copy(), np.zeros(8 * LANES), noise, one, one, 1e-3, 0, steps, 0, 1000, 1, 0,
+                   LANES)
         after = kernel.allocations()
         return after[0] - before[0], after[1] - before[1]
 

@@ -299,6 +299,30 @@ def test_loops_over_flights_as_vector_code_give_the_scalar_loops_numbers_to_the_
     assert outs[True] == outs[False] == (out.tobytes(), bout.tobytes())
 
 
+@pytest.mark.parametrize("width", [2, 4, 8])
+def test_a_loop_over_the_lanes_a_block_flies_writes_those_and_no_others(monkeypatch, width) -> None:
+    """`for l in range(min(nl, W))` (a batch kernel's loops over the nl lanes a block flies,
+    lanes.lanes_flown): as vectors, the lanes below nl get the numbers of the loop over all W,
+    those past it are not written, and an nl past W flies W."""
+    src = LANES_PROBE.replace("def probe(x, flags, out, bout, n):", "def probe(x, flags, out, bout, n, nl):")
+    src = src.replace("for l in range(16):", "for l in range(min(nl, 16)):")
+    assert src.count("nl") == 2
+    monkeypatch.setattr(native, "lane_width", lambda: width)
+    k = native.load(src, f"lanes-probe-nl-{width}", None, ("probe",), lanes=True)["probe"]
+    x = np.random.default_rng(5).normal(size=36)
+    flags = np.arange(16) % 3 == 0
+    runs = {}
+    for nl in (8, 16, 40):
+        out, bout = np.full(96, -1.0), np.zeros(32, dtype=bool)
+        k(x, flags, out, bout, 7, nl)
+        runs[nl] = out.reshape(6, 16), bout.reshape(2, 16)
+    assert list(k.widths.values()) == [width]
+    (o8, b8), (o16, b16), (o40, b40) = runs[8], runs[16], runs[40]
+    assert o8[:, :8].tobytes() == o16[:, :8].tobytes() and b8[:, :8].tobytes() == b16[:, :8].tobytes()
+    assert (o8[:, 8:] == -1.0).all() and not b8[:, 8:].any() and (o16[:, 8:] != -1.0).any()
+    assert o40.tobytes() == o16.tobytes() and b40.tobytes() == b16.tobytes()
+
+
 def test_a_loop_over_flights_it_cannot_write_as_vectors_is_left_to_llvm() -> None:
     """A branch on a flight's value, or an index other than c + l: compiled as before (the
     scalar loop, LLVM's vectoriser), the same numbers."""

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -64,7 +64,7 @@ class DrawSpec(NamedTuple):
     (wind.dryden_start); a part that build's `keep` keeps where the flight has none is there,
     with zeros."""
 
-    seed: int
+    seed: int  # first, and dryden_start last: what a seed draws (reseeder makes them so)
     sensor_std: np.ndarray
     sensor_bias: np.ndarray
     plant_factors: np.ndarray
@@ -261,17 +261,40 @@ def reseeded(flight: Flight, scenario: Scenario, kernels: Any = None) -> Flight 
     from a scenario that differs from this one in simulation.seed alone, whose components are
     not built from draws (engine/batch.py's like_base). When the seed draws nothing but what
     the kernel draws itself, the components, first state and inputs are flight's and only the
-    draw spec is this seed's (a seed sweep's build, 0.14 ms a flight, is then about 12 us);
-    None when it draws more (a wind series, the IMU's errors, a sampled initial error, noise
-    the kernel does not draw): build it."""
+    draw spec is this seed's; None when it draws more (a wind series, the IMU's errors, a
+    sampled initial error, noise the kernel does not draw): build it. (`reseeder`, for one
+    seed.)"""
+    make = reseeder(flight, scenario, kernels)
+    return None if make is None else make(scenario.simulation.seed)
+
+
+def reseeder(flight: Flight, scenario: Scenario, kernels: Any = None
+             ) -> Callable[[int], Flight] | None:
+    """seed -> `reseeded(flight, scenario with that seed, kernels)`, or None where that is None:
+    a seed sweep's flights made from its first without a scenario each (a seed sweep's build,
+    0.14 ms a flight, is then a microsecond or two)."""
     wind = scenario.wind
     if (flight.draws is None or not draws_in_kernel(scenario) or scenario.sensors.imu.enabled
             or scenario.estimator.sample_initial_error
             or (wind.active and not wind_drawn_in_kernel(wind))):
         return None
-    draws = Draws(scenario.simulation.seed,
-                  *((kernels.fill_normals, kernels.fill_uniforms) if kernels else ()))
-    return replace(flight, draws=_seeded_spec(flight.draws, scenario, draws))
+    fills = (kernels.fill_normals, kernels.fill_uniforms) if kernels else ()
+    spec = flight.draws
+    turbulence = bool(spec.dryden.size) and wind_drawn_in_kernel(wind) and wind.dryden.enabled
+    airspeed, dt = wind_airspeed(wind), scenario.simulation.dt
+    same = flight.__dict__
+    middle = tuple(spec)[1:-1]  # what the seed does not draw: DrawSpec's fields but its first and last
+
+    def flight_of(seed: int) -> Flight:
+        # as _seeded_spec makes it (a kept turbulence's first state: zeros), field for field
+        start = dryden_start(wind.dryden, airspeed, dt, Draws(seed, *fills)) if turbulence \
+            else np.zeros(DRYDEN_STATES if spec.dryden.size else 0)
+        made = object.__new__(Flight)  # `replace` runs the frozen dataclass's __init__: 3 us
+        made.__dict__.update(same)
+        made.__dict__["draws"] = DrawSpec(seed, *middle, start)
+        return made
+
+    return flight_of
 
 
 def _draw_spec(scenario: Scenario, draws: Draws, wind_in_kernel: bool,

@@ -28,13 +28,14 @@ from quadsmc.scenario import (
     available_memory,
     validate_scenario,
 )
-from quadsmc.sim import build, draws_in_kernel, finish, reseeded
+from quadsmc.sim import build, draws_in_kernel, finish, reseeder
 
 # the batch kernel's arguments (engine/lanes.py fly_block): params, mem, wacc, noise, wind,
-# plant noise, dt, the steps it flies (first, last), n0, wlen, nwin, the sensor delay (lag)
-_LANES_SIGNATURE = "void(" + ", ".join(["float64[::1]"] * 6 + ["float64"] + ["int64"] * 6) + ")"
+# plant noise, dt, the steps it flies (first, last), n0, wlen, nwin, the sensor delay (lag),
+# the lanes it flies (nl)
+_LANES_SIGNATURE = "void(" + ", ".join(["float64[::1]"] * 6 + ["float64"] + ["int64"] * 7) + ")"
 _LANES_ARGS = (*[native_types.ArrT(native_types.F64, 1)] * 6, native_types.F64,
-               *[native_types.I64] * 6)  # the same, for engine/native.py
+               *[native_types.I64] * 7)  # the same, for engine/native.py
 
 # what one validated scenario of a batch holds (measured with tracemalloc: 18.5 KB)
 SCENARIO_BYTES = 20_000
@@ -95,29 +96,95 @@ def _fly(scenario: Scenario, record_every: int, keys: Sequence[str] | None, tier
 _SEED = re.compile(r"simulation\.seed=(\d{1,19})")
 
 
-def _seeded(base: Scenario, overrides: Sequence[str]) -> Scenario | None:
-    """The validated scenario for overrides that only set simulation.seed (a Monte Carlo's
-    flights): `base` with that seed, what validating base + override gives, at a thousandth
-    of its cost; None for anything else (validated in full)."""
+def _seed_of(overrides: Sequence[str]) -> int | None:
+    """The seed of overrides that only set simulation.seed (a Monte Carlo's flights), else None."""
     if len(overrides) != 1:
         return None
     match = _SEED.fullmatch(overrides[0].strip())
     if match is None or int(match.group(1)) > 2**63 - 1:
         return None
-    return base.model_copy(update={"simulation": base.simulation.model_copy(
-        update={"seed": int(match.group(1))})})
+    return int(match.group(1))
+
+
+def _seeded(base: Scenario, overrides: Sequence[str]) -> Scenario | None:
+    """The validated scenario for overrides that only set simulation.seed: `base` with that
+    seed, what validating base + override gives, at a thousandth of its cost; None for
+    anything else (validated in full)."""
+    seed = _seed_of(overrides)
+    return None if seed is None else _with_seed(base, seed)
+
+
+def _with_seed(base: Scenario, seed: int) -> Scenario:
+    return base.model_copy(update={"simulation": base.simulation.model_copy(update={"seed": seed})})
+
+
+class BatchScenarios(Sequence[Scenario]):
+    """A batch's validated scenarios, in the order of its overrides: a flight whose overrides
+    only set the seed is held as its seed and made (`_seeded`) when it is first asked for,
+    which a seed sweep's flights after its first never are (sim.reseeder makes their flights
+    from the seed). `shape(i)`: what the flight's scenario shares with it where the seed is
+    all it changes (its components, time base and metrics), without making it."""
+
+    def __init__(self, base: Scenario, items: list[Scenario | int]) -> None:
+        self.base = base
+        self._items = items
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __getitem__(self, i: int | slice) -> Any:
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        item = self._items[i]
+        if isinstance(item, int):  # made once; two threads making it make the same scenario
+            item = self._items[i] = _with_seed(self.base, item)
+        return item
+
+    def seed(self, i: int) -> int:
+        item = self._items[i]
+        return item if isinstance(item, int) else item.simulation.seed
+
+    def shape(self, i: int) -> Scenario:
+        item = self._items[i]
+        return self.base if isinstance(item, int) else item
 
 
 def batch_scenarios(base: Scenario, overrides: Sequence[Sequence[str]]
-                    ) -> tuple[list[Scenario], list[bool]]:
-    """Each flight's validated scenario (a seed-only override: _seeded), and whether the flight
-    flies `base`'s program (`like_base`: it differs from base only in its seed, and its seed
-    draws nothing its components are built from), for the shared-configuration kernel."""
+                    ) -> tuple[BatchScenarios, list[bool]]:
+    """Each flight's validated scenario (BatchScenarios: a seed-only override is its seed), and
+    whether the flight flies `base`'s program (`like_base`: it differs from base only in its
+    seed, and its seed draws nothing its components are built from), for the
+    shared-configuration kernel."""
     data = base.to_dict()
-    seeded = [_seeded(base, ov) for ov in overrides]
-    scenarios = [sc or validate_scenario(apply_overrides(data, list(ov)))
-                 for sc, ov in zip(seeded, overrides, strict=True)]
-    return scenarios, [sc is not None and not base.estimator.sample_initial_error for sc in seeded]
+    seeds = [_seed_of(ov) for ov in overrides]
+    items: list[Scenario | int] = [
+        seed if seed is not None else validate_scenario(apply_overrides(data, list(ov)))
+        for seed, ov in zip(seeds, overrides, strict=True)]
+    like = not base.estimator.sample_initial_error
+    return BatchScenarios(base, items), [seed is not None and like for seed in seeds]
+
+
+def _shapes(scenarios: Sequence[Scenario]) -> list[Scenario]:
+    """What each flight's scenario shares with the flight (BatchScenarios.shape)."""
+    if isinstance(scenarios, BatchScenarios):
+        return [scenarios.shape(i) for i in range(len(scenarios))]
+    return list(scenarios)
+
+
+def block_sizes(n: int, workers: int, lanes: int, quantum: int) -> list[int]:
+    """How many of n flights of one kind each block holds, in order: as many blocks as whole
+    rounds of `workers` blocks of at most `lanes` need, the flights shared out among them in
+    whole vectors of `quantum` (lanes.lanes_flown), so that every worker's last block lands
+    together (1000 flights on 2 workers: 26 blocks of 32 and 6 of 28, not 31 of 32 and one
+    of 8 that flies 32 lanes' time at the end on one core)."""
+    if n <= 0:
+        return []
+    rounds = -(-n // (lanes * workers))
+    blocks = min(rounds * workers, -(-n // quantum))
+    units = -(-n // quantum)
+    sizes = [quantum * (units // blocks + (b < units % blocks)) for b in range(blocks)]
+    sizes[-1] -= sum(sizes) - n  # the last block holds what is left of the last vector
+    return sizes
 
 
 def _fly_one(scenario: Scenario, record_every: int, keys: Sequence[str] | None, tier: str
@@ -127,55 +194,63 @@ def _fly_one(scenario: Scenario, record_every: int, keys: Sequence[str] | None, 
 
 def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
                  notice: Callable[[str], None] | None, like_base: Sequence[bool] = (),
-                 keep: frozenset[str] = frozenset()
-                 ) -> Iterator[tuple[list[int], list[Any], list[Any], Scenario]]:
+                 keep: frozenset[str] = frozenset(), workers: int = 1
+                 ) -> Iterator[tuple[list[int], list[Any], list[Any]]]:
     """The flights of `todo` built and grouped into blocks of the batch kernel (engine/lanes.py
-    block_key), each as (indices, flights, programs, first scenario), a block as soon as it is
-    full (the rest at the end). A flight that does not trace is a block of its own, flown
-    on the generic tier (None for its program), and so is one whose structure's batch kernel
-    is not compiled when `tier` is "auto" (choose_tiers compiled the first flight's; a
-    structure a few flights of a sweep have would cost more to compile than it saves); other
-    tiers compile each new structure's kernel here, before its first block flies. The
-    flights marked in `like_base` share one program (its parameters and first state too: they
-    differ from the batch's base only in draws their components do not see), each checked to
-    be flyable by it (a draw with a missing sample is not; one reseeded from the first has the
-    first's inputs and timing, checked and keyed once). keep: sim.build's."""
+    block_key), each as (indices, flights, programs), a block as soon as it holds its share
+    (block_sizes: `workers` blocks fly at once; the rest at the end). A flight that does not
+    trace is a block of its own, flown on the generic tier (None for its program), and so is
+    one whose structure's batch kernel is not compiled when `tier` is "auto" (choose_tiers
+    compiled the first flight's; a structure a few flights of a sweep have would cost more to
+    compile than it saves); other tiers compile each new structure's kernel here, before its
+    first block flies. The flights marked in `like_base` share one program (its parameters and
+    first state too: they differ from the batch's base only in draws their components do not
+    see), each checked to be flyable by it (a draw with a missing sample is not; one made from
+    the first by sim.reseeder has the first's inputs and timing, checked and keyed once, and
+    no scenario of its own is made). keep: sim.build's."""
     from quadsmc.engine.fill import kernels as engine_kernels
     from quadsmc.engine.generate import _check_flyable, is_compiled, program_for
     from quadsmc.engine.lanes import LANES, block_key
+    from quadsmc.engine.native import lane_width
     from quadsmc.engine.trace import TraceError
 
+    sizes = block_sizes(len(todo), workers, LANES, lane_width())
     open_blocks: dict[tuple, tuple[list[int], list[Any], list[Any]]] = {}
+    made: dict[tuple, int] = {}  # a block key -> its blocks yielded
     ready: dict[str, bool] = {}  # a program's digest -> whether its blocks fly in lanes
     shared = None  # the program of the flights like the base
     first = None  # the first of them, built: the others are it with their own seed
-    first_key = None  # the block key of the flights reseeded from `first` (its own)
+    first_key = None  # the block key of the flights made from `first` (its own)
+    reseed = None  # seed -> the flight like the base with that seed (sim.reseeder), or None
+    seed_of = scenarios.seed if isinstance(scenarios, BatchScenarios) \
+        else (lambda i: scenarios[i].simulation.seed)
 
     def join(key: tuple, i: int, flight: Any, gen: Any) -> tuple | None:
-        """Flight i into its open block: the block, once it is full."""
+        """Flight i into its open block: the block, once it holds its share."""
         idx, fl, progs = open_blocks.setdefault(key, ([], [], []))
         idx.append(i)
         fl.append(flight)
         progs.append(gen)
-        if len(idx) < LANES:
+        c = made.get(key, 0)
+        if len(idx) < (sizes[c] if c < len(sizes) else LANES):
             return None
+        made[key] = c + 1
         del open_blocks[key]
         return idx, fl, progs
 
     for i in todo:
-        sc = scenarios[i]
         same = i < len(like_base) and like_base[i]
-        # the batch kernel draws the sensor and plant noise itself: not drawn here
-        flight = reseeded(first, sc, engine_kernels()) if same and first is not None else None
-        if flight is not None and first_key is not None:
-            # first's inputs and timing, which it was checked flyable and keyed by
-            full = join(first_key, i, flight, shared)
+        if same and reseed is not None and first_key is not None:
+            # the kernel draws the sensor and plant noise itself: only the seed is this flight's
+            full = join(first_key, i, reseed(seed_of(i)), shared)
             if full is not None:
-                yield (*full, sc)
+                yield full
             continue
-        if flight is None:
-            flight = build(sc, engine_kernels(), draw_in_kernel=draws_in_kernel(sc), keep=keep)
-            first = flight if same and first is None else first
+        sc = scenarios[i]
+        flight = build(sc, engine_kernels(), draw_in_kernel=draws_in_kernel(sc), keep=keep)
+        if same and first is None:
+            first = flight
+            reseed = reseeder(flight, sc, engine_kernels())
         try:
             if same and shared is not None:
                 _check_flyable(flight)
@@ -184,39 +259,40 @@ def _lane_blocks(scenarios: Sequence[Scenario], todo: list[int], tier: str,
                 gen = program_for(flight, lanes=LANES, shared=same)
                 shared = gen if same else shared
         except TraceError:  # this flight's draws do not trace (missing samples, say)
-            yield [i], [flight], [None], sc
+            yield [i], [flight], [None]
             continue
         if gen.digest not in ready:
             ready[gen.digest] = tier != "auto" or is_compiled(gen)
             if ready[gen.digest]:
                 _compile_lanes(gen, notice)
         if not ready[gen.digest]:
-            yield [i], [flight], [None], sc
+            yield [i], [flight], [None]
             continue
         key = block_key(flight, gen, sc.metrics.settle_time)
         if flight is first and gen is shared:
             first_key = key
         full = join(key, i, flight, gen)
         if full is not None:
-            yield (*full, sc)
-    for idx, fl, progs in open_blocks.values():
-        yield idx, fl, progs, scenarios[idx[0]]
+            yield full
+    yield from open_blocks.values()
 
 
 class _AbandonedError(Exception):
     """A block stopped between two of its segments (Ctrl-C): none of its flights landed."""
 
 
-def _fly_lanes(indices: list[int], flights: list[Any], programs: list[Any], scenario: Scenario,
-               stop: threading.Event | None = None) -> list[tuple[dict[str, Any], None, float, str]]:
-    """A block of flights on its batch kernel (each flight's row, its share of the kernel's
-    time); a flight the kernel cannot finish as sim.finish would (no program, or a failure at
-    its first step) flies alone on the generic tier. `stop` set: the block is abandoned at its
-    next segment (lanes.SEGMENT_STEPS steps, a fraction of a second), so that Ctrl-C does not
-    wait for a block of long flights to land."""
+def _fly_lanes(indices: list[int], flights: list[Any], programs: list[Any],
+               scenarios: Sequence[Scenario], stop: threading.Event | None = None
+               ) -> list[tuple[dict[str, Any], None, float, str]]:
+    """A block of flights (flight j is scenarios[indices[j]]'s) on its batch kernel (each
+    flight's row, its share of the kernel's time); a flight the kernel cannot finish as
+    sim.finish would (no program, or a failure at its first step) flies alone on the generic
+    tier. `stop` set: the block is abandoned at its next segment (lanes.SEGMENT_STEPS steps, a
+    fraction of a second), so that Ctrl-C does not wait for a block of long flights to land."""
     from quadsmc.engine.generate import compile_generated
     from quadsmc.engine.lanes import fly_block
 
+    scenario = scenarios[indices[0]]  # the block's time base and metrics are its first flight's
     if programs[0] is None:
         return [_fly_alone(scenario, flights[0])]
     compiled, _ = compile_generated(programs[0])
@@ -229,8 +305,8 @@ def _fly_lanes(indices: list[int], flights: list[Any], programs: list[Any], scen
     t0 = time.perf_counter()
     metrics = fly_block(flights, programs, kernel, scenario.metrics.settle_time)
     share = (time.perf_counter() - t0) / len(flights)
-    return [_fly_alone(scenario, flight) if m is None else (m, None, share, "lanes")
-            for flight, m in zip(flights, metrics, strict=True)]
+    return [_fly_alone(scenarios[i], flight) if m is None else (m, None, share, "lanes")
+            for i, flight, m in zip(indices, flights, metrics, strict=True)]
 
 
 def _fly_alone(scenario: Scenario, flight: Any) -> tuple[dict[str, Any], None, float, str]:
@@ -259,7 +335,8 @@ def choose_tiers(scenarios: Sequence[Scenario], tier: str = "auto", compile_now:
     from quadsmc.engine.fill import kernels as engine_kernels
     from quadsmc.engine.lanes import LANES
 
-    kinds = [(sc.controller.kind, sc.estimator.kind) for sc in scenarios]
+    shapes = _shapes(scenarios)  # a seed sweep's scenarios are not made for this
+    kinds = [(sc.controller.kind, sc.estimator.kind) for sc in shapes]
     chosen: dict[tuple[str, str], str] = {}
     first: dict[tuple[str, str], int] = {}
     for i, k in enumerate(kinds):
@@ -269,7 +346,7 @@ def choose_tiers(scenarios: Sequence[Scenario], tier: str = "auto", compile_now:
         flight = build(sc, engine_kernels(), draw_in_kernel=lanes and draws_in_kernel(sc),
                        keep=keep if lanes else frozenset())
         flight.check(engine_wrap)
-        planned = sum(s.n_steps for k, s in zip(kinds, scenarios, strict=True) if k == kind)
+        planned = sum(s.n_steps for k, s in zip(kinds, shapes, strict=True) if k == kind)
         gen, _ = decide_tier(flight, tier, planned_steps=planned, lanes=LANES if lanes else 0,
                              shared=i < len(like_base) and like_base[i])
         if lanes and gen is not None:
@@ -697,8 +774,9 @@ def simulate_batch(base: Scenario, overrides: Sequence[Sequence[str]], record_ev
     try:
         if lane_todo:  # built here, flown in blocks in the pool while the next ones are built
             pending: list[Any] = []
-            for block in _lane_blocks(scenarios, lane_todo, tier, notice, like_base, keep):
-                fut = pool.submit(_fly_lanes, *block, stop)
+            for block in _lane_blocks(scenarios, lane_todo, tier, notice, like_base, keep,
+                                      workers):
+                fut = pool.submit(_fly_lanes, *block, scenarios, stop)
                 futures[fut] = block[0]
                 flying[fut] = None
                 pending.append(fut)

@@ -909,7 +909,7 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
         """Open a block's loop over the flights (lanes), the indent of its body."""
         if not lanes:
             return indent
-        em.line(f"for l in range({W}):", indent)
+        em.line(f"for l in range(min(nl, {W})):", indent)  # the lanes a block flies (lanes.py)
         return indent + "    "
 
     def mark(cond: str, code: str, indent: str) -> None:
@@ -1211,11 +1211,11 @@ def _generate(flight: Any, nees_in_loop: bool = False, lanes: int = 0,
             lines += ["sqrt = vsqrt", noise_source(), ""]
     if lanes:
         lines += ["def kernel(params, mem, wacc, noise, wind, plant_noise, dt, n_first, n_last, n0, wlen,",
-                  "           nwin, lag):"]
+                  "           nwin, lag, nl):"]
         if shared:  # loop-invariant scalars: LLVM broadcasts them into the lanes' loops
             lines += em.prologue
         else:
-            lines.append(f"    for l in range({W}):")
+            lines.append(f"    for l in range(min(nl, {W})):")
             lines += ["    " + line for line in em.prologue]
             lines += [f"        {lane_row(rows['pro'] + j, W)} = v{nid}" for nid, j in em.pro.items()]
             if not em.prologue and not em.pro:

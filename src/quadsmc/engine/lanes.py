@@ -51,6 +51,16 @@ LANES = 32
 SEGMENT_STEPS = 8192
 
 
+def lanes_flown(n: int, lanes: int = LANES) -> int:
+    """The lanes a block of n flights flies (the kernel's nl): n rounded up to whole vectors
+    of this host (engine/native.py lane_width), at most `lanes`. The lanes past n fly the
+    first flight again; those past nl are not flown (a block of 8 costs a quarter of 32's)."""
+    from quadsmc.engine.native import lane_width
+
+    w = lane_width()
+    return min(lanes, -(-n // w) * w)
+
+
 def block_key(flight: Any, gen: Any, settle_time: float) -> tuple:
     """What flights of one block must share besides their program: the time base, the inputs'
     shapes and the rows the metrics keep."""
@@ -77,6 +87,7 @@ def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time:
     if not 0 < len(flights) <= W:
         raise ValueError(f"a block holds 1 to {W} flights, got {len(flights)}")
     f0 = flights[0]
+    nl = lanes_flown(len(flights), W)
     tm, inp = f0.timing, f0.inputs
     N, dt = tm.n_steps, tm.dt
     rows_at = lane_rows(gen.init.size, gen.binit.size, gen.ring_width)
@@ -131,7 +142,7 @@ def fly_block(flights: list[Any], programs: list[Any], kernel: Any, settle_time:
             if inp.plant_noise.shape[0]:
                 _column(plant_noise, [f.inputs.plant_noise[first:last] for f in flights])
         kernel(*args, noise.reshape(-1), wind.reshape(-1), plant_noise.reshape(-1), dt, first, last,
-               n0, wlen, nwin, tm.delay)
+               n0, wlen, nwin, tm.delay, nl)
     acc = np.concatenate([mem[rows_at["acc"]:rows_at["stage"]], wacc])
     fcode, fstep = mem[rows_at["fcode"]], mem[rows_at["fstep"]]
     out: list[dict[str, Any] | None] = []

@@ -65,6 +65,16 @@ F64, I64, U64, B1 = "f64", "i64", "u64", "b1"
 # of a loop is a vector of `width` lanes, typed by its scalar type with a "v" before it.
 VF64, VI64, VU64, VB1 = "vf64", "vi64", "vu64", "vb1"
 LANE = "l"  # the index of the flight in a batch kernel's loops over flights
+LANE_COUNT = "nl"  # the batch kernel's argument: how many of its W lanes a block flies
+
+
+def _lane_count(e: ast.expr) -> int | None:
+    """W of `min(nl, W)` (a batch kernel's lanes flown, at most its W), else None."""
+    if isinstance(e, ast.Call) and _dotted(e.func) == "min" and len(e.args) == 2 \
+            and isinstance(e.args[0], ast.Name) and e.args[0].id == LANE_COUNT:
+        k = _const_int(e.args[1])
+        return k if k is not None and k > 0 else None
+    return None
 
 
 def is_vec(t: Any) -> bool:
@@ -541,12 +551,16 @@ class Compiler:
 
     def lane_loop(self, s: ast.For) -> bool:
         """Whether a loop is a batch kernel's loop over flights, emitted as vector code:
-        `for l in range(K)`, K a multiple of the vector width."""
+        `for l in range(K)`, K a multiple of the vector width, or `for l in range(nl)` (the
+        kernel's lane count: its caller rounds it up to a multiple of the width, lanes.py)."""
         if not self.width or not (isinstance(s.target, ast.Name) and s.target.id == LANE):
             return False
         it = s.iter
-        k = _const_int(it.args[0]) if isinstance(it, ast.Call) and _dotted(it.func) == "range" \
-            and len(it.args) == 1 else None
+        if not (isinstance(it, ast.Call) and _dotted(it.func) == "range" and len(it.args) == 1):
+            return False
+        if _lane_count(it.args[0]) is not None:
+            return True
+        k = _const_int(it.args[0])
         return k is not None and k > 0 and k % self.width == 0
 
     def intrinsic(self, name: str, t: Any, n: int = 1) -> Any:
@@ -953,17 +967,23 @@ class FunctionEmitter:
         ir = _ir()
         b = self.b
         w = self.c.width
-        stop = ir.Constant(self.c.i64, _const_int(s.iter.args[0]))
+        count = s.iter.args[0]
+        most = _lane_count(count)
+        if most is None:
+            stop = ir.Constant(self.c.i64, _const_int(count))
+        else:  # min(nl, W): the bound tells LLVM the loop's accesses stay in their rows
+            nl = self.cast(self.expr(count.args[0]), I64).v
+            limit = ir.Constant(self.c.i64, most)
+            stop = b.select(b.icmp_signed("<", nl, limit), nl, limit)
         counter = self._entry_alloca(self.c.i64, "l0")
         b.store(ir.Constant(self.c.i64, 0), counter)
-        head = self.llfn.append_basic_block("lanes")
         body = self.llfn.append_basic_block("lanes.body")
         after = self.llfn.append_basic_block("lanes.end")
-        b.branch(head)
-        b.position_at_end(head)
-        i = b.load(counter)
-        b.cbranch(b.icmp_signed("<", i, stop), body, after)
+        # at least one vector (nl >= the width: lanes.lanes_flown), so the test is at the
+        # end: a loop LLVM need not guard (as one of a constant count)
+        b.branch(body)
         b.position_at_end(body)
+        i = b.load(counter)
         lanes = b.add(self.splat(Val(I64, i), VI64).v, ir.Constant(self.c.lt(VI64), list(range(w))))
         b.store(lanes, self.slot(LANE))
         saved, self.lane_base = self.lane_base, i
@@ -977,8 +997,9 @@ class FunctionEmitter:
         self.ssa.clear()  # its values are this loop's
         if b.block.is_terminated:
             raise NativeError(f"line {s.lineno}: a loop over flights that jumps")
-        b.store(b.add(b.load(counter), ir.Constant(self.c.i64, w)), counter)
-        b.branch(head)
+        nxt = b.add(b.load(counter), ir.Constant(self.c.i64, w))
+        b.store(nxt, counter)
+        b.cbranch(b.icmp_signed("<", nxt, stop), body, after)
         b.position_at_end(after)
 
     def slot(self, name: str) -> Any:
@@ -1745,6 +1766,7 @@ def load(source: str, digest: str, folder: Path | None, names: tuple[str, ...],
     return {n: Kernel(source, n, digest, folder, slp, lanes) for n in names}
 
 
+@cache
 def lane_width() -> int:
     """Flights per vector instruction on this host: 8 with AVX-512, 4 with AVX, else 2."""
     import llvmlite.binding as llvm
