@@ -456,3 +456,22 @@ def test_a_covariance_that_is_not_positive_definite_fails_the_same_step_on_every
                 _, failure, flown, _ = fly_records(flight, tier=tier)
                 assert flown == tier
                 assert failure == ("LinAlgError: Matrix is not positive definite", 0.0), (tier, failure)
+
+
+def test_a_flight_the_block_gives_back_flies_alone_from_its_own_scenario() -> None:
+    """A flight the batch kernel gives no row for (it fails at its first step) flies again on
+    its own from its own scenario, not from its block's first flight's (batch._fly_lanes):
+    each row is what flying that flight's scenario alone gives, its seed's."""
+    from dataclasses import replace
+
+    from quadsmc.engine.batch import _fly_alone, _fly_lanes
+    from quadsmc.engine.generate import program_for
+    from quadsmc.engine.lanes import LANES
+
+    scs, flights = _flights([[f"simulation.seed={s}"] for s in range(2)], duration=1.0)
+    broken = [replace(f, estimator=replace(f.estimator, cfg=f.estimator.cfg._replace(R=-np.eye(6))))
+              for f in flights]
+    progs = [program_for(f, lanes=LANES) for f in broken]
+    rows = [r[0] for r in _fly_lanes([0, 1], broken, progs, scs)]
+    alone = [_fly_alone(sc, f)[0] for sc, f in zip(scs, flights, strict=True)]
+    assert rows == alone and rows[0]["position_rmse_m"] != rows[1]["position_rmse_m"]
