@@ -190,15 +190,38 @@ def test_the_batch_kernel_allocates_nothing_per_step() -> None:
 
 
 def test_seed_overrides_skip_validation_and_give_the_validated_scenario() -> None:
-    from quadsmc.engine.batch import _seeded
+    from quadsmc.engine.batch import _seed_of, batch_scenarios
     from quadsmc.scenario import apply_overrides, load_scenario, validate_scenario
 
     base = load_scenario("robust_rigid")
-    for ov in (["simulation.seed=17"], [f"simulation.seed={2**63 - 1}"]):
-        assert _seeded(base, ov) == validate_scenario(apply_overrides(base.to_dict(), ov))
+    seeded = (["simulation.seed=17"], [f"simulation.seed={2**63 - 1}"])
+    scenarios, like = batch_scenarios(base, seeded)
+    assert like == [True, True] and scenarios.seed(1) == 2**63 - 1
+    for i, ov in enumerate(seeded):
+        assert scenarios.shape(i) is base  # not made until asked for
+        assert scenarios[i] == validate_scenario(apply_overrides(base.to_dict(), ov))
+    assert scenarios[:] == [scenarios[0], scenarios[1]] and scenarios.shape(1) is scenarios[1]
     for ov in (["simulation.seed=-1"], ["simulation.seed=1.5"], [f"simulation.seed={2**63}"],
                ["simulation.seed=1", "vehicle.m=1.0"], ["vehicle.m=1.0"]):
-        assert _seeded(base, ov) is None  # validated in full (and refused there if bad)
+        assert _seed_of(ov) is None  # validated in full (and refused there if bad)
+
+
+def test_block_sizes_share_a_batch_in_whole_rounds_of_whole_vectors() -> None:
+    """batch.block_sizes: every flight in one block, at most 32 a block, whole vectors but in
+    the last block, and the blocks as many as whole rounds of the workers need (fewer only
+    when there are not enough vectors for a round), within a vector of each other."""
+    from quadsmc.engine.batch import block_sizes
+
+    assert block_sizes(1000, 2, 32, 4) == [32] * 26 + [28] * 6  # not 31 of 32 and one of 8
+    assert block_sizes(0, 2, 32, 4) == [] and block_sizes(5, 2, 32, 4) == [4, 1]
+    for n in (1, 3, 7, 33, 64, 65, 999, 1000, 10001):
+        for workers in (1, 2, 3):
+            sizes = block_sizes(n, workers, 32, 4)
+            assert sum(sizes) == n and max(sizes) <= 32 and min(sizes) >= 1, (n, workers)
+            assert all(k % 4 == 0 for k in sizes[:-1]), (n, workers, sizes)
+            rounds = -(-n // (32 * workers))
+            assert len(sizes) == min(rounds * workers, -(-n // 4)), (n, workers, sizes)
+            assert max(sizes) - min(sizes[:-1] or sizes) <= 4, (n, workers, sizes)
 
 
 def _same(a, b) -> bool:  # noqa: ANN001 - flights, records, arrays, values

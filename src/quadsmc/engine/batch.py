@@ -106,21 +106,14 @@ def _seed_of(overrides: Sequence[str]) -> int | None:
     return int(match.group(1))
 
 
-def _seeded(base: Scenario, overrides: Sequence[str]) -> Scenario | None:
-    """The validated scenario for overrides that only set simulation.seed: `base` with that
-    seed, what validating base + override gives, at a thousandth of its cost; None for
-    anything else (validated in full)."""
-    seed = _seed_of(overrides)
-    return None if seed is None else _with_seed(base, seed)
-
-
 def _with_seed(base: Scenario, seed: int) -> Scenario:
+    """What validating base with simulation.seed = seed gives, at a thousandth of its cost."""
     return base.model_copy(update={"simulation": base.simulation.model_copy(update={"seed": seed})})
 
 
 class BatchScenarios(Sequence[Scenario]):
     """A batch's validated scenarios, in the order of its overrides: a flight whose overrides
-    only set the seed is held as its seed and made (`_seeded`) when it is first asked for,
+    only set the seed is held as its seed and made (`_with_seed`) when it is first asked for,
     which a seed sweep's flights after its first never are (sim.reseeder makes their flights
     from the seed). `shape(i)`: what the flight's scenario shares with it where the seed is
     all it changes (its components, time base and metrics), without making it."""
@@ -179,9 +172,8 @@ def block_sizes(n: int, workers: int, lanes: int, quantum: int) -> list[int]:
     of 8 that flies 32 lanes' time at the end on one core)."""
     if n <= 0:
         return []
-    rounds = -(-n // (lanes * workers))
-    blocks = min(rounds * workers, -(-n // quantum))
     units = -(-n // quantum)
+    blocks = min(-(-n // (lanes * workers)) * workers, units)
     sizes = [quantum * (units // blocks + (b < units % blocks)) for b in range(blocks)]
     sizes[-1] -= sum(sizes) - n  # the last block holds what is left of the last vector
     return sizes
