@@ -279,16 +279,12 @@ def reseeder(flight: Flight, scenario: Scenario, kernels: Any = None
             or (wind.active and not wind_drawn_in_kernel(wind))):
         return None
     fills = (kernels.fill_normals, kernels.fill_uniforms) if kernels else ()
-    spec = flight.draws
-    turbulence = bool(spec.dryden.size) and wind_drawn_in_kernel(wind) and wind.dryden.enabled
-    airspeed, dt = wind_airspeed(wind), scenario.simulation.dt
+    spec, dt = flight.draws, scenario.simulation.dt
     same = flight.__dict__
     middle = tuple(spec)[1:-1]  # what the seed does not draw: DrawSpec's fields but its first and last
 
     def flight_of(seed: int) -> Flight:
-        # as _seeded_spec makes it (a kept turbulence's first state: zeros), field for field
-        start = dryden_start(wind.dryden, airspeed, dt, Draws(seed, *fills)) if turbulence \
-            else np.zeros(DRYDEN_STATES if spec.dryden.size else 0)
+        start = _dryden_first(spec, wind, dt, Draws(seed, *fills))
         made = object.__new__(Flight)  # `replace` runs the frozen dataclass's __init__: 3 us
         made.__dict__.update(same)
         made.__dict__["draws"] = DrawSpec(seed, *middle, start)
@@ -321,11 +317,16 @@ def _draw_spec(scenario: Scenario, draws: Draws, wind_in_kernel: bool,
 def _seeded_spec(spec: DrawSpec, scenario: Scenario, draws: Draws) -> DrawSpec:
     """spec with what its seed draws: the seed, and the turbulence's first state (with
     turbulence, zero for a kept one; the rest of a draw spec is the scenario's)."""
-    start = np.zeros(DRYDEN_STATES if spec.dryden.size else 0)
-    wind = scenario.wind
-    if spec.dryden.size and wind_drawn_in_kernel(wind) and wind.dryden.enabled:
-        start = dryden_start(wind.dryden, wind_airspeed(wind), scenario.simulation.dt, draws)
+    start = _dryden_first(spec, scenario.wind, scenario.simulation.dt, draws)
     return spec._replace(seed=scenario.simulation.seed, dryden_start=start)
+
+
+def _dryden_first(spec: DrawSpec, wind: Any, dt: float, draws: Draws) -> np.ndarray:
+    """The turbulence's first state that `draws` give a flight of this draw spec (zeros for a
+    kept turbulence, empty without one)."""
+    if spec.dryden.size and wind_drawn_in_kernel(wind) and wind.dryden.enabled:
+        return dryden_start(wind.dryden, wind_airspeed(wind), dt, draws)
+    return np.zeros(DRYDEN_STATES if spec.dryden.size else 0)
 
 
 def draws_in_kernel(scenario: Scenario) -> bool:

@@ -23,7 +23,7 @@ calls), and numba's semantics where Python's and C's differ:
 - a negative array index counts from the end.
 tests/test_native.py checks every kernel of the suite's scenarios bitwise against numba's.
 
-A batch kernel's loops over flights (`for l in range(W)`, every access `a[c + l]`, straight-line
+A batch kernel's loops over flights (`for l in range(min(nl, W))`, every access `a[c + l]`, straight-line
 bodies: engine/generate.py's lanes) are written as vector code: each value that differs
 between flights is a vector of `lane_width()` lanes (4 with AVX2, 8 with AVX-512), `a[c + l]`
 a vector load or store, scalars splat where they meet one, helpers (vmath's sin, cos, atan)
@@ -60,7 +60,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 F64, I64, U64, B1 = "f64", "i64", "u64", "b1"
-# A batch kernel's loops over flights (`for l in range(W)`, engine/generate.py) are emitted as
+# A batch kernel's loops over flights (`for l in range(min(nl, W))`, engine/generate.py) are emitted as
 # vector code when they can be (Compiler.width > 0): a value that differs between the flights
 # of a loop is a vector of `width` lanes, typed by its scalar type with a "v" before it.
 VF64, VI64, VU64, VB1 = "vf64", "vi64", "vu64", "vb1"
@@ -551,8 +551,9 @@ class Compiler:
 
     def lane_loop(self, s: ast.For) -> bool:
         """Whether a loop is a batch kernel's loop over flights, emitted as vector code:
-        `for l in range(K)`, K a multiple of the vector width, or `for l in range(nl)` (the
-        kernel's lane count: its caller rounds it up to a multiple of the width, lanes.py)."""
+        `for l in range(K)`, K a multiple of the vector width, or `for l in range(min(nl, W))`
+        (nl the kernel's lane count: its caller rounds it up to a multiple of the width,
+        lanes.py)."""
         if not self.width or not (isinstance(s.target, ast.Name) and s.target.id == LANE):
             return False
         it = s.iter
@@ -971,7 +972,7 @@ class FunctionEmitter:
         most = _lane_count(count)
         if most is None:
             stop = ir.Constant(self.c.i64, _const_int(count))
-        else:  # min(nl, W): the bound tells LLVM the loop's accesses stay in their rows
+        else:  # min(nl, W): without the bound the kernels flew 2-4% slower (docs/engine.md)
             nl = self.cast(self.expr(count.args[0]), I64).v
             limit = ir.Constant(self.c.i64, most)
             stop = b.select(b.icmp_signed("<", nl, limit), nl, limit)
