@@ -125,7 +125,7 @@ def _linear_filter(gate=None):
                                 gate_probability=gate)
 
 
-def test_update_from_the_predicted_state_and_joseph_equals_textbook_form():
+def test_update_from_the_predicted_state_equals_the_textbook_forms():
     kf = _linear_filter()
     st = kf.predict(kf.init(), None)
     y = np.array([0.3, -0.2])
@@ -135,6 +135,8 @@ def test_update_from_the_predicted_state_and_joseph_equals_textbook_form():
     K = st.P @ H.T @ np.linalg.inv(S)
     np.testing.assert_allclose(new.x, st.x + K @ (y - H @ st.x), atol=1e-15)  # eq. 21 corrected
     np.testing.assert_allclose(new.P, (np.eye(2) - K @ H) @ st.P, atol=1e-14)  # eq. 20 at optimal K
+    IKH = np.eye(2) - K @ H  # the Joseph form, the same matrix at this gain
+    np.testing.assert_allclose(new.P, IKH @ st.P @ IKH.T + K @ R @ K.T, atol=1e-14)
     assert info.nis == pytest.approx(float(y @ np.linalg.solve(S, y)), rel=1e-12)
     assert np.array_equal(new.P, new.P.T)
 

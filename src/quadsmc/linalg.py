@@ -51,7 +51,7 @@ def cho_solve_into(L: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
 
 
 def solve_lower_into(L: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
-    """`solve_lower` written into out (b's size; not b)."""
+    """`solve_lower` written into out (b's shape; not b): b 1-D, or 2-D (every column)."""
     out[...] = scipy.linalg.solve_triangular(L, b, lower=True)
 
 
@@ -123,10 +123,24 @@ def sym_sum_into(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
     out[...] = 0.5 * (T + T.T)
 
 
-def sym_joseph_into(P: np.ndarray, G: np.ndarray, KSK: np.ndarray, out: np.ndarray) -> None:
-    """out = (T + T^T) / 2 with T = P - 2 G + KSK (the Joseph form, estimation/ekf.py)."""
-    T = P - 2.0 * G + KSK
-    out[...] = 0.5 * (T + T.T)
+def _mirror_lower(M: np.ndarray, out: np.ndarray) -> None:
+    out[...] = np.tril(M) + np.tril(M, -1).T
+
+
+def sym_matmul_add_into(A: np.ndarray, B: np.ndarray, C: np.ndarray, out: np.ndarray) -> None:
+    """out = A B + C for a product the caller knows is symmetric (F (F P)^T + Q): its lower
+    triangle computed, the upper mirrored, so out is symmetric to the bit (out not A, B, C)."""
+    _mirror_lower(A @ B + C, out)
+
+
+def sym_sub_gram_into(P: np.ndarray, W: np.ndarray, out: np.ndarray) -> None:
+    """out = P - W^T W (P symmetric): the lower triangle computed, the upper mirrored (out not W)."""
+    _mirror_lower(P - W.T @ W, out)
+
+
+def plus_tmatvec_into(x: np.ndarray, W: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
+    """out = x + W^T w (out may be x)."""
+    out[...] = x + W.T @ w
 
 
 def selection_into(H: np.ndarray, sel: np.ndarray) -> bool:
@@ -363,6 +377,21 @@ def register_overloads() -> None:
 
     @overload(solve_lower_into, jit_options={"cache": True})
     def _solve_lower_into(L, b, x):
+        if isinstance(b, types.Array) and b.ndim == 2:
+            def impl2(L, b, x):
+                n, m = b.shape
+                for i in range(n):  # row i of x from the rows above: contiguous axpys
+                    for c in range(m):
+                        x[i, c] = b[i, c]
+                    for j in range(i):
+                        a = L[i, j]
+                        for c in range(m):
+                            x[i, c] -= a * x[j, c]
+                    d = L[i, i]
+                    for c in range(m):
+                        x[i, c] /= d
+            return impl2
+
         def impl(L, b, x):
             n = b.size
             for i in range(n):
@@ -500,15 +529,51 @@ def register_overloads() -> None:
                     out[j, i] = v
         return impl
 
-    @overload(sym_joseph_into, jit_options={"cache": True})
-    def _sym_joseph_into(P, G, KSK, out):
-        def impl(P, G, KSK, out):
-            for i in range(out.shape[0]):
+    @overload(sym_matmul_add_into, jit_options={"cache": True})
+    def _sym_matmul_add_into(A, B, C, out):
+        def impl(A, B, C, out):
+            n = out.shape[0]
+            k = A.shape[1]
+            for i in range(n):  # row i's lower part, a contiguous axpy per nonzero of A
                 for j in range(i + 1):
-                    v = 0.5 * (((P[i, j] - 2.0 * G[i, j]) + KSK[i, j])
-                               + ((P[j, i] - 2.0 * G[j, i]) + KSK[j, i]))
-                    out[i, j] = v
-                    out[j, i] = v
+                    out[i, j] = 0.0
+                for m in range(k):
+                    a = A[i, m]
+                    if a != 0.0:
+                        for j in range(i + 1):
+                            out[i, j] += a * B[m, j]
+                for j in range(i + 1):
+                    out[i, j] += C[i, j]
+                for j in range(i):
+                    out[j, i] = out[i, j]
+        return impl
+
+    @overload(sym_sub_gram_into, jit_options={"cache": True})
+    def _sym_sub_gram_into(P, W, out):
+        def impl(P, W, out):
+            n = out.shape[0]
+            k = W.shape[0]
+            for i in range(n):
+                for j in range(i + 1):
+                    out[i, j] = P[i, j]
+                for r in range(k):
+                    a = W[r, i]
+                    for j in range(i + 1):
+                        out[i, j] -= a * W[r, j]
+                for j in range(i):
+                    out[j, i] = out[i, j]
+        return impl
+
+    @overload(plus_tmatvec_into, jit_options={"cache": True})
+    def _plus_tmatvec_into(x, W, w, out):
+        def impl(x, W, w, out):
+            n = out.shape[0]
+            for c in range(n):
+                out[c] = x[c]
+            for r in range(w.shape[0]):
+                a = w[r]
+                for c in range(n):
+                    out[c] += a * W[r, c]
         return impl
 
     @overload(selection_into, jit_options={"cache": True})

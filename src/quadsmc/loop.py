@@ -88,6 +88,12 @@ from quadsmc.sensors import imu_truth_into, measure_into
 ROLES = ("ctrl_init", "ctrl_work", "ctrl_step", "est_init", "est_work", "est_predict",
          "est_update", "est_output", "est_output_into", "est_copy", "plant_init", "plant_work",
          "plant_step", "ref_step")
+# The roles the loop calls at the sites every flight's steps run (`est_predict` of the on-time
+# filter, the update, the output, the controller, the plant, the reference): the engine
+# compiles these calls inlined into the loop (engine/jit.py). Their other sites, the late
+# filter's and the propagation's, call `<role>_call`, the same function not inlined, so that
+# each inlined body is compiled once per loop.
+HOT = ("ctrl_step", "est_predict", "est_update", "est_output_into", "plant_step", "ref_step")
 # The components' own value-returning functions by role (components.py's protocol), which a
 # component without functions that write into their outputs is flown by, through `ADAPTERS`.
 VALUE_ROLES = ("ctrl_init", "ctrl_step", "est_init", "est_predict", "est_update", "est_output",
@@ -259,7 +265,7 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
             ni = i * ee
             if late:  # the delayed filter steps to i, on the input the loop gave then
                 if i > 0:
-                    es_new = est_predict(ec, es, U_ring[(i - 1) % (lag + 1)], es_spare, ews)  # noqa: F821
+                    es_new = est_predict_call(ec, es, U_ring[(i - 1) % (lag + 1)], es_spare, ews)  # noqa: F821
                     es_spare, es = es, es_new
             elif n > 0:  # on time, or the naive filter, which takes a late sample as current
                 es_new = est_predict(ec, es, U_in, es_spare, ews)  # noqa: F821
@@ -288,8 +294,8 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
                     s0 = max(i, 0)
                     for m in range(s0, c + 1):
                         if m > s0:
-                            now_new = est_predict(ec, now, U_ring[(m - 1) % (lag + 1)],  # noqa: F821
-                                                  now_spare, ews)
+                            now_new = est_predict_call(ec, now, U_ring[(m - 1) % (lag + 1)],  # noqa: F821
+                                                       now_spare, ews)
                             now_spare, now = now, now_new
                         if mixed and m > i and (m * ee) % tm.sample_every == 0:
                             measure_into(X_ring[m % (lag + 1)], inp.sensor_idx,
@@ -301,14 +307,12 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba
                                 elif not np.isnan(y[j]):
                                     arrived += 1
                             if arrived > 0:  # the entries that arrived, fused at their time
-                                now_new = est_update(ec, now, y, now_spare, nu, ews)[0]  # noqa: F821
+                                now_new = est_update_call(ec, now, y, now_spare, nu, ews)[0]  # noqa: F821
                                 now_spare, now = now, now_new
                 elif c > 0:  # nothing fused: the same predictions, one more than last step
-                    now_new = est_predict(ec, now, U_ring[(c - 1) % (lag + 1)], now_spare, ews)  # noqa: F821
+                    now_new = est_predict_call(ec, now, U_ring[(c - 1) % (lag + 1)], now_spare, ews)  # noqa: F821
                     now_spare, now = now, now_new
-                est_output_into(ec, now, X, X_hat, d_out, P, ews)  # noqa: F821
-            else:
-                est_output_into(ec, es, X, X_hat, d_out, P, ews)  # noqa: F821
+            est_output_into(ec, now if late else es, X, X_hat, d_out, P, ews)  # noqa: F821
             if P.shape[0] > 0 and tm.nees:
                 out.nees[n] = nees_into(X, X_hat, P, nees_L, nees_work)
         if n % ce == 0:
@@ -473,12 +477,14 @@ def adapter(a: Adapted, value: Callable | None, tag: str = "") -> types.Function
 
 
 def bind(functions: dict[str, Callable], kernels: dict[str, Callable] | None = None,
-         tag: str = "") -> types.FunctionType:
+         tag: str = "", hot: dict[str, Callable] | None = None) -> types.FunctionType:
     """`run_flight` with its component names (ROLES) bound to `functions`.
 
     `kernels` replaces the loop's own callees (mix_into, measure_into, ...) by name: the engine
     passes their compiled twins. `tag` makes the copy's qualified name unique (numba keys its
-    on-disk cache by it, so each set of components gets its own cached loop). An `Adapted`
+    on-disk cache by it, so each set of components gets its own cached loop). `hot` replaces
+    the HOT roles at their every-step sites (the engine's inlined twins); their other sites
+    call `functions`' own (as `<role>_call`). An `Adapted`
     role is bound to its adapter around the plain value function (the Python path's; the
     engine compiles its adapters itself, engine/jit.py).
     """
@@ -487,6 +493,9 @@ def bind(functions: dict[str, Callable], kernels: dict[str, Callable] | None = N
         g.update({k: v for k, v in kernels.items() if k in g})
     g.update({role: adapter(fn, fn.value and plain(fn.value))
               if isinstance(fn, Adapted) else fn for role, fn in functions.items()})
+    for role in HOT:  # the not-inlined twin of an inlined role (the same function in Python)
+        g[f"{role}_call"] = g[role]
+    g.update(hot or {})
     fn = types.FunctionType(run_flight.__code__, g, run_flight.__name__, run_flight.__defaults__,
                             run_flight.__closure__)
     fn.__qualname__ = f"run_flight_{tag}" if tag else run_flight.__qualname__

@@ -70,7 +70,7 @@ KERNELS: dict[str, tuple[str, ...]] = {
                            "rigid_body_derivative_into", "rigid_body_rk4_step",
                            "rigid_body_rk4_step_into"),
     "quadsmc.estimation.ekf": ("update_work", "covariance_predict",
-                               "covariance_predict_into", "joseph_update", "joseph_update_into",
+                               "covariance_predict_into", "kalman_update", "kalman_update_into",
                                "_copy_state", "ekf_update", "ekf_update_into"),
     "quadsmc.estimation.quadrotor": ("nees", "nees_into", "finite_difference_update",
                                      "ekf_process", "ekf_process_into", "ekf_process_jacobian",
@@ -165,8 +165,20 @@ def compiled() -> types.SimpleNamespace:
         return _compiled_once()
 
 
+# Kernels compiled inlined into their callers (numba's IR inlining): each takes or passes on
+# records of arrays, which numba's calling convention copies field by field onto the stack
+# (the EKF's update: about 250 words a call); inlined, the copies are gone. Each is called
+# from a component's function, which the loop's inlined or shared call then runs
+# (tests/test_engine.py: the generic loop's speed).
+INLINE = frozenset({"ekf_update_into", "kalman_update_into", "ekf_process_jacobian_into",
+                    "covariance_predict_into", "controller_step_into", "nees_into"})
+
+
 def _compile_all(numba: types.ModuleType) -> types.SimpleNamespace:
-    return types.SimpleNamespace(**rebind_kernels(lambda fn, g: numba.njit(cache=True)(_clone(fn, g))))
+    def make(fn: types.FunctionType, g: dict) -> Callable:
+        inline = "always" if fn.__name__ in INLINE else "never"
+        return numba.njit(cache=True, inline=inline)(_clone(fn, g))
+    return types.SimpleNamespace(**rebind_kernels(make))
 
 
 def rebind_kernels(make: Callable[[types.FunctionType, dict], Callable],
@@ -317,7 +329,9 @@ def compiled_loop(functions: dict[str, Any]) -> Callable:
     from quadsmc.linalg import INTRINSICS
 
     kernels = {**vars(compiled()), **INTRINSICS}  # compiled() registered the intrinsics
-    bound = loop.bind(twins, kernels, tag)
+    # the every-step sites call their roles inlined (no stack copy of the records they take)
+    hot = {role: numba.njit(inline="always")(twins[role].py_func) for role in loop.HOT}
+    bound = loop.bind(twins, kernels, tag, hot)
     fn = _with_cache_dir(lambda: numba.njit(cache=True, nogil=True)(bound))
     with _lock:
         return _loops.setdefault(tag, fn)

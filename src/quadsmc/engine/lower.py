@@ -7,12 +7,12 @@ form the structure allows:
 - `covariance_predict`: P- = F P F^T + Q on the lower triangle only, from F P (F's structural
   zeros, found by the trace, drop out of both products): P- is symmetric by construction, one
   node per pair (i, j), (j, i), which the generated code stores once (78 of 144 entries).
-- `ekf_update`: the Joseph update in LDL^T form. With S = H P H^T + R = U D U^T (U unit
+- `ekf_update`: the update of estimation/ekf.py (eq. 20's standard form in square-root
+  form, from S's Cholesky factor L) in LDL^T form. With S = H P H^T + R = U D U^T (U unit
   lower), V = U^-1 H P and z = U^-1 nu, the gain is K = V^T D^-1 U^-1, so
-  x+ = x- + V^T D^-1 z, NIS = z^T D^-1 z and P+ = P- - V^T D^-1 V, which equals the Joseph
-  form (I - K H) P (I - K H)^T + K R K^T for this K in exact arithmetic (it is
-  P - K H P - P H^T K^T + K S K^T with K S K^T = K H P), at about a third of its flops. H is
-  a selection, so H P is a row gather. One division per pivot of S and no square root (the
+  x+ = x- + V^T D^-1 z, NIS = z^T D^-1 z and P+ = P- - V^T D^-1 V: the same numbers as
+  ekf.py's W = L^-1 H P (L = U D^1/2, so W^T W = V^T D^-1 V) in exact arithmetic. H is a
+  selection, so H P is a row gather. One division per pivot of S and no square root (the
   Cholesky factor L = U D^1/2 it replaced put a square root and a division on the chain from
   each pivot to the next; the paper's batch kernel x1.02-1.09, docs/benchmarks.md). A
   rejected sample (NIS above the gate) keeps the prior, by selects. Missing entries (NaN) are
@@ -171,7 +171,7 @@ def _update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, R: np.
     return x_new, P_new, S, nis, ok
 
 
-def joseph_update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, R: np.ndarray,
+def kalman_update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, R: np.ndarray,
                   gate: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any, Any]:
     return _update(x, P, nu, Hm, R, gate)
 
@@ -236,7 +236,7 @@ def covariance_predict_into(Fm: np.ndarray, P: np.ndarray, Q: np.ndarray, out: n
     out[...] = covariance_predict(Fm, P, Q)
 
 
-def joseph_update_into(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray,
+def kalman_update_into(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray,
                        R: np.ndarray, gate: Any, x_out: np.ndarray, P_out: np.ndarray,
                        work: Any) -> tuple[Any, Any]:
     x_new, P_new, _, nis, ok = _update(x, P, nu, Hm, R, gate)
@@ -261,11 +261,11 @@ def nees_into(X: np.ndarray, X_hat: np.ndarray, P: np.ndarray, L: np.ndarray, wo
 
 LOWERED = {"matmul": matmul, "matmul_nt": matmul_nt, "cholesky": cholesky,
            "solve_lower": solve_lower, "cho_solve": cho_solve,
-           "covariance_predict": covariance_predict, "joseph_update": joseph_update,
+           "covariance_predict": covariance_predict, "kalman_update": kalman_update,
            "ekf_update": ekf_update, "nees": nees,
            "matmul_into": matmul_into, "matmul_nt_into": matmul_nt_into,
            "cholesky_into": cholesky_into, "solve_lower_into": solve_lower_into,
            "cho_solve_into": cho_solve_into, "sum_squares": sum_squares,
            "covariance_predict_into": covariance_predict_into,
-           "joseph_update_into": joseph_update_into, "ekf_update_into": ekf_update_into,
+           "kalman_update_into": kalman_update_into, "ekf_update_into": ekf_update_into,
            "nees_into": nees_into}

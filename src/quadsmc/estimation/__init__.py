@@ -6,7 +6,7 @@ from quadsmc.estimation.ekf import (
     UpdateInfo,
     covariance_predict,
     gate_thresholds,
-    joseph_update,
+    kalman_update,
 )
 from quadsmc.estimation.quadrotor import (
     EKF,
@@ -30,6 +30,6 @@ __all__ = [
     "UpdateInfo",
     "covariance_predict",
     "gate_thresholds",
-    "joseph_update",
+    "kalman_update",
     "nees",
 ]

@@ -6,14 +6,15 @@ Predict (eq. 16, 18):  x- = f(x+, u),  P- = F P+ F^T + Q, F = d f / d x at the p
                        (the Jacobian of the *discrete* map: paper-notes, eq. 18 misprint).
 Update (eq. 17, 19-21): nu = y - h(x-), S = H P- H^T + R, K = P- H^T S^-1 by a Cholesky solve,
                        x+ = x- + K nu (from the *predicted* state: eq. 21 prints X(k) + K[...]),
-                       P+ = (I - K H) P- (I - K H)^T + K R K^T  (Joseph form, kept symmetric;
-                       evaluated expanded, see `joseph_update`).
+                       P+ = (I - K H) P-  (eq. 20, the standard form), evaluated in square-root
+                       form: with S = L L^T and W = L^-1 H P-, K = W^T L^-1 and
+                       P+ = P- - W^T W, x+ = x- + W^T L^-1 nu (see `kalman_update`).
 
 Missing measurements (NaN entries) are left out: the filter fuses what is there. With chi-square
 gating, a measurement whose NIS = nu^T S^-1 nu exceeds the `gate_probability` quantile of the
 chi-square law (degrees of freedom = entries present) is rejected: the prior is kept.
 
-The kernels (`covariance_predict`, `ekf_update`, `joseph_update`) are pure functions on flat
+The kernels (`covariance_predict`, `ekf_update`, `kalman_update`) are pure functions on flat
 arrays; `ExtendedKalmanFilter` binds the model and threads an explicit, immutable state:
 `init() -> EKFState`, `predict(state, u) -> EKFState`, `update(state, y) -> (EKFState, UpdateInfo)`.
 """
@@ -28,19 +29,19 @@ from typing import NamedTuple
 import numpy as np
 
 from quadsmc.linalg import (
-    add_into,
     block_into,
-    cho_solve_into,
     cholesky_into,
     matmul_into,
     matmul_nt_into,
+    plus_tmatvec_into,
     put,
     put2,
     rows_into,
     selection_into,
     solve_lower_into,
     sum_squares,
-    sym_joseph_into,
+    sym_matmul_add_into,
+    sym_sub_gram_into,
     sym_sum_into,
     transpose_into,
 )
@@ -58,12 +59,7 @@ class UpdateWork(NamedTuple):
     S: np.ndarray     # (m, m)
     L: np.ndarray     # (m, m)
     w: np.ndarray     # (m,)
-    Z: np.ndarray     # (m, n)
-    K: np.ndarray     # (n, m)
-    SK: np.ndarray    # (m, n)
-    A: np.ndarray     # (n, n)
-    B: np.ndarray     # (n, n)
-    dx: np.ndarray    # (n,)
+    W: np.ndarray     # (m, n)
 
 
 def update_work(n: int, m: int) -> UpdateWork:
@@ -71,8 +67,7 @@ def update_work(n: int, m: int) -> UpdateWork:
     return UpdateWork(np.zeros(m, dtype=np.int64), np.zeros(m, dtype=np.int64), np.empty(m),
                       np.empty((m, n)), np.empty((m, m)),
                       np.empty((m, n)), np.empty((m, m)), np.empty((m, m)), np.empty(m),
-                      np.empty((m, n)), np.empty((n, m)), np.empty((m, n)), np.empty((n, n)),
-                      np.empty((n, n)), np.empty(n))
+                      np.empty((m, n)))
 
 
 def covariance_predict(Fm: np.ndarray, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
@@ -87,41 +82,42 @@ def covariance_predict_into(Fm: np.ndarray, P: np.ndarray, Q: np.ndarray, out: n
                             work: np.ndarray) -> None:
     """eq. 18 written into out (n x n; not P), work (2, n, n) scratch. F P F^T is taken as
     F (F P)^T (P is symmetric), so both products have F on the left, where `matmul` skips
-    its zeros; then out = (M + M^T) / 2 with M = F (F P)^T + Q."""
+    its zeros; out = F (F P)^T + Q is symmetric (Q is), so only its lower triangle is
+    computed and the upper mirrored (`sym_matmul_add_into`)."""
     FP, T = work[0], work[1]
     matmul_into(Fm, P, FP)
     transpose_into(FP, T)
-    matmul_into(Fm, T, FP)
-    sym_sum_into(FP, Q, out)
+    sym_matmul_add_into(Fm, T, Q, out)
 
 
-def joseph_update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, R: np.ndarray,
+def kalman_update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, R: np.ndarray,
                   gate: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, bool]:
-    """eq. 19-21 on the entries present: returns (x+, P+, S, NIS, accepted) (`joseph_update_into`)."""
+    """eq. 19-21 on the entries present: returns (x+, P+, S, NIS, accepted) (`kalman_update_into`)."""
     m, n = Hm.shape
     x_new, P_new = np.empty(n), np.empty((n, n))
     work = update_work(n, m)
-    nis, ok = joseph_update_into(x, P, nu, Hm, R, gate, x_new, P_new, work)
+    nis, ok = kalman_update_into(x, P, nu, Hm, R, gate, x_new, P_new, work)
     return x_new, P_new, work.S.copy(), nis, ok
 
 
-def joseph_update_into(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray,
+def kalman_update_into(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray,
                        R: np.ndarray, gate: float, x_out: np.ndarray, P_out: np.ndarray,
                        work: UpdateWork) -> tuple[float, bool]:
     """eq. 19-21 on the entries present, written into x_out, P_out (not x, P): (NIS, accepted).
 
     nu, Hm and R hold only the measured rows (k of them; work's arrays are sized for at least
     k). `gate` is the NIS threshold (inf: no gating); a rejected sample leaves the prior in
-    x_out, P_out. The Joseph form (I - K H) P (I - K H)^T + K R K^T is evaluated expanded, as
-    P - G - G^T + K S K^T with G = K (H P), symmetrised: the same expression for any K (the
-    gain's rounding error stays second order, as in the Joseph form), at n^2 m cost, not n^3.
-    S K^T = H P is solved with S's Cholesky factor (P, S symmetric): no explicit inverse.
-    When H selects entries of the state (each row a single 1.0), H P and H P H^T are gathers
-    of P, which give the products' numbers without their multiplications by zero.
+    x_out, P_out. With S = H P H^T + R = L L^T (Cholesky) and W = L^-1 H P, the gain is
+    K = P H^T S^-1 = W^T L^-1, so eq. 20's standard form (I - K H) P = P - W^T W and eq. 21's
+    x + K nu = x + W^T (L^-1 nu): no gain, no inverse, and P+ symmetric to the bit (its lower
+    triangle computed, the upper mirrored), at about n^2 k / 2 multiplications. The NIS is
+    |L^-1 nu|^2. The same matrix as the Joseph form (I - K H) P (I - K H)^T + K R K^T at
+    this (optimal) gain, in exact arithmetic. When H selects entries of the state (each row
+    a single 1.0), H P and H P H^T are gathers of P, which give the products' numbers
+    without their multiplications by zero.
     """
     k, n = Hm.shape
-    HP, S, L, w = work.HP[0:k], work.S[0:k, 0:k], work.L[0:k, 0:k], work.w[0:k]
-    Z, K, SK, A, B = work.Z[0:k], work.K[:, 0:k], work.SK[0:k], work.A, work.B
+    HP, S, L, w, W = work.HP[0:k], work.S[0:k, 0:k], work.L[0:k, 0:k], work.w[0:k], work.W[0:k]
     if selection_into(Hm, work.sel):
         rows_into(P, work.sel, HP)
         block_into(P, work.sel, S)
@@ -135,15 +131,9 @@ def joseph_update_into(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndar
     if nis > gate:
         _copy_state(x, P, x_out, P_out)
         return nis, False
-    cho_solve_into(L, HP, Z)
-    transpose_into(Z, K)
-    matmul_into(K, HP, A)     # G = K H P
-    matmul_nt_into(S, K, SK)
-    matmul_into(K, SK, B)     # K S K^T
-    # symmetrize(P - 2 G + K S K^T) = P - G - G^T + K S K^T for a symmetric P
-    sym_joseph_into(P, A, B, P_out)
-    matmul_into(K, nu, work.dx)
-    add_into(x, work.dx, x_out)
+    solve_lower_into(L, HP, W)
+    sym_sub_gram_into(P, W, P_out)
+    plus_tmatvec_into(x, W, w, x_out)
     return nis, True
 
 
@@ -187,7 +177,7 @@ def ekf_update_into(x: np.ndarray, P: np.ndarray, y: np.ndarray, y_pred: np.ndar
         _copy_state(x, P, x_out, P_out)
         return math.nan, False, 0
     if k == m:  # everything present: no gather
-        nis, ok = joseph_update_into(x, P, nu_out, Hm, R, gates[k], x_out, P_out, work)
+        nis, ok = kalman_update_into(x, P, nu_out, Hm, R, gates[k], x_out, P_out, work)
         return nis, ok, k
     idx = work.idx
     for a in range(k):
@@ -196,7 +186,7 @@ def ekf_update_into(x: np.ndarray, P: np.ndarray, y: np.ndarray, y_pred: np.ndar
             work.H[a, c] = Hm[idx[a], c]
         for b in range(k):
             work.R[a, b] = R[idx[a], idx[b]]
-    nis, ok = joseph_update_into(x, P, work.nu[0:k], work.H[0:k], work.R[0:k, 0:k], gates[k],
+    nis, ok = kalman_update_into(x, P, work.nu[0:k], work.H[0:k], work.R[0:k, 0:k], gates[k],
                                  x_out, P_out, work)
     return nis, ok, k
 

@@ -376,7 +376,7 @@ def ins_predict_into(cfg: InsConfig, s: InsState, u: np.ndarray, sn: InsState,
 
 def ins_correct(cfg: InsConfig, s: InsState, y: np.ndarray
                 ) -> tuple[InsState, np.ndarray, float, bool, int]:
-    """The pose update (estimation/ekf.py: Joseph form, missing entries, gating;
+    """The pose update (estimation/ekf.py: eq. 20 in square-root form, missing entries, gating;
     `ins_correct_into`)."""
     sn, work = ins_work(cfg, s)
     nu = np.empty(y.size)

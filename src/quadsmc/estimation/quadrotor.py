@@ -312,8 +312,9 @@ def ekf_copy(cfg: EKFConfig, s: tuple[np.ndarray, np.ndarray], sn: tuple[np.ndar
 class EKF:
     """The paper's EKF (eq. 15-22) as a component: the process model is eq. 14 (or its
     rotated-thrust variant) discretised by one RK4 step of the control period, with the exact
-    Jacobian of that discrete map (eq. 18 corrected); y = C x; Joseph-form update with a
-    Cholesky gain, missing entries and optional chi-square gating (estimation/ekf.py).
+    Jacobian of that discrete map (eq. 18 corrected); y = C x; eq. 20's update in square-root
+    form (S's Cholesky factor, no gain formed), missing entries and optional chi-square gating
+    (estimation/ekf.py).
     State: (x, P), x of 12 (+ 6 disturbance) entries."""
 
     Config = EstimatorSpec
