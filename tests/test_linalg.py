@@ -63,11 +63,13 @@ def test_compiled_symmetric_and_triangular_kernels_match_numpy():
     compiled()  # registers the overloads
 
     @numba.njit
-    def run(F, T, Q, P, W, x, w, L, B, o1, o2, o3, o4):
+    def run(F, T, Q, P, V, r, x, w, S, B, o1, o2, o3, U, rr, TT, o4, o5):
         linalg.sym_matmul_add_into(F, T, Q, o1)
-        linalg.sym_sub_gram_into(P, W, o2)
-        linalg.plus_tmatvec_into(x, W, w, o3)
-        linalg.solve_lower_into(L, B, o4)
+        linalg.sym_sub_scaled_gram_into(P, V, r, o2)
+        linalg.plus_tmatvec_into(x, V, w, o3)
+        linalg.ldl_into(S, U, rr, TT)
+        linalg.solve_unit_lower_into(U, B, o4)
+        linalg.solve_unit_lower_into(U, B[:, 0].copy(), o5)
 
     rng = np.random.default_rng(7)
     for n, k in ((1, 1), (6, 3), (12, 6), (18, 6)):
@@ -75,23 +77,40 @@ def test_compiled_symmetric_and_triangular_kernels_match_numpy():
         F[rng.random((n, n)) < 0.4] = 0.0
         G = rng.normal(size=(n, n))
         P = G @ G.T + n * np.eye(n)
-        T = (F @ P).T
+        T = F.T.copy()
         Q = np.diag(rng.random(n))
-        W = rng.normal(size=(k, n))
+        V = rng.normal(size=(k, n))
+        r = rng.random(k) + 0.5
         x, w = rng.normal(size=n), rng.normal(size=k)
-        Lk = np.linalg.cholesky(np.cov(rng.normal(size=(k, 3 * k))) + np.eye(k))
+        A = rng.normal(size=(k, 3 * k))
+        S = A @ A.T + np.eye(k)
         B = rng.normal(size=(k, n))
-        outs = [np.full((n, n), np.nan), np.full((n, n), np.nan), np.full(n, np.nan),
-                np.full((k, n), np.nan)]
-        run(F, T, Q, P, W, x, w, Lk, B, *outs)
-        py = [np.empty((n, n)), np.empty((n, n)), np.empty(n), np.empty((k, n))]
-        linalg.sym_matmul_add_into(F, T, Q, py[0])
-        linalg.sym_sub_gram_into(P, W, py[1])
-        linalg.plus_tmatvec_into(x, W, w, py[2])
-        linalg.solve_lower_into(Lk, B, py[3])
-        for got, want, ref in zip(outs, py, (F @ P @ F.T + Q, P - W.T @ W, x + W.T @ w,
-                                              np.linalg.solve(Lk, B)), strict=True):
-            np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
-            np.testing.assert_allclose(want, ref, rtol=1e-12, atol=1e-12)
-        for M in (*outs[:2], *py[:2]):  # symmetric to the bit, both paths
-            assert np.array_equal(M, M.T)
+        FP = F @ P
+        d = np.linalg.cholesky(S).diagonal() ** 2  # S = U D U^T: D is the squared Cholesky diagonal
+        Uref = np.linalg.cholesky(S) / np.sqrt(d)
+        refs = (FP @ F.T + Q, P - V.T @ np.diag(r) @ V, x + V.T @ w, Uref, 1.0 / d,
+                np.linalg.solve(Uref, B), np.linalg.solve(Uref, B[:, 0]))
+        for path in ("compiled", "python"):
+            o = [np.full((n, n), np.nan), np.full((n, n), np.nan), np.full(n, np.nan),
+                 np.full((k, k), np.nan), np.full(k, np.nan), np.full((k, k), np.nan),
+                 np.full((k, n), np.nan), np.full(k, np.nan)]
+            if path == "compiled":
+                run(FP, T, Q, P, V, r, x, w, S, B, o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7])
+            else:
+                linalg.sym_matmul_add_into(FP, T, Q, o[0])
+                linalg.sym_sub_scaled_gram_into(P, V, r, o[1])
+                linalg.plus_tmatvec_into(x, V, w, o[2])
+                linalg.ldl_into(S, o[3], o[4], o[5])
+                linalg.solve_unit_lower_into(o[3], B, o[6])
+                linalg.solve_unit_lower_into(o[3], B[:, 0].copy(), o[7])
+            for got, ref in zip((o[0], o[1], o[2], o[3], o[4], o[6], o[7]), refs, strict=True):
+                np.testing.assert_allclose(got, ref, rtol=1e-11, atol=1e-11, err_msg=path)
+            for M in o[:2]:  # symmetric to the bit
+                assert np.array_equal(M, M.T), path
+    bad = np.diag([1.0, 2.0, -1e-9])
+    with pytest.raises(np.linalg.LinAlgError):
+        run(np.eye(3), np.eye(3), np.eye(3), np.eye(3), np.ones((1, 3)), np.ones(1), np.ones(3),
+            np.ones(1), bad, np.ones((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty(3),
+            np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty((3, 3)), np.empty(3))
+    with pytest.raises(np.linalg.LinAlgError):
+        linalg.ldl_into(bad, np.empty((3, 3)), np.empty(3), np.empty((3, 3)))

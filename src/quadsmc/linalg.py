@@ -133,14 +133,36 @@ def sym_matmul_add_into(A: np.ndarray, B: np.ndarray, C: np.ndarray, out: np.nda
     _mirror_lower(A @ B + C, out)
 
 
-def sym_sub_gram_into(P: np.ndarray, W: np.ndarray, out: np.ndarray) -> None:
-    """out = P - W^T W (P symmetric): the lower triangle computed, the upper mirrored (out not W)."""
-    _mirror_lower(P - W.T @ W, out)
+def ldl_into(A: np.ndarray, U: np.ndarray, r: np.ndarray, T: np.ndarray) -> None:
+    """A = U D U^T for a symmetric positive-definite A (left-looking, from its lower triangle):
+    U unit lower (written below its diagonal, 1.0 on it, 0.0 above), r the pivots' reciprocals
+    1 / d_j; T (A's shape) scratch, T[i, j] = U[i, j] d_j. One division a pivot, no square
+    root. Raises numpy.linalg.LinAlgError at a pivot that is not positive."""
+    n = A.shape[0]
+    U[...] = np.eye(n)
+    for j in range(n):
+        T[j:, j] = A[j:, j] - T[j:, :j] @ U[j, :j]
+        if not T[j, j] > 0.0:
+            raise np.linalg.LinAlgError("Matrix is not positive definite")
+        r[j] = 1.0 / T[j, j]
+        U[j + 1:, j] = T[j + 1:, j] * r[j]
 
 
-def plus_tmatvec_into(x: np.ndarray, W: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
-    """out = x + W^T w (out may be x)."""
-    out[...] = x + W.T @ w
+def solve_unit_lower_into(U: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """out = U^-1 b for a unit lower U (its diagonal not read), b 1-D or 2-D (every column):
+    forward substitution without a division (out not b)."""
+    out[...] = scipy.linalg.solve_triangular(U, b, lower=True, unit_diagonal=True)
+
+
+def sym_sub_scaled_gram_into(P: np.ndarray, V: np.ndarray, r: np.ndarray, out: np.ndarray) -> None:
+    """out = P - V^T diag(r) V (P symmetric): the lower triangle computed, entry (i, j) as
+    P[i, j] - sum_k (V[k, i] r[k]) V[k, j], the upper mirrored (out not V)."""
+    _mirror_lower(P - (V * r[:, None]).T @ V, out)
+
+
+def plus_tmatvec_into(x: np.ndarray, V: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
+    """out = x + V^T w, each entry x[i] + sum_k V[k, i] w[k] (out not x)."""
+    out[...] = x + V.T @ w
 
 
 def selection_into(H: np.ndarray, sel: np.ndarray) -> bool:
@@ -548,18 +570,65 @@ def register_overloads() -> None:
                     out[j, i] = out[i, j]
         return impl
 
-    @overload(sym_sub_gram_into, jit_options={"cache": True})
-    def _sym_sub_gram_into(P, W, out):
-        def impl(P, W, out):
-            n = out.shape[0]
-            k = W.shape[0]
+    @overload(ldl_into, jit_options={"cache": True})
+    def _ldl_into(A, U, r, T):
+        def impl(A, U, r, T):
+            n = A.shape[0]
             for i in range(n):
+                for j in range(n):
+                    U[i, j] = 1.0 if i == j else 0.0
+            for j in range(n):
+                for i in range(j, n):
+                    s = 0.0
+                    for k in range(j):
+                        s += T[i, k] * U[j, k]
+                    T[i, j] = A[i, j] - s
+                if not T[j, j] > 0.0:
+                    raise np.linalg.LinAlgError("Matrix is not positive definite")
+                rj = 1.0 / T[j, j]
+                r[j] = rj
+                for i in range(j + 1, n):
+                    U[i, j] = T[i, j] * rj
+        return impl
+
+    @overload(solve_unit_lower_into, jit_options={"cache": True})
+    def _solve_unit_lower_into(U, b, out):
+        if isinstance(b, types.Array) and b.ndim == 2:
+            def impl2(U, b, out):
+                n, m = b.shape
+                for i in range(n):  # the sum of the rows above first, then b less it
+                    for c in range(m):
+                        out[i, c] = 0.0
+                    for j in range(i):
+                        a = U[i, j]
+                        for c in range(m):
+                            out[i, c] += a * out[j, c]
+                    for c in range(m):
+                        out[i, c] = b[i, c] - out[i, c]
+            return impl2
+
+        def impl(U, b, out):
+            for i in range(b.size):
+                s = 0.0
+                for j in range(i):
+                    s += U[i, j] * out[j]
+                out[i] = b[i] - s
+        return impl
+
+    @overload(sym_sub_scaled_gram_into, jit_options={"cache": True})
+    def _sym_sub_scaled_gram_into(P, V, r, out):
+        def impl(P, V, r, out):
+            n = out.shape[0]
+            k = V.shape[0]
+            for i in range(n):  # row i's sums in out (a contiguous axpy a term), then P less them
                 for j in range(i + 1):
-                    out[i, j] = P[i, j]
-                for r in range(k):
-                    a = W[r, i]
+                    out[i, j] = 0.0
+                for q in range(k):
+                    a = V[q, i] * r[q]
                     for j in range(i + 1):
-                        out[i, j] -= a * W[r, j]
+                        out[i, j] += a * V[q, j]
+                for j in range(i + 1):
+                    out[i, j] = P[i, j] - out[i, j]
                 for j in range(i):
                     out[j, i] = out[i, j]
         return impl
@@ -569,11 +638,13 @@ def register_overloads() -> None:
         def impl(x, W, w, out):
             n = out.shape[0]
             for c in range(n):
-                out[c] = x[c]
+                out[c] = 0.0
             for r in range(w.shape[0]):
                 a = w[r]
                 for c in range(n):
                     out[c] += a * W[r, c]
+            for c in range(n):
+                out[c] = x[c] + out[c]
         return impl
 
     @overload(selection_into, jit_options={"cache": True})

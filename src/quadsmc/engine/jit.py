@@ -168,8 +168,8 @@ def compiled() -> types.SimpleNamespace:
 # Kernels compiled inlined into their callers (numba's IR inlining): each takes or passes on
 # records of arrays, which numba's calling convention copies field by field onto the stack
 # (the EKF's update: about 250 words a call); inlined, the copies are gone. Each is called
-# from a component's function, which the loop's inlined or shared call then runs
-# (tests/test_engine.py: the generic loop's speed).
+# from a component's function, inlined into the loop's every-step site (loop.HOT) or
+# compiled once and shared by the loops that call it elsewhere (docs/benchmarks.md).
 INLINE = frozenset({"ekf_update_into", "kalman_update_into", "ekf_process_jacobian_into",
                     "covariance_predict_into", "controller_step_into", "nees_into"})
 

@@ -7,12 +7,11 @@ form the structure allows:
 - `covariance_predict`: P- = F P F^T + Q on the lower triangle only, from F P (F's structural
   zeros, found by the trace, drop out of both products): P- is symmetric by construction, one
   node per pair (i, j), (j, i), which the generated code stores once (78 of 144 entries).
-- `ekf_update`: the update of estimation/ekf.py (eq. 20's standard form in square-root
-  form, from S's Cholesky factor L) in LDL^T form. With S = H P H^T + R = U D U^T (U unit
-  lower), V = U^-1 H P and z = U^-1 nu, the gain is K = V^T D^-1 U^-1, so
-  x+ = x- + V^T D^-1 z, NIS = z^T D^-1 z and P+ = P- - V^T D^-1 V: the same numbers as
-  ekf.py's W = L^-1 H P (L = U D^1/2, so W^T W = V^T D^-1 V) in exact arithmetic. H is a
-  selection, so H P is a row gather. One division per pivot of S and no square root (the
+- `ekf_update`: estimation/ekf.py's update (eq. 20's standard form) in its LDL^T form, the
+  same terms added in the same order. With S = H P H^T + R = U D U^T (U unit lower),
+  V = U^-1 H P and z = U^-1 nu, the gain is K = V^T D^-1 U^-1, so x+ = x- + V^T D^-1 z,
+  NIS = z^T D^-1 z and P+ = P- - V^T D^-1 V. H is a selection, so H P is a row gather.
+  One division per pivot of S and no square root (the
   Cholesky factor L = U D^1/2 it replaced put a square root and a division on the chain from
   each pivot to the next; the paper's batch kernel x1.02-1.09, docs/benchmarks.md). A
   rejected sample (NIS above the gate) keeps the prior, by selects. Missing entries (NaN) are

@@ -6,9 +6,9 @@ Predict (eq. 16, 18):  x- = f(x+, u),  P- = F P+ F^T + Q, F = d f / d x at the p
                        (the Jacobian of the *discrete* map: paper-notes, eq. 18 misprint).
 Update (eq. 17, 19-21): nu = y - h(x-), S = H P- H^T + R, K = P- H^T S^-1 by a Cholesky solve,
                        x+ = x- + K nu (from the *predicted* state: eq. 21 prints X(k) + K[...]),
-                       P+ = (I - K H) P-  (eq. 20, the standard form), evaluated in square-root
-                       form: with S = L L^T and W = L^-1 H P-, K = W^T L^-1 and
-                       P+ = P- - W^T W, x+ = x- + W^T L^-1 nu (see `kalman_update`).
+                       P+ = (I - K H) P-  (eq. 20, the standard form), evaluated from S's
+                       factors: with S = U D U^T and V = U^-1 H P-, K = V^T D^-1 U^-1 and
+                       P+ = P- - V^T D^-1 V, x+ = x- + V^T D^-1 U^-1 nu (see `kalman_update`).
 
 Missing measurements (NaN entries) are left out: the filter fuses what is there. With chi-square
 gating, a measurement whose NIS = nu^T S^-1 nu exceeds the `gate_probability` quantile of the
@@ -30,7 +30,7 @@ import numpy as np
 
 from quadsmc.linalg import (
     block_into,
-    cholesky_into,
+    ldl_into,
     matmul_into,
     matmul_nt_into,
     plus_tmatvec_into,
@@ -38,10 +38,9 @@ from quadsmc.linalg import (
     put2,
     rows_into,
     selection_into,
-    solve_lower_into,
-    sum_squares,
+    solve_unit_lower_into,
     sym_matmul_add_into,
-    sym_sub_gram_into,
+    sym_sub_scaled_gram_into,
     sym_sum_into,
     transpose_into,
 )
@@ -57,17 +56,20 @@ class UpdateWork(NamedTuple):
     R: np.ndarray     # (m, m) their block of R
     HP: np.ndarray    # (m, n)
     S: np.ndarray     # (m, m)
-    L: np.ndarray     # (m, m)
-    w: np.ndarray     # (m,)
-    W: np.ndarray     # (m, n)
+    U: np.ndarray     # (m, m) S's unit lower factor
+    T: np.ndarray     # (m, m) ldl_into's scratch
+    r: np.ndarray     # (m,) the reciprocals of S's pivots
+    z: np.ndarray     # (m,) U^-1 nu
+    zr: np.ndarray    # (m,) D^-1 U^-1 nu
+    V: np.ndarray     # (m, n) U^-1 H P
 
 
 def update_work(n: int, m: int) -> UpdateWork:
     """Scratch for `ekf_update_into` (made once, by whoever steps the filter)."""
     return UpdateWork(np.zeros(m, dtype=np.int64), np.zeros(m, dtype=np.int64), np.empty(m),
                       np.empty((m, n)), np.empty((m, m)),
-                      np.empty((m, n)), np.empty((m, m)), np.empty((m, m)), np.empty(m),
-                      np.empty((m, n)))
+                      np.empty((m, n)), np.empty((m, m)), np.empty((m, m)), np.empty((m, m)),
+                      np.empty(m), np.empty(m), np.empty(m), np.empty((m, n)))
 
 
 def covariance_predict(Fm: np.ndarray, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
@@ -80,14 +82,15 @@ def covariance_predict(Fm: np.ndarray, P: np.ndarray, Q: np.ndarray) -> np.ndarr
 
 def covariance_predict_into(Fm: np.ndarray, P: np.ndarray, Q: np.ndarray, out: np.ndarray,
                             work: np.ndarray) -> None:
-    """eq. 18 written into out (n x n; not P), work (2, n, n) scratch. F P F^T is taken as
-    F (F P)^T (P is symmetric), so both products have F on the left, where `matmul` skips
-    its zeros; out = F (F P)^T + Q is symmetric (Q is), so only its lower triangle is
-    computed and the upper mirrored (`sym_matmul_add_into`)."""
+    """eq. 18 written into out (n x n; not P), work (2, n, n) scratch: out = (F P) F^T + Q,
+    symmetric (Q is), so only its lower triangle is computed, entry (i, j) as the sum over k
+    of (F P)[i, k] F[j, k] plus Q[i, j], and the upper mirrored (`sym_matmul_add_into`); F P
+    has F on the left, where `matmul` skips its zeros. The generated tier's lowered form
+    (engine/lower.py) adds the same terms in the same order."""
     FP, T = work[0], work[1]
     matmul_into(Fm, P, FP)
-    transpose_into(FP, T)
-    sym_matmul_add_into(Fm, T, Q, out)
+    transpose_into(Fm, T)
+    sym_matmul_add_into(FP, T, Q, out)
 
 
 def kalman_update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, R: np.ndarray,
@@ -107,17 +110,20 @@ def kalman_update_into(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndar
 
     nu, Hm and R hold only the measured rows (k of them; work's arrays are sized for at least
     k). `gate` is the NIS threshold (inf: no gating); a rejected sample leaves the prior in
-    x_out, P_out. With S = H P H^T + R = L L^T (Cholesky) and W = L^-1 H P, the gain is
-    K = P H^T S^-1 = W^T L^-1, so eq. 20's standard form (I - K H) P = P - W^T W and eq. 21's
-    x + K nu = x + W^T (L^-1 nu): no gain, no inverse, and P+ symmetric to the bit (its lower
-    triangle computed, the upper mirrored), at about n^2 k / 2 multiplications. The NIS is
-    |L^-1 nu|^2. The same matrix as the Joseph form (I - K H) P (I - K H)^T + K R K^T at
-    this (optimal) gain, in exact arithmetic. When H selects entries of the state (each row
-    a single 1.0), H P and H P H^T are gathers of P, which give the products' numbers
-    without their multiplications by zero.
+    x_out, P_out. With S = H P H^T + R = U D U^T (U unit lower, `ldl_into`) and
+    V = U^-1 H P, the gain is K = P H^T S^-1 = V^T D^-1 U^-1, so eq. 20's standard form
+    (I - K H) P = P - V^T D^-1 V and eq. 21's x + K nu = x + V^T D^-1 z with z = U^-1 nu: no
+    gain, no inverse, no square root, and P+ symmetric to the bit (its lower triangle
+    computed, the upper mirrored), at about n^2 k / 2 multiplications. The NIS is
+    z^T D^-1 z. The same matrix as the Joseph form (I - K H) P (I - K H)^T + K R K^T at this
+    (optimal) gain, in exact arithmetic; the generated tier's lowered update (engine/lower.py)
+    adds the same terms in the same order. When H selects entries of the state (each row a
+    single 1.0), H P and H P H^T are gathers of P, which give the products' numbers without
+    their multiplications by zero.
     """
     k, n = Hm.shape
-    HP, S, L, w, W = work.HP[0:k], work.S[0:k, 0:k], work.L[0:k, 0:k], work.w[0:k], work.W[0:k]
+    HP, S, U, T = work.HP[0:k], work.S[0:k, 0:k], work.U[0:k, 0:k], work.T[0:k, 0:k]
+    r, z, zr, V = work.r[0:k], work.z[0:k], work.zr[0:k], work.V[0:k]
     if selection_into(Hm, work.sel):
         rows_into(P, work.sel, HP)
         block_into(P, work.sel, S)
@@ -125,15 +131,18 @@ def kalman_update_into(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndar
         matmul_into(Hm, P, HP)
         matmul_nt_into(HP, Hm, S)
     sym_sum_into(S, R, S)
-    cholesky_into(S, L)
-    solve_lower_into(L, nu, w)  # NIS = nu^T S^-1 nu = |L^-1 nu|^2
-    nis = sum_squares(w)
+    ldl_into(S, U, r, T)
+    solve_unit_lower_into(U, nu, z)
+    nis = 0.0
+    for i in range(k):
+        zr[i] = z[i] * r[i]
+        nis += z[i] * zr[i]
     if nis > gate:
         _copy_state(x, P, x_out, P_out)
         return nis, False
-    solve_lower_into(L, HP, W)
-    sym_sub_gram_into(P, W, P_out)
-    plus_tmatvec_into(x, W, w, x_out)
+    solve_unit_lower_into(U, HP, V)
+    sym_sub_scaled_gram_into(P, V, r, P_out)
+    plus_tmatvec_into(x, V, zr, x_out)
     return nis, True
 
 
