@@ -77,7 +77,6 @@ def test_compiled_symmetric_and_triangular_kernels_match_numpy():
         F[rng.random((n, n)) < 0.4] = 0.0
         G = rng.normal(size=(n, n))
         P = G @ G.T + n * np.eye(n)
-        T = F.T.copy()
         Q = np.diag(rng.random(n))
         V = rng.normal(size=(k, n))
         r = rng.random(k) + 0.5
@@ -86,18 +85,19 @@ def test_compiled_symmetric_and_triangular_kernels_match_numpy():
         S = A @ A.T + np.eye(k)
         B = rng.normal(size=(k, n))
         FP = F @ P
+        T = FP.T.copy()
         d = np.linalg.cholesky(S).diagonal() ** 2  # S = U D U^T: D is the squared Cholesky diagonal
         Uref = np.linalg.cholesky(S) / np.sqrt(d)
-        refs = (FP @ F.T + Q, P - V.T @ np.diag(r) @ V, x + V.T @ w, Uref, 1.0 / d,
+        refs = (F @ FP.T + Q, P - V.T @ np.diag(r) @ V, x + V.T @ w, Uref, 1.0 / d,
                 np.linalg.solve(Uref, B), np.linalg.solve(Uref, B[:, 0]))
         for path in ("compiled", "python"):
             o = [np.full((n, n), np.nan), np.full((n, n), np.nan), np.full(n, np.nan),
                  np.full((k, k), np.nan), np.full(k, np.nan), np.full((k, k), np.nan),
                  np.full((k, n), np.nan), np.full(k, np.nan)]
             if path == "compiled":
-                run(FP, T, Q, P, V, r, x, w, S, B, o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7])
+                run(F, T, Q, P, V, r, x, w, S, B, o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7])
             else:
-                linalg.sym_matmul_add_into(FP, T, Q, o[0])
+                linalg.sym_matmul_add_into(F, T, Q, o[0])
                 linalg.sym_sub_scaled_gram_into(P, V, r, o[1])
                 linalg.plus_tmatvec_into(x, V, w, o[2])
                 linalg.ldl_into(S, o[3], o[4], o[5])
@@ -107,6 +107,18 @@ def test_compiled_symmetric_and_triangular_kernels_match_numpy():
                 np.testing.assert_allclose(got, ref, rtol=1e-11, atol=1e-11, err_msg=path)
             for M in o[:2]:  # symmetric to the bit
                 assert np.array_equal(M, M.T), path
+            if path == "compiled":  # the generated tier's terms in its order (engine/lower.py)
+                for i in range(n):
+                    for j in range(i + 1):
+                        s = 0.0
+                        for m in range(n):
+                            if F[j, m] != 0.0:
+                                s += float(FP[i, m]) * float(F[j, m])
+                        assert o[0][i, j] == s + float(Q[i, j]), (n, i, j)
+                        s = 0.0
+                        for q in range(k):
+                            s += float(V[q, i]) * float(r[q]) * float(V[q, j])
+                        assert o[1][i, j] == float(P[i, j]) - s, (n, i, j)
     bad = np.diag([1.0, 2.0, -1e-9])
     with pytest.raises(np.linalg.LinAlgError):
         run(np.eye(3), np.eye(3), np.eye(3), np.eye(3), np.ones((1, 3)), np.ones(1), np.ones(3),

@@ -128,9 +128,12 @@ def _mirror_lower(M: np.ndarray, out: np.ndarray) -> None:
 
 
 def sym_matmul_add_into(A: np.ndarray, B: np.ndarray, C: np.ndarray, out: np.ndarray) -> None:
-    """out = A B + C for a product the caller knows is symmetric (F (F P)^T + Q): its lower
-    triangle computed, the upper mirrored, so out is symmetric to the bit (out not A, B, C)."""
-    _mirror_lower(A @ B + C, out)
+    """out = A B + C for a product the caller knows is symmetric and a symmetric C
+    (F (F P)^T + Q): its upper triangle computed, entry (i, j) as the sum over k of
+    A[i, k] B[k, j] (A's zeros skipped) plus C[j, i], the lower mirrored, so out is symmetric
+    to the bit (out not A, B, C)."""
+    M = A @ B + C.T
+    out[...] = np.triu(M) + np.triu(M, 1).T
 
 
 def ldl_into(A: np.ndarray, U: np.ndarray, r: np.ndarray, T: np.ndarray) -> None:
@@ -556,18 +559,19 @@ def register_overloads() -> None:
         def impl(A, B, C, out):
             n = out.shape[0]
             k = A.shape[1]
-            for i in range(n):  # row i's lower part, a contiguous axpy per nonzero of A
-                for j in range(i + 1):
+            for i in range(n):  # row i's upper part, a contiguous axpy per nonzero of A
+                for j in range(i, n):
                     out[i, j] = 0.0
                 for m in range(k):
                     a = A[i, m]
                     if a != 0.0:
-                        for j in range(i + 1):
+                        for j in range(i, n):
                             out[i, j] += a * B[m, j]
-                for j in range(i + 1):
-                    out[i, j] += C[i, j]
+                for j in range(i, n):
+                    out[i, j] += C[j, i]
+            for i in range(n):
                 for j in range(i):
-                    out[j, i] = out[i, j]
+                    out[i, j] = out[j, i]
         return impl
 
     @overload(ldl_into, jit_options={"cache": True})
@@ -620,17 +624,14 @@ def register_overloads() -> None:
         def impl(P, V, r, out):
             n = out.shape[0]
             k = V.shape[0]
-            for i in range(n):  # row i's sums in out (a contiguous axpy a term), then P less them
+            for i in range(n):  # each entry's sum in a register (k is small)
                 for j in range(i + 1):
-                    out[i, j] = 0.0
-                for q in range(k):
-                    a = V[q, i] * r[q]
-                    for j in range(i + 1):
-                        out[i, j] += a * V[q, j]
-                for j in range(i + 1):
-                    out[i, j] = P[i, j] - out[i, j]
-                for j in range(i):
-                    out[j, i] = out[i, j]
+                    s = 0.0
+                    for q in range(k):
+                        s += (V[q, i] * r[q]) * V[q, j]
+                    v = P[i, j] - s
+                    out[i, j] = v
+                    out[j, i] = v
         return impl
 
     @overload(plus_tmatvec_into, jit_options={"cache": True})

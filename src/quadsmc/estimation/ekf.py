@@ -82,15 +82,15 @@ def covariance_predict(Fm: np.ndarray, P: np.ndarray, Q: np.ndarray) -> np.ndarr
 
 def covariance_predict_into(Fm: np.ndarray, P: np.ndarray, Q: np.ndarray, out: np.ndarray,
                             work: np.ndarray) -> None:
-    """eq. 18 written into out (n x n; not P), work (2, n, n) scratch: out = (F P) F^T + Q,
-    symmetric (Q is), so only its lower triangle is computed, entry (i, j) as the sum over k
-    of (F P)[i, k] F[j, k] plus Q[i, j], and the upper mirrored (`sym_matmul_add_into`); F P
-    has F on the left, where `matmul` skips its zeros. The generated tier's lowered form
-    (engine/lower.py) adds the same terms in the same order."""
+    """eq. 18 written into out (n x n; not P), work (2, n, n) scratch: out = F (F P)^T + Q
+    (P is symmetric), symmetric (Q is), so only one triangle is computed and mirrored
+    (`sym_matmul_add_into`); both products have F on the left, where they skip its zeros.
+    Entry (j, i), i <= j, is the sum over k of (F P)[j, k] F[i, k] plus Q[j, i]: the terms of
+    the generated tier's lowered form (engine/lower.py), added in its order."""
     FP, T = work[0], work[1]
     matmul_into(Fm, P, FP)
-    transpose_into(Fm, T)
-    sym_matmul_add_into(FP, T, Q, out)
+    transpose_into(FP, T)
+    sym_matmul_add_into(Fm, T, Q, out)
 
 
 def kalman_update(x: np.ndarray, P: np.ndarray, nu: np.ndarray, Hm: np.ndarray, R: np.ndarray,
