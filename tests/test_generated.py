@@ -3,10 +3,13 @@ checked against the Python path (tests/test_engine.py).
 
 Every packaged scenario and each option that changes the generated code is flown on both
 tiers; every recorded series must agree to 1e-12 of its column's scale, every metric to 1e-12
-relative: the default flight over its 20 s, the others over 2 s. The two evaluate the EKF in
-different (equivalent) orders, so agreement is to rounding, not bitwise, and the closed loop
-amplifies rounding slowly: the default flight stays under 6e-13 over 20 s, the 18-state
-disturbance EKF reaches 2e-12 in its rotor speeds at 4 s (measured, 2026-12-13).
+relative: the default flight over its 20 s, the others over 2 s. Since 2026-12-25 the generic
+EKF (estimation/ekf.py) adds the terms of its covariance predict and update in the generated
+tier's order, and every series but the NEES came out the same to the bit on every scenario
+and option here (the NEES: Cholesky on the generic tier, symmetric elimination on the
+generated, 2e-16 to 5e-16 of its scale); the default flight is held to that, bitwise. Before,
+the orders differed and the closed loop amplified rounding slowly: the default flight under
+6e-13 over 20 s, the 18-state disturbance EKF 2e-12 in its rotor speeds at 4 s (2026-12-13).
 """
 
 from __future__ import annotations
@@ -93,6 +96,9 @@ def test_default_flight_agrees_over_20_s() -> None:
     gen, ref = _both("paper", [])
     assert not ref.metrics["failed"]
     assert worst_error(gen, ref) < TOL
+    for key, series in ref.arrays.items():  # the same sums in the same order: to the bit
+        if key != "nees":
+            assert np.array_equal(gen.arrays[key], series, equal_nan=True), key
 
 
 @pytest.mark.slow
