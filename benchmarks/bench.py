@@ -187,7 +187,8 @@ def main() -> None:
           f"  (engine x{s['python_s'] / s['fast_s']:.0f} faster)")
 
     e = ekf_step()
-    print("one 12-state EKF predict + update (RK4 model, exact Jacobian, Joseph form):")
+    print("one 12-state EKF predict + update (RK4 model, exact Jacobian; eq. 20 from S = U D U^T,"
+          " FilterPy's in Joseph form):")
     print(f"  engine       {e['engine_us']:.2f} us")
     print(f"  quadsmc Python filter {e['quadsmc_python_us']:.1f} us")
     ratio = e["filterpy_us"] / e["engine_us"]
