@@ -51,7 +51,7 @@ def cho_solve_into(L: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
 
 
 def solve_lower_into(L: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
-    """`solve_lower` written into out (b's shape; not b): b 1-D, or 2-D (every column)."""
+    """`solve_lower` written into out (b's size; not b)."""
     out[...] = scipy.linalg.solve_triangular(L, b, lower=True)
 
 
@@ -402,21 +402,6 @@ def register_overloads() -> None:
 
     @overload(solve_lower_into, jit_options={"cache": True})
     def _solve_lower_into(L, b, x):
-        if isinstance(b, types.Array) and b.ndim == 2:
-            def impl2(L, b, x):
-                n, m = b.shape
-                for i in range(n):  # row i of x from the rows above: contiguous axpys
-                    for c in range(m):
-                        x[i, c] = b[i, c]
-                    for j in range(i):
-                        a = L[i, j]
-                        for c in range(m):
-                            x[i, c] -= a * x[j, c]
-                    d = L[i, i]
-                    for c in range(m):
-                        x[i, c] /= d
-            return impl2
-
         def impl(L, b, x):
             n = b.size
             for i in range(n):
