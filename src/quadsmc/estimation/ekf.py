@@ -4,7 +4,7 @@
 
 Predict (eq. 16, 18):  x- = f(x+, u),  P- = F P+ F^T + Q, F = d f / d x at the posterior x+
                        (the Jacobian of the *discrete* map: paper-notes, eq. 18 misprint).
-Update (eq. 17, 19-21): nu = y - h(x-), S = H P- H^T + R, K = P- H^T S^-1 by a Cholesky solve,
+Update (eq. 17, 19-21): nu = y - h(x-), S = H P- H^T + R, K = P- H^T S^-1 (never formed),
                        x+ = x- + K nu (from the *predicted* state: eq. 21 prints X(k) + K[...]),
                        P+ = (I - K H) P-  (eq. 20, the standard form), evaluated from S's
                        factors: with S = U D U^T and V = U^-1 H P-, K = V^T D^-1 U^-1 and
