@@ -66,7 +66,7 @@ import numpy as np
 
 from quadsmc.components import plain
 from quadsmc.envelope import FAIL_NONE, envelope_violation
-from quadsmc.estimation.quadrotor import NEES_LANES, nees_flush, pack_covariance_into
+from quadsmc.estimation.quadrotor import nees_into
 from quadsmc.linalg import borrowed, keep_alive, put, put2, put_row
 from quadsmc.mixer import mix_into, unmix_into
 from quadsmc.params import P_G
@@ -152,16 +152,11 @@ class Records(NamedTuple):
     imu: np.ndarray  # the IMU sample over [t, t + imu_every dt) on row t, NaN elsewhere
 
 
-def run_flight(cc, ec, pc, rc, p, tm, inp, out, P_rec, nees_work, status, tick):  # untyped
-    """Fly tm.n_steps; fill `out`; status = [rows written, envelope failure code, estimator
-    steps whose P was packed, steps whose NEES was taken].
+def run_flight(cc, ec, pc, rc, p, tm, inp, out, status, tick):  # untyped: numba types it
+    """Fly tm.n_steps; fill `out`; status = [rows written, envelope failure code].
 
     cc, ec, pc, rc: the controller's, estimator's, plant's and reference's records; p: the
-    nominal vehicle (the mixer's); P_rec, nees_work: estimation.quadrotor's nees_record and
-    nees_rows_work (P_rec with no rows: the NEES is not taken). The NEES is no part of the
-    loop: P is packed at each estimator step and the NEES of NEES_LANES steps is taken at
-    once (`nees_flush`) when their rows are written, and of the rest when the flight ends
-    (sim.run, if the loop raised). tick(n) is called every 500 steps when not None. Every
+    nominal vehicle (the mixer's); tick(n) is called every 500 steps when not None. Every
     array the steps write is made here, before the first step (ROLES: the components write
     into them), so that a step takes no heap block of its own.
     """
@@ -198,15 +193,13 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, P_rec, nees_work, status, tick):
     D = np.zeros(6)
     y = np.zeros(inp.sensor_idx.size)
     nu = np.zeros(inp.sensor_idx.size)
-    nees_after = P.shape[0] > 0 and tm.nees and P_rec.shape[0] > 0
-    X_rows, X_hat_rows, nees_out = out.X, out.X_hat, out.nees
+    nees_L = np.zeros(P.shape)
+    nees_work = np.zeros((2, X.size))
     no_wind = np.zeros(3)
     has_wind = inp.wind.shape[0] > 0
     has_noise = inp.plant_noise.shape[0] > 0
     status[0] = 0
     status[1] = FAIL_NONE
-    status[2] = 0
-    status[3] = 0
     lag = tm.delay  # the fusion horizon: the largest delay of an entry
     delays = inp.sensor_delay
     mixed = lag > 0 and tm.compensate and delays.min() < lag  # entries of different delays
@@ -232,18 +225,16 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, P_rec, nees_work, status, tick):
     # keeps what they view alive until the loop is left.
     held = (cc, ec, pc, rc, p, inp, out, X, X_next, es, es_spare, ews, X_hat, d_out, P, now,
         now_spare, zero6, d_hat, z, z_spare, cws, R, ref_row, U_cmd, U_est, S, att, w, s_plant,
-        s_spare, pws, s_now, U, D, y, nu, P_rec, nees_work, X_rows, X_hat_rows, nees_out,
-        no_wind, delays, U_ring, X_ring, U_mean, U_prev, imu_sum, inc, imu_mean, imu_prev)
+        s_spare, pws, s_now, U, D, y, nu, nees_L, nees_work, no_wind, delays, U_ring, X_ring,
+        U_mean, U_prev, imu_sum, inc, imu_mean, imu_prev)
     (cc, ec, pc, rc, p, inp, out, X, X_next, es, es_spare, ews, X_hat, d_out, P, now, now_spare,
         zero6, d_hat, z, z_spare, cws, R, ref_row, U_cmd, U_est, S, att, w, s_plant, s_spare, pws,
-        s_now, U, D, y, nu, P_rec, nees_work, X_rows, X_hat_rows, nees_out, no_wind, delays,
-        U_ring, X_ring, U_mean, U_prev, imu_sum, inc, imu_mean, imu_prev) = borrowed(held)
+        s_now, U, D, y, nu, nees_L, nees_work, no_wind, delays, U_ring, X_ring, U_mean, U_prev,
+        imu_sum, inc, imu_mean, imu_prev) = borrowed(held)
     for n in range(tm.n_steps):
         if n > 0:
             code = envelope_violation(X, ref_row, tm.envelope_tilt, tm.envelope_error)
             if code != FAIL_NONE:
-                if nees_after:  # a P not positive definite before it fails the flight there
-                    nees_flush(P_rec, X_rows, X_hat_rows, nees_out, ee, nees_work, status)
                 status[1] = code
                 keep_alive(held)
                 return
@@ -322,9 +313,8 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, P_rec, nees_work, status, tick):
                     now_new = est_predict_call(ec, now, U_ring[(c - 1) % (lag + 1)], now_spare, ews)  # noqa: F821
                     now_spare, now = now, now_new
             est_output_into(ec, now if late else es, X, X_hat, d_out, P, ews)  # noqa: F821
-            if nees_after:
-                pack_covariance_into(P, P_rec, c % NEES_LANES)
-                status[2] = c + 1
+            if P.shape[0] > 0 and tm.nees:
+                out.nees[n] = nees_into(X, X_hat, P, nees_L, nees_work)
         if n % ce == 0:
             ref_step(rc, t, R)  # noqa: F821
             z_new, lim = ctrl_step(cc, z, t, X_hat, R, d_hat, z_spare, U_cmd, S, att, cws)  # noqa: F821
@@ -380,13 +370,9 @@ def run_flight(cc, ec, pc, rc, p, tm, inp, out, P_rec, nees_work, status, tick):
                     imu_mean[j] += (sample - imu_mean[j]) / n_imu
                     imu_sum[j] = 0.0
         status[0] = n + 1
-        if nees_after and status[2] - status[3] == NEES_LANES:  # their rows are written
-            nees_flush(P_rec, X_rows, X_hat_rows, nees_out, ee, nees_work, status)
         if tick is not None:
             if (n + 1) % 500 == 0:
                 tick(n + 1)
-    if nees_after:
-        nees_flush(P_rec, X_rows, X_hat_rows, nees_out, ee, nees_work, status)
     keep_alive(held)
 
 

@@ -31,7 +31,6 @@ from quadsmc.components import (
 )
 from quadsmc.disturbances import encode_table
 from quadsmc.envelope import FAIL_NONE, failure_message
-from quadsmc.estimation.quadrotor import nees_flush, nees_record, nees_rows_work
 from quadsmc.loop import Adapted, Inputs, Records, Timing, bind, loop_roles
 from quadsmc.metrics import flight_metrics
 from quadsmc.model import N_STATE
@@ -374,29 +373,19 @@ def new_records(N: int, ny: int, dt: float) -> dict[str, np.ndarray]:
     }
 
 
-def run(flight: Flight, loop: Callable, tick: Callable[[int], None] | None = None,
-        nees_pass: Callable = nees_flush) -> tuple[dict[str, np.ndarray], tuple[str, float] | None]:
-    """Fly `flight` on a bound loop (loop.py); returns the records of the rows flown and the
-    failure (reason, time) or None. `nees_pass`: the loop's `nees_flush` (the plain one, or
-    the engine's twin), for the NEES of the steps the loop packed but had not taken when it
-    raised."""
+def run(flight: Flight, loop: Callable, tick: Callable[[int], None] | None = None
+        ) -> tuple[dict[str, np.ndarray], tuple[str, float] | None]:
+    """Fly `flight` on a bound loop (loop.py); returns the records of the rows flown and
+    the failure (reason, time) or None."""
     tm = flight.timing
     rec = new_records(tm.n_steps, flight.inputs.sensor_idx.size, tm.dt)
-    status = np.zeros(4, dtype=np.int64)
-    P_rec = nees_record(N_STATE if tm.nees else 0)
-    work = nees_rows_work(N_STATE)
+    status = np.zeros(2, dtype=np.int64)
     error = None
     try:
         loop(flight.controller.cfg, flight.estimator.cfg, flight.plant.cfg, flight.reference.cfg,
-             flight.p, tm, flight.inputs, Records(**rec), P_rec, work, status, tick)
+             flight.p, tm, flight.inputs, Records(**rec), status, tick)
     except (np.linalg.LinAlgError, FloatingPointError, ValueError, ZeroDivisionError) as exc:
         error = f"{type(exc).__name__}: {exc}"
-        if status[2] > status[3]:  # a P not positive definite fails the flight first
-            try:
-                nees_pass(P_rec, rec["X"], rec["X_hat"], rec["nees"], tm.estimate_every, work,
-                          status)
-            except np.linalg.LinAlgError as exc2:
-                error = f"{type(exc2).__name__}: {exc2}"
     rows, code = int(status[0]), int(status[1])
     failure = None
     if error is not None:

@@ -72,9 +72,7 @@ KERNELS: dict[str, tuple[str, ...]] = {
     "quadsmc.estimation.ekf": ("update_work", "covariance_predict",
                                "covariance_predict_into", "kalman_update", "kalman_update_into",
                                "_copy_state", "ekf_update", "ekf_update_into"),
-    "quadsmc.estimation.quadrotor": ("nees", "nees_into", "pack_covariance_into", "nees_rows",
-                                     "nees_flush",
-                                     "finite_difference_update",
+    "quadsmc.estimation.quadrotor": ("nees", "nees_into", "finite_difference_update",
                                      "ekf_process", "ekf_process_into", "ekf_process_jacobian",
                                      "ekf_process_jacobian_into", "ekf_init", "ekf_work",
                                      "ekf_predict", "ekf_predict_into", "ekf_correct",
@@ -173,8 +171,7 @@ def compiled() -> types.SimpleNamespace:
 # from a component's function, inlined into the loop's every-step site (loop.HOT) or
 # compiled once and shared by the loops that call it elsewhere (docs/benchmarks.md).
 INLINE = frozenset({"ekf_update_into", "kalman_update_into", "ekf_process_jacobian_into",
-                    "covariance_predict_into", "controller_step_into", "nees_into",
-                    "pack_covariance_into"})
+                    "covariance_predict_into", "controller_step_into", "nees_into"})
 
 
 def _compile_all(numba: types.ModuleType) -> types.SimpleNamespace:

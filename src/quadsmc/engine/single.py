@@ -12,7 +12,7 @@ import numpy as np
 
 from quadsmc.components import is_user_function, plain
 from quadsmc.engine.fill import kernels as engine_kernels
-from quadsmc.engine.jit import cache_dir, compiled, compiled_loop, jit_function, loop_is_compiled
+from quadsmc.engine.jit import cache_dir, compiled_loop, jit_function, loop_is_compiled
 from quadsmc.results import Result
 from quadsmc.scenario import Scenario
 from quadsmc.sim import Flight, build, finish, run
@@ -23,17 +23,10 @@ def engine_wrap(fn):  # noqa: ANN001, ANN201
     return jit_function(fn) if is_user_function(fn) else plain(fn)
 
 
-def run_compiled(flight: Flight, loop: Callable, tick: Callable[[int], None] | None = None
-                 ) -> tuple[dict[str, np.ndarray], tuple[str, float] | None]:
-    """sim.run on a compiled loop (`compiled_loop`), the NEES pass compiled too."""
-    return run(flight, loop, tick, compiled().nees_flush)
-
-
 def compile_loop(flight: Flight) -> None:
-    """Compile (or load) the loop for the flight's components: a flight of one step (so
-    that the NEES pass is compiled too)."""
-    one = replace(flight, timing=flight.timing._replace(n_steps=1))
-    run_compiled(one, compiled_loop(flight.loop_functions()))
+    """Compile (or load) the loop for the flight's components: a flight of no steps."""
+    empty = replace(flight, timing=flight.timing._replace(n_steps=0))
+    run(empty, compiled_loop(flight.loop_functions()))
 
 
 TIERS = ("auto", "generated", "generic", "prefer", "soonest")
@@ -65,7 +58,7 @@ def worth_compiling(n_ops: int, steps: int, kind: str = "generated") -> bool:
 
 def fly_compiled(flight: Flight, scenario: Scenario) -> Result:
     """Fly a built flight on the loop compiled for its components (the generic tier)."""
-    return finish(scenario, flight, *run_compiled(flight, compiled_loop(flight.loop_functions())))
+    return finish(scenario, flight, *run(flight, compiled_loop(flight.loop_functions())))
 
 
 Notice = Callable[[str], None]
@@ -164,7 +157,7 @@ def fly_records(flight: Flight, tier: str = "auto", planned_steps: int | None = 
                f"{flight.estimator.kind} once (about {compile_estimate('generic'):.0f} s)")
     t0 = time.perf_counter()
     loop = compiled_loop(flight.loop_functions())
-    rec, failure = run_compiled(flight, loop)
+    rec, failure = run(flight, loop)
     seconds = time.perf_counter() - t0
     if cold:
         remember_compile("generic", seconds, what=f"{flight.controller.kind}+{flight.estimator.kind}")

@@ -30,7 +30,7 @@ from quadsmc.estimation.ekf import (
     gate_thresholds,
     update_work,
 )
-from quadsmc.linalg import matmul_into, put, put2
+from quadsmc.linalg import cholesky_into, matmul_into, put, put2, solve_lower_into, sum_squares
 from quadsmc.model import (
     jacobian_work,
     rk4_step_into,
@@ -566,127 +566,10 @@ def nees(X: np.ndarray, X_hat: np.ndarray, P: np.ndarray) -> float:
 
 def nees_into(X: np.ndarray, X_hat: np.ndarray, P: np.ndarray, L: np.ndarray,
               work: np.ndarray) -> float:
-    """`nees` with scratch L (P's shape) and work (2, 12), by right-looking elimination: pivot
-    k's reciprocal r scales column k, which updates the trailing lower triangle and e (its
-    Schur complement), and the NEES is the sum of e_k^2 r over the pivots, added from the
-    first (e^T P^-1 e = |L^-1 e|^2 for P = L L^T, without L's square roots: 12 divisions, not
-    78). A pivot that is not positive fails as Cholesky's would. The operations and their
-    order are engine/lower.py's `nees`, the generated tier's, so both tiers agree to the bit."""
-    e = work[0]
-    n = X.size
-    for i in range(n):
+    """`nees` with scratch L (P's shape, its Cholesky factor) and work (2, 12): |L^-1 e|^2."""
+    e, w = work[0], work[1]
+    for i in range(X.size):
         e[i] = X[i] - X_hat[i]
-        for j in range(i + 1):
-            L[i, j] = P[i, j]
-    total = 0.0
-    for k in range(n):
-        piv = L[k, k]
-        if not piv > 0.0:
-            raise np.linalg.LinAlgError("Matrix is not positive definite")
-        r = 1.0 / piv
-        y = e[k]
-        total = total + y * (y * r)
-        for i in range(k + 1, n):
-            gi = L[i, k] * r
-            e[i] = e[i] - gi * y
-            for j in range(k + 1, i + 1):
-                L[i, j] = L[i, j] - gi * L[j, k]
-    return total
-
-
-# Estimator steps per block of the NEES pass (`nees_rows`): its steps are lanes, innermost
-# (64: enough for LLVM to vectorise the lanes' loops with its run-time overlap checks).
-NEES_LANES = 64
-
-
-def nees_record(n: int) -> np.ndarray:
-    """Room for the lower triangle of an n x n P at NEES_LANES estimator steps
-    (`pack_covariance_into`): (n (n + 1) / 2, NEES_LANES), zeros (a lane not packed yet
-    fails its first pivot quietly: no overflow from what an empty array held)."""
-    return np.zeros((n * (n + 1) // 2, NEES_LANES))
-
-
-def nees_rows_work(n: int) -> np.ndarray:
-    """`nees_rows`' scratch for an n x n P: a lane each of the pivot's reciprocal, the
-    column's multiplier, the sum and the flag, then e (n) and the triangle being eliminated."""
-    return np.zeros((4 + n + n * (n + 1) // 2, NEES_LANES))
-
-
-def pack_covariance_into(P: np.ndarray, rec: np.ndarray, lane: int) -> None:
-    """P's lower triangle, by rows, into lane `lane` of `nees_record`'s array."""
-    k = 0
-    for i in range(P.shape[0]):
-        for j in range(i + 1):
-            rec[k, lane] = P[i, j]
-            k += 1
-
-
-def nees_rows(rec: np.ndarray, X: np.ndarray, X_hat: np.ndarray, nees: np.ndarray, first: int,
-              count: int, every: int, work: np.ndarray) -> int:
-    """The NEES (`nees_into`) of estimator steps first .. count - 1 (at most NEES_LANES), at
-    once: step c is row c * every of X, X_hat and nees, its P packed in lane c - first of `rec`
-    (`pack_covariance_into`). Returns the row of the first step whose P is not positive
-    definite (no NEES of it or of a later step is written), or -1. work: `nees_rows_work(n)`.
-
-    The steps are independent, so each operation is done over all of them (the lanes,
-    innermost: the CPU's vector lanes), instead of one step's chain of dependent operations
-    at a time: `nees_into`'s operations in its order, so each NEES is the same to the bit. A
-    lane whose pivot is not positive takes r = 1 and is only flagged, so that no other lane
-    is held up by it (the lanes past count - first hold what was there: flagged or not, they
-    are not read)."""
-    nt = rec.shape[0]
-    n = X.shape[1]
-    r, g, total, ok = work[0], work[1], work[2], work[3]
-    e = work[4:4 + n]
-    A = work[4 + n:4 + n + nt]
-    last = X.shape[0] - 1
-    for t in range(nt):
-        for q in range(NEES_LANES):
-            A[t, q] = rec[t, q]
-    for i in range(n):
-        for q in range(NEES_LANES):
-            row = min((first + q) * every, last)
-            e[i, q] = X[row, i] - X_hat[row, i]
-    for q in range(NEES_LANES):
-        total[q] = 0.0
-        ok[q] = 1.0
-    for k in range(n):
-        kk = k * (k + 1) // 2
-        for q in range(NEES_LANES):
-            piv = A[kk + k, q]
-            good = piv > 0.0
-            ok[q] = ok[q] if good else 0.0
-            r[q] = 1.0 / (piv if good else 1.0)
-            y = e[k, q]
-            total[q] = total[q] + y * (y * r[q])
-        for i in range(k + 1, n):
-            ii = i * (i + 1) // 2
-            for q in range(NEES_LANES):
-                g[q] = A[ii + k, q] * r[q]
-                e[i, q] = e[i, q] - g[q] * e[k, q]
-            for j in range(k + 1, i + 1):
-                jk = j * (j + 1) // 2 + k
-                for q in range(NEES_LANES):
-                    A[ii + j, q] = A[ii + j, q] - g[q] * A[jk, q]
-    for c in range(first, count):
-        if ok[c - first] == 0.0:
-            return c * every
-        nees[c * every] = total[c - first]
-    return -1
-
-
-def nees_flush(rec: np.ndarray, X: np.ndarray, X_hat: np.ndarray, nees: np.ndarray, every: int,
-               work: np.ndarray, status: np.ndarray) -> None:
-    """`nees_rows` of the estimator steps whose P was packed (lanes c % NEES_LANES) since the
-    last flush: status[3] .. status[2] - 1 (the loop's status), then status[3] = status[2].
-    A P that is not positive definite raises LinAlgError, with status[0] its row: where the
-    flight fails, as a factor of it at its own step would have failed it."""
-    first = status[3]
-    count = status[2]
-    if count <= first:
-        return
-    status[3] = count
-    bad = nees_rows(rec, X, X_hat, nees, first, count, every, work)
-    if bad >= 0:
-        status[0] = bad
-        raise np.linalg.LinAlgError("Matrix is not positive definite")
+    cholesky_into(P, L)
+    solve_lower_into(L, e, w)
+    return sum_squares(w)
