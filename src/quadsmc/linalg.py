@@ -13,6 +13,12 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
+# The width of the quadrotor's state (eq. 12): the compiled products unroll a row of this
+# width (a loop of a constant count), the same sums in the same order. Unrolled, the EKF's
+# covariance predict took 0.8 of the time of the loop over a row of any width, whose trip
+# count LLVM does not know (docs/benchmarks.md, 2026-12-25).
+ROW = 12
+
 
 def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """A @ B for 2-D A and 2-D B, or 2-D A and 1-D B."""
@@ -298,6 +304,16 @@ def register_overloads() -> None:
         def impl2(A, B, out):
             n, k = A.shape
             m = B.shape[1]
+            if m == ROW:  # the same sums, a row's axpy unrolled (ROW)
+                for i in range(n):
+                    for c in range(ROW):
+                        out[i, c] = 0.0
+                    for j in range(k):
+                        a = A[i, j]
+                        if a != 0.0:
+                            for c in range(ROW):
+                                out[i, c] += a * B[j, c]
+                return
             for i in range(n):
                 for c in range(m):
                     out[i, c] = 0.0
@@ -352,11 +368,29 @@ def register_overloads() -> None:
                     raise np.linalg.LinAlgError("Matrix is not positive definite")
                 d = np.sqrt(s)
                 L[j, j] = d
-                for i in range(j + 1, n):
+                i = j + 1
+                while i + 4 <= n:  # four rows' sums at once: four chains, not one
+                    s0 = A[i, j]
+                    s1 = A[i + 1, j]
+                    s2 = A[i + 2, j]
+                    s3 = A[i + 3, j]
+                    for k in range(j):
+                        c = L[j, k]
+                        s0 -= L[i, k] * c
+                        s1 -= L[i + 1, k] * c
+                        s2 -= L[i + 2, k] * c
+                        s3 -= L[i + 3, k] * c
+                    L[i, j] = s0 / d
+                    L[i + 1, j] = s1 / d
+                    L[i + 2, j] = s2 / d
+                    L[i + 3, j] = s3 / d
+                    i += 4
+                while i < n:
                     s = A[i, j]
                     for k in range(j):
                         s -= L[i, k] * L[j, k]
                     L[i, j] = s / d
+                    i += 1
         return impl
 
     @overload(cho_solve, jit_options={"cache": True})
@@ -436,6 +470,11 @@ def register_overloads() -> None:
     @overload(transpose_into, jit_options={"cache": True})
     def _transpose_into(A, out):
         def impl(A, out):
+            if out.shape[1] == ROW:
+                for i in range(out.shape[0]):
+                    for j in range(ROW):
+                        out[i, j] = A[j, i]
+                return
             for i in range(out.shape[0]):
                 for j in range(out.shape[1]):
                     out[i, j] = A[j, i]
@@ -475,6 +514,11 @@ def register_overloads() -> None:
                 out[i] = A[i] + c * B[i]
 
         def two(A, c, B, out):
+            if out.shape[1] == ROW:
+                for i in range(out.shape[0]):
+                    for j in range(ROW):
+                        out[i, j] = A[i, j] + c * B[i, j]
+                return
             for i in range(out.shape[0]):
                 for j in range(out.shape[1]):
                     out[i, j] = A[i, j] + c * B[i, j]
@@ -494,6 +538,11 @@ def register_overloads() -> None:
                 out[i] = X[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
         def two(X, h6, k1, k2, k3, k4, out):
+            if out.shape[1] == ROW:
+                for i in range(out.shape[0]):
+                    for j in range(ROW):
+                        out[i, j] = X[i, j] + h6 * (k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j] + k4[i, j])
+                return
             for i in range(out.shape[0]):
                 for j in range(out.shape[1]):
                     out[i, j] = X[i, j] + h6 * (k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j] + k4[i, j])
@@ -545,13 +594,22 @@ def register_overloads() -> None:
             n = out.shape[0]
             k = A.shape[1]
             for i in range(n):  # row i's upper part, a contiguous axpy per nonzero of A
-                for j in range(i, n):
-                    out[i, j] = 0.0
-                for m in range(k):
-                    a = A[i, m]
-                    if a != 0.0:
-                        for j in range(i, n):
-                            out[i, j] += a * B[m, j]
+                if n == ROW:  # the whole row, unrolled (ROW); its lower part is overwritten
+                    for j in range(ROW):
+                        out[i, j] = 0.0
+                    for m in range(k):
+                        a = A[i, m]
+                        if a != 0.0:
+                            for j in range(ROW):
+                                out[i, j] += a * B[m, j]
+                else:
+                    for j in range(i, n):
+                        out[i, j] = 0.0
+                    for m in range(k):
+                        a = A[i, m]
+                        if a != 0.0:
+                            for j in range(i, n):
+                                out[i, j] += a * B[m, j]
                 for j in range(i, n):
                     out[i, j] += C[j, i]
             for i in range(n):
@@ -610,13 +668,32 @@ def register_overloads() -> None:
             n = out.shape[0]
             k = V.shape[0]
             for i in range(n):  # each entry's sum in a register (k is small)
-                for j in range(i + 1):
+                j = 0
+                while j + 4 <= i + 1:  # four entries' sums at once: four chains, not one
+                    s0 = 0.0
+                    s1 = 0.0
+                    s2 = 0.0
+                    s3 = 0.0
+                    for q in range(k):
+                        a = V[q, i] * r[q]
+                        s0 += a * V[q, j]
+                        s1 += a * V[q, j + 1]
+                        s2 += a * V[q, j + 2]
+                        s3 += a * V[q, j + 3]
+                    out[i, j] = P[i, j] - s0
+                    out[i, j + 1] = P[i, j + 1] - s1
+                    out[i, j + 2] = P[i, j + 2] - s2
+                    out[i, j + 3] = P[i, j + 3] - s3
+                    j += 4
+                while j <= i:
                     s = 0.0
                     for q in range(k):
                         s += (V[q, i] * r[q]) * V[q, j]
-                    v = P[i, j] - s
-                    out[i, j] = v
-                    out[j, i] = v
+                    out[i, j] = P[i, j] - s
+                    j += 1
+            for i in range(n):
+                for j in range(i + 1, n):
+                    out[i, j] = out[j, i]
         return impl
 
     @overload(plus_tmatvec_into, jit_options={"cache": True})
