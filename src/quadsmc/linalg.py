@@ -643,6 +643,17 @@ def register_overloads() -> None:
         if isinstance(b, types.Array) and b.ndim == 2:
             def impl2(U, b, out):
                 n, m = b.shape
+                if m == ROW:  # the same sums, a row's axpy unrolled (ROW)
+                    for i in range(n):
+                        for c in range(ROW):
+                            out[i, c] = 0.0
+                        for j in range(i):
+                            a = U[i, j]
+                            for c in range(ROW):
+                                out[i, c] += a * out[j, c]
+                        for c in range(ROW):
+                            out[i, c] = b[i, c] - out[i, c]
+                    return
                 for i in range(n):  # the sum of the rows above first, then b less it
                     for c in range(m):
                         out[i, c] = 0.0
@@ -700,6 +711,16 @@ def register_overloads() -> None:
     def _plus_tmatvec_into(x, W, w, out):
         def impl(x, W, w, out):
             n = out.shape[0]
+            if n == ROW:  # the same sums, unrolled (ROW)
+                for c in range(ROW):
+                    out[c] = 0.0
+                for r in range(w.shape[0]):
+                    a = w[r]
+                    for c in range(ROW):
+                        out[c] += a * W[r, c]
+                for c in range(ROW):
+                    out[c] = x[c] + out[c]
+                return
             for c in range(n):
                 out[c] = 0.0
             for r in range(w.shape[0]):
@@ -731,6 +752,12 @@ def register_overloads() -> None:
     @overload(rows_into, jit_options={"cache": True})
     def _rows_into(P, sel, out):
         def impl(P, sel, out):
+            if out.shape[1] == ROW:
+                for a in range(out.shape[0]):
+                    r = sel[a]
+                    for c in range(ROW):
+                        out[a, c] = 0.0 + P[r, c]
+                return
             for a in range(out.shape[0]):
                 r = sel[a]
                 for c in range(out.shape[1]):
