@@ -126,3 +126,43 @@ def test_compiled_symmetric_and_triangular_kernels_match_numpy():
             np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty((3, 3)), np.empty(3))
     with pytest.raises(np.linalg.LinAlgError):
         linalg.ldl_into(bad, np.empty((3, 3)), np.empty(3), np.empty((3, 3)))
+
+
+def test_the_unrolled_and_blocked_forms_add_the_same_sums_as_the_plain_loops():
+    """A row of the state's width (linalg.ROW) is unrolled, and the Cholesky columns and
+    P - V^T D^-1 V take four sums at once: each entry's terms in the plain loop's order, so a
+    13-wide operand's first 12 columns (the plain loop), or a 13 x 13 matrix's leading block,
+    are the same to the bit."""
+    import numba
+
+    from quadsmc.engine.jit import compiled
+
+    compiled()
+
+    @numba.njit
+    def run(A, B, U, C, M, L, x, w, W, o_mm, o_su, o_pt):
+        linalg.matmul_into(A, B, o_mm)
+        linalg.solve_unit_lower_into(U, C, o_su)
+        linalg.cholesky_into(M, L)
+        linalg.plus_tmatvec_into(x, W, w, o_pt)
+
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(12, 12))
+    A[rng.random((12, 12)) < 0.5] = 0.0
+    B = rng.normal(size=(12, 13))
+    U = np.tril(rng.normal(size=(6, 6)), -1) + np.eye(6)
+    C = rng.normal(size=(6, 13))
+    G = rng.normal(size=(13, 13))
+    M = G @ G.T + 13 * np.eye(13)
+    x, W, w = rng.normal(size=13), rng.normal(size=(6, 13)), rng.normal(size=6)
+    wide = [np.empty((12, 13)), np.empty((6, 13)), np.empty((13, 13)), np.empty(13)]
+    run(A, B, U, C, M, wide[2], x, w, W, wide[0], wide[1], wide[3])
+    row = [np.empty((12, 12)), np.empty((6, 12)), np.empty((12, 12)), np.empty(12)]
+    run(A, B[:, :12].copy(), U, C[:, :12].copy(), M[:12, :12].copy(), row[2], x[:12].copy(), w,
+        W[:, :12].copy(), row[0], row[1], row[3])
+    assert linalg.ROW == 12
+    assert np.array_equal(row[0], wide[0][:, :12])
+    assert np.array_equal(row[1], wide[1][:, :12])
+    assert np.array_equal(np.tril(row[2]), np.tril(wide[2][:12, :12]))
+    assert np.array_equal(row[3], wide[3][:12])
+    np.testing.assert_allclose(row[0], A @ B[:, :12], rtol=1e-12, atol=1e-12)

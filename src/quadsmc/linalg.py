@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-# The width of the quadrotor's state (eq. 12): the compiled products unroll a row of this
+# The width of the quadrotor's state (eq. 12): the compiled kernels unroll a row of this
 # width (a loop of a constant count), the same sums in the same order. Unrolled, the EKF's
-# covariance predict took 0.8 of the time of the loop over a row of any width, whose trip
+# covariance predict took 0.68 of the time of a loop over a row of any width, whose trip
 # count LLVM does not know (docs/benchmarks.md, 2026-12-25).
 ROW = 12
 
